@@ -1,0 +1,810 @@
+/*
+ * FMI 2.0 co-simulation interface over the model core (quad_model.h).
+ *
+ * The glue owns everything the core does not: the state machine of the standard, argument
+ * and value checks, logging through the environment's callback, FMU states. Variable names,
+ * value references, start values and ranges come from quad_variables.h, which build_fmu.py
+ * generates from model.toml. Every instance is self-contained: there is no global state.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "quad_model.h"
+#include "quad_variables.h"
+
+/* Phases of the co-simulation state machine (FMI 2.0, section 4.2.4), as bits. */
+enum {
+    PH_INSTANTIATED = 1 << 0,
+    PH_INIT = 1 << 1,
+    PH_STEP_COMPLETE = 1 << 2,
+    PH_STEP_FAILED = 1 << 3,
+    PH_STEP_CANCELED = 1 << 4,
+    PH_TERMINATED = 1 << 5,
+    PH_ERROR = 1 << 6,
+    PH_FATAL = 1 << 7
+};
+
+#define PH_ANY_LIVE (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | \
+                     PH_STEP_CANCELED | PH_TERMINATED | PH_ERROR)
+#define PH_PRE_INIT (PH_INSTANTIATED | PH_INIT)
+#define PH_READABLE (PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_STEP_CANCELED | \
+                     PH_TERMINATED | PH_ERROR)
+
+/* A doStep needing more sub-steps than this is refused rather than left to run for minutes. */
+#define MAX_SUBSTEPS_PER_DO_STEP 100000000L
+
+/* Everything an FMU state must restore: plain data, no pointers, so that a copy of its bytes
+ * is a complete, serialisable snapshot. */
+typedef struct {
+    int phase;
+    double start_time;
+    double time;
+    int stop_time_defined;
+    double stop_time;
+    double real[QUAD_NUM_REALS];
+    int integer[QUAD_NUM_INTEGERS];
+    double x[QUAD_NX];
+} Snapshot;
+
+typedef struct {
+    Snapshot s;
+    /* Derived from s by refresh(), never saved. */
+    QuadParams par;
+    QuadControls controls;
+    int outputs_valid;
+    /* The environment. */
+    fmi2CallbackFunctions cb;
+    char *instance_name;
+    fmi2Boolean logging_on_at_instantiate;
+    int log_on[QUAD_NUM_LOG_CATEGORIES];
+} Instance;
+
+static const char SERIAL_MAGIC[8] = {'Q', 'U', 'A', 'D', 'F', 'M', 'U', '1'};
+
+/* ---- logging ------------------------------------------------------------------------- */
+
+static void log_message(Instance *inst, fmi2Status status, int category, const char *fmt, ...)
+{
+    char buf[1024];
+    va_list ap;
+    size_t i;
+    if (inst == NULL || inst->cb.logger == NULL || !inst->log_on[category]) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    /* The logger's message is itself a format string: no stray conversions. */
+    for (i = 0; buf[i] != '\0'; ++i)
+        if (buf[i] == '%') buf[i] = '?';
+    inst->cb.logger(inst->cb.componentEnvironment, inst->instance_name, status,
+                    QUAD_LOG_CATEGORY_NAMES[category], buf);
+}
+
+#define LOG_CALL(inst, ...) log_message((inst), fmi2OK, QUAD_LOG_CALLS, __VA_ARGS__)
+
+/* Logs the reason, moves the instance to the error phase as the standard requires after
+ * fmi2Error, and returns fmi2Error. */
+static fmi2Status fail(Instance *inst, const char *fmt, ...)
+{
+    char buf[900];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    log_message(inst, fmi2Error, QUAD_LOG_STATUS_ERROR, "%s", buf);
+    if (inst->s.phase != PH_FATAL) inst->s.phase = PH_ERROR;
+    return fmi2Error;
+}
+
+static const char *phase_name(int phase)
+{
+    switch (phase) {
+    case PH_INSTANTIATED: return "instantiated";
+    case PH_INIT: return "initialization mode";
+    case PH_STEP_COMPLETE: return "step complete";
+    case PH_STEP_FAILED: return "step failed";
+    case PH_STEP_CANCELED: return "step canceled";
+    case PH_TERMINATED: return "terminated";
+    case PH_ERROR: return "error";
+    default: return "fatal";
+    }
+}
+
+/* Common entry of every function taking an instance: the state machine check. */
+static fmi2Status enter(Instance *inst, const char *fn, int allowed)
+{
+    if (inst == NULL) return fmi2Error;
+    if (!(inst->s.phase & allowed))
+        return fail(inst, "%s may not be called in the %s state", fn, phase_name(inst->s.phase));
+    LOG_CALL(inst, "%s", fn);
+    return fmi2OK;
+}
+
+/* ---- derived data ------------------------------------------------------------------------ */
+
+static QuadFormulation formulation(const Instance *inst)
+{
+    return (QuadFormulation)inst->s.integer[QI_formulation];
+}
+
+/* Before initialisation ends, the state follows the start values of the pose outputs. */
+static void state_from_start_values(Instance *inst)
+{
+    const double *v = inst->s.real;
+    const double xi[3] = {v[QR_X], v[QR_Y], v[QR_Z]};
+    const double xi_dot[3] = {v[QR_Xdot], v[QR_Ydot], v[QR_Zdot]};
+    const double omega_B[3] = {v[QR_p], v[QR_q], v[QR_r]};
+    QuadEuler eta;
+    eta.phi = v[QR_phi];
+    eta.theta = v[QR_theta];
+    eta.psi = v[QR_psi];
+    quad_state_from_pose(formulation(inst), xi, &eta, xi_dot, omega_B, inst->s.x);
+}
+
+static void refresh(Instance *inst)
+{
+    const double *v = inst->s.real;
+    const double n_rpm[4] = {v[QR_n1], v[QR_n2], v[QR_n3], v[QR_n4]};
+    inst->par.m = v[QR_m];
+    inst->par.g = v[QR_g];
+    inst->par.l = v[QR_l];
+    inst->par.Ixx = v[QR_Ixx];
+    inst->par.Iyy = v[QR_Iyy];
+    inst->par.Izz = v[QR_Izz];
+    inst->par.b = v[QR_b];
+    inst->par.d = v[QR_d];
+    inst->par.Jtp = v[QR_Jtp];
+    quad_controls(&inst->par, n_rpm, &inst->controls);
+    if (inst->s.phase & PH_PRE_INIT) state_from_start_values(inst);
+    inst->outputs_valid = 0;
+}
+
+static void update_outputs(Instance *inst)
+{
+    double *v = inst->s.real;
+    const double *x = inst->s.x;
+    double xi_dot[3], v_B[3], sign;
+    int i;
+    if (inst->outputs_valid) return;
+
+    quad_velocities(formulation(inst), x, xi_dot, v_B);
+    if (!(inst->s.phase & PH_PRE_INIT)) {
+        /* After initialisation the pose outputs come from the state; before, they are the
+         * exact start values a tool has set. */
+        QuadEuler eta;
+        quad_euler_from_quat(&x[QUAD_QW], &eta);
+        v[QR_X] = x[QUAD_X];
+        v[QR_Y] = x[QUAD_Y];
+        v[QR_Z] = x[QUAD_Z];
+        v[QR_phi] = eta.phi;
+        v[QR_theta] = eta.theta;
+        v[QR_psi] = eta.psi;
+        v[QR_Xdot] = xi_dot[0];
+        v[QR_Ydot] = xi_dot[1];
+        v[QR_Zdot] = xi_dot[2];
+        v[QR_p] = x[QUAD_P];
+        v[QR_q] = x[QUAD_Q];
+        v[QR_r] = x[QUAD_R];
+    }
+    v[QR_u] = v_B[0];
+    v[QR_v] = v_B[1];
+    v[QR_w] = v_B[2];
+    /* q and -q are the same attitude; report the one with qw >= 0. */
+    sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
+    for (i = 0; i < 4; ++i) v[QR_qw + i] = sign * x[QUAD_QW + i];
+    v[QR_U1] = inst->controls.U1;
+    v[QR_U2] = inst->controls.U2;
+    v[QR_U3] = inst->controls.U3;
+    v[QR_U4] = inst->controls.U4;
+    inst->outputs_valid = 1;
+}
+
+static void set_defaults(Instance *inst)
+{
+    int i;
+    memset(&inst->s, 0, sizeof inst->s);
+    inst->s.phase = PH_INSTANTIATED;
+    for (i = 0; i < QUAD_NUM_REALS; ++i) inst->s.real[i] = QUAD_REALS[i].start;
+    for (i = 0; i < QUAD_NUM_INTEGERS; ++i) inst->s.integer[i] = QUAD_INTEGERS[i].start;
+    for (i = 0; i < QUAD_NUM_LOG_CATEGORIES; ++i)
+        inst->log_on[i] = inst->logging_on_at_instantiate ? 1 : 0;
+    refresh(inst);
+}
+
+/* ---- inquiry, logging, life cycle ------------------------------------------------------- */
+
+FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
+                                           size_t nCategories, const fmi2String categories[])
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    int k;
+    if (enter(inst, "fmi2SetDebugLogging", PH_ANY_LIVE) != fmi2OK) return fmi2Error;
+    if (nCategories == 0) {
+        for (k = 0; k < QUAD_NUM_LOG_CATEGORIES; ++k) inst->log_on[k] = loggingOn ? 1 : 0;
+        return fmi2OK;
+    }
+    if (categories == NULL) return fail(inst, "fmi2SetDebugLogging: categories is NULL");
+    /* Check every name before changing any flag. */
+    for (i = 0; i < nCategories; ++i) {
+        if (categories[i] == NULL)
+            return fail(inst, "fmi2SetDebugLogging: categories[%lu] is NULL", (unsigned long)i);
+        for (k = 0; k < QUAD_NUM_LOG_CATEGORIES; ++k)
+            if (strcmp(categories[i], QUAD_LOG_CATEGORY_NAMES[k]) == 0) break;
+        if (k == QUAD_NUM_LOG_CATEGORIES)
+            return fail(inst, "fmi2SetDebugLogging: unknown log category \"%.80s\"",
+                        categories[i]);
+    }
+    for (i = 0; i < nCategories; ++i) {
+        for (k = 0; k < QUAD_NUM_LOG_CATEGORIES; ++k)
+            if (strcmp(categories[i], QUAD_LOG_CATEGORY_NAMES[k]) == 0)
+                inst->log_on[k] = loggingOn ? 1 : 0;
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                          fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                          const fmi2CallbackFunctions *functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Instance *inst;
+    size_t len;
+    const char *name = instanceName != NULL ? instanceName : "";
+    (void)fmuResourceLocation;
+    (void)visible;
+
+    if (functions == NULL || functions->allocateMemory == NULL ||
+        functions->freeMemory == NULL)
+        return NULL; /* no way to allocate, nor to say so reliably */
+
+#define INSTANTIATE_FAIL(msg)                                                                \
+    do {                                                                                     \
+        if (functions->logger != NULL)                                                       \
+            functions->logger(functions->componentEnvironment, name, fmi2Error,              \
+                              "logStatusError", msg);                                        \
+        return NULL;                                                                         \
+    } while (0)
+
+    if (instanceName == NULL || instanceName[0] == '\0')
+        INSTANTIATE_FAIL("fmi2Instantiate: instanceName must be a non-empty string");
+    if (fmuType != fmi2CoSimulation)
+        INSTANTIATE_FAIL("fmi2Instantiate: this FMU implements co-simulation only "
+                         "(fmuType must be fmi2CoSimulation)");
+    if (fmuGUID == NULL || strcmp(fmuGUID, QUAD_GUID) != 0)
+        INSTANTIATE_FAIL("fmi2Instantiate: fmuGUID does not match this binary's "
+                         "modelDescription.xml (" QUAD_GUID ")");
+
+    inst = (Instance *)functions->allocateMemory(1, sizeof(Instance));
+    len = strlen(instanceName);
+    if (inst == NULL) INSTANTIATE_FAIL("fmi2Instantiate: out of memory");
+    inst->instance_name = (char *)functions->allocateMemory(len + 1, 1);
+    if (inst->instance_name == NULL) {
+        functions->freeMemory(inst);
+        INSTANTIATE_FAIL("fmi2Instantiate: out of memory");
+    }
+#undef INSTANTIATE_FAIL
+    memcpy(inst->instance_name, instanceName, len + 1);
+    inst->cb = *functions;
+    inst->logging_on_at_instantiate = loggingOn;
+    set_defaults(inst);
+    LOG_CALL(inst, "fmi2Instantiate: instance \"%.80s\"", instanceName);
+    return inst;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    fmi2CallbackFreeMemory release;
+    if (inst == NULL) return;
+    LOG_CALL(inst, "fmi2FreeInstance");
+    release = inst->cb.freeMemory;
+    release(inst->instance_name);
+    release(inst);
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                                           fmi2Real tolerance, fmi2Real startTime,
+                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    Instance *inst = (Instance *)c;
+    (void)toleranceDefined; /* fixed-step RK4: the internal step sets the accuracy */
+    (void)tolerance;
+    if (enter(inst, "fmi2SetupExperiment", PH_INSTANTIATED) != fmi2OK) return fmi2Error;
+    if (!isfinite(startTime))
+        return fail(inst, "fmi2SetupExperiment: startTime = %g is not finite", startTime);
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
+        return fail(inst, "fmi2SetupExperiment: stopTime = %.17g must be finite and >= "
+                    "startTime = %.17g", stopTime, startTime);
+    inst->s.start_time = startTime;
+    inst->s.time = startTime;
+    inst->s.stop_time_defined = stopTimeDefined ? 1 : 0;
+    inst->s.stop_time = stopTime;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2EnterInitializationMode", PH_INSTANTIATED) != fmi2OK)
+        return fmi2Error;
+    inst->s.phase = PH_INIT;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2ExitInitializationMode", PH_INIT) != fmi2OK) return fmi2Error;
+    refresh(inst);
+    if (!quad_state_is_finite(inst->s.x))
+        return fail(inst, "fmi2ExitInitializationMode: the initial state is not finite");
+    inst->s.phase = PH_STEP_COMPLETE;
+    inst->outputs_valid = 0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED) != fmi2OK)
+        return fmi2Error;
+    inst->s.phase = PH_TERMINATED;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2Reset", PH_ANY_LIVE) != fmi2OK) return fmi2Error;
+    set_defaults(inst);
+    return fmi2OK;
+}
+
+/* ---- getting and setting variables ---------------------------------------------------- */
+
+static fmi2Status check_array_args(Instance *inst, const char *fn, const fmi2ValueReference vr[],
+                                   size_t nvr, const void *value)
+{
+    if (nvr > 0 && vr == NULL) return fail(inst, "%s: vr is NULL with nvr = %lu", fn,
+                                           (unsigned long)nvr);
+    if (nvr > 0 && value == NULL) return fail(inst, "%s: value is NULL with nvr = %lu", fn,
+                                              (unsigned long)nvr);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                   fmi2Real value[])
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter(inst, "fmi2GetReal", PH_READABLE) != fmi2OK) return fmi2Error;
+    if (check_array_args(inst, "fmi2GetReal", vr, nvr, value) != fmi2OK) return fmi2Error;
+    for (i = 0; i < nvr; ++i)
+        if (quad_real_index(vr[i]) < 0)
+            return fail(inst, "fmi2GetReal: unknown value reference %u", vr[i]);
+    update_outputs(inst);
+    for (i = 0; i < nvr; ++i) value[i] = inst->s.real[quad_real_index(vr[i])];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[],
+                                      size_t nvr, fmi2Integer value[])
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter(inst, "fmi2GetInteger", PH_READABLE) != fmi2OK) return fmi2Error;
+    if (check_array_args(inst, "fmi2GetInteger", vr, nvr, value) != fmi2OK) return fmi2Error;
+    for (i = 0; i < nvr; ++i)
+        if (quad_integer_index(vr[i]) < 0)
+            return fail(inst, "fmi2GetInteger: unknown value reference %u", vr[i]);
+    for (i = 0; i < nvr; ++i) value[i] = inst->s.integer[quad_integer_index(vr[i])];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[],
+                                      size_t nvr, fmi2Boolean value[])
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetBoolean", PH_READABLE) != fmi2OK) return fmi2Error;
+    if (check_array_args(inst, "fmi2GetBoolean", vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (nvr > 0) return fail(inst, "fmi2GetBoolean: unknown value reference %u "
+                             "(this FMU has no Boolean variables)", vr[0]);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[],
+                                     size_t nvr, fmi2String value[])
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetString", PH_READABLE) != fmi2OK) return fmi2Error;
+    if (check_array_args(inst, "fmi2GetString", vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (nvr > 0) return fail(inst, "fmi2GetString: unknown value reference %u "
+                             "(this FMU has no String variables)", vr[0]);
+    return fmi2OK;
+}
+
+/* Whether a variable of this causality and initial may be set in the current phase; on
+ * refusal, the reason. */
+static const char *settable(const Instance *inst, QuadCausality causality, QuadInitial initial)
+{
+    const int phase = inst->s.phase;
+    switch (causality) {
+    case QUAD_CAUSALITY_INPUT:
+        return (phase & (PH_PRE_INIT | PH_STEP_COMPLETE)) ? NULL
+               : "inputs can be set only before initialisation or after a completed step";
+    case QUAD_CAUSALITY_PARAMETER:
+        return (phase & PH_PRE_INIT) ? NULL
+               : "it is a fixed parameter: set it before fmi2ExitInitializationMode";
+    default:
+        if (initial != QUAD_INITIAL_EXACT) return "it is a calculated output";
+        return (phase & PH_PRE_INIT) ? NULL
+               : "it is an output: its start value (the initial condition) can be set only "
+                 "before fmi2ExitInitializationMode";
+    }
+}
+
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                   const fmi2Real value[])
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter(inst, "fmi2SetReal", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK) return fmi2Error;
+    if (check_array_args(inst, "fmi2SetReal", vr, nvr, value) != fmi2OK) return fmi2Error;
+    /* Check all values first: a refused call changes nothing. */
+    for (i = 0; i < nvr; ++i) {
+        const int k = quad_real_index(vr[i]);
+        const QuadRealVariable *var;
+        const char *why;
+        if (k < 0) return fail(inst, "fmi2SetReal: unknown value reference %u", vr[i]);
+        var = &QUAD_REALS[k];
+        why = settable(inst, var->causality, var->initial);
+        if (why != NULL)
+            return fail(inst, "fmi2SetReal: %s cannot be set in the %s state: %s", var->name,
+                        phase_name(inst->s.phase), why);
+        if (!isfinite(value[i]))
+            return fail(inst, "fmi2SetReal: %s = %g is not a finite number", var->name,
+                        value[i]);
+        if (var->has_min && (value[i] < var->min || (var->min_exclusive && value[i] == var->min)))
+            return fail(inst, "fmi2SetReal: %s = %.17g is out of range: it must be %s %g %s",
+                        var->name, value[i], var->min_exclusive ? ">" : ">=", var->min,
+                        var->unit);
+        if (var->has_max && value[i] > var->max)
+            return fail(inst, "fmi2SetReal: %s = %.17g is out of range: it must be <= %g %s",
+                        var->name, value[i], var->max, var->unit);
+    }
+    for (i = 0; i < nvr; ++i) inst->s.real[quad_real_index(vr[i])] = value[i];
+    refresh(inst);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[],
+                                      size_t nvr, const fmi2Integer value[])
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter(inst, "fmi2SetInteger", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+        return fmi2Error;
+    if (check_array_args(inst, "fmi2SetInteger", vr, nvr, value) != fmi2OK) return fmi2Error;
+    for (i = 0; i < nvr; ++i) {
+        const int k = quad_integer_index(vr[i]);
+        const QuadIntegerVariable *var;
+        const char *why;
+        if (k < 0) return fail(inst, "fmi2SetInteger: unknown value reference %u", vr[i]);
+        var = &QUAD_INTEGERS[k];
+        why = settable(inst, var->causality, var->initial);
+        if (why != NULL)
+            return fail(inst, "fmi2SetInteger: %s cannot be set in the %s state: %s",
+                        var->name, phase_name(inst->s.phase), why);
+        if (value[i] < var->min || value[i] > var->max)
+            return fail(inst, "fmi2SetInteger: %s = %d is out of range: it must be in [%d, %d]",
+                        var->name, (int)value[i], var->min, var->max);
+    }
+    for (i = 0; i < nvr; ++i) inst->s.integer[quad_integer_index(vr[i])] = value[i];
+    refresh(inst);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[],
+                                      size_t nvr, const fmi2Boolean value[])
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2SetBoolean", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+        return fmi2Error;
+    if (check_array_args(inst, "fmi2SetBoolean", vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (nvr > 0) return fail(inst, "fmi2SetBoolean: unknown value reference %u "
+                             "(this FMU has no Boolean variables)", vr[0]);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[],
+                                     size_t nvr, const fmi2String value[])
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2SetString", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+        return fmi2Error;
+    if (check_array_args(inst, "fmi2SetString", vr, nvr, value) != fmi2OK) return fmi2Error;
+    if (nvr > 0) return fail(inst, "fmi2SetString: unknown value reference %u "
+                             "(this FMU has no String variables)", vr[0]);
+    return fmi2OK;
+}
+
+/* ---- FMU states -------------------------------------------------------------------------- */
+
+#define PH_STATE_OPS (PH_ANY_LIVE)
+
+static int snapshot_is_valid(const Snapshot *s)
+{
+    int i;
+    switch (s->phase) {
+    case PH_INSTANTIATED: case PH_INIT: case PH_STEP_COMPLETE: case PH_STEP_FAILED:
+    case PH_STEP_CANCELED: case PH_TERMINATED: case PH_ERROR: break;
+    default: return 0;
+    }
+    if (!isfinite(s->start_time) || !isfinite(s->time) || !quad_state_is_finite(s->x)) return 0;
+    for (i = 0; i < QUAD_NUM_REALS; ++i)
+        if (!isfinite(s->real[i])) return 0;
+    for (i = 0; i < QUAD_NUM_INTEGERS; ++i)
+        if (s->integer[i] < QUAD_INTEGERS[i].min || s->integer[i] > QUAD_INTEGERS[i].max)
+            return 0;
+    return 1;
+}
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    Instance *inst = (Instance *)c;
+    Snapshot *copy;
+    if (enter(inst, "fmi2GetFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (FMUstate == NULL) return fail(inst, "fmi2GetFMUstate: FMUstate is NULL");
+    copy = (Snapshot *)*FMUstate;
+    if (copy == NULL) {
+        copy = (Snapshot *)inst->cb.allocateMemory(1, sizeof(Snapshot));
+        if (copy == NULL) return fail(inst, "fmi2GetFMUstate: out of memory");
+    }
+    *copy = inst->s;
+    *FMUstate = copy;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2SetFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (FMUstate == NULL) return fail(inst, "fmi2SetFMUstate: FMUstate is NULL");
+    inst->s = *(const Snapshot *)FMUstate;
+    refresh(inst);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2FreeFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (FMUstate == NULL) return fail(inst, "fmi2FreeFMUstate: FMUstate is NULL");
+    if (*FMUstate != NULL) inst->cb.freeMemory(*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate,
+                                                  size_t *size)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2SerializedFMUstateSize", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (FMUstate == NULL || size == NULL)
+        return fail(inst, "fmi2SerializedFMUstateSize: %s is NULL",
+                    FMUstate == NULL ? "FMUstate" : "size");
+    *size = sizeof SERIAL_MAGIC + sizeof(Snapshot);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                             fmi2Byte serializedState[], size_t size)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2SerializeFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (FMUstate == NULL || serializedState == NULL)
+        return fail(inst, "fmi2SerializeFMUstate: %s is NULL",
+                    FMUstate == NULL ? "FMUstate" : "serializedState");
+    if (size != sizeof SERIAL_MAGIC + sizeof(Snapshot))
+        return fail(inst, "fmi2SerializeFMUstate: size = %lu, expected %lu",
+                    (unsigned long)size, (unsigned long)(sizeof SERIAL_MAGIC + sizeof(Snapshot)));
+    memcpy(serializedState, SERIAL_MAGIC, sizeof SERIAL_MAGIC);
+    memcpy(serializedState + sizeof SERIAL_MAGIC, FMUstate, sizeof(Snapshot));
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                               size_t size, fmi2FMUstate *FMUstate)
+{
+    Instance *inst = (Instance *)c;
+    Snapshot snap;
+    if (enter(inst, "fmi2DeSerializeFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
+    if (serializedState == NULL || FMUstate == NULL)
+        return fail(inst, "fmi2DeSerializeFMUstate: %s is NULL",
+                    serializedState == NULL ? "serializedState" : "FMUstate");
+    if (size != sizeof SERIAL_MAGIC + sizeof(Snapshot) ||
+        memcmp(serializedState, SERIAL_MAGIC, sizeof SERIAL_MAGIC) != 0)
+        return fail(inst, "fmi2DeSerializeFMUstate: the %lu bytes are not a state serialised "
+                    "by this FMU", (unsigned long)size);
+    memcpy(&snap, serializedState + sizeof SERIAL_MAGIC, sizeof snap);
+    if (!snapshot_is_valid(&snap))
+        return fail(inst, "fmi2DeSerializeFMUstate: the serialised state is corrupt");
+    if (*FMUstate == NULL) {
+        *FMUstate = inst->cb.allocateMemory(1, sizeof(Snapshot));
+        if (*FMUstate == NULL) return fail(inst, "fmi2DeSerializeFMUstate: out of memory");
+    }
+    *(Snapshot *)*FMUstate = snap;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
+                                                    const fmi2ValueReference vUnknown_ref[],
+                                                    size_t nUnknown,
+                                                    const fmi2ValueReference vKnown_ref[],
+                                                    size_t nKnown, const fmi2Real dvKnown[],
+                                                    fmi2Real dvUnknown[])
+{
+    Instance *inst = (Instance *)c;
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    if (enter(inst, "fmi2GetDirectionalDerivative", PH_READABLE) != fmi2OK) return fmi2Error;
+    return fail(inst, "fmi2GetDirectionalDerivative: not provided "
+                "(providesDirectionalDerivative = false)");
+}
+
+/* ---- co-simulation ------------------------------------------------------------------------ */
+
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t nvr, const fmi2Integer order[],
+                                                   const fmi2Real value[])
+{
+    Instance *inst = (Instance *)c;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (enter(inst, "fmi2SetRealInputDerivatives", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+        return fmi2Error;
+    return fail(inst, "fmi2SetRealInputDerivatives: inputs are held constant over a step "
+                "(canInterpolateInputs = false)");
+}
+
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c,
+                                                    const fmi2ValueReference vr[], size_t nvr,
+                                                    const fmi2Integer order[], fmi2Real value[])
+{
+    Instance *inst = (Instance *)c;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (enter(inst, "fmi2GetRealOutputDerivatives", PH_READABLE & ~PH_INIT) != fmi2OK)
+        return fmi2Error;
+    return fail(inst, "fmi2GetRealOutputDerivatives: not provided "
+                "(maxOutputDerivativeOrder = 0)");
+}
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                                  fmi2Real communicationStepSize,
+                                  fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    Instance *inst = (Instance *)c;
+    const double tc = currentCommunicationPoint, H = communicationStepSize;
+    double x[QUAD_NX], tol;
+    long n;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (enter(inst, "fmi2DoStep", PH_STEP_COMPLETE) != fmi2OK) return fmi2Error;
+    if (!isfinite(tc))
+        return fail(inst, "fmi2DoStep: currentCommunicationPoint = %g is not finite", tc);
+    if (!(isfinite(H) && H > 0.0))
+        return fail(inst, "fmi2DoStep: communicationStepSize = %g must be > 0 and finite", H);
+    /* Masters compute communication points as t0 + k*h, which may differ from this
+     * instance's t + h in the last bits. */
+    tol = 1e-9 * fmax(1.0, fabs(inst->s.time));
+    if (fabs(tc - inst->s.time) > tol)
+        return fail(inst, "fmi2DoStep: currentCommunicationPoint = %.17g does not match the "
+                    "instance's time %.17g", tc, inst->s.time);
+    if (inst->s.stop_time_defined && tc + H > inst->s.stop_time + tol)
+        return fail(inst, "fmi2DoStep: the step to %.17g goes past stopTime = %.17g", tc + H,
+                    inst->s.stop_time);
+    n = quad_substep_count(H, inst->s.real[QR_internal_step]);
+    if (n > MAX_SUBSTEPS_PER_DO_STEP)
+        return fail(inst, "fmi2DoStep: communicationStepSize = %g would need %ld RK4 "
+                    "sub-steps of internal_step = %g (at most %ld per call)", H, n,
+                    inst->s.real[QR_internal_step], MAX_SUBSTEPS_PER_DO_STEP);
+
+    memcpy(x, inst->s.x, sizeof x);
+    quad_integrate(&inst->par, formulation(inst), &inst->controls, x, H,
+                   inst->s.real[QR_internal_step]);
+    if (!quad_state_is_finite(x))
+        return fail(inst, "fmi2DoStep: the state became non-finite in the step from t = "
+                    "%.17g with n1..n4 = %g %g %g %g rpm; the step was not taken", tc,
+                    inst->s.real[QR_n1], inst->s.real[QR_n2], inst->s.real[QR_n3],
+                    inst->s.real[QR_n4]);
+    memcpy(inst->s.x, x, sizeof x);
+    inst->s.time = tc + H;
+    inst->outputs_valid = 0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2CancelStep", PH_ANY_LIVE) != fmi2OK) return fmi2Error;
+    return fail(inst, "fmi2CancelStep: doStep never returns fmi2Pending "
+                "(canRunAsynchronuously = false)");
+}
+
+#define PH_STATUS (PH_STEP_COMPLETE | PH_STEP_FAILED | PH_STEP_CANCELED | PH_TERMINATED)
+
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s,
+                                     fmi2Status *value)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (value == NULL) return fail(inst, "fmi2GetStatus: value is NULL");
+    if (s != fmi2DoStepStatus) {
+        log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
+                    "fmi2GetStatus: status kind %d is not an fmi2Status", (int)s);
+        return fmi2Discard;
+    }
+    *value = fmi2OK; /* doStep is synchronous: the last one has completed */
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s,
+                                         fmi2Real *value)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetRealStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (value == NULL) return fail(inst, "fmi2GetRealStatus: value is NULL");
+    if (s != fmi2LastSuccessfulTime) {
+        log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
+                    "fmi2GetRealStatus: status kind %d is not a real status", (int)s);
+        return fmi2Discard;
+    }
+    *value = inst->s.time;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
+                                            fmi2Integer *value)
+{
+    Instance *inst = (Instance *)c;
+    (void)value;
+    if (enter(inst, "fmi2GetIntegerStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
+                "fmi2GetIntegerStatus: status kind %d is not an integer status", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
+                                            fmi2Boolean *value)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetBooleanStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (value == NULL) return fail(inst, "fmi2GetBooleanStatus: value is NULL");
+    if (s != fmi2Terminated) {
+        log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
+                    "fmi2GetBooleanStatus: status kind %d is not a boolean status", (int)s);
+        return fmi2Discard;
+    }
+    *value = fmi2False; /* the model never asks to end the simulation */
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
+                                           fmi2String *value)
+{
+    Instance *inst = (Instance *)c;
+    if (enter(inst, "fmi2GetStringStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (value == NULL) return fail(inst, "fmi2GetStringStatus: value is NULL");
+    if (s != fmi2PendingStatus) {
+        log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
+                    "fmi2GetStringStatus: status kind %d is not a string status", (int)s);
+        return fmi2Discard;
+    }
+    *value = "no asynchronous step is pending";
+    return fmi2OK;
+}

@@ -1,0 +1,215 @@
+/* Quadcopter model core; see quad_model.h. Equation numbers refer to Benić, Piljek,
+ * Kotarski (2016). */
+#include "quad_model.h"
+
+#include <math.h>
+
+#define QUAD_PI 3.14159265358979323846
+
+/* Below this cos(theta) the roll and yaw of eq. (7) can no longer be told apart. */
+#define QUAD_GIMBAL_COS 1e-10
+
+double quad_rad_per_s(double n_rpm)
+{
+    return n_rpm * (QUAD_PI / 30.0);
+}
+
+void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *out)
+{
+    double w[4], w2[4];
+    int i;
+    for (i = 0; i < 4; ++i) {
+        w[i] = quad_rad_per_s(n_rpm[i]);
+        w2[i] = w[i] * w[i];
+    }
+    out->U1 = par->b * (w2[0] + w2[1] + w2[2] + w2[3]);      /* eq. (16) */
+    out->U2 = par->b * par->l * (w2[3] - w2[1]);             /* eq. (18) */
+    out->U3 = par->b * par->l * (w2[2] - w2[0]);             /* eq. (19) */
+    out->U4 = par->d * (-w2[0] + w2[1] - w2[2] + w2[3]);     /* eq. (20) */
+    out->Omega = -w[0] + w[1] - w[2] + w[3];                 /* eq. (14) */
+}
+
+void quad_rotation_matrix(const double quat[4], double R[9])
+{
+    const double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
+    R[0] = 1.0 - 2.0 * (y * y + z * z);
+    R[1] = 2.0 * (x * y - w * z);
+    R[2] = 2.0 * (x * z + w * y);
+    R[3] = 2.0 * (x * y + w * z);
+    R[4] = 1.0 - 2.0 * (x * x + z * z);
+    R[5] = 2.0 * (y * z - w * x);
+    R[6] = 2.0 * (x * z - w * y);
+    R[7] = 2.0 * (y * z + w * x);
+    R[8] = 1.0 - 2.0 * (x * x + y * y);
+}
+
+void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                      const double x[QUAD_NX], double dx[QUAD_NX])
+{
+    const double p = x[QUAD_P], q = x[QUAD_Q], r = x[QUAD_R];
+    const double qw = x[QUAD_QW], qx = x[QUAD_QX], qy = x[QUAD_QY], qz = x[QUAD_QZ];
+    const double a_thrust = u->U1 / par->m;
+    double R[9];
+
+    quad_rotation_matrix(&x[QUAD_QW], R);
+
+    if (form == QUAD_HYBRID_FRAME) {
+        /* eq. (27): xi_ddot = R [0 0 U1/m]^T - [0 0 g]^T; no Coriolis term in the E-frame. */
+        dx[QUAD_X] = x[QUAD_V1];
+        dx[QUAD_Y] = x[QUAD_V2];
+        dx[QUAD_Z] = x[QUAD_V3];
+        dx[QUAD_V1] = R[2] * a_thrust;
+        dx[QUAD_V2] = R[5] * a_thrust;
+        dx[QUAD_V3] = R[8] * a_thrust - par->g;
+    } else {
+        /* eq. (3): xi_dot = R v_B. */
+        const double vu = x[QUAD_V1], vv = x[QUAD_V2], vw = x[QUAD_V3];
+        dx[QUAD_X] = R[0] * vu + R[1] * vv + R[2] * vw;
+        dx[QUAD_Y] = R[3] * vu + R[4] * vv + R[5] * vw;
+        dx[QUAD_Z] = R[6] * vu + R[7] * vv + R[8] * vw;
+        /* eq. (24), linear rows: v_B_dot = -omega_B x v_B + R^T [0 0 -g]^T + [0 0 U1/m]^T,
+         * the gravity term being eq. (13). */
+        dx[QUAD_V1] = r * vv - q * vw - par->g * R[6];
+        dx[QUAD_V2] = p * vw - r * vu - par->g * R[7];
+        dx[QUAD_V3] = q * vu - p * vv - par->g * R[8] + a_thrust;
+    }
+
+    /* eq. (24)/(27), angular rows: I omega_dot = -omega x (I omega) + gyroscopic torque of
+     * eq. (14), -Jtp (omega_B x e_z) Omega = [-Jtp q Omega, Jtp p Omega, 0], + [U2 U3 U4]. */
+    dx[QUAD_P] = ((par->Iyy - par->Izz) * q * r - par->Jtp * q * u->Omega + u->U2) / par->Ixx;
+    dx[QUAD_Q] = ((par->Izz - par->Ixx) * p * r + par->Jtp * p * u->Omega + u->U3) / par->Iyy;
+    dx[QUAD_R] = ((par->Ixx - par->Iyy) * p * q + u->U4) / par->Izz;
+
+    /* Attitude kinematics, the quaternion form of eta_dot = T omega_B (eq. 8):
+     * q_dot = q * [0, omega_B] / 2. */
+    dx[QUAD_QW] = 0.5 * (-qx * p - qy * q - qz * r);
+    dx[QUAD_QX] = 0.5 * (qw * p + qy * r - qz * q);
+    dx[QUAD_QY] = 0.5 * (qw * q + qz * p - qx * r);
+    dx[QUAD_QZ] = 0.5 * (qw * r + qx * q - qy * p);
+}
+
+static void normalise_quaternion(double x[QUAD_NX])
+{
+    const double n = sqrt(x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
+                          x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ]);
+    int i;
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] /= n;
+}
+
+void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                   double x[QUAD_NX], double h)
+{
+    double k1[QUAD_NX], k2[QUAD_NX], k3[QUAD_NX], k4[QUAD_NX], xs[QUAD_NX];
+    const double h2 = 0.5 * h, h6 = h / 6.0;
+    int i;
+
+    quad_derivatives(par, form, u, x, k1);
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h2 * k1[i];
+    quad_derivatives(par, form, u, xs, k2);
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h2 * k2[i];
+    quad_derivatives(par, form, u, xs, k3);
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h * k3[i];
+    quad_derivatives(par, form, u, xs, k4);
+    for (i = 0; i < QUAD_NX; ++i) x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+
+    /* RK4 does not keep |q| = 1; the drift per step is O(h^5), removed at once. */
+    normalise_quaternion(x);
+}
+
+long quad_substep_count(double H, double h_max)
+{
+    /* The slack absorbs rounding in H / h_max, so that e.g. H = 0.003, h_max = 0.001 gives 3
+     * sub-steps and not 4. */
+    const double ratio = H / h_max;
+    long n = (long)ceil(ratio * (1.0 - 1e-12));
+    return n < 1 ? 1 : n;
+}
+
+void quad_integrate(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                    double x[QUAD_NX], double H, double h_max)
+{
+    const long n = quad_substep_count(H, h_max);
+    const double h = H / (double)n;
+    long k;
+    for (k = 0; k < n; ++k) quad_rk4_step(par, form, u, x, h);
+}
+
+void quad_quat_from_euler(const QuadEuler *eta, double quat[4])
+{
+    const double cf = cos(0.5 * eta->phi), sf = sin(0.5 * eta->phi);
+    const double ct = cos(0.5 * eta->theta), st = sin(0.5 * eta->theta);
+    const double cp = cos(0.5 * eta->psi), sp = sin(0.5 * eta->psi);
+    /* q = q_z(psi) * q_y(theta) * q_x(phi), the order of eq. (7). */
+    quat[0] = cf * ct * cp + sf * st * sp;
+    quat[1] = sf * ct * cp - cf * st * sp;
+    quat[2] = cf * st * cp + sf * ct * sp;
+    quat[3] = cf * ct * sp - sf * st * cp;
+}
+
+static double wrap_half_open(double a)
+{
+    /* atan2 returns [-pi, pi]; the outputs use (-pi, pi]. */
+    return a <= -QUAD_PI ? QUAD_PI : a;
+}
+
+void quad_euler_from_quat(const double quat[4], QuadEuler *eta)
+{
+    double R[9], cos_theta;
+    quad_rotation_matrix(quat, R);
+    /* eq. (7): R31 = -sin(theta), R11 = cos(psi) cos(theta), R21 = sin(psi) cos(theta). */
+    cos_theta = sqrt(R[0] * R[0] + R[3] * R[3]);
+    eta->theta = atan2(-R[6], cos_theta);
+    if (cos_theta > QUAD_GIMBAL_COS) {
+        eta->phi = wrap_half_open(atan2(R[7], R[8]));
+        eta->psi = wrap_half_open(atan2(R[3], R[0]));
+    } else {
+        /* Gimbal lock: with phi = 0, R12 = -sin(psi) and R22 = cos(psi) for theta = +-90. */
+        eta->phi = 0.0;
+        eta->psi = wrap_half_open(atan2(-R[1], R[4]));
+    }
+}
+
+void quad_state_from_pose(QuadFormulation form, const double xi[3], const QuadEuler *eta,
+                          const double xi_dot[3], const double omega_B[3], double x[QUAD_NX])
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        x[QUAD_X + i] = xi[i];
+        x[QUAD_P + i] = omega_B[i];
+    }
+    quad_quat_from_euler(eta, &x[QUAD_QW]);
+    if (form == QUAD_HYBRID_FRAME) {
+        for (i = 0; i < 3; ++i) x[QUAD_V1 + i] = xi_dot[i];
+    } else {
+        double R[9];
+        quad_rotation_matrix(&x[QUAD_QW], R);
+        /* v_B = R^T xi_dot (R is orthogonal, eq. 7). */
+        for (i = 0; i < 3; ++i)
+            x[QUAD_V1 + i] = R[i] * xi_dot[0] + R[3 + i] * xi_dot[1] + R[6 + i] * xi_dot[2];
+    }
+}
+
+void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_dot[3],
+                     double v_B[3])
+{
+    double R[9];
+    int i;
+    quad_rotation_matrix(&x[QUAD_QW], R);
+    if (form == QUAD_HYBRID_FRAME) {
+        for (i = 0; i < 3; ++i) xi_dot[i] = x[QUAD_V1 + i];
+        for (i = 0; i < 3; ++i)
+            v_B[i] = R[i] * xi_dot[0] + R[3 + i] * xi_dot[1] + R[6 + i] * xi_dot[2];
+    } else {
+        for (i = 0; i < 3; ++i) v_B[i] = x[QUAD_V1 + i];
+        for (i = 0; i < 3; ++i)
+            xi_dot[i] = R[3 * i] * v_B[0] + R[3 * i + 1] * v_B[1] + R[3 * i + 2] * v_B[2];
+    }
+}
+
+int quad_state_is_finite(const double x[QUAD_NX])
+{
+    int i;
+    for (i = 0; i < QUAD_NX; ++i)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}

@@ -1,0 +1,96 @@
+/*
+ * Quadcopter model core: Benić, Piljek, Kotarski (2016), '+' configuration.
+ *
+ * Pure C99 physics with no FMI dependency: it allocates nothing, prints nothing and keeps
+ * no global state, so the FMI glue, a batch runner or a plain C test can all drive it.
+ * Frames and signs: docs/conventions.md.
+ */
+#ifndef QUAD_MODEL_H
+#define QUAD_MODEL_H
+
+/* Vehicle parameters, SI units, symbols as in the paper. */
+typedef struct {
+    double m;    /* mass [kg] (eq. 10) */
+    double g;    /* gravitational acceleration along -Z_E [m/s^2] (eq. 13) */
+    double l;    /* arm: centre of gravity to propulsor axis [m] (eqs. 18, 19) */
+    double Ixx;  /* principal moments of inertia [kg m^2] (eq. 9) */
+    double Iyy;
+    double Izz;
+    double b;    /* thrust coefficient [N s^2] (eq. 17) */
+    double d;    /* drag (yaw torque) coefficient [N m s^2] (eq. 21) */
+    double Jtp;  /* rotor + propeller moment of inertia [kg m^2] (eq. 14) */
+} QuadParams;
+
+/* Translational dynamics: which velocity is integrated. */
+typedef enum {
+    QUAD_BODY_FRAME = 1,   /* eq. (24): v_B = [u v w] */
+    QUAD_HYBRID_FRAME = 2  /* eq. (27): xi_dot = [Xdot Ydot Zdot] */
+} QuadFormulation;
+
+/* State vector layout. The attitude is a unit quaternion (scalar first) rather than the
+ * Euler angles of eq. (4), so that eq. (8)'s singularity at theta = +-90 deg never enters
+ * the integration. V1..V3 hold v_B (body frame) or xi_dot (hybrid frame). */
+enum {
+    QUAD_X, QUAD_Y, QUAD_Z,
+    QUAD_V1, QUAD_V2, QUAD_V3,
+    QUAD_P, QUAD_Q, QUAD_R,
+    QUAD_QW, QUAD_QX, QUAD_QY, QUAD_QZ,
+    QUAD_NX
+};
+
+/* Controllable variables of eq. (15) and the gyroscopic residual of eq. (14), computed once
+ * per rotor-speed change: the rotor speeds are constant over a communication step. */
+typedef struct {
+    double U1, U2, U3, U4;  /* [N], [N m], [N m], [N m] (eqs. 16, 18-20) */
+    double Omega;           /* -w1 + w2 - w3 + w4 [rad/s] (eq. 14) */
+} QuadControls;
+
+/* Attitude as roll-pitch-yaw (eq. 2), with the conventions of docs/conventions.md. */
+typedef struct {
+    double phi, theta, psi;
+} QuadEuler;
+
+/* omega = n * pi / 30 for n in rpm. */
+double quad_rad_per_s(double n_rpm);
+
+/* Eqs. (16), (18)-(20) and (14) from the four rotor speeds in rpm. */
+void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *out);
+
+/* The time derivative of the state vector: eq. (24) or (27) with the kinematics of eqs.
+ * (3)-(8) (the attitude through q_dot = q * [0, omega_B] / 2). */
+void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                      const double x[QUAD_NX], double dx[QUAD_NX]);
+
+/* One classical RK4 step of size h, in place; renormalises the quaternion afterwards. */
+void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                   double x[QUAD_NX], double h);
+
+/* Number of equal RK4 sub-steps, none longer than h_max, that cover an interval H > 0. */
+long quad_substep_count(double H, double h_max);
+
+/* Integrates over H with quad_substep_count(H, h_max) equal RK4 sub-steps, in place. */
+void quad_integrate(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                    double x[QUAD_NX], double H, double h_max);
+
+/* Rotation matrix R of eq. (7) (B to E) from a unit quaternion, row-major. */
+void quad_rotation_matrix(const double quat[4], double R[9]);
+
+/* Quaternion (scalar first) of the Z-Y-X rotation of eq. (7). */
+void quad_quat_from_euler(const QuadEuler *eta, double quat[4]);
+
+/* Roll-pitch-yaw of a quaternion: theta in [-pi/2, pi/2], phi and psi in (-pi, pi];
+ * where cos(theta) vanishes only psi - phi (or psi + phi) is defined and phi is set to 0. */
+void quad_euler_from_quat(const double quat[4], QuadEuler *eta);
+
+/* Sets the state from a pose, the earth-frame velocity xi_dot and the body rates. */
+void quad_state_from_pose(QuadFormulation form, const double xi[3], const QuadEuler *eta,
+                          const double xi_dot[3], const double omega_B[3], double x[QUAD_NX]);
+
+/* Earth-frame velocity xi_dot and body-frame velocity v_B of a state. */
+void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_dot[3],
+                     double v_B[3]);
+
+/* 1 if every element is finite, else 0. */
+int quad_state_is_finite(const double x[QUAD_NX]);
+
+#endif
