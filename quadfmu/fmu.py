@@ -1,0 +1,83 @@
+"""Where the FMU and its sources live, and building it on demand.
+
+The FMU is built from ``fmu_src/`` by ``build_fmu.py`` at the repository's top level. The
+package rebuilds it when it is missing or older than any of its sources, so a user who edits
+the C code or the variable table never runs a stale binary.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+import tomllib
+from functools import lru_cache
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+FMU_SRC = REPO_ROOT / "fmu_src"
+BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
+PAPER_SET = Path(__file__).resolve().parent / "parameter_sets" / "paper.toml"
+DEFAULT_FMU = REPO_ROOT / "dist" / "Quadcopter.fmu"
+
+
+class FMUBuildError(RuntimeError):
+    """The FMU could not be built (no compiler, no fmpy, a compile error)."""
+
+
+def source_files() -> list[Path]:
+    """Every file the FMU is built from."""
+    files = sorted(p for p in FMU_SRC.iterdir() if p.is_file())
+    return [*files, BUILD_SCRIPT, PAPER_SET, REPO_ROOT / "docs" / "conventions.md"]
+
+
+def is_stale(fmu: Path) -> bool:
+    if not fmu.is_file():
+        return True
+    built = fmu.stat().st_mtime
+    return any(p.stat().st_mtime > built for p in source_files() if p.exists())
+
+
+@lru_cache(maxsize=1)
+def _build_module():
+    if not BUILD_SCRIPT.is_file():
+        raise FMUBuildError(
+            f"{BUILD_SCRIPT} not found: quadfmu builds its FMU from a source checkout "
+            "(pip install -e .)"
+        )
+    spec = importlib.util.spec_from_file_location("quadfmu_build_fmu", BUILD_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
+    """Builds the FMU (see build_fmu.build) and returns its path."""
+    module = _build_module()
+    try:
+        return module.build(output, **kwargs)
+    except module.BuildError as exc:
+        raise FMUBuildError(str(exc)) from None
+
+
+def ensure_fmu(path: Path | str | None = None) -> Path:
+    """The path of an up-to-date FMU: ``path`` as given, or the default one, rebuilt if
+    it is missing or older than its sources."""
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"FMU not found: {path}")
+        return path
+    env = os.environ.get("QUADFMU_FMU")
+    if env:
+        return ensure_fmu(env)
+    if is_stale(DEFAULT_FMU):
+        build(DEFAULT_FMU)
+    return DEFAULT_FMU
+
+
+@lru_cache(maxsize=1)
+def variable_table() -> dict:
+    """fmu_src/model.toml parsed, with parameter start values from the paper set."""
+    return _build_module().load_spec()
