@@ -10,7 +10,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
-import tomllib
 from functools import lru_cache
 from pathlib import Path
 

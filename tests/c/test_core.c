@@ -1,0 +1,162 @@
+/* The model core alone, without FMI: built and run by tests/test_core.py.
+ * Prints one line per check and exits non-zero if any fails. */
+#include <math.h>
+#include <stdio.h>
+
+#include "quad_model.h"
+
+static int failures = 0;
+
+#define CHECK(cond, ...)                                                                    \
+    do {                                                                                    \
+        if (cond) {                                                                         \
+            printf("ok   ");                                                                \
+        } else {                                                                            \
+            printf("FAIL ");                                                                \
+            ++failures;                                                                     \
+        }                                                                                   \
+        printf(__VA_ARGS__);                                                                \
+        printf("\n");                                                                       \
+    } while (0)
+
+static const double PI = 3.14159265358979323846;
+
+static QuadParams paper_like(void)
+{
+    QuadParams p;
+    const double w = 3760.0 * PI / 30.0;
+    p.m = 1.0; p.g = 9.81; p.l = 0.25;
+    p.Ixx = 0.015; p.Iyy = 0.015; p.Izz = 0.03;
+    p.b = p.m * p.g / (4.0 * w * w);
+    p.d = 7e-7; p.Jtp = 3e-5;
+    return p;
+}
+
+static void test_controls_follow_eqs_16_to_20(void)
+{
+    const QuadParams p = paper_like();
+    const double n[4] = {3759.0, 3761.0, 3762.0, 3758.0};
+    const double k = PI / 30.0;
+    QuadControls u;
+    double w[4];
+    int i;
+    for (i = 0; i < 4; ++i) w[i] = n[i] * k;
+    quad_controls(&p, n, &u);
+    /* Rounding of a handful of products: a few ulps. */
+    CHECK(fabs(u.U1 - p.b * (w[0]*w[0] + w[1]*w[1] + w[2]*w[2] + w[3]*w[3])) < 1e-14, "U1 eq. 16");
+    CHECK(fabs(u.U2 - p.b * p.l * (w[3]*w[3] - w[1]*w[1])) < 1e-16, "U2 eq. 18");
+    CHECK(fabs(u.U3 - p.b * p.l * (w[2]*w[2] - w[0]*w[0])) < 1e-16, "U3 eq. 19");
+    CHECK(fabs(u.U4 - p.d * (-w[0]*w[0] + w[1]*w[1] - w[2]*w[2] + w[3]*w[3])) < 1e-16, "U4 eq. 20");
+    CHECK(fabs(u.Omega - (-w[0] + w[1] - w[2] + w[3])) < 1e-12, "Omega eq. 14");
+}
+
+static void test_hover_has_zero_derivative(void)
+{
+    const QuadParams p = paper_like();
+    const double n[4] = {3760.0, 3760.0, 3760.0, 3760.0};
+    const double zero[3] = {0.0, 0.0, 0.0};
+    QuadControls u;
+    QuadEuler eta = {0.0, 0.0, 0.0};
+    double x[QUAD_NX], dx[QUAD_NX], worst = 0.0;
+    int i, form;
+    quad_controls(&p, n, &u);
+    for (form = QUAD_BODY_FRAME; form <= QUAD_HYBRID_FRAME; ++form) {
+        quad_state_from_pose((QuadFormulation)form, zero, &eta, zero, zero, x);
+        quad_derivatives(&p, (QuadFormulation)form, &u, x, dx);
+        for (i = 0; i < QUAD_NX; ++i) worst = fmax(worst, fabs(dx[i]));
+    }
+    /* m g = 4 b w^2 holds to rounding: the vertical acceleration is a few ulps of g. */
+    CHECK(worst < 1e-14, "hover derivative is zero (max |dx| = %g)", worst);
+}
+
+static void test_euler_quaternion_round_trip(void)
+{
+    double worst = 0.0;
+    int i, j, k;
+    for (i = -3; i <= 3; ++i)
+        for (j = -3; j <= 3; ++j)
+            for (k = -3; k <= 3; ++k) {
+                QuadEuler in = {i * 0.9, j * 0.45, k * 0.9}, out;
+                double q[4];
+                quad_quat_from_euler(&in, q);
+                quad_euler_from_quat(q, &out);
+                worst = fmax(worst, fabs(out.phi - in.phi));
+                worst = fmax(worst, fabs(out.theta - in.theta));
+                worst = fmax(worst, fabs(out.psi - in.psi));
+            }
+    /* atan2 of products of rounded trig values: ~1e-15 rad. */
+    CHECK(worst < 1e-12, "Euler -> quaternion -> Euler round trip (max err %g rad)", worst);
+}
+
+static void test_rotation_matrix_is_eq_7(void)
+{
+    const QuadEuler eta = {0.3, -0.4, 1.1};
+    const double cf = cos(eta.phi), sf = sin(eta.phi), ct = cos(eta.theta), st = sin(eta.theta);
+    const double cp = cos(eta.psi), sp = sin(eta.psi);
+    const double R7[9] = {
+        cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf,
+        sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf,
+        -st, ct * sf, ct * cf};
+    double q[4], R[9], worst = 0.0;
+    int i;
+    quad_quat_from_euler(&eta, q);
+    quad_rotation_matrix(q, R);
+    for (i = 0; i < 9; ++i) worst = fmax(worst, fabs(R[i] - R7[i]));
+    CHECK(worst < 1e-15, "quaternion rotation matrix equals eq. (7) (max err %g)", worst);
+}
+
+static void test_gimbal_lock_outputs_are_defined(void)
+{
+    const QuadEuler eta = {0.0, PI / 2.0, 0.7};
+    QuadEuler out;
+    double q[4];
+    quad_quat_from_euler(&eta, q);
+    quad_euler_from_quat(q, &out);
+    CHECK(isfinite(out.phi) && isfinite(out.theta) && isfinite(out.psi),
+          "Euler angles at theta = 90 deg are finite");
+    CHECK(fabs(out.theta - PI / 2.0) < 1e-7 && out.phi == 0.0 && fabs(out.psi - 0.7) < 1e-7,
+          "at theta = 90 deg phi = 0 and psi carries the yaw (%g %g %g)", out.phi, out.theta,
+          out.psi);
+}
+
+static void test_substep_count(void)
+{
+    CHECK(quad_substep_count(0.003, 0.001) == 3, "0.003 / 0.001 -> 3 sub-steps");
+    CHECK(quad_substep_count(0.01, 0.001) == 10, "0.01 / 0.001 -> 10 sub-steps");
+    CHECK(quad_substep_count(0.0015, 0.001) == 2, "0.0015 / 0.001 -> 2 sub-steps");
+    CHECK(quad_substep_count(1e-6, 0.001) == 1, "a short step is one sub-step");
+    CHECK(quad_substep_count(0.7, 0.1) == 7, "0.7 / 0.1 -> 7 sub-steps");
+}
+
+static void test_rk4_roll_is_quadratic_in_time(void)
+{
+    /* Constant U2 from rest: p = U2/Ixx t, phi = U2/(2 Ixx) t^2, exactly representable
+     * by RK4 (a polynomial of degree <= 4), up to the quaternion's nonlinearity in
+     * phi, which is exact too since rotation about a fixed axis composes linearly. */
+    const QuadParams p = paper_like();
+    const double n[4] = {3760.0, 3759.0, 3760.0, 3761.0};
+    const double zero[3] = {0.0, 0.0, 0.0};
+    QuadControls u;
+    QuadEuler eta = {0.0, 0.0, 0.0}, out;
+    double x[QUAD_NX];
+    quad_controls(&p, n, &u);
+    u.U4 = 0.0; /* isolate the roll */
+    quad_state_from_pose(QUAD_BODY_FRAME, zero, &eta, zero, zero, x);
+    quad_integrate(&p, QUAD_BODY_FRAME, &u, x, 2.0, 1e-3);
+    quad_euler_from_quat(&x[QUAD_QW], &out);
+    CHECK(fabs(out.phi - 0.5 * u.U2 / p.Ixx * 4.0) < 1e-12,
+          "phi(2 s) = U2/(2 Ixx) t^2 (err %g rad)", out.phi - 0.5 * u.U2 / p.Ixx * 4.0);
+}
+
+int main(void)
+{
+    test_controls_follow_eqs_16_to_20();
+    test_hover_has_zero_derivative();
+    test_euler_quaternion_round_trip();
+    test_rotation_matrix_is_eq_7();
+    test_gimbal_lock_outputs_are_defined();
+    test_substep_count();
+    test_rk4_roll_is_quadratic_in_time();
+    printf("%d failed\n", failures);
+    return failures == 0 ? 0 : 1;
+}

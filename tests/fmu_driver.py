@@ -1,0 +1,141 @@
+"""A thin driver of the built FMU through fmpy's FMU2Slave, for the FMU-level tests.
+
+Independent of the quadfmu API on purpose: these tests check the FMU as any other
+co-simulation tool sees it. Log messages are collected so a test can assert on them, and
+``raw`` calls an fmi2 function through ctypes without fmpy's argument handling, to pass
+NULL pointers and other things a careless caller might.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+from functools import lru_cache
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+
+
+@lru_cache(maxsize=4)
+def unpacked(fmu_path: str):
+    """(model description, unzip directory) of an FMU, extracted once per process."""
+    md = read_model_description(fmu_path)
+    return md, extract(fmu_path, unzipdir=tempfile.mkdtemp(prefix="quadfmu-test-"))
+
+
+class Slave:
+    """One FMU instance, instantiated; call ``initialize`` to reach step mode."""
+
+    def __init__(self, fmu_path, *, instance_name="quad", logging_on=True):
+        self.md, unzipdir = unpacked(str(fmu_path))
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
+        self.c = self.fmu.component
+        self.time = 0.0
+
+    def _log(self, env, name, status, category, message):
+        self.messages.append((status, category.decode(), message.decode()))
+
+    # ---- life cycle --------------------------------------------------------------------
+
+    def initialize(self, start_time=0.0, stop_time=None, **values):
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.set(**values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+        return self
+
+    def free(self):
+        if self.fmu is not None:
+            self.fmu.freeInstance()
+            self.fmu = None
+
+    # ---- values ------------------------------------------------------------------------
+
+    def vr(self, name):
+        return self.variables[name].valueReference
+
+    def set(self, **values):
+        reals = {k: v for k, v in values.items() if self.variables[k].type == "Real"}
+        ints = {k: v for k, v in values.items() if self.variables[k].type == "Integer"}
+        if reals:
+            self.fmu.setReal([self.vr(k) for k in reals], [float(v) for v in reals.values()])
+        if ints:
+            self.fmu.setInteger([self.vr(k) for k in ints], [int(v) for v in ints.values()])
+
+    def get(self, *names):
+        values = self.fmu.getReal([self.vr(n) for n in names])
+        return values if len(names) > 1 else values[0]
+
+    def rpm(self, n1, n2, n3, n4):
+        self.set(n1=n1, n2=n2, n3=n3, n4=n4)
+
+    def step(self, h, t=None):
+        """One doStep from the current time (or ``t``)."""
+        t = self.time if t is None else t
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        self.time = t + h
+
+    def run(self, stop_time, h, names, rpm_of_step=None):
+        """Steps to stop_time with communication step h (time as k*h) and returns a
+        dict of lists of ``names`` at every communication point."""
+        n = round((stop_time - self.time) / h)
+        t0 = self.time
+        rows = {name: [v] for name, v in zip(names, self.getn(names), strict=True)}
+        for k in range(n):
+            if rpm_of_step is not None:
+                self.rpm(*rpm_of_step(k))
+            self.step(h, t0 + k * h)
+            for name, v in zip(names, self.getn(names), strict=True):
+                rows[name].append(v)
+        self.time = t0 + n * h
+        return rows
+
+    def getn(self, names):
+        return self.fmu.getReal([self.vr(n) for n in names])
+
+    # ---- raw calls ---------------------------------------------------------------------
+
+    def raw(self, fname, *args):
+        """Calls an fmi2 function through ctypes and returns its status, never raising."""
+        return self.fmu._functions[fname](*args)
+
+    def raw_set_real(self, names, values):
+        n = len(names)
+        vrs = (ctypes.c_uint * n)(*[self.vr(k) for k in names])
+        vals = (ctypes.c_double * n)(*values)
+        return self.raw("fmi2SetReal", self.c, vrs, n, vals)
+
+    def raw_get_real(self, names):
+        n = len(names)
+        vrs = (ctypes.c_uint * n)(*[self.vr(k) for k in names])
+        vals = (ctypes.c_double * n)()
+        status = self.raw("fmi2GetReal", self.c, vrs, n, vals)
+        return status, list(vals)
+
+    def raw_do_step(self, t, h):
+        return self.raw("fmi2DoStep", self.c, ctypes.c_double(t), ctypes.c_double(h), 1)
+
+    def errors(self):
+        return [m for s, _, m in self.messages if s >= ERROR]
