@@ -254,9 +254,17 @@ def residual_rows(runs: dict[int, dict]):
             simulated = float(paper.to_fit_unit(fit, run[fit.variable][k]))
             expected = float(paper.evaluate(fit, t))
             rows.append(
-                (figure, fit.variable, fit.case, fit.unit, t, simulated, expected,
-                 (simulated - expected) / expected)
-            )  # fmt: skip
+                (
+                    figure,
+                    fit.variable,
+                    fit.case,
+                    fit.unit,
+                    t,
+                    simulated,
+                    expected,
+                    (simulated - expected) / expected,
+                )
+            )
     return rows
 
 
