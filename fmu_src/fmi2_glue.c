@@ -164,40 +164,36 @@ static void refresh(Instance *inst)
 static void update_outputs(Instance *inst)
 {
     double *v = inst->s.real;
-    const double *x = inst->s.x;
-    double xi_dot[3], v_B[3], sign;
-    int i;
+    QuadOutputs o;
     if (inst->outputs_valid) return;
-
-    quad_velocities(formulation(inst), x, xi_dot, v_B);
+    quad_outputs(formulation(inst), inst->s.x, &inst->controls, &o);
     if (!(inst->s.phase & PH_PRE_INIT)) {
         /* After initialisation the pose outputs come from the state; before, they are the
          * exact start values a tool has set. */
-        QuadEuler eta;
-        quad_euler_from_quat(&x[QUAD_QW], &eta);
-        v[QR_X] = x[QUAD_X];
-        v[QR_Y] = x[QUAD_Y];
-        v[QR_Z] = x[QUAD_Z];
-        v[QR_phi] = eta.phi;
-        v[QR_theta] = eta.theta;
-        v[QR_psi] = eta.psi;
-        v[QR_Xdot] = xi_dot[0];
-        v[QR_Ydot] = xi_dot[1];
-        v[QR_Zdot] = xi_dot[2];
-        v[QR_p] = x[QUAD_P];
-        v[QR_q] = x[QUAD_Q];
-        v[QR_r] = x[QUAD_R];
+        v[QR_X] = o.X;
+        v[QR_Y] = o.Y;
+        v[QR_Z] = o.Z;
+        v[QR_phi] = o.phi;
+        v[QR_theta] = o.theta;
+        v[QR_psi] = o.psi;
+        v[QR_Xdot] = o.Xdot;
+        v[QR_Ydot] = o.Ydot;
+        v[QR_Zdot] = o.Zdot;
+        v[QR_p] = o.p;
+        v[QR_q] = o.q;
+        v[QR_r] = o.r;
     }
-    v[QR_u] = v_B[0];
-    v[QR_v] = v_B[1];
-    v[QR_w] = v_B[2];
-    /* q and -q are the same attitude; report the one with qw >= 0. */
-    sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
-    for (i = 0; i < 4; ++i) v[QR_qw + i] = sign * x[QUAD_QW + i];
-    v[QR_U1] = inst->controls.U1;
-    v[QR_U2] = inst->controls.U2;
-    v[QR_U3] = inst->controls.U3;
-    v[QR_U4] = inst->controls.U4;
+    v[QR_u] = o.u;
+    v[QR_v] = o.v;
+    v[QR_w] = o.w;
+    v[QR_qw] = o.qw;
+    v[QR_qx] = o.qx;
+    v[QR_qy] = o.qy;
+    v[QR_qz] = o.qz;
+    v[QR_U1] = o.U1;
+    v[QR_U2] = o.U2;
+    v[QR_U3] = o.U3;
+    v[QR_U4] = o.U4;
     inst->outputs_valid = 1;
 }
 

@@ -206,6 +206,40 @@ void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_do
     }
 }
 
+void quad_outputs(QuadFormulation form, const double x[QUAD_NX], const QuadControls *c,
+                  QuadOutputs *out)
+{
+    double xi_dot[3], v_B[3];
+    /* q and -q are the same attitude; report the one with qw >= 0. */
+    const double sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
+    QuadEuler eta;
+    quad_velocities(form, x, xi_dot, v_B);
+    quad_euler_from_quat(&x[QUAD_QW], &eta);
+    out->X = x[QUAD_X];
+    out->Y = x[QUAD_Y];
+    out->Z = x[QUAD_Z];
+    out->phi = eta.phi;
+    out->theta = eta.theta;
+    out->psi = eta.psi;
+    out->Xdot = xi_dot[0];
+    out->Ydot = xi_dot[1];
+    out->Zdot = xi_dot[2];
+    out->p = x[QUAD_P];
+    out->q = x[QUAD_Q];
+    out->r = x[QUAD_R];
+    out->u = v_B[0];
+    out->v = v_B[1];
+    out->w = v_B[2];
+    out->qw = sign * x[QUAD_QW];
+    out->qx = sign * x[QUAD_QX];
+    out->qy = sign * x[QUAD_QY];
+    out->qz = sign * x[QUAD_QZ];
+    out->U1 = c->U1;
+    out->U2 = c->U2;
+    out->U3 = c->U3;
+    out->U4 = c->U4;
+}
+
 int quad_state_is_finite(const double x[QUAD_NX])
 {
     int i;

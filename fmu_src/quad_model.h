@@ -90,6 +90,23 @@ void quad_state_from_pose(QuadFormulation form, const double xi[3], const QuadEu
 void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_dot[3],
                      double v_B[3]);
 
+/* What the FMU reports at a communication point (names as in fmu_src/model.toml). */
+typedef struct {
+    double X, Y, Z;            /* position [m] (eq. 1) */
+    double phi, theta, psi;    /* roll-pitch-yaw [rad] (eq. 2), see quad_euler_from_quat */
+    double Xdot, Ydot, Zdot;   /* earth-frame velocity [m/s] (eq. 25) */
+    double p, q, r;            /* body rates [rad/s] (eq. 5) */
+    double u, v, w;            /* body-frame velocity [m/s] (eq. 5) */
+    double qw, qx, qy, qz;     /* attitude quaternion, scalar first, qw >= 0 */
+    double U1, U2, U3, U4;     /* controls (eqs. 16, 18-20) */
+} QuadOutputs;
+
+enum { QUAD_NOUT = (int)(sizeof(QuadOutputs) / sizeof(double)) };
+
+/* The outputs of a state under the given controls. */
+void quad_outputs(QuadFormulation form, const double x[QUAD_NX], const QuadControls *c,
+                  QuadOutputs *out);
+
 /* 1 if every element is finite, else 0. */
 int quad_state_is_finite(const double x[QUAD_NX]);
 
