@@ -305,6 +305,12 @@ def gyroscopic_torque(omega_B, Omega, Jtp) -> np.ndarray:
 
     −J_TP·(ω^B × e_z)·Ω = (−Jtp·q·Ω, Jtp·p·Ω, 0), with ω^B = (p, q, r) and Ω
     from `gyro_residual`.
+
+    Kept as printed (and as docs/conventions.md states it). It is the torque
+    −ω^B × h of a rotor angular momentum h = +Jtp·Ω·e_z, i.e. rotors 2 and 4
+    spinning about +Z_B, whereas the yaw torque of eq. (20) needs them to spin
+    about −Z_B; a physically consistent model would flip this sign. No
+    Table 1 case can tell, since p·Ω = q·Ω = 0 in all of them.
     """
     p, q, _ = omega_B
     return np.array([-Jtp * q * Omega, Jtp * p * Omega, 0.0])
