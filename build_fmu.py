@@ -7,7 +7,7 @@ from quadfmu/parameter_sets/paper.toml, compiles the C sources with the system c
 against the FMI 2.0 headers shipped by fmpy, and zips the FMU deterministically (the same
 sources give a byte-identical file). The FMU appears whole or not at all.
 
-    python build_fmu.py                 # dist/Quadcopter.fmu
+    python build_fmu.py                 # dist/Quadcopter.fmu and dist/libquadbatch.so
     python build_fmu.py --output X.fmu --cc clang
 """
 
@@ -34,6 +34,11 @@ FMU_SRC = ROOT / "fmu_src"
 MODEL_TOML = FMU_SRC / "model.toml"
 PAPER_SET = ROOT / "quadfmu" / "parameter_sets" / "paper.toml"
 DEFAULT_OUTPUT = ROOT / "dist" / "Quadcopter.fmu"
+# The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
+BATCH_SOURCES = ["quad_model.c", "quad_batch.c"]
+DEFAULT_BATCH_OUTPUT = ROOT / "dist" / ("libquadbatch" + {"Darwin": ".dylib",
+                                                          "Windows": ".dll"}.get(
+                                                              platform.system(), ".so"))
 
 CFLAGS = [
     "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden", "-O2",
@@ -379,9 +384,10 @@ def source_digest(spec_files: list[Path], sources: list[Path]) -> str:
 
 
 def compile_binary(cc: str, sources_dir: Path, sources: list[str], out: Path,
-                   extra_cflags: list[str]) -> None:
+                   extra_cflags: list[str], *, fmi: bool = True) -> None:
+    includes = ["-I", str(fmi_headers_dir())] if fmi else []
     cmd = [
-        cc, *CFLAGS, *extra_cflags, "-I", str(fmi_headers_dir()), "-I", ".",
+        cc, *CFLAGS, *extra_cflags, *includes, "-I", ".",
         # Keep build paths out of the binary so that builds are byte-identical.
         f"-ffile-prefix-map={sources_dir}=.",
         *sources, "-o", str(out), "-lm",
@@ -448,6 +454,29 @@ def build(output: Path | str = DEFAULT_OUTPUT, *, cc: str | None = None,
     return output
 
 
+def build_batch_library(output: Path | str = DEFAULT_BATCH_OUTPUT, *, cc: str | None = None,
+                        extra_cflags: list[str] | None = None, quiet: bool = True) -> Path:
+    """Builds the batch library (the core plus quad_batch.c, no FMI) and returns its path.
+    Same flags as the FMU binary, so both compute bit for bit the same."""
+    output = Path(output)
+    compiler = find_compiler(cc)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
+        for name in [*BATCH_SOURCES, "quad_model.h"]:
+            shutil.copyfile(FMU_SRC / name, Path(tmp) / name)
+        staged = Path(tmp) / output.name
+        compile_binary(compiler, Path(tmp), BATCH_SOURCES, staged, extra_cflags or [],
+                       fmi=False)
+        fd, part = tempfile.mkstemp(prefix=".", suffix=".part", dir=output.parent)
+        os.close(fd)
+        shutil.copyfile(staged, part)
+        os.chmod(part, 0o755)
+        os.replace(part, output)
+    if not quiet:
+        print(f"wrote {output}")
+    return output
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description="Build the Quadcopter FMI 2.0 co-simulation FMU from fmu_src/.",
@@ -458,9 +487,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
     parser.add_argument("--extra-cflags", default="",
                         help="extra compiler flags, e.g. '-fsanitize=address -g'")
+    parser.add_argument("--no-batch", action="store_true",
+                        help="build only the FMU, not the batch library dist/libquadbatch.so")
     args = parser.parse_args(argv)
     try:
-        build(args.output, cc=args.cc, extra_cflags=args.extra_cflags.split(), quiet=False)
+        flags = args.extra_cflags.split()
+        build(args.output, cc=args.cc, extra_cflags=flags, quiet=False)
+        if not args.no_batch:
+            build_batch_library(cc=args.cc, extra_cflags=flags, quiet=False)
     except BuildError as exc:
         print(f"build_fmu.py: error: {exc}", file=sys.stderr)
         return 2

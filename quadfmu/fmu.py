@@ -18,6 +18,8 @@ FMU_SRC = REPO_ROOT / "fmu_src"
 BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
 PAPER_SET = Path(__file__).resolve().parent / "parameter_sets" / "paper.toml"
 DEFAULT_FMU = REPO_ROOT / "dist" / "Quadcopter.fmu"
+DEFAULT_BATCH_LIBRARY = REPO_ROOT / "dist" / (
+    "libquadbatch" + {"darwin": ".dylib", "win32": ".dll"}.get(sys.platform, ".so"))
 
 
 class FMUBuildError(RuntimeError):
@@ -56,6 +58,15 @@ def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
     module = _build_module()
     try:
         return module.build(output, **kwargs)
+    except module.BuildError as exc:
+        raise FMUBuildError(str(exc)) from None
+
+
+def build_batch_library(output: Path | str = DEFAULT_BATCH_LIBRARY, **kwargs) -> Path:
+    """Builds the batch library (see build_fmu.build_batch_library) and returns its path."""
+    module = _build_module()
+    try:
+        return module.build_batch_library(output, **kwargs)
     except module.BuildError as exc:
         raise FMUBuildError(str(exc)) from None
 

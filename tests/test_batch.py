@@ -1,0 +1,99 @@
+"""The native batch path equals the FMU bit for bit, on any core count."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmu_driver import Slave
+
+from quadfmu import fmu as fmu_module
+from quadfmu.batch import INITIAL_NAMES, OUTPUT_NAMES, PARAMETER_NAMES, run_batch
+from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
+
+
+def random_batch(n, seed, *, rows=6):
+    rng = np.random.default_rng(seed)
+    rpm = 3760 + rng.uniform(-15, 15, size=(n, rows, 4))
+    params = {"m": rng.uniform(0.95, 1.05, n), "Ixx": rng.uniform(0.014, 0.017, n),
+              "Jtp": rng.uniform(0, 1e-4, n)}
+    initial = {"Z": rng.uniform(0, 3, n), "psi": rng.uniform(-3, 3, n),
+               "p": rng.uniform(-0.3, 0.3, n), "Xdot": rng.uniform(-1, 1, n)}
+    return rpm, params, initial
+
+
+def test_output_layout_is_the_fmus(fmu_path):
+    table = fmu_module.variable_table()["variable"]
+    outputs = [v["name"] for v in table if v["causality"] == "output"]
+    assert OUTPUT_NAMES == tuple(outputs)
+    assert set(PARAMETER_NAMES) | {"internal_step"} == {
+        v["name"] for v in table if v["causality"] == "parameter" and v["type"] == "Real"}
+    assert set(INITIAL_NAMES) == {v["name"] for v in table if v.get("initial") == "exact"
+                                  and v["causality"] == "output"}
+
+
+@pytest.mark.parametrize("formulation", [1, 2])
+def test_batch_equals_fmu_bit_for_bit(fmu_path, formulation):
+    n, step, stop = 4, 0.01, 1.2
+    rpm, params, initial = random_batch(n, seed=formulation)
+    batch = run_batch(rpm=rpm, stop_time=stop, step=step, params=params, initial=initial,
+                      formulation=formulation, rpm_interval=0.2)
+    for i in range(n):
+        s = Slave(fmu_path, instance_name=f"v{i}").initialize(
+            formulation=formulation,
+            **{k: v[i] for k, v in params.items()}, **{k: v[i] for k, v in initial.items()},
+            **dict(zip(("n1", "n2", "n3", "n4"), rpm[i, 0], strict=True)))
+        rows = s.run(stop, step, list(OUTPUT_NAMES), lambda k, i=i: rpm[i, k // 20])
+        s.free()
+        for name in OUTPUT_NAMES:
+            # The same core functions and sub-steps: exact equality, not closeness.
+            np.testing.assert_array_equal(batch[name][i], np.array(rows[name]), err_msg=name)
+
+
+def test_threads_give_the_same_results_as_one_thread():
+    rpm, params, initial = random_batch(33, seed=9)
+    one = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial, threads=1)
+    two = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial, threads=2)
+    every = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial, threads=0)
+    np.testing.assert_array_equal(one.records, two.records)
+    np.testing.assert_array_equal(one.records, every.records)
+
+
+def test_record_every_and_final_only_agree():
+    rpm, params, initial = random_batch(3, seed=4)
+    full = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial)
+    sparse = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial, record_every=6)
+    final = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial, record_every=0)
+    np.testing.assert_array_equal(sparse.records, full.records[:, ::6])
+    np.testing.assert_array_equal(final.final, full.records[:, -1])
+    np.testing.assert_allclose(sparse.time, full.time[::6], rtol=0, atol=1e-15)
+    with pytest.raises(OptionError, match="record_every=0"):
+        final["X"]
+
+
+def test_overflowing_vehicle_stops_and_is_reported_others_fly_on():
+    # A legal but absurd mass: the thrust acceleration overflows a double in one step.
+    m = np.array([1.0, 1e-306])
+    r = run_batch(rpm=[1e5, 1e5, 1e5, 1e5], stop_time=3.0, step=1.0, internal_step=1.0,
+                  params={"m": m})
+    assert r.failed_step[0] == -1 and r.failed_step[1] >= 0
+    assert np.all(np.isfinite(r.records))  # the FMU's rule: refuse the step, keep the state
+
+
+@pytest.mark.parametrize("kwargs, error, words", [
+    ({"rpm": [3760, 3760, -1, 3760]}, RpmError, "rpm n[0, 0, 2] = -1.0 must be finite and >= 0"),
+    ({"rpm": [3760, 3760, 3760]}, RpmError, "4 values"),
+    ({"rpm": [3760] * 4, "params": {"m": 0.0}}, ParameterValueError,
+     "parameter m[0] = 0.0 must be finite and > 0 kg"),
+    ({"rpm": [3760] * 4, "params": {"Ixy": 1.0}}, UnknownNameError, "did you mean 'Iyy' or 'Ixx'"),
+    ({"rpm": [3760] * 4, "initial": {"Z": np.nan}}, ParameterValueError, "initial value Z"),
+    ({"rpm": [3760] * 4, "stop_time": -1.0}, OptionError, "stop_time = -1.0"),
+    ({"rpm": [3760] * 4, "stop_time": 0.015}, OptionError, "whole number of steps"),
+    ({"rpm": [3760] * 4, "formulation": 3}, OptionError, "formulation must be 1 or 2"),
+    ({"rpm": np.full((3, 4), 3760.0), "params": {"m": [1.0, 1.1]}}, OptionError,
+     "number of vehicles"),
+])
+def test_bad_batch_input_is_named(kwargs, error, words):
+    kwargs.setdefault("stop_time", 0.1)
+    with pytest.raises(error) as info:
+        run_batch(**kwargs)
+    assert words in str(info.value)
