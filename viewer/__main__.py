@@ -1,0 +1,8 @@
+"""`python -m viewer`: the viewer's command line on its own (see viewer.cli)."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())
