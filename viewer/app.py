@@ -1,0 +1,186 @@
+"""Serving a run or a live flight, and exporting a run as a file a browser plays alone.
+
+`serve` starts a viser server (127.0.0.1 unless told otherwise), prints its URL, never
+opens a browser, and runs until SIGINT or SIGTERM (Ctrl-C), then stops its threads, the
+FMU and the server and returns normally.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import signal
+import sys
+import threading
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import viser
+
+from .scene import QuadScene
+from .trajectory import Trajectory
+
+EXPORT_FRAME_RATE = 30.0  # frames per second of the exported recording
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def start_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
+    """A viser server on host:port (the next free port if that one is taken; 0 for any).
+
+    viser's own banner is swallowed: `serve` prints the one URL a user needs."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        return viser.ViserServer(host=host, port=port, verbose=False, label="quadfmu")
+
+
+def url_of(server: viser.ViserServer) -> str:
+    host = server.get_host()
+    shown = f"[{host}]" if ":" in host else host
+    return f"http://{shown}:{server.get_port()}/"
+
+
+def stop_server(server: viser.ViserServer) -> None:
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+def wait_for_stop(stop: threading.Event) -> None:
+    """Blocks until `stop` is set, by SIGINT or SIGTERM when called in the main thread."""
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.2):
+            pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def announce(server: viser.ViserServer, what: str) -> None:
+    host = server.get_host()
+    print(f"quadfmu view: {what} at {url_of(server)} (Ctrl-C to stop)", flush=True)
+    if host not in LOOPBACK_HOSTS:
+        print(
+            f"quadfmu view: warning: listening on {host}, reachable from other machines",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def serve_run(
+    trajectory: Trajectory,
+    parameters: Mapping[str, float],
+    *,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    speed: float = 1.0,
+    loop: bool = True,
+    playing: bool = True,
+    stop: threading.Event | None = None,
+    rerun_url: str | None = None,
+) -> int:
+    """Plays a finished run in the browser until stopped."""
+    from .playback import Player
+
+    if rerun_url:
+        from .rerun_export import send_run
+
+        send_run(trajectory, rerun_url, parameters=parameters)
+    server = start_server(host, port)
+    player = None
+    try:
+        scene = QuadScene(server, parameters=parameters)
+        player = Player(server, scene, trajectory, speed=speed, loop=loop, playing=playing)
+        player.start()
+        announce(server, f"playing {trajectory.label or 'the run'}")
+        wait_for_stop(stop or threading.Event())
+    finally:
+        if player is not None:
+            player.stop()
+        stop_server(server)
+    print("quadfmu view: stopped", flush=True)
+    return 0
+
+
+def serve_live(
+    parameters: Mapping[str, float],
+    *,
+    rpm: tuple[float, float, float, float] | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    step: float = 0.01,
+    speed: float = 1.0,
+    stop: threading.Event | None = None,
+    rerun_url: str | None = None,
+) -> int:
+    """Flies the FMU live in the browser until stopped."""
+    from .live import LiveFlight
+
+    stream = None
+    if rerun_url:
+        from .rerun_export import LiveRerun
+
+        stream = LiveRerun(rerun_url, parameters)
+    server = start_server(host, port)
+    flight = None
+    try:
+        scene = QuadScene(server, parameters=parameters)
+        flight = LiveFlight(
+            server,
+            scene,
+            parameters=parameters,
+            rpm=rpm,
+            step=step,
+            speed=speed,
+            rerun_stream=stream,
+        )
+        flight.start()
+        announce(server, "live flight")
+        wait_for_stop(stop or threading.Event())
+    finally:
+        if flight is not None:
+            flight.close()
+        stop_server(server)
+        if stream is not None:
+            stream.close()
+    print("quadfmu view: stopped", flush=True)
+    return 0
+
+
+def export_run(
+    trajectory: Trajectory,
+    parameters: Mapping[str, float],
+    path: str | Path,
+    *,
+    frame_rate: float = EXPORT_FRAME_RATE,
+) -> Path:
+    """Writes the run as viser's scene recording: `.html` a standalone page that plays it
+    (the viser client and the scene in one file), anything else the `.viser` binary that
+    viser's client loads. The rotor speeds, controls and attitude are not in the
+    recording (the GUI panel is not serialized); the 3D scene is."""
+    path = Path(path)
+    server = start_server("127.0.0.1", 0)
+    try:
+        scene = QuadScene(server, parameters=parameters)
+        positions = trajectory.positions()
+        scene.set_path(positions)
+        scene.frame_camera(positions)
+        serializer = server.get_scene_serializer()
+        t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
+        n_frames = int(np.floor((t_end - t0) * frame_rate + 1e-9)) + 1
+        for k in range(n_frames):
+            i = trajectory.index_at(t0 + k / frame_rate)
+            scene.show(trajectory.sample(i), positions[: i + 1])
+            serializer.insert_sleep(1.0 / frame_rate)
+        if path.suffix.lower() in (".html", ".htm"):
+            data = serializer.as_html().encode("utf-8")
+        else:
+            data = serializer.serialize()
+    finally:
+        stop_server(server)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+    return path

@@ -1,0 +1,250 @@
+"""`quadfmu view` and `python -m viewer`: the command line over the viewer.
+
+The quadfmu CLI wires its `view` command with
+
+    add_view_arguments(subparser)
+    ...
+    return run_view(args, result_loader)
+
+where `result_loader(case) -> result` runs a Table 1 case through the quadfmu API (any
+result `trajectory.from_result` takes). Without a loader the viewer runs the FMU itself
+through fmpy. `python -m viewer` is the same command on its own.
+
+Examples:
+    python -m viewer --case 2                  play case 2 of Table 1
+    python -m viewer run.csv --speed 0.5       play a CSV written by `quadfmu simulate`
+    python -m viewer --live                    fly the FMU live from the browser
+    python -m viewer --live --case 3           ... starting from case 3's rotor speeds
+    python -m viewer --case 4 --export run.html   a page that plays the run, no Python
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from .trajectory import Trajectory, TrajectoryError, from_result, load_parameter_set, read_csv
+
+PROG = "quadfmu view"
+
+
+def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Adds the viewer's options to `parser` (a `quadfmu view` subparser or its own)."""
+    source = parser.add_argument_group("what to show (one of)")
+    source.add_argument(
+        "csv",
+        nargs="?",
+        type=Path,
+        metavar="CSV",
+        help="a CSV written by `quadfmu simulate` (columns time, X, Y, ...)",
+    )
+    source.add_argument(
+        "--csv", dest="csv_option", type=Path, metavar="PATH", help="the same, as an option"
+    )
+    source.add_argument(
+        "--case",
+        type=int,
+        choices=(1, 2, 3, 4),
+        help="a case of the paper's Table 1 (with --live: its rotor speeds)",
+    )
+    source.add_argument(
+        "--rpm",
+        type=float,
+        nargs=4,
+        metavar=("N1", "N2", "N3", "N4"),
+        help="constant rotor speeds, rpm (with --live: the initial ones)",
+    )
+    source.add_argument(
+        "--live",
+        action="store_true",
+        help="fly the FMU live: it steps in real time in the server, "
+        "with sliders for n1..n4 and the U1..U4 mixer",
+    )
+    run = parser.add_argument_group("simulation")
+    run.add_argument(
+        "--param-set",
+        default="paper",
+        metavar="NAME",
+        help="parameter set by name or .toml path (default: paper)",
+    )
+    run.add_argument(
+        "--stop-time",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="length of a --case or --rpm run, s (default: 5)",
+    )
+    run.add_argument(
+        "--step",
+        type=float,
+        default=0.01,
+        metavar="S",
+        help="communication step, s (default: 0.01)",
+    )
+    serve = parser.add_argument_group("serving")
+    serve.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default: 127.0.0.1, this machine only)",
+    )
+    serve.add_argument(
+        "--port",
+        type=int,
+        default=8080,
+        help="port to bind; the next free one if taken, 0 for any (default: 8080)",
+    )
+    serve.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="playback or live speed, times real time (default: 1)",
+    )
+    serve.add_argument(
+        "--no-loop",
+        dest="loop",
+        action="store_false",
+        help="stop at the end of the run instead of starting over",
+    )
+    serve.add_argument("--paused", action="store_true", help="start paused (playback)")
+    serve.add_argument(
+        "--export",
+        type=Path,
+        metavar="PATH",
+        help="write the run as viser's scene recording instead of serving: "
+        ".html plays in a browser on its own, .viser for viser's client",
+    )
+    serve.add_argument(
+        "--rerun-url",
+        metavar="URL",
+        default=None,
+        help="also send to a rerun viewer you started, e.g. "
+        "rerun+http://127.0.0.1:9876/proxy for `rerun --bind 127.0.0.1`",
+    )
+    return parser
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
+    return 2
+
+
+def _source(args) -> tuple[str, object]:
+    csv_path = args.csv_option or args.csv
+    if args.csv and args.csv_option:
+        raise TrajectoryError("give the CSV once, as CSV or as --csv")
+    given = [
+        name
+        for name, v in (("CSV", csv_path), ("--case", args.case), ("--rpm", args.rpm))
+        if v is not None
+    ]
+    if args.live:
+        if csv_path is not None:
+            raise TrajectoryError("--live flies the FMU; it does not take a CSV")
+        if args.case is not None and args.rpm is not None:
+            raise TrajectoryError("--live takes --case or --rpm, not both")
+        return "live", None
+    if not given:
+        raise TrajectoryError("nothing to show: give --case N, a CSV, --rpm N1 N2 N3 N4, or --live")
+    if len(given) > 1:
+        raise TrajectoryError(f"give one of {', '.join(given)}, not several")
+    return given[0], {"CSV": csv_path, "--case": args.case, "--rpm": args.rpm}[given[0]]
+
+
+def load_trajectory(args, result_loader: Callable[[int], object] | None, parameters) -> Trajectory:
+    """The run the arguments name, with the parameter set filling what the run lacks."""
+    from .trajectory import simulate_with_fmpy
+
+    kind, value = _source(args)
+    if kind == "CSV":
+        return read_csv(value, parameters=parameters)
+    if kind == "--case":
+        if result_loader is not None:
+            trajectory = from_result(result_loader(value), label=f"case {value}")
+            merged = dict(parameters)
+            merged.update(trajectory.parameters)
+            trajectory.parameters = merged
+            return trajectory
+        from quadfmu.paper import CASES
+
+        rpm = CASES[value]
+        label = f"case {value}"
+    else:
+        rpm = tuple(value)
+        label = "n = " + " ".join(f"{n:g}" for n in rpm) + " rpm"
+    return simulate_with_fmpy(
+        rpm, stop_time=args.stop_time, step=args.step, parameters=parameters, label=label
+    )
+
+
+def run_view(
+    args,
+    result_loader: Callable[[int], object] | None = None,
+    *,
+    stop: threading.Event | None = None,
+) -> int:
+    """Runs `quadfmu view` with parsed arguments; returns the exit code.
+
+    `stop` (for embedding and tests) ends the server like Ctrl-C does."""
+    from . import app
+
+    try:
+        kind, _ = _source(args)
+        if not args.speed > 0:
+            raise TrajectoryError(f"--speed must be positive, got {args.speed}")
+        if not args.step > 0 or not args.stop_time > 0:
+            raise TrajectoryError("--step and --stop-time must be positive")
+        parameters = load_parameter_set(args.param_set)
+        if kind == "live":
+            if args.export:
+                raise TrajectoryError("--export writes a finished run; it cannot take --live")
+            rpm = args.rpm
+            if args.case is not None:
+                from quadfmu.paper import CASES
+
+                rpm = CASES[args.case]
+            return app.serve_live(
+                parameters,
+                rpm=None if rpm is None else tuple(rpm),
+                host=args.host,
+                port=args.port,
+                step=args.step,
+                speed=args.speed,
+                stop=stop,
+                rerun_url=args.rerun_url,
+            )
+        trajectory = load_trajectory(args, result_loader, parameters)
+        parameters = {**parameters, **trajectory.parameters}
+        if args.export:
+            path = app.export_run(trajectory, parameters, args.export)
+            print(f"{PROG}: wrote {path}", flush=True)
+            return 0
+        return app.serve_run(
+            trajectory,
+            parameters,
+            host=args.host,
+            port=args.port,
+            speed=args.speed,
+            loop=args.loop,
+            playing=not args.paused,
+            stop=stop,
+            rerun_url=args.rerun_url,
+        )
+    except (TrajectoryError, ValueError, FileNotFoundError) as exc:
+        return _fail(str(exc))
+    except OSError as exc:
+        return _fail(f"{exc.strerror or exc}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m viewer",
+        description="Show a quadfmu run in the browser (viser), or fly the FMU live.",
+        epilog="Examples:" + __doc__.split("Examples:", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_view_arguments(parser)
+    args = parser.parse_args(argv)
+    return run_view(args)
