@@ -1,0 +1,249 @@
+"""One command, one table: how fast quadfmu is, measured side by side in one run.
+
+    python benchmarks/run.py            # the full table (about a minute)
+    python benchmarks/run.py --quick    # smaller sizes, for a smoke test
+
+Every row is the best of a few repeats (shared machines are noisy: the minimum is the
+least disturbed), and peers are timed in the same process right after, so ratios compare
+like with like. The table names the machine it ran on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from quadfmu import paper, reference  # noqa: E402
+from quadfmu.batch import run_batch  # noqa: E402
+from quadfmu.fmu import PAPER_SET, ensure_fmu  # noqa: E402
+
+CASE_2 = paper.CASES[2]
+TARGETS = {
+    "core_steps_per_s_1": 2.5e6,
+    "core_steps_per_s_all": 5e6,
+    "simulate_s": 0.1,
+    "rotorpy_ratio": 100.0,
+}
+
+
+def best_of(fn, repeats: int) -> float:
+    """Shortest wall time of `repeats` calls of fn()."""
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+# ---- the rows ---------------------------------------------------------------------------
+
+
+def core_step_ns(n_steps: int, repeats: int) -> float:
+    """ns per RK4 step: one vehicle, internal step = communication step, nothing recorded."""
+    stop = n_steps * 1e-3
+    dt = best_of(lambda: run_batch(rpm=[3759, 3761, 3762, 3758], stop_time=stop, step=1e-3,
+                                   internal_step=1e-3, record_every=0), repeats)
+    return dt / n_steps * 1e9
+
+
+def batch_throughput(n_vehicles: int, seconds: float, threads: int, repeats: int) -> float:
+    """Vehicle-steps (RK4 steps) per second over n_vehicles x seconds at 1 ms."""
+    rng = np.random.default_rng(0)
+    rpm = 3760 + rng.uniform(-5, 5, size=(n_vehicles, 4))
+    dt = best_of(lambda: run_batch(rpm=rpm, stop_time=seconds, step=1e-3, record_every=0,
+                                   threads=threads), repeats)
+    return n_vehicles * round(seconds / 1e-3) / dt
+
+
+def simulate_10s(repeats: int) -> float:
+    import quadfmu
+
+    return best_of(lambda: quadfmu.simulate(CASE_2, stop_time=10.0, step=1e-3), repeats)
+
+
+def fmu_share(repeats: int) -> tuple[float, float]:
+    """(time inside the FMU's C code, time of a bare fmpy doStep+getReal loop) for 10 s at
+    1 ms: the first is the batch path's time for the same flight (the same C code), the
+    second the floor that fmpy's per-call cost sets for any Python driver."""
+    inside = best_of(lambda: run_batch(rpm=CASE_2, stop_time=10.0, step=1e-3), repeats)
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from fmu_driver import Slave
+
+    names = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
+             "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4"]
+
+    def loop():
+        s = Slave(ensure_fmu(), logging_on=False).initialize(n2=3759.0, n4=3761.0)
+        vrs = (ctypes.c_uint * len(names))(*[s.vr(n) for n in names])
+        buf = (ctypes.c_double * len(names))()
+        do_step, get_real = s.fmu._functions["fmi2DoStep"], s.fmu._functions["fmi2GetReal"]
+        out = np.empty((10001, len(names)))
+        for k in range(10000):
+            do_step(s.c, k * 1e-3, 1e-3, 1)
+            get_real(s.c, vrs, len(names), buf)
+            out[k + 1] = buf
+        s.free()
+
+    return inside, best_of(loop, repeats)
+
+
+def reference_rk4_10s(repeats: int) -> float:
+    params = reference.Parameters.from_toml(PAPER_SET)
+    return best_of(lambda: reference.simulate(CASE_2, params, stop_time=10.0, step=1e-3,
+                                              method="rk4"), repeats)
+
+
+def solve_ivp_10s(repeats: int, max_step: float = math.inf) -> float:
+    """scipy's solve_ivp on the reference model's eq. (24), one call over 10 s with output
+    every 1 ms (the rpm are constant, so no restarts are needed); max_step = 1e-3 holds it
+    to the FMU's step."""
+    from scipy.integrate import solve_ivp
+
+    params = reference.Parameters.from_toml(PAPER_SET)
+    inputs = reference.inputs_from_rpm(np.array(CASE_2), params)
+    x0 = reference.initial_state("body")
+    grid = np.arange(10001) * 1e-3
+
+    def run():
+        solve_ivp(lambda t, x: reference.body_derivative(x, inputs, params), (0.0, 10.0), x0,
+                  method="DOP853", t_eval=grid, rtol=1e-10, atol=1e-10, max_step=max_step)
+
+    return best_of(run, repeats)
+
+
+def rotorpy_seconds(sim_seconds: float, repeats: int) -> float | None:
+    """RotorPy's Multirotor (Crazyflie parameters, motor-speed commands, no aero) stepped at
+    1 ms, as its own simulate loop does; None if RotorPy is not installed."""
+    try:
+        from rotorpy.vehicles.crazyflie_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+    except ImportError:
+        return None
+    vehicle = Multirotor(quad_params, control_abstraction="cmd_motor_speeds", aero=False)
+    hover = math.sqrt(quad_params["mass"] * 9.81 / (4 * quad_params["k_eta"]))
+    control = {"cmd_motor_speeds": np.full(4, hover)}
+
+    def run():
+        state = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0, 0, 0, 1.0]),
+                 "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.full(4, hover)}
+        for _ in range(round(sim_seconds / 1e-3)):
+            state = vehicle.step(state, control, 1e-3)
+
+    return best_of(run, repeats)
+
+
+def sweep_rows(n_flights: int) -> tuple[float | None, float | None]:
+    try:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from sweep_bench import time_sweep
+    except ImportError:
+        return None, None
+    return time_sweep(n_flights=n_flights), time_sweep(n_flights=n_flights, scheduler="local")
+
+
+# ---- the table ---------------------------------------------------------------------------
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
+    parser.add_argument("--no-sweep", action="store_true", help="skip the sweep rows")
+    args = parser.parse_args(argv)
+    r = 2 if args.quick else 5
+    ensure_fmu()
+
+    rows: list[tuple[str, str, str]] = []
+
+    def row(what, value, target=""):
+        rows.append((what, value, target))
+        print(f"  {what:58s} {value:>16s}  {target}", file=sys.stderr)
+
+    print(f"machine: {machine()}", file=sys.stderr)
+    ns = core_step_ns(200_000 if args.quick else 1_000_000, r)
+    row("core: one RK4 step (batch library, 1 vehicle)", f"{ns:.0f} ns",
+        f"= {1e9 / ns / 1e6:.1f} M steps/s")
+    n_veh = 500 if args.quick else 2000
+    one = batch_throughput(n_veh, 1.0, 1, r)
+    all_cores = batch_throughput(n_veh, 1.0, 0, r)
+    ok1 = "met" if one >= TARGETS["core_steps_per_s_1"] else "NOT MET"
+    ok2 = "met" if all_cores >= TARGETS["core_steps_per_s_all"] else "NOT MET"
+    row(f"batch: {n_veh} vehicles x 1 s at 1 ms, 1 thread", f"{one / 1e6:.2f} M veh-steps/s",
+        f"target >= 2.5 M: {ok1}")
+    row(f"batch: same, {os.cpu_count()} threads", f"{all_cores / 1e6:.2f} M veh-steps/s",
+        f"target >= 5 M: {ok2}")
+
+    sim = simulate_10s(r)
+    row("quadfmu.simulate: 10 s at 1 ms (10,000 doSteps)", f"{sim * 1e3:.1f} ms",
+        f"target < 100 ms: {'met' if sim < TARGETS['simulate_s'] else 'NOT MET'}")
+    inside, floor = fmu_share(r)
+    row("  of which inside the FMU's C code (same flight, batch path)",
+        f"{inside * 1e3:.2f} ms", f"= {inside / sim * 100:.1f} % of simulate")
+    row("  fmpy floor: bare doStep + getReal loop through ctypes", f"{floor * 1e3:.1f} ms",
+        f"= {floor / sim * 100:.0f} % of simulate")
+    ref = reference_rk4_10s(1 if args.quick else 2)
+    row("numpy reference model (RK4, same steps)", f"{ref * 1e3:.0f} ms",
+        f"simulate is {ref / sim:.0f}x faster")
+    ivp = solve_ivp_10s(1 if args.quick else 2)
+    row("scipy solve_ivp (DOP853, rtol 1e-10, own steps) on eq. (24)", f"{ivp * 1e3:.0f} ms",
+        f"{ivp / sim:.2f}x simulate's time (large steps: constant input)")
+    ivp1 = solve_ivp_10s(1, max_step=1e-3)
+    row("scipy solve_ivp (DOP853), max_step 1 ms", f"{ivp1 * 1e3:.0f} ms",
+        f"simulate is {ivp1 / sim:.0f}x faster")
+    rp_seconds = 1.0 if args.quick else 10.0
+    rp = rotorpy_seconds(rp_seconds, 1)
+    if rp is None:
+        row("RotorPy Multirotor, 10 s at 1 ms", "not installed", "pip install -e '.[bench]'")
+    else:
+        rp *= 10.0 / rp_seconds
+        ratio = rp / sim
+        row(f"RotorPy Multirotor, 10 s at 1 ms{' (1 s x 10)' if args.quick else ''}",
+            f"{rp * 1e3:.0f} ms",
+            f"simulate {ratio:.0f}x, batch {rp / inside:.0f}x faster; target >= 100x: "
+            f"{'met' if ratio >= TARGETS['rotorpy_ratio'] else 'NOT MET'}")
+    if not args.no_sweep:
+        n_flights = 200 if args.quick else 1000
+        embedded, dask = sweep_rows(n_flights)
+        if embedded is None:
+            row(f"sweep: {n_flights} flights", "not available", "")
+        else:
+            row(f"sweep: {n_flights} flights of 10 s at 10 ms, embedded", f"{embedded:.2f} s")
+            row("sweep: same on a 2-worker local Dask cluster", f"{dask:.2f} s",
+                "includes scheduling; workers load the library themselves")
+
+    print()
+    print(f"Measured on: {machine()}")
+    print()
+    print("| benchmark | result | note |")
+    print("| --- | --- | --- |")
+    for what, value, target in rows:
+        print(f"| {what.strip()} | {value} | {target} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
