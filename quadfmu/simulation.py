@@ -1,0 +1,424 @@
+"""`simulate`: run the Quadcopter FMU through fmpy and return a `Result`.
+
+It reads like its steps: check every option against the FMU's variable table (so a typo
+fails at once, before anything is built or loaded), make sure the FMU is built and current,
+instantiate it with its logger on, run it, and free it. Tables, files, arrays and constant
+speeds run in fmpy's own co-simulation loop (`fmpy.simulate_fmu` with an input signal); a
+callable is called once per communication step in a loop of ours over `FMU2Slave`.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import shutil
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from quadfmu import inputs
+from quadfmu import parameters as parameter_sets
+from quadfmu.errors import FMUError, OptionError, ParameterValueError, UnknownNameError
+from quadfmu.fmu import ensure_fmu, variable_table
+from quadfmu.result import FMUIdentity, Result
+
+FORMULATIONS = {"body": 1, "hybrid": 2}
+
+# More communication points than this is almost certainly a mistake (a step in µs over
+# minutes) and would fill memory; say so instead.
+MAX_POINTS = 10_000_000
+
+# The FMU's log categories that report refusals; logCalls (every call) stays off.
+_QUIET_CATEGORIES = ["logCalls"]
+
+
+def simulate(
+    rpm,
+    *,
+    stop_time: float = 5.0,
+    step: float = 0.01,
+    parameter_set: str | Path | parameter_sets.ParameterSet | None = None,
+    parameters: Mapping[str, float] | None = None,
+    formulation: str | int | None = None,
+    initial: Mapping[str, float] | None = None,
+    outputs: Iterable[str] | None = None,
+    interpolation: str = "linear",
+    fmu: str | Path | None = None,
+) -> Result:
+    """Simulates the quadcopter from t = 0 to `stop_time` and returns the Result.
+
+    rpm            rotor speeds n1..n4 in rpm: four numbers, a table of rows
+                   (t, n1, n2, n3, n4), the path of an fmpy input CSV, a (K, 4) array
+                   with one row per step, or a callable f(t, outputs) -> (n1, n2, n3, n4)
+                   (see quadfmu.inputs)
+    stop_time      s, > 0
+    step           communication step, s, > 0; the FMU integrates each step by RK4 in
+                   sub-steps no longer than its parameter internal_step
+    parameter_set  "paper" (the FMU's defaults), "os4", "crazyflie2", a TOML path, or a
+                   ParameterSet; None means the FMU's defaults
+    parameters     name -> value overriding the set, e.g. {"m": 1.2, "internal_step": 1e-4}
+    formulation    "body" (eq. 24) or "hybrid" (eq. 27), or 1 / 2; None: the FMU's default
+    initial        initial pose and velocities by output name (X Y Z [m], phi theta psi
+                   [rad], Xdot Ydot Zdot [m/s], p q r [rad/s]); unnamed ones start at 0
+    outputs        output names to record (default: all); n1..n4 are always recorded
+    interpolation  for tables and files: "linear" (fmpy's reading) or "hold"
+    fmu            path of the FMU; default dist/Quadcopter.fmu, rebuilt when stale
+    """
+    plan = check(rpm, stop_time=stop_time, step=step, parameter_set=parameter_set,
+                 parameters=parameters, formulation=formulation, initial=initial,
+                 outputs=outputs, interpolation=interpolation)
+    start_values, recorded, schedule = plan.start_values, plan.recorded, plan.schedule
+    stop_time, step = plan.stop_time, plan.step
+
+    model = _load_model(ensure_fmu(fmu))
+    grid = inputs.time_grid(stop_time, step)
+    with _Instance(model) as instance:
+        if isinstance(schedule, inputs.Controller):
+            time, table = _run_controller(instance, start_values, schedule.function, grid,
+                                          recorded)
+        else:
+            time, table = _run_fmpy(instance, start_values, schedule, grid, stop_time,
+                                    step, recorded)
+
+    used = model.default_parameters()
+    used.update({k: v for k, v in start_values.items() if k in used})
+    return Result(
+        time,
+        {name: table[:, j] for j, name in enumerate(recorded)},
+        units={name: model.units[name] for name in recorded},
+        parameters=used,
+        parameter_set=plan.parameter_set,
+        fmu=model.identity,
+        settings={
+            "start_time": 0.0,
+            "stop_time": stop_time,
+            "step": step,
+            "formulation": _formulation_name(used["formulation"]),
+            "input": schedule.describe(),
+            "interpolation": interpolation,
+            "initial": {k: v for k, v in start_values.items() if k in _initial_names()},
+        },
+    )
+
+
+# ---- checking the options (before the FMU is touched) ----------------------------------
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A run's options, checked: what simulate() hands to the FMU."""
+
+    stop_time: float
+    step: float
+    start_values: dict  # parameters and initial conditions, name -> value
+    parameter_set: str | None
+    recorded: tuple[str, ...]  # n1..n4, then the outputs to record
+    schedule: inputs.Schedule
+
+
+def check(
+    rpm,
+    *,
+    stop_time: float = 5.0,
+    step: float = 0.01,
+    parameter_set=None,
+    parameters: Mapping[str, float] | None = None,
+    formulation: str | int | None = None,
+    initial: Mapping[str, float] | None = None,
+    outputs: Iterable[str] | None = None,
+    interpolation: str = "linear",
+) -> Plan:
+    """Checks simulate()'s options against the FMU's variable table without building or
+    loading the FMU, and raises the error simulate() would raise."""
+    stop_time = _positive_time("stop_time", stop_time)
+    step = _positive_time("step", step)
+    if step > stop_time * (1 + inputs.TIME_RTOL):
+        raise OptionError(f"step = {step:g} s is longer than stop_time = {stop_time:g} s")
+    if stop_time / step > MAX_POINTS:
+        raise OptionError(
+            f"stop_time / step = {stop_time / step:.3g} communication points; more than "
+            f"{MAX_POINTS:g} is not supported: use a larger step"
+        )
+    start_values, set_name = _start_values(parameter_set, parameters, formulation, initial)
+    recorded = (*inputs.INPUT_NAMES, *_output_names(outputs))
+    schedule = inputs.schedule(rpm, interpolation=interpolation)
+    return Plan(stop_time, step, start_values, set_name, recorded, schedule)
+
+
+def _positive_time(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise OptionError(f"{name} must be a number of seconds, not {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be a number of seconds, not {value!r}") from None
+    if not math.isfinite(number) or number <= 0:
+        raise OptionError(f"{name} must be a positive, finite number of seconds, not {value!r}")
+    return number
+
+
+@lru_cache(maxsize=1)
+def _variables() -> dict[str, dict]:
+    return {v["name"]: v for v in variable_table()["variable"]}
+
+
+@lru_cache(maxsize=1)
+def _initial_names() -> tuple[str, ...]:
+    return tuple(name for name, v in _variables().items()
+                 if v["causality"] == "output" and v.get("initial") == "exact")
+
+
+@lru_cache(maxsize=1)
+def _all_outputs() -> tuple[str, ...]:
+    return tuple(name for name, v in _variables().items() if v["causality"] == "output")
+
+
+def output_names() -> tuple[str, ...]:
+    """Every output of the FMU, in its order."""
+    return _all_outputs()
+
+
+def _output_names(outputs: Iterable[str] | None) -> tuple[str, ...]:
+    if outputs is None:
+        return _all_outputs()
+    if isinstance(outputs, str):
+        outputs = [outputs]
+    chosen = []
+    for name in outputs:
+        if name in inputs.INPUT_NAMES:
+            continue  # always recorded
+        if name not in _all_outputs():
+            raise UnknownNameError("output", name, _all_outputs())
+        if name not in chosen:
+            chosen.append(name)
+    # Keep the FMU's order, whatever order they were asked in.
+    return tuple(n for n in _all_outputs() if n in chosen)
+
+
+def _formulation_value(formulation) -> int:
+    if isinstance(formulation, str):
+        key = formulation.strip().lower()
+        if key in FORMULATIONS:
+            return FORMULATIONS[key]
+        if key in ("1", "2"):
+            return int(key)
+    elif isinstance(formulation, int | float) and not isinstance(formulation, bool) \
+            and formulation in (1, 2):
+        return int(formulation)
+    raise OptionError(
+        f"formulation must be 'body' (1, eq. 24) or 'hybrid' (2, eq. 27), not {formulation!r}"
+    )
+
+
+def _formulation_name(value) -> str:
+    return {v: k for k, v in FORMULATIONS.items()}[int(value)]
+
+
+def _start_values(parameter_set, overrides, formulation, initial) -> tuple[dict, str | None]:
+    """Start values for the FMU (parameters, then initial conditions), all checked."""
+    values: dict[str, float] = {}
+    name = None
+    if parameter_set is not None:
+        chosen = parameter_sets.load(parameter_set)
+        values.update(chosen.values())
+        name = chosen.name
+    for key, value in (overrides or {}).items():
+        values[key] = parameter_sets.check_parameter_value(key, value)
+    if formulation is not None:
+        if "formulation" in (overrides or {}):
+            raise OptionError("formulation given twice: as an option and in parameters")
+        values["formulation"] = _formulation_value(formulation)
+    if "formulation" in values:
+        values["formulation"] = int(values["formulation"])
+    for key, value in (initial or {}).items():
+        if key not in _initial_names():
+            raise UnknownNameError("initial condition", key, _initial_names())
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ParameterValueError(f"initial {key} = {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise ParameterValueError(f"initial {key} = {number} is not a finite number")
+        values[key] = number
+    return values, name
+
+
+# ---- the FMU, loaded once per process ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Model:
+    path: Path
+    unzipdir: str
+    description: object  # fmpy.model_description.ModelDescription
+    identity: FMUIdentity
+    units: dict[str, str]
+    value_references: dict[str, int]
+    types: dict[str, str]
+
+    def default_parameters(self) -> dict[str, float]:
+        out = {}
+        for v in self.description.modelVariables:
+            if v.causality == "parameter":
+                out[v.name] = int(v.start) if v.type == "Integer" else float(v.start)
+        return out
+
+
+def _load_model(path: Path) -> _Model:
+    path = Path(path).resolve()
+    stat = path.stat()
+    return _load_model_cached(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=4)
+def _load_model_cached(path: str, mtime_ns: int, size: int) -> _Model:
+    from fmpy import extract, read_model_description
+
+    description = read_model_description(path, validate=False)
+    unzipdir = extract(path)
+    atexit.register(shutil.rmtree, unzipdir, ignore_errors=True)
+    variables = description.modelVariables
+    return _Model(
+        path=Path(path),
+        unzipdir=unzipdir,
+        description=description,
+        identity=FMUIdentity(
+            guid=description.guid,
+            path=path,
+            model_name=description.modelName,
+            fmi_version=description.fmiVersion,
+            generation_tool=description.generationTool or "",
+        ),
+        units={v.name: v.unit or "" for v in variables},
+        value_references={v.name: v.valueReference for v in variables},
+        types={v.name: v.type for v in variables},
+    )
+
+
+class _Instance:
+    """One FMU instance with its logger on, freed on exit; FMI call failures become
+    FMUError carrying the FMU's own messages."""
+
+    def __init__(self, model: _Model):
+        self.model = model
+        self.messages: list[str] = []
+        self.fmu = None
+
+    def _logger(self, env, instance_name, status, category, message):
+        if status >= 1:  # fmi2Warning and worse; logCalls is switched off anyway
+            self.messages.append(message.decode("utf-8", "replace"))
+
+    def __enter__(self) -> _Instance:
+        from fmpy.simulation import instantiate_fmu
+
+        try:
+            self.fmu = instantiate_fmu(self.model.unzipdir, self.model.description,
+                                       "CoSimulation", debug_logging=True,
+                                       logger=self._logger)
+            self.fmu.setDebugLogging(False, _QUIET_CATEGORIES)
+        except Exception as exc:
+            raise FMUError("fmi2Instantiate", self.messages or [str(exc)]) from None
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        if self.fmu is not None:
+            self.fmu.freeInstance()
+            self.fmu = None
+        if isinstance(exc, FMICallException):
+            raise FMUError(exc.function, self.messages or [str(exc)]) from None
+
+
+# ---- running ----------------------------------------------------------------------------
+
+
+def _run_fmpy(instance: _Instance, start_values: dict, schedule, grid, stop_time, step,
+              recorded) -> tuple[np.ndarray, np.ndarray]:
+    from fmpy import simulate_fmu
+
+    start = dict(start_values)
+    signal = None
+    if isinstance(schedule, inputs.Constant):
+        start.update(zip(inputs.INPUT_NAMES, schedule.rpm, strict=True))
+    else:
+        signal = schedule.signal(grid)
+    try:
+        result = simulate_fmu(
+            instance.model.unzipdir,
+            validate=True,  # with a model description given, this only checks start values
+            start_time=0.0,
+            stop_time=stop_time,
+            output_interval=step,
+            start_values=start,
+            input=signal,
+            output=list(recorded),
+            model_description=instance.model.description,
+            fmu_instance=instance.fmu,
+        )
+    except Exception as exc:
+        from fmpy.fmi1 import FMICallException
+
+        if isinstance(exc, FMICallException):
+            raise
+        raise FMUError("fmpy.simulate_fmu", [*instance.messages, str(exc)]) from None
+    table = np.column_stack([np.asarray(result[name], dtype=float) for name in recorded])
+    return np.asarray(result["time"], dtype=float), table
+
+
+def _run_controller(instance: _Instance, start_values: dict, function: Callable, grid,
+                    recorded) -> tuple[np.ndarray, np.ndarray]:
+    """Steps the FMU from communication point to communication point, asking `function`
+    for the rotor speeds at each. The rows follow fmpy's convention: the row at t_k holds
+    the outputs reached at t_k and the speeds applied over the step that ended there (at
+    t_0, the speeds applied over the first step)."""
+    import ctypes
+
+    fmu = instance.fmu
+    model = instance.model
+    vr = model.value_references
+    reals = {k: v for k, v in start_values.items() if model.types[k] == "Real"}
+    integers = {k: v for k, v in start_values.items() if model.types[k] == "Integer"}
+
+    outputs = _all_outputs()
+    names = (*inputs.INPUT_NAMES, *outputs)
+    position = {name: i for i, name in enumerate(names)}
+    columns = [position[name] for name in recorded]
+    read_refs = (ctypes.c_uint * len(names))(*(vr[n] for n in names))
+    read_values = (ctypes.c_double * len(names))()
+    input_refs = (ctypes.c_uint * 4)(*(vr[n] for n in inputs.INPUT_NAMES))
+    input_values = (ctypes.c_double * 4)()
+
+    def read() -> list[float]:
+        fmu.fmi2GetReal(fmu.component, read_refs, len(names), read_values)
+        return list(read_values)
+
+    def apply(t: float, row: list[float]) -> None:
+        rpm = inputs.check_controller_output(
+            function(t, dict(zip(outputs, row[4:], strict=True))), t)
+        input_values[:] = rpm
+        fmu.fmi2SetReal(fmu.component, input_refs, 4, input_values)
+
+    fmu.setupExperiment(startTime=float(grid[0]), stopTime=float(grid[-1]))
+    if reals:
+        fmu.setReal([vr[k] for k in reals], list(reals.values()))
+    if integers:
+        fmu.setInteger([vr[k] for k in integers], [int(v) for v in integers.values()])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+    rows = np.empty((len(grid), len(recorded)))
+    apply(float(grid[0]), read())
+    rows[0] = [read()[c] for c in columns]
+    for k in range(1, len(grid)):
+        fmu.doStep(currentCommunicationPoint=float(grid[k - 1]),
+                   communicationStepSize=float(grid[k] - grid[k - 1]))
+        row = read()
+        rows[k] = [row[c] for c in columns]
+        if k < len(grid) - 1:
+            apply(float(grid[k]), row)
+    fmu.terminate()
+    return grid.copy(), rows
