@@ -1,0 +1,528 @@
+"""The `quadfmu` command (also `python -m quadfmu`).
+
+    quadfmu build                         build dist/Quadcopter.fmu
+    quadfmu simulate --case 2 --output run.csv
+    quadfmu paper --out paper-out         Table 1's cases, Figures 5-14, report.md/.html
+    quadfmu info                          the FMU's variables, units, parameters
+    quadfmu view ...                      the viewer (the `viewer` extra)
+
+Bad input ends in one line on stderr, ``quadfmu: error: ...``, and exit status 2; a run
+that fails (the FMU refuses, the build fails, a file cannot be written) exits with 1.
+Progress goes to stderr, results to stdout or files.
+
+The viewer is another package (viewer/), reached only through three names, imported when
+used: ``viewer.cli.add_view_arguments(parser)`` defines the arguments of `quadfmu view`,
+``viewer.cli.run_view(args, result_loader)`` runs it, and ``viewer.rerun_export.write_rrd
+(result, path)`` writes `simulate --rrd`. `result_loader` is `load_result` below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from quadfmu import paper
+from quadfmu.errors import QuadFMUError
+from quadfmu.fmu import FMUBuildError
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+VIEWER_HINT = "install the viewer extra: pip install -e '.[viewer]'"
+
+
+class UsageError(QuadFMUError, ValueError):
+    """Command-line arguments argparse (or a check of ours) rejects."""
+
+
+class ViewerUnavailableError(QuadFMUError, RuntimeError):
+    """The viewer package is missing, fails to import, or lacks the names quadfmu calls."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: no usage dump, a pointer to --help instead."""
+
+    def error(self, message: str):
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def _progress(args):
+    """A function printing `quadfmu: <message>` to stderr, or doing nothing with --quiet."""
+    if getattr(args, "quiet", False):
+        return lambda message: None
+    return lambda message: print(f"quadfmu: {message}", file=sys.stderr, flush=True)
+
+
+# ---- shared argument parsing --------------------------------------------------------------
+
+
+def _name_value(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name.strip()}={value!r}: not a number") from None
+    return name.strip(), number
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a positive number of seconds")
+    return value
+
+
+def _ensure_fmu(args, progress):
+    """The FMU to run: --fmu as given, else dist/Quadcopter.fmu, built first if stale."""
+    from quadfmu import fmu
+
+    if getattr(args, "fmu", None):
+        return fmu.ensure_fmu(args.fmu)
+    if not os.environ.get("QUADFMU_FMU") and fmu.is_stale(fmu.DEFAULT_FMU):
+        progress(f"building {fmu.DEFAULT_FMU} (missing or older than its sources)")
+        fmu.build(fmu.DEFAULT_FMU)
+    return fmu.ensure_fmu()
+
+
+def load_result(source=None, /, **options):
+    """The result loader handed to the viewer. ``load_result(2)``: Table 1's case 2,
+    simulated; ``load_result("run.csv")``: a result read back with its metadata (see
+    quadfmu.read_csv); ``load_result(rpm=..., stop_time=...)``: any run of quadfmu.simulate
+    (``case=N`` also works there)."""
+    if isinstance(source, int) and not isinstance(source, bool):
+        options["case"] = source
+    elif source is not None:
+        from quadfmu.result import read_csv
+
+        return read_csv(source)
+    from quadfmu.simulation import simulate
+
+    case = options.pop("case", None)
+    if case is not None:
+        options["rpm"] = _case_rpm(case)
+    rpm = options.pop("rpm", None)
+    return simulate(rpm, **options)
+
+
+def _case_rpm(case) -> tuple[float, ...]:
+    try:
+        return paper.CASES[int(case)]
+    except (KeyError, TypeError, ValueError):
+        raise UsageError(f"case must be one of {', '.join(map(str, paper.CASES))}, "
+                         f"not {case!r}") from None
+
+
+# ---- build --------------------------------------------------------------------------------
+
+
+def _add_build(sub):
+    p = sub.add_parser(
+        "build", help="build the FMU from fmu_src/",
+        formatter_class=_Formatter,
+        description="Build the Quadcopter FMI 2.0 co-simulation FMU from fmu_src/ "
+                    "(the same as python build_fmu.py).",
+        epilog="examples:\n"
+               "  quadfmu build\n"
+               "  quadfmu build --output /tmp/Quadcopter.fmu --cc clang\n",
+    )
+    p.add_argument("--output", "-o", type=Path, default=None,
+                   help="where to write the FMU (default: dist/Quadcopter.fmu)")
+    p.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=_run_build)
+
+
+def _run_build(args) -> int:
+    from fmpy import read_model_description
+
+    from quadfmu import fmu
+
+    progress = _progress(args)
+    output = args.output or fmu.DEFAULT_FMU
+    output.parent.mkdir(parents=True, exist_ok=True)
+    progress(f"building {output}")
+    started = time.perf_counter()
+    path = fmu.build(output, cc=args.cc)
+    guid = read_model_description(str(path), validate=False).guid
+    print(f"wrote {path} (GUID {guid}) in {time.perf_counter() - started:.1f} s")
+    return 0
+
+
+# ---- simulate -----------------------------------------------------------------------------
+
+_SUMMARY = ("X", "Y", "Z", "phi", "theta", "psi", "U1", "U2", "U3", "U4")
+
+
+def _add_simulate(sub):
+    cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
+                      for c, rpm in paper.CASES.items())
+    p = sub.add_parser(
+        "simulate", help="simulate a Table 1 case, constant rpm or an input file",
+        formatter_class=_Formatter,
+        description="Simulate the quadcopter and write the result as CSV (and the "
+                    "metadata as CSV.json). Without --output, print the final state.\n"
+                    f"Table 1 cases (n1 n2 n3 n4 in rpm): {cases}.",
+        epilog="examples:\n"
+               "  quadfmu simulate --case 2\n"
+               "  quadfmu simulate --case 3 --stop-time 5 --output run.csv\n"
+               "  quadfmu simulate --rpm 3760 3759 3760 3761 --param m=1.2 --formulation hybrid\n"
+               "  quadfmu simulate --rpm 1946 1946 1946 1946 --param-set os4 --plot plots/\n"
+               "  quadfmu simulate --input-file rpm.csv --hold --output run.csv\n"
+               "  quadfmu simulate --case 1 --initial Z=10 --initial psi=0.5 --output -\n"
+               "\n"
+               "The input file is the CSV fmpy reads with `fmpy simulate --input-file`:\n"
+               '  "time","n1","n2","n3","n4"\n'
+               "  0,3760,3760,3760,3760\n"
+               "  1,3760,3759,3760,3761\n"
+               "read with linear interpolation (a repeated time is a step), or held "
+               "with --hold.\n",
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--case", type=int, choices=sorted(paper.CASES),
+                        help="a case of the paper's Table 1")
+    source.add_argument("--rpm", type=float, nargs=4, metavar=("N1", "N2", "N3", "N4"),
+                        help="constant rotor speeds, rpm")
+    source.add_argument("--input-file", type=Path, metavar="CSV",
+                        help="rotor speeds over time, fmpy's input-file format")
+    p.add_argument("--hold", action="store_true",
+                   help="hold each row of --input-file until the next (default: linear)")
+    p.add_argument("--stop-time", type=_seconds, default=5.0, metavar="S",
+                   help="end of the run, s (default 5)")
+    p.add_argument("--step", type=_seconds, default=0.01, metavar="H",
+                   help="communication step, s (default 0.01)")
+    p.add_argument("--param-set", metavar="NAME|TOML",
+                   help="vehicle parameters: paper (default), os4, crazyflie2 or a TOML file")
+    p.add_argument("--param", type=_name_value, action="append", default=[],
+                   metavar="NAME=VALUE",
+                   help="override one parameter (repeatable), e.g. m=1.2, internal_step=1e-4")
+    p.add_argument("--formulation", choices=("body", "hybrid", "1", "2"),
+                   help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
+    p.add_argument("--initial", type=_name_value, action="append", default=[],
+                   metavar="NAME=VALUE",
+                   help="initial pose or velocity (repeatable), e.g. Z=10, psi=0.5 (rad)")
+    p.add_argument("--outputs", metavar="NAMES",
+                   help="comma-separated outputs to record (default: all)")
+    p.add_argument("--output", "-o", metavar="CSV",
+                   help="write the result to this CSV ('-' for stdout)")
+    p.add_argument("--plot", type=Path, metavar="DIR",
+                   help="write position, attitude, controls and rotor-speed plots as PNG")
+    p.add_argument("--rrd", type=Path, metavar="PATH",
+                   help="write a rerun recording (needs the viewer extra)")
+    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=_run_simulate)
+
+
+def _run_simulate(args) -> int:
+    from quadfmu.simulation import check, simulate
+
+    progress = _progress(args)
+    if args.hold and args.input_file is None:
+        raise UsageError("--hold applies to --input-file only")
+    if args.case is not None:
+        rpm = paper.CASES[args.case]
+    elif args.rpm is not None:
+        rpm = tuple(args.rpm)
+    else:
+        rpm = args.input_file
+    outputs = None
+    if args.outputs:
+        outputs = [n.strip() for n in args.outputs.split(",") if n.strip()]
+    options = dict(
+        stop_time=args.stop_time, step=args.step, parameter_set=args.param_set,
+        parameters=dict(args.param) or None, formulation=args.formulation,
+        initial=dict(args.initial) or None, outputs=outputs,
+        interpolation="hold" if args.hold else "linear",
+    )
+    # Check everything the API checks before the (possibly slow) build.
+    check(rpm, **options)
+    fmu_path = _ensure_fmu(args, progress)
+    steps = args.stop_time / args.step
+    if steps > 20_000:
+        progress(f"simulating {steps:.0f} communication steps")
+    started = time.perf_counter()
+    result = simulate(rpm, fmu=fmu_path, **options)
+    elapsed = time.perf_counter() - started
+
+    if args.output == "-":
+        sys.stdout.write(_csv_text(result))
+    elif args.output:
+        out = Path(args.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        result.to_csv(out)
+        progress(f"wrote {out} ({len(result)} rows) and {out.name}.json in {elapsed:.2f} s")
+    if args.plot:
+        from quadfmu.plots import write_run_figures
+
+        paths = write_run_figures(result, args.plot)
+        progress(f"wrote {len(paths)} plots to {args.plot}")
+    if args.rrd:
+        _write_rrd(result, args.rrd)
+        progress(f"wrote {args.rrd}")
+    if args.output != "-":
+        _print_summary(result)
+    return 0
+
+
+def _csv_text(result) -> str:
+    columns = ["time", *result.values]
+    lines = [",".join(f'"{c}"' for c in columns)]
+    rows = zip(result.time.tolist(), *(a.tolist() for a in result.values.values()),
+               strict=True)
+    lines += [",".join(map(repr, row)) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _print_summary(result) -> None:
+    final = result.final()
+    print(f"t = {final['time']:g} s ({len(result)} points, {result.settings['input']}, "
+          f"formulation {result.settings['formulation']}, "
+          f"parameter set {result.parameter_set or 'FMU defaults'})")
+    for name in _SUMMARY:
+        if name not in final:
+            continue
+        value, unit = final[name], result.units.get(name, "")
+        if name in ("phi", "theta", "psi"):
+            value, unit = math.degrees(value), "deg"
+        print(f"  {name:<6} {value: .6g} {unit}")
+
+
+def _write_rrd(result, path: Path) -> None:
+    module = _import_viewer("viewer.rerun_export")
+    write_rrd = getattr(module, "write_rrd", None)
+    if write_rrd is None:
+        raise ViewerUnavailableError(
+            f"viewer.rerun_export has no write_rrd(result, path); {VIEWER_HINT}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_rrd(result, path)
+
+
+# ---- paper --------------------------------------------------------------------------------
+
+
+def _add_paper(sub):
+    p = sub.add_parser(
+        "paper", help="the paper's four cases: Figures 5-14 and a report",
+        formatter_class=_Formatter,
+        description="Run the four cases of Table 1 and write the paper's Figures 5 to 14 "
+                    "(fig05_U1.png ... fig14_psi.png: one curve per case, solid, medium "
+                    "dashed, short dashed, dash-dotted; the paper's polynomial fit dotted), "
+                    "figures.json, and report.md / report.html with simulated values "
+                    "against the fits at t = 1..5 s.",
+        epilog="examples:\n"
+               "  quadfmu paper --out paper-out\n"
+               "  quadfmu paper --out /tmp/hybrid --formulation hybrid --check\n",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="directory to write into (created if missing)")
+    p.add_argument("--param-set", metavar="NAME|TOML",
+                   help="vehicle parameters (default: the paper set)")
+    p.add_argument("--formulation", choices=("body", "hybrid", "1", "2"),
+                   help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
+    p.add_argument("--check", action="store_true",
+                   help="exit with status 1 when a fit is missed inside its window")
+    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=_run_paper)
+
+
+def _run_paper(args) -> int:
+    from quadfmu import parameters
+    from quadfmu.report import write_report
+
+    progress = _progress(args)
+    started = time.perf_counter()
+    if args.param_set is not None:
+        parameters.load(args.param_set)  # a bad name fails before anything is written
+    if args.out.exists() and not args.out.is_dir():
+        raise UsageError(f"--out {args.out}: exists and is not a directory")
+    fmu_path = _ensure_fmu(args, progress)
+    report = write_report(args.out, parameter_set=args.param_set,
+                          formulation=args.formulation, fmu=fmu_path, progress=progress)
+    held = [r for r in report.rows if r.in_window]
+    passed = sum(bool(r.within_tolerance) for r in held)
+    print(f"wrote {len(report.figures)} figures, {report.markdown.name} and "
+          f"{report.html.name} to {report.directory} in {time.perf_counter() - started:.1f} s")
+    print(f"{passed} of {len(held)} comparisons with the paper's fits within tolerance")
+    if args.check and passed != len(held):
+        print("quadfmu: error: some simulated values miss the paper's fits (see report.md)",
+              file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+# ---- info ---------------------------------------------------------------------------------
+
+
+def _add_info(sub):
+    p = sub.add_parser(
+        "info", help="the FMU's variables, units, parameters and capabilities",
+        formatter_class=_Formatter,
+        description="Print what the built FMU declares (read from its modelDescription.xml "
+                    "by fmpy), and the parameter sets with their hover rotor speed.",
+        epilog="examples:\n"
+               "  quadfmu info\n"
+               "  quadfmu info --fmu /tmp/Quadcopter.fmu\n",
+    )
+    p.add_argument("--fmu", type=Path, help="the FMU to describe (default: dist/Quadcopter.fmu)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=_run_info)
+
+
+def _run_info(args) -> int:
+    from fmpy import read_model_description
+
+    from quadfmu import parameters
+
+    path = _ensure_fmu(args, _progress(args))
+    md = read_model_description(str(path), validate=False)
+    cs = md.coSimulation
+    print(f"{md.modelName}: {md.description}")
+    print(f"  file            {path}")
+    print(f"  GUID            {md.guid}")
+    print(f"  FMI             {md.fmiVersion} co-simulation, model identifier "
+          f"{cs.modelIdentifier}")
+    print(f"  generated by    {md.generationTool} ({md.generationDateAndTime or 'no date'})")
+    flags = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate",
+             "canSerializeFMUstate", "canInterpolateInputs", "canBeInstantiatedOnlyOncePerProcess",
+             "needsExecutionTool", "providesDirectionalDerivative")
+    print("  capabilities    " + ", ".join(
+        f"{name}={'yes' if getattr(cs, name, False) else 'no'}" for name in flags))
+    de = md.defaultExperiment
+    if de is not None:
+        print(f"  default run     start {de.startTime} s, stop {de.stopTime} s, "
+              f"step {de.stepSize} s")
+    print()
+    groups = (("inputs", "input"), ("outputs", "output"), ("parameters", "parameter"))
+    for title, causality in groups:
+        variables = [v for v in md.modelVariables if v.causality == causality]
+        print(f"{title} ({len(variables)}):")
+        for v in variables:
+            unit = v.unit or ("" if v.type == "Real" else v.type)
+            start = f"start {v.start}" if v.start is not None else v.initial or ""
+            print(f"  {v.name:<14} {unit:<8} {start:<24} {v.description or ''}")
+        print()
+    print("parameter sets:")
+    for name in parameters.available():
+        s = parameters.load(name)
+        print(f"  {name:<11} hover {s.hover_rpm:8.1f} rpm  {s.title}")
+    return 0
+
+
+# ---- view (the viewer package) ------------------------------------------------------------
+
+
+def _import_viewer(module: str):
+    try:
+        return importlib.import_module(module)
+    except Exception as exc:  # a missing package, or one of its dependencies
+        reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        raise ViewerUnavailableError(
+            f"the viewer is not available ({reason}); {VIEWER_HINT}") from None
+
+
+def _add_view(sub, *, load: bool):
+    description = "Show a run in the 3-D viewer (the viewer/ package, `viewer` extra)."
+    p = sub.add_parser("view", help="show a run in the 3-D viewer (needs the viewer extra)",
+                       formatter_class=_Formatter, description=description,
+                       epilog="examples:\n  quadfmu view --help   (the viewer's own options)\n")
+    if not load:
+        return
+    module = _import_viewer("viewer.cli")
+    add_arguments = getattr(module, "add_view_arguments", None)
+    run_view = getattr(module, "run_view", None)
+    if add_arguments is None or run_view is None:
+        raise ViewerUnavailableError("viewer.cli lacks add_view_arguments(parser) or "
+                        f"run_view(args, result_loader); {VIEWER_HINT}")
+    add_arguments(p)
+    p.set_defaults(run=lambda args: run_view(args, load_result) or 0)
+
+
+def _wants_view(argv: list[str]) -> bool:
+    words = [a for a in argv if not a.startswith("-")]
+    return bool(words) and words[0] == "view"
+
+
+# ---- main ---------------------------------------------------------------------------------
+
+
+def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="quadfmu",
+        formatter_class=_Formatter,
+        description="The '+' quadcopter of Benić, Piljek and Kotarski (2016) as an FMI 2.0 "
+                    "co-simulation FMU: build it, simulate it, reproduce the paper.",
+        epilog="examples:\n"
+               "  quadfmu paper --out paper-out          # the paper's Figures 5-14 + report\n"
+               "  quadfmu simulate --case 2 --output run.csv\n"
+               "  quadfmu info\n"
+               "  fmpy simulate dist/Quadcopter.fmu --start-values n2 3759 n4 3761\n"
+               "\n"
+               "Run 'quadfmu COMMAND --help' for a command's options.",
+    )
+    sub = parser.add_subparsers(title="commands", metavar="COMMAND")
+    _add_build(sub)
+    _add_simulate(sub)
+    _add_paper(sub)
+    _add_info(sub)
+    _add_view(sub, load=load_viewer)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser(load_viewer=_wants_view(argv))
+        args = parser.parse_args(argv)
+        run = getattr(args, "run", None)
+        if run is None:
+            raise UsageError("no command given: use build, simulate, paper, info or view "
+                             "(see 'quadfmu --help')")
+        return int(run(args) or 0)
+    except (ValueError, QuadFMUError) as exc:
+        _error(exc)
+        return EXIT_FAILED if isinstance(exc, RuntimeError) else EXIT_BAD_INPUT
+    except FMUBuildError as exc:
+        # A build error carries the compiler's output: keep it, after the one-line summary.
+        lines = str(exc).splitlines() or [""]
+        _error(lines[0])
+        for line in lines[1:]:
+            print(f"  {line}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        name = getattr(exc, "filename", None)
+        _error(f"{exc.strerror}: {name}" if name and exc.strerror else exc)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("quadfmu: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if os.environ.get("QUADFMU_DEBUG"):
+            raise
+        _error(f"internal error: {type(exc).__name__}: {exc} "
+               "(set QUADFMU_DEBUG=1 for the traceback)")
+        return 3
+
+
+def _error(message) -> None:
+    """`quadfmu: error: <message>` on one line of stderr."""
+    text = " ".join(str(message).split())
+    print(f"quadfmu: error: {text}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
