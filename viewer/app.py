@@ -149,6 +149,23 @@ def serve_live(
     return 0
 
 
+def _record_camera(serializer, look_at, offset) -> bool:
+    """Records a camera move that follows the vehicle; False where this viser lacks the
+    hook. The serializer records what the server broadcasts, and a server broadcasts no
+    per-client camera, so the move is inserted as the message a client camera gets (a
+    private part of viser 1.x, hence the fallback to the whole-run view)."""
+    try:
+        from viser import _messages
+
+        look_at = tuple(float(x) for x in look_at)
+        position = tuple(float(x) for x in np.asarray(look_at) + offset)
+        serializer._insert_message(_messages.SetCameraPositionMessage(position))
+        serializer._insert_message(_messages.SetCameraLookAtMessage(look_at))
+    except (ImportError, AttributeError, TypeError):
+        return False
+    return True
+
+
 def export_run(
     trajectory: Trajectory,
     parameters: Mapping[str, float],
@@ -159,20 +176,24 @@ def export_run(
     """Writes the run as viser's scene recording: `.html` a standalone page that plays it
     (the viser client and the scene in one file), anything else the `.viser` binary that
     viser's client loads. The rotor speeds, controls and attitude are not in the
-    recording (the GUI panel is not serialized); the 3D scene is."""
+    recording (the GUI panel is not serialized); the 3D scene is, with the camera
+    following the vehicle."""
     path = Path(path)
     server = start_server("127.0.0.1", 0)
     try:
         scene = QuadScene(server, parameters=parameters)
         positions = trajectory.positions()
         scene.set_path(positions)
-        scene.frame_camera(positions)
+        scene.frame_camera(positions)  # what a viewer of the file sees if it cannot follow
         serializer = server.get_scene_serializer()
+        follow = True
         t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
         n_frames = int(np.floor((t_end - t0) * frame_rate + 1e-9)) + 1
         for k in range(n_frames):
             i = trajectory.index_at(t0 + k / frame_rate)
             scene.show(trajectory.sample(i), positions[: i + 1])
+            if follow:
+                follow = _record_camera(serializer, positions[i], scene.camera_offset)
             serializer.insert_sleep(1.0 / frame_rate)
         if path.suffix.lower() in (".html", ".htm"):
             data = serializer.as_html().encode("utf-8")

@@ -233,7 +233,7 @@ class QuadScene:
         extent = max(float(np.max(hi - lo)), 8.0 * self.arm_length)
         offset = np.array([-0.55, -1.0, 0.55]) * (1.1 * extent + 1.0)
         self.follow = False
-        self._set_initial_camera(centre, offset)
+        self.aim_initial_camera(centre, offset)
         for client in self.server.get_clients().values():
             self._aim(client, centre, offset)
 
@@ -242,10 +242,10 @@ class QuadScene:
         position = np.asarray(position, dtype=float)
         self.follow = True
         self._placed.clear()
-        self._set_initial_camera(position, self.camera_offset)
+        self.aim_initial_camera(position, self.camera_offset)
         self._track(position)
 
-    def _set_initial_camera(self, look_at, offset) -> None:
+    def aim_initial_camera(self, look_at, offset) -> None:
         look_at = np.asarray(look_at, dtype=float)
         camera = self.server.initial_camera
         camera.look_at = tuple(look_at)

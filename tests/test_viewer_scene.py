@@ -1,0 +1,395 @@
+"""The viser scene, playback, live flight and `quadfmu view` as a user runs it.
+
+Server-side: scene nodes and their poses, pose updates reaching a real websocket client,
+live mode reacting to a slider; plus the mixer, the trajectory sources and the CLI as a
+subprocess. Browser rendering is in test_viewer_browser.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+viser = pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
+
+from quadfmu import reference  # noqa: E402
+from quadfmu.paper import CASES  # noqa: E402
+from viewer import app  # noqa: E402
+from viewer.cli import add_view_arguments, run_view  # noqa: E402
+from viewer.frames import CCW, CW, SPIN_COLOURS, quaternion_from_euler, rotate  # noqa: E402
+from viewer.live import LiveFlight  # noqa: E402
+from viewer.mixer import controls_from_rpm, rpm_from_controls, thrust_per_rotor  # noqa: E402
+from viewer.playback import Player  # noqa: E402
+from viewer.scene import QuadScene  # noqa: E402
+from viewer.trajectory import (  # noqa: E402
+    Trajectory,
+    TrajectoryError,
+    from_result,
+    load_parameter_set,
+    read_csv,
+    simulate_with_fmpy,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+PARAMS = load_parameter_set("paper")
+# Poses travel as float32 on the wire and in viser's handles: 1e-6 relative is float32's
+# resolution (~6e-8) with margin.
+POSE_RTOL, POSE_ATOL = 1e-6, 1e-6
+
+
+@pytest.fixture(scope="module")
+def case2(fmu_path):
+    return simulate_with_fmpy(CASES[2], parameters=PARAMS, fmu_path=fmu_path, label="case 2")
+
+
+@pytest.fixture
+def server():
+    s = app.start_server("127.0.0.1", 0)
+    yield s
+    app.stop_server(s)
+
+
+# -- the paper's controls -------------------------------------------------------------------
+def test_mixer_matches_reference_controls_and_inverts_them():
+    rpm = np.array([3759.0, 3761.5, 3758.0, 3762.0])
+    ours = controls_from_rpm(rpm, b=PARAMS["b"], l=PARAMS["l"], d=PARAMS["d"])
+    oracle = reference.controls(reference.omega_from_rpm(rpm), PARAMS)
+    # Same four sums of squares in double precision: agreement to rounding.
+    np.testing.assert_allclose(ours, np.asarray(oracle, dtype=float), rtol=1e-12, atol=1e-15)
+    back = rpm_from_controls(ours, b=PARAMS["b"], l=PARAMS["l"], d=PARAMS["d"])
+    assert back.feasible
+    # The inverse squares and roots again: 1e-9 rpm is far below any slider step.
+    np.testing.assert_allclose(back.rpm, rpm, atol=1e-9)
+
+
+def test_mixer_reports_unreachable_controls_instead_of_hiding_them():
+    # A roll torque far larger than the thrust allows needs rotor 2 to spin backwards.
+    mix = rpm_from_controls((1.0, 0.5, 0.0, 0.0), b=PARAMS["b"], l=PARAMS["l"], d=PARAMS["d"])
+    assert not mix.feasible
+    assert mix.omega_squared[1] < 0 and mix.rpm[1] == 0.0
+    assert all(w2 >= 0 for i, w2 in enumerate(mix.omega_squared) if i != 1)
+
+
+def test_quaternion_from_euler_is_the_rotation_of_eq_7():
+    phi, theta, psi = 0.3, -0.2, 1.1
+    R = reference.rotation_matrix(phi, theta, psi)
+    q = quaternion_from_euler(phi, theta, psi)
+    # Both are closed-form double-precision expressions of the same rotation.
+    np.testing.assert_allclose(rotate(q, np.eye(3)), R.T, atol=1e-12)
+
+
+# -- trajectories from any source ----------------------------------------------------------
+def test_from_result_takes_items_attributes_and_fmpy_results(case2):
+    class ByAttribute:
+        time = case2.time
+        parameters = {"l": {"value": 0.3, "unit": "m"}}
+
+        def __getattr__(self, name):
+            try:
+                return case2.values[name]
+            except KeyError:
+                raise AttributeError(name) from None
+
+    by_item = {"time": case2.time, **{n: case2[n] for n in ("X", "Y", "Z", "qw", "qx", "qy", "qz")}}
+    for source in (ByAttribute(), by_item):
+        t = from_result(source)
+        np.testing.assert_array_equal(t["Y"], case2["Y"])
+        np.testing.assert_array_equal(t["qx"], case2["qx"])
+    assert from_result(ByAttribute()).parameters["l"] == 0.3
+    assert not from_result(by_item).has("n1")  # absent rotor speeds stay absent
+
+
+def test_read_csv_takes_quadfmu_columns_with_or_without_rpm(tmp_path, case2):
+    names = ["time", "X", "Y", "Z", "phi", "theta", "psi", "qw", "qx", "qy", "qz", "U1"]
+    path = tmp_path / "run.csv"
+    rows = np.column_stack([case2[n] for n in names])
+    header = ",".join(f'"{n}"' for n in names)
+    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt="%.17g")
+    t = read_csv(path)
+    assert len(t) == len(case2) and not t.has("n1", "n2", "n3", "n4")
+    np.testing.assert_array_equal(t["Y"], case2["Y"])  # %.17g round-trips doubles exactly
+
+    with_rpm = tmp_path / "rpm.csv"
+    cols = ["time", "X", "Y", "Z", "phi [deg]", "theta [deg]", "psi [deg]", "n1", "n2", "n3", "n4"]
+    data = np.column_stack(
+        [case2[n] for n in ("time", "X", "Y", "Z")]
+        + [np.degrees(case2[n]) for n in ("phi", "theta", "psi")]
+        + [case2[n] for n in ("n1", "n2", "n3", "n4")]
+    )
+    np.savetxt(with_rpm, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+    t = read_csv(with_rpm)
+    assert t.has("n1", "n2", "n3", "n4")
+    # Degrees back to radians: one multiplication each way, a few ulps.
+    np.testing.assert_allclose(t["phi"], case2["phi"], rtol=1e-12, atol=1e-15)
+    # No quaternion columns: the attitude comes from the angles by eq. 7.
+    np.testing.assert_allclose(t.quaternions(), case2.quaternions(), atol=1e-9)
+
+
+def test_read_csv_names_the_bad_line_and_column(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_text("time,X,Y,Z,phi,theta,psi\n0,0,0,0,0,0,0\n0.01,0,zero,0,0,0,0\n")
+    with pytest.raises(TrajectoryError, match=r"line 3, column 3 \(Y\)"):
+        read_csv(path)
+
+
+# -- the scene -------------------------------------------------------------------------------
+def test_scene_has_the_paper_frames_and_rotors(server):
+    scene = QuadScene(server, parameters=PARAMS)
+    get = server.scene.get_handle_by_name
+    for name in ("/earth", "/earth/ground", "/trail", "/path", "/vehicle", "/vehicle/arm_x",
+                 "/vehicle/arm_y", "/vehicle/hub"):
+        assert get(name) is not None, name
+    l = PARAMS["l"]  # noqa: E741
+    expected = {1: ((l, 0, 0), CCW), 2: ((0, -l, 0), CW), 3: ((-l, 0, 0), CCW), 4: ((0, l, 0), CW)}
+    for number, (centre, spin) in expected.items():
+        rotor = get(f"/vehicle/rotor_{number}")
+        np.testing.assert_allclose(rotor.position[:2], centre[:2], atol=1e-6)
+        assert tuple(rotor.color) == SPIN_COLOURS[spin]
+        for child in ("spin", "thrust", "label"):
+            assert get(f"/vehicle/rotor_{number}/{child}") is not None
+        assert get(f"/vehicle/rotor_{number}/label").text == str(number)
+    assert SPIN_COLOURS[CCW] != SPIN_COLOURS[CW]
+    assert scene.vehicle is get("/vehicle")
+
+
+def test_playback_puts_the_vehicle_at_each_sample(server, case2):
+    scene = QuadScene(server, parameters=PARAMS)
+    player = Player(server, scene, case2, playing=False)
+    for t in (0.0, 1.0, 2.5, 5.0):
+        player.seek(t)
+        i = case2.index_at(t)
+        vehicle = server.scene.get_handle_by_name("/vehicle")
+        np.testing.assert_allclose(vehicle.position, case2.positions()[i], rtol=POSE_RTOL,
+                                   atol=POSE_ATOL)
+        np.testing.assert_allclose(vehicle.wxyz, case2.quaternions()[i], rtol=POSE_RTOL,
+                                   atol=POSE_ATOL)
+        # The trail runs from the start to the vehicle.
+        trail = server.scene.get_handle_by_name("/trail").points
+        np.testing.assert_allclose(trail[-1, 1], case2.positions()[i], atol=1e-5)
+        # Thrust arrows are b·ω² long, times the scene's scale; rotor 4 > rotor 2 in case 2.
+        lengths = [server.scene.get_handle_by_name(f"/vehicle/rotor_{k}/thrust").points[0, 1, 2]
+                   for k in (1, 2, 3, 4)]
+        f = thrust_per_rotor([case2[n][i] for n in ("n1", "n2", "n3", "n4")], PARAMS["b"])
+        np.testing.assert_allclose(lengths, f * scene.thrust_scale, rtol=1e-6)
+        assert lengths[3] > lengths[1]
+        text = player.readouts.markdown.content
+        assert f"{case2.time[i]:.2f} s" in text
+        assert f"{math.degrees(case2['phi'][i]):.2f}" in text
+        assert "3761.0" in text and "3759.0" in text
+
+
+def test_playback_clock_plays_pauses_loops_and_scrubs(server, case2):
+    scene = QuadScene(server, parameters=PARAMS)
+    player = Player(server, scene, case2, playing=False, speed=4.0)
+    player.play()
+    time.sleep(0.25)
+    t = player.now()
+    # 4× real time for 0.25 s is 1 s of the run; the slack covers a busy 2-core machine.
+    assert 0.7 < t < 2.0
+    player.pause()
+    frozen = player.now()
+    time.sleep(0.1)
+    assert player.now() == frozen
+    player.seek(4.99)
+    player.play()
+    time.sleep(0.1)
+    player.tick()  # past the end: loops to the start
+    assert player.now() < 1.0 and player.playing
+    player.loop_checkbox.value = False
+    player.seek(4.99)
+    time.sleep(0.1)
+    player.tick()
+    assert not player.playing and player.now() == pytest.approx(case2.time[-1])
+
+
+def _decode_viser_frame(data: bytes) -> list[dict]:
+    """viser's wire format: sizes of the msgpack payload, zstd-compressed msgpack, buffers."""
+    import msgspec
+    import zstandard
+
+    inner_size = int.from_bytes(data[0:8], "little")
+    compressed_size = int.from_bytes(data[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(
+        data[16 : 16 + compressed_size], max_output_size=inner_size
+    )
+    return msgspec.msgpack.decode(inner)["messages"]
+
+
+def test_pose_updates_reach_a_websocket_client(server, case2):
+    from websockets.sync.client import connect
+
+    scene = QuadScene(server, parameters=PARAMS)
+    player = Player(server, scene, case2, playing=False)
+    url = f"ws://127.0.0.1:{server.get_port()}"
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10) as ws:
+        deadline = time.monotonic() + 10
+
+        def messages():
+            while time.monotonic() < deadline:
+                frame = ws.recv(timeout=max(deadline - time.monotonic(), 0.1))
+                yield from _decode_viser_frame(frame)
+
+        # First the server replays the scene as it stands; wait for the end of that.
+        for message in messages():
+            if message.get("type") == "ReplayDoneMessage":
+                break
+        else:
+            pytest.fail("the scene replay never finished")
+        # Then a change of pose must arrive as an update.
+        player.seek(3.0)
+        target = case2.positions()[case2.index_at(3.0)]
+        for message in messages():
+            if message.get("type") == "SetPositionMessage" and message["name"] == "/vehicle":
+                if np.allclose(message["position"], target, rtol=POSE_RTOL, atol=POSE_ATOL):
+                    break
+        else:
+            pytest.fail("no /vehicle pose update with the t = 3 s position arrived")
+
+
+# -- live flight -------------------------------------------------------------------------------
+def test_live_flight_reacts_to_an_rpm_slider(server, fmu_path):
+    scene = QuadScene(server, parameters=PARAMS)
+    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+    try:
+        for _ in range(100):
+            flight.step_once()
+        level = flight.history()
+        # Hover: 1 s without a torque leaves the attitude level to rounding.
+        assert abs(level["phi"][-1]) < 1e-9
+        # A user drags n4 up and n2 down: a roll torque (eq. 18).
+        flight.rpm_sliders[1].value = 3740.0
+        flight.rpm_sliders[3].value = 3780.0
+        assert flight.rpm == (flight.hover, 3740.0, flight.hover, 3780.0)
+        assert flight.u_sliders[1].value > 0  # the mixer shows the new U2
+        for _ in range(100):
+            flight.step_once()
+        rolled = flight.history()
+        assert rolled["phi"][-1] > 1e-3 and rolled["Y"][-1] < level["Y"][-1]
+        assert rolled["n4"][-1] == 3780.0
+        assert server.scene.get_handle_by_name("/vehicle").position is not None
+    finally:
+        flight.close()
+
+
+def test_live_mixer_slider_sets_rotor_speeds_by_the_paper(server, fmu_path):
+    scene = QuadScene(server, parameters=PARAMS)
+    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+    try:
+        U = controls_from_rpm(CASES[4], b=PARAMS["b"], l=PARAMS["l"], d=PARAMS["d"])
+        for slider, u in zip(flight.u_sliders, U, strict=True):
+            slider.value = float(u)
+        # The U sliders' steps (1e-3 N, 1e-6 N·m) round U; the rotor speeds follow within
+        # 0.05 rpm, far below the ±1 rpm of Table 1.
+        np.testing.assert_allclose(flight.rpm, CASES[4], atol=0.05)
+        flight.reset()
+        assert flight.stepper.time == 0.0 and len(flight.history()) == 1
+    finally:
+        flight.close()
+
+
+def test_live_flight_steps_in_real_time_and_pauses(server, fmu_path):
+    scene = QuadScene(server, parameters=PARAMS)
+    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+    try:
+        flight.start()
+        time.sleep(0.6)
+        t = flight.stepper.time
+        # 0.6 s of wall clock at 1×; the slack covers thread start-up on a loaded machine.
+        assert 0.3 < t < 0.8
+        flight.toggle_pause()
+        time.sleep(0.05)
+        t_paused = flight.stepper.time
+        time.sleep(0.3)
+        assert flight.stepper.time == t_paused
+    finally:
+        flight.close()
+
+
+# -- the command -------------------------------------------------------------------------------
+def _args(*argv):
+    return add_view_arguments(argparse.ArgumentParser()).parse_args(list(argv))
+
+
+def test_run_view_without_a_source_fails_with_one_line(capsys):
+    assert run_view(_args()) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--case" in err and "--live" in err
+
+
+def test_run_view_uses_the_result_loader_and_exports(tmp_path, case2):
+    calls = []
+
+    def loader(case):
+        calls.append(case)
+        return {"time": case2.time, **case2.values}
+
+    out = tmp_path / "case2.viser"
+    assert run_view(_args("--case", "2", "--export", str(out)), loader) == 0
+    assert calls == [2] and out.stat().st_size > 1000
+
+
+def _start_view(*argv):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "viewer", *argv, "--port", "0"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+
+
+def _read_url(proc, timeout=30.0) -> str:
+    import re
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not sel.select(timeout=0.5):
+            if proc.poll() is not None:
+                break
+            continue
+        line = proc.stdout.readline()
+        match = re.search(r"(http://\S+/)", line)
+        if match:
+            return match.group(1)
+    proc.kill()
+    raise AssertionError(f"no URL printed; stderr: {proc.stderr.read()}")
+
+
+@pytest.mark.parametrize("source", [("--case", "2"), ("--live",)], ids=["case", "live"])
+def test_view_command_serves_on_loopback_and_stops_on_sigint(source):
+    import urllib.request
+
+    proc = _start_view(*source)
+    try:
+        url = _read_url(proc)
+        assert url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(url, timeout=10) as response:
+            assert response.status == 200 and b"<html" in response.read(4096).lower()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=15)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert "stopped" in out
+    # The server is closed: nothing listens on its port any more.
+    with pytest.raises(OSError):
+        urllib.request.urlopen(url, timeout=2)
+
+
+def test_trajectory_rejects_runs_it_cannot_show():
+    with pytest.raises(TrajectoryError, match="position"):
+        Trajectory(np.arange(3.0), {"X": np.zeros(3)})
+    with pytest.raises(TrajectoryError, match="attitude"):
+        Trajectory(np.arange(3.0), {n: np.zeros(3) for n in ("X", "Y", "Z")})
