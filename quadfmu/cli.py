@@ -503,6 +503,10 @@ def main(argv: list[str] | None = None) -> int:
         for line in lines[1:]:
             print(f"  {line}", file=sys.stderr)
         return EXIT_FAILED
+    except FileNotFoundError as exc:  # a path the user gave (--fmu, --param-set, ...)
+        name = getattr(exc, "filename", None)
+        _error(f"{exc.strerror}: {name}" if name and exc.strerror else exc)
+        return EXIT_BAD_INPUT
     except OSError as exc:
         name = getattr(exc, "filename", None)
         _error(f"{exc.strerror}: {name}" if name and exc.strerror else exc)

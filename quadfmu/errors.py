@@ -87,9 +87,11 @@ class FMUError(QuadFMUError, RuntimeError):
     def __init__(self, function: str, messages: Iterable[str]):
         self.function = function
         self.messages = tuple(messages)
+        prefix = f"{function}: "
         text = f"the FMU refused {function}"
         if self.messages:
-            text += ": " + "; ".join(self.messages)
+            text += ": " + "; ".join(m[len(prefix):] if m.startswith(prefix) else m
+                                     for m in self.messages)
         super().__init__(text)
 
 

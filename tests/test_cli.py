@@ -1,0 +1,269 @@
+"""The `quadfmu` command as a user runs it (subprocesses): every command's --help, the
+outputs against the FMU driven directly and against `fmpy simulate`, one-line errors with
+no traceback, and the hook to the viewer package."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.util import read_csv as fmpy_read_csv
+
+from quadfmu.paper import CASES
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def quadfmu(*args, cwd, env=None, timeout=120):
+    """Runs `python -m quadfmu ARGS` in `cwd` (not the repository, so that only the
+    installed packages, or a PYTHONPATH a test sets, are importable)."""
+    return subprocess.run([sys.executable, "-m", "quadfmu", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def outputs_in(path) -> dict[str, np.ndarray]:
+    data = fmpy_read_csv(path)
+    return {name: data[name] for name in data.dtype.names}
+
+
+def drive_fmu_directly(fmu_path, rpm, stop_time=5.0, step=0.01) -> dict[str, float]:
+    """The FMU through fmpy's FMU2Slave and nothing of quadfmu: start values, init, doStep
+    from t_k = k*h to t_k+1, then every output at the end."""
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="direct")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
+        fmu.setReal([vr[f"n{i + 1}"] for i in range(4)], list(rpm))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        steps = round(stop_time / step)
+        for k in range(steps):
+            t, t_next = k * step, (k + 1) * step
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=t_next - t)
+        values = fmu.getReal([vr[n] for n in outputs])
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+    return dict(zip(outputs, values, strict=True))
+
+
+# ---- help and the happy paths -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", ["", "build", "simulate", "paper", "info"])
+def test_every_command_has_help_with_examples(tmp_path, command):
+    run = quadfmu(*([command] if command else []), "--help", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert "examples:" in run.stdout and "quadfmu" in run.stdout
+
+
+def test_console_script_is_installed_and_runs(tmp_path):
+    script = shutil.which("quadfmu")
+    assert script, "the quadfmu console script is not on PATH (pip install -e .)"
+    run = subprocess.run([script, "--help"], capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0 and "simulate" in run.stdout
+
+
+def test_simulate_case_3_csv_last_row_matches_the_fmu_driven_directly(tmp_path, fmu_path):
+    run = quadfmu("simulate", "--case", "3", "--stop-time", "5", "--output", "run.csv",
+                  cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    table = outputs_in(tmp_path / "run.csv")
+    assert table["time"][-1] == 5.0 and len(table["time"]) == 501
+    direct = drive_fmu_directly(fmu_path, CASES[3])
+    for name, value in direct.items():
+        # The same FMU, the same start values and the same doStep sizes: bit for bit.
+        assert table[name][-1] == value, name
+    assert (tmp_path / "run.csv.json").is_file()
+    assert "theta" in run.stdout and "deg" in run.stdout  # the summary
+
+
+def test_fmpy_simulate_start_values_equals_quadfmu_simulate_case_2(tmp_path, fmu_path):
+    fmpy = subprocess.run(
+        [sys.executable, "-m", "fmpy", "simulate", str(fmu_path),
+         "--start-values", "n2", "3759", "n4", "3761", "--output-file", "fmpy.csv"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert fmpy.returncode == 0, fmpy.stderr
+    ours = quadfmu("simulate", "--case", "2", "--output", "ours.csv", cwd=tmp_path)
+    assert ours.returncode == 0, ours.stderr
+    theirs, mine = outputs_in(tmp_path / "fmpy.csv"), outputs_in(tmp_path / "ours.csv")
+    # fmpy's defaults come from the FMU's DefaultExperiment: 0..5 s at 0.01 s.
+    assert len(theirs["time"]) == 501
+    for name in theirs:  # fmpy records the outputs; quadfmu the inputs too
+        # One FMU, one sequence of fmi2 calls: identical numbers.
+        np.testing.assert_array_equal(mine[name], theirs[name], err_msg=name)
+
+
+def test_fmpy_simulate_input_file_equals_quadfmu_input_file(tmp_path, fmu_path):
+    (tmp_path / "rpm.csv").write_text(
+        '"time","n1","n2","n3","n4"\n'
+        "0,3760,3760,3760,3760\n"
+        "1,3760,3759,3760,3761\n"
+        "1,3759,3760,3761,3760\n"
+        "2,3759,3761,3759,3761\n")
+    fmpy = subprocess.run(
+        [sys.executable, "-m", "fmpy", "simulate", str(fmu_path), "--stop-time", "2",
+         "--input-file", "rpm.csv", "--output-file", "fmpy.csv"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert fmpy.returncode == 0, fmpy.stderr
+    ours = quadfmu("simulate", "--input-file", "rpm.csv", "--stop-time", "2",
+                   "--output", "ours.csv", cwd=tmp_path)
+    assert ours.returncode == 0, ours.stderr
+    theirs, mine = outputs_in(tmp_path / "fmpy.csv"), outputs_in(tmp_path / "ours.csv")
+    for name in theirs:
+        # The table goes to fmpy's own input handling unchanged: identical numbers.
+        np.testing.assert_array_equal(mine[name], theirs[name], err_msg=name)
+
+
+def test_simulate_writes_csv_to_stdout_and_plots(tmp_path):
+    run = quadfmu("simulate", "--rpm", "3760", "3759", "3760", "3761", "--stop-time", "1",
+                  "--outputs", "Z,phi", "--output", "-", "--plot", "plots", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert lines[0] == '"time","n1","n2","n3","n4","Z","phi"' and len(lines) == 102
+    pngs = sorted(p.name for p in (tmp_path / "plots").glob("*.png"))
+    assert pngs == ["attitude.png", "position.png", "rotor_speeds.png"]  # no U outputs
+    assert all((tmp_path / "plots" / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
+
+
+def test_simulate_takes_param_set_params_formulation_and_initial(tmp_path):
+    run = quadfmu("simulate", "--rpm", "1946", "1946", "1946", "1946", "--param-set", "os4",
+                  "--param", "Jtp=1e-5", "--formulation", "hybrid", "--initial", "Z=2",
+                  "--stop-time", "1", "--output", "run.csv", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    import quadfmu as api
+
+    result = api.read_csv(tmp_path / "run.csv")
+    assert result.parameter_set == "os4" and result.parameters["Jtp"] == 1e-5
+    assert result.settings["formulation"] == "hybrid" and result["Z"][0] == 2.0
+
+
+def test_info_shows_variables_units_parameters_and_capabilities(tmp_path, fmu_path):
+    run = quadfmu("info", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    md = read_model_description(str(fmu_path))
+    assert md.guid in run.stdout
+    assert "canGetAndSetFMUstate=yes" in run.stdout
+    assert "canSerializeFMUstate=yes" in run.stdout
+    for line in ("n1", "rpm", "phi", "internal_step", "formulation", "crazyflie2"):
+        assert line in run.stdout
+
+
+def test_build_writes_an_fmu_where_asked(tmp_path):
+    run = quadfmu("build", "--output", tmp_path / "Q.fmu", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    guid = read_model_description(str(tmp_path / "Q.fmu")).guid
+    assert guid in run.stdout
+
+
+# ---- bad input: one line, a non-zero exit, no traceback ---------------------------------
+
+BAD_INPUT = [
+    (["simulate"], "one of the arguments --case --rpm --input-file is required"),
+    (["simulate", "--case", "9"], "invalid choice: 9"),
+    (["simulate", "--rpm", "3760", "3760", "3760", "-1"], "n4 = -1 rpm is out of range"),
+    (["simulate", "--rpm", "3760", "3760", "nan", "3760"], "n3 = nan is not a finite"),
+    (["simulate", "--rpm", "3760", "3760"], "expected 4 arguments"),
+    (["simulate", "--case", "2", "--param", "mass=1"], "unknown parameter 'mass'"),
+    (["simulate", "--case", "2", "--param", "Iyyy=1"], "did you mean 'Iyy'"),
+    (["simulate", "--case", "2", "--param", "m"], "expected NAME=VALUE"),
+    (["simulate", "--case", "2", "--param", "m=heavy"], "not a number"),
+    (["simulate", "--case", "2", "--param", "m=0"], "m = 0 kg must be > 0"),
+    (["simulate", "--case", "2", "--stop-time", "0"], "must be a positive number"),
+    (["simulate", "--case", "2", "--step", "-0.01"], "must be a positive number"),
+    (["simulate", "--case", "2", "--step", "9"], "longer than stop_time"),
+    (["simulate", "--case", "2", "--outputs", "phii"], "did you mean 'phi'"),
+    (["simulate", "--case", "2", "--initial", "z=1"], "did you mean 'Z'"),
+    (["simulate", "--case", "2", "--param-set", "os5"], "did you mean 'os4'"),
+    (["simulate", "--case", "2", "--formulation", "euler"], "invalid choice: 'euler'"),
+    (["simulate", "--case", "2", "--hold"], "--hold applies to --input-file only"),
+    (["simulate", "--input-file", "missing.csv"], "missing.csv: no such file"),
+    (["simulate", "--input-file", "bad.csv"], "bad.csv, line 3, column 3 (n2): 'x' is not"),
+    (["simulate", "--case", "2", "--fmu", "nowhere.fmu"], "FMU not found: nowhere.fmu"),
+    (["paper"], "the following arguments are required: --out"),
+    (["paper", "--out", "afile"], "exists and is not a directory"),
+    (["paper", "--out", "p", "--param-set", "nope"], "unknown parameter set 'nope'"),
+    (["info", "--fmu", "nowhere.fmu"], "FMU not found"),
+    (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ([], "no command given"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_INPUT, ids=[m for _, m in BAD_INPUT])
+def test_bad_input_gives_one_line_error_and_exit_2(tmp_path, args, message):
+    (tmp_path / "bad.csv").write_text('"time","n1","n2","n3","n4"\n0,1,2,3,4\n1,1,x,3,4\n')
+    (tmp_path / "afile").write_text("")
+    run = quadfmu(*args, cwd=tmp_path)
+    assert run.returncode == 2, (run.stdout, run.stderr)
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1, run.stderr
+    assert lines[0].startswith("quadfmu: error: ") and message in lines[0]
+    assert "Traceback" not in run.stderr + run.stdout
+
+
+def test_fmu_refusal_gives_one_line_with_the_fmus_message_and_exit_1(tmp_path):
+    run = quadfmu("simulate", "--case", "1", "--param", "internal_step=1e-12", cwd=tmp_path)
+    assert run.returncode == 1
+    assert run.stderr.strip() == (
+        "quadfmu: error: the FMU refused fmi2DoStep: communicationStepSize = 0.01 would "
+        "need 10000000000 RK4 sub-steps of internal_step = 1e-12 (at most 100000000 per "
+        "call)")
+
+
+# ---- the viewer hook --------------------------------------------------------------------
+
+
+def _fake_viewer(root: Path, cli: str, rerun_export: str) -> dict:
+    package = root / "viewer"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "cli.py").write_text(textwrap.dedent(cli))
+    (package / "rerun_export.py").write_text(textwrap.dedent(rerun_export))
+    return {**os.environ, "PYTHONPATH": str(root)}
+
+
+def test_view_and_rrd_call_the_viewer_through_its_three_names(tmp_path):
+    env = _fake_viewer(tmp_path / "fake", """
+        def add_view_arguments(parser):
+            parser.add_argument("--case", type=int)
+        def run_view(args, result_loader):
+            result = result_loader(args.case)
+            print("viewing", len(result), result.settings["input"])
+            return 0
+        """, """
+        def write_rrd(result, path):
+            path.write_text(f"{len(result)} {result.final()['phi']!r}")
+        """)
+    helped = quadfmu("view", "--help", cwd=tmp_path, env=env)
+    assert helped.returncode == 0 and "--case" in helped.stdout  # the viewer's own option
+    assert "examples:" in helped.stdout
+    view = quadfmu("view", "--case", "2", cwd=tmp_path, env=env)
+    assert view.returncode == 0, view.stderr
+    assert view.stdout.strip() == "viewing 501 constant 3760 3759 3760 3761 rpm"
+    rrd = quadfmu("simulate", "--case", "2", "--rrd", "run.rrd", cwd=tmp_path, env=env)
+    assert rrd.returncode == 0, rrd.stderr
+    count, phi = (tmp_path / "run.rrd").read_text().split()
+    assert count == "501" and abs(float(phi) - 0.5274) < 1e-3  # case 2 rolls ~30 deg
+
+
+def test_missing_viewer_gives_a_clear_error_naming_the_extra(tmp_path):
+    env = _fake_viewer(tmp_path / "fake", "raise ImportError('No module named viser')",
+                       "raise ImportError('No module named rerun')")
+    for args in (["view", "--help"], ["simulate", "--case", "2", "--rrd", "run.rrd"]):
+        run = quadfmu(*args, cwd=tmp_path, env=env)
+        assert run.returncode == 1, run.stderr
+        lines = run.stderr.strip().splitlines()
+        assert len(lines) == 1 and "the viewer is not available" in lines[0]
+        assert "pip install -e '.[viewer]'" in lines[0] and "Traceback" not in run.stderr
