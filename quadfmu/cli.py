@@ -400,7 +400,7 @@ def _run_info(args) -> int:
     flags = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate",
              "canSerializeFMUstate", "canInterpolateInputs", "canBeInstantiatedOnlyOncePerProcess",
              "needsExecutionTool", "providesDirectionalDerivative")
-    print("  capabilities    " + ", ".join(
+    print("  capabilities    " + "\n                  ".join(
         f"{name}={'yes' if getattr(cs, name, False) else 'no'}" for name in flags))
     de = md.defaultExperiment
     if de is not None:
@@ -414,7 +414,7 @@ def _run_info(args) -> int:
         for v in variables:
             unit = v.unit or ("" if v.type == "Real" else v.type)
             start = f"start {v.start}" if v.start is not None else v.initial or ""
-            print(f"  {v.name:<14} {unit:<8} {start:<24} {v.description or ''}")
+            print(f"  {v.name:<14} {unit:<8} {start:<29} {v.description or ''}")
         print()
     print("parameter sets:")
     for name in parameters.available():
