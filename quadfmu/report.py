@@ -51,7 +51,9 @@ CASE_STYLES = {
 FIT_STYLE = LineStyle("dotted", ":")
 FIT_COLOR = "tab:red"
 
-_SYMBOLS = {"phi": "φ", "theta": "θ", "psi": "ψ", "X": "X_E", "Y": "Y_E", "Z": "Z_E"}
+_SYMBOLS = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$", "X": "$X_E$",
+            "Y": "$Y_E$", "Z": "$Z_E$", "U1": "$U_1$", "U2": "$U_2$", "U3": "$U_3$",
+            "U4": "$U_4$"}
 _DISPLAY_UNITS = {"phi": "deg", "theta": "deg", "psi": "deg", "X": "m", "Y": "m", "Z": "m",
                   "U1": "N", "U2": "N·m", "U3": "N·m", "U4": "N·m"}
 
