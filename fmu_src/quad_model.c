@@ -29,18 +29,29 @@ void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *o
     out->Omega = -w[0] + w[1] - w[2] + w[3];                 /* eq. (14) */
 }
 
-void quad_rotation_matrix(const double quat[4], double R[9])
+/* R of eq. (7) from a quaternion. The doubled components make every entry one product
+ * sum (multiplying by 2 is exact, so this equals the textbook 2(xy - wz) bit for bit). */
+static void rotation_from_quaternion(const double *quat, double R[9])
 {
     const double w = quat[0], x = quat[1], y = quat[2], z = quat[3];
-    R[0] = 1.0 - 2.0 * (y * y + z * z);
-    R[1] = 2.0 * (x * y - w * z);
-    R[2] = 2.0 * (x * z + w * y);
-    R[3] = 2.0 * (x * y + w * z);
-    R[4] = 1.0 - 2.0 * (x * x + z * z);
-    R[5] = 2.0 * (y * z - w * x);
-    R[6] = 2.0 * (x * z - w * y);
-    R[7] = 2.0 * (y * z + w * x);
-    R[8] = 1.0 - 2.0 * (x * x + y * y);
+    const double x2 = x + x, y2 = y + y, z2 = z + z;
+    const double xx = x * x2, yy = y * y2, zz = z * z2;
+    const double xy = x * y2, xz = x * z2, yz = y * z2;
+    const double wx = w * x2, wy = w * y2, wz = w * z2;
+    R[0] = 1.0 - (yy + zz);
+    R[1] = xy - wz;
+    R[2] = xz + wy;
+    R[3] = xy + wz;
+    R[4] = 1.0 - (xx + zz);
+    R[5] = yz - wx;
+    R[6] = xz - wy;
+    R[7] = yz + wx;
+    R[8] = 1.0 - (xx + yy);
+}
+
+void quad_rotation_matrix(const double quat[4], double R[9])
+{
+    rotation_from_quaternion(quat, R);
 }
 
 void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadControls *u,
@@ -51,7 +62,7 @@ void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadCon
     const double a_thrust = u->U1 / par->m;
     double R[9];
 
-    quad_rotation_matrix(&x[QUAD_QW], R);
+    rotation_from_quaternion(&x[QUAD_QW], R);
 
     if (form == QUAD_HYBRID_FRAME) {
         /* eq. (27): xi_ddot = R [0 0 U1/m]^T - [0 0 g]^T; no Coriolis term in the E-frame. */
