@@ -86,7 +86,8 @@ def test_parameter_set_and_overrides_reach_the_fmu():
     assert result.parameter_set == "os4"
     assert result.parameters["l"] == 0.232 and result.parameters["m"] == 0.6
     assert result.parameters["internal_step"] == 5e-4
-    # 1946 rpm carries 0.53 kg, not 0.6 kg: the heavier vehicle sinks.
+    # 1946 rpm carries 0.53 kg, not 0.6 kg: the heavier vehicle sinks at g*(1 - 0.53/0.6)
+    # = 1.14 m/s2, 0.14 m in 0.5 s; 0.1 m is well clear of both 0 and that.
     assert result.final()["Z"] < -0.1
 
 

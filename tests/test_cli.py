@@ -255,7 +255,8 @@ def test_view_and_rrd_call_the_viewer_through_its_three_names(tmp_path):
     rrd = quadfmu("simulate", "--case", "2", "--rrd", "run.rrd", cwd=tmp_path, env=env)
     assert rrd.returncode == 0, rrd.stderr
     count, phi = (tmp_path / "run.rrd").read_text().split()
-    assert count == "501" and abs(float(phi) - 0.5274) < 1e-3  # case 2 rolls ~30 deg
+    # Case 2 rolls to 0.5274 rad (30.2 deg) at 5 s; 1e-3 rad only checks it is that run.
+    assert count == "501" and abs(float(phi) - 0.5274) < 1e-3
 
 
 def test_missing_viewer_gives_a_clear_error_naming_the_extra(tmp_path):

@@ -136,6 +136,8 @@ def test_u1_figure_shows_the_hover_thrust_as_one_level(results):
     ax = paper_figure(5, results).axes[0]
     low, high = ax.get_ylim()
     weight = 1.0 * 9.81  # m*g of the paper set
+    # The four U1 curves differ by 7e-7 N; the axis spans about +-1 % of m*g around them
+    # (not the rounding), so 5 % bounds it from above with room.
     assert low < weight < high and (high - low) < 0.05 * weight
 
 

@@ -87,6 +87,7 @@ def test_crazyflie_factors_follow_from_forsters_fits_at_hover():
 def test_thrust_and_drag_factors_are_eqs_17_and_21():
     C_T, C_P, rho, r = 0.012, 0.0011, 1.225, 0.127
     area = math.pi * r**2
+    # The same product in another order: equal to an ulp or two.
     assert quadfmu.thrust_factor(C_T, rho, r) == pytest.approx(C_T * rho * area * r**2,
                                                                rel=1e-15)
     assert quadfmu.drag_factor(C_P, rho, r) == pytest.approx(C_P * rho * area * r**3,
