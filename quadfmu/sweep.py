@@ -924,6 +924,9 @@ class _Directory:
     def _remove_own_files(self) -> None:
         for p in self._own_files():
             p.unlink()
+        for folder in (self.chunks, self.trajectories):
+            with contextlib.suppress(OSError):  # missing, or not empty: kept
+                folder.rmdir()
 
     def _remove_stale_temporaries(self) -> None:
         for folder in (self.out, self.chunks, self.trajectories):
