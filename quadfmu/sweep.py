@@ -531,7 +531,9 @@ class SweepSpec:
     def n_draws(self) -> int:
         if self.samples is not None:
             return self.samples
-        return math.prod(v.points and len(v.points) or self.grid for v in self.vary)
+        # A grid: K points per range, the given values per value list.
+        return math.prod(len(v.points) if v.distribution == "points" else self.grid
+                         for v in self.vary)
 
     @property
     def rpm_sets(self) -> list[tuple[int | None, tuple[float, float, float, float]]]:
@@ -1193,12 +1195,15 @@ def run_sweep(
                    file=sys.stderr, disable=None if progress is None else not progress,
                    dynamic_ncols=True)
         try:
-            if todo:
-                ensure_library()  # build once here, not in every worker at the same time
+            if todo and scheduler is not None:
+                # Workers on this machine share dist/: build it once here rather than in
+                # each of them at the same time. Remote workers build their own.
+                with contextlib.suppress(fmu_module.FMUBuildError):
+                    ensure_library()
             if scheduler is None:
                 for first, stop in todo:
                     save(first, stop, simulate_chunk(plan.task(first, stop, threads=threads)))
-            else:
+            elif todo:
                 _run_on_dask(scheduler, plan, todo, save, timeout=scheduler_timeout)
         except KeyboardInterrupt as exc:
             raise SweepInterrupted(getattr(exc, "signum", signal.SIGINT), done=state["done"],
@@ -1206,13 +1211,12 @@ def run_sweep(
         finally:
             bar.close()
 
+        trajectory_frame = None
         if directory is not None:
             summary = directory.assemble(csv=csv)
-            trajectory_frame = None
         else:
             summary = pd.concat(frames, ignore_index=True).sort_values(
                 "run", ignore_index=True)
-            trajectory_frame = None
             if spec.trajectories:
                 trajectory_frame = pa.concat_tables(trajectories).sort_by(
                     [("run", "ascending"), ("time", "ascending")]).to_pandas()
@@ -1241,8 +1245,6 @@ def _run_on_dask(address: str, plan: _Plan, todo: list[tuple[int, int]],
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     futures: dict = {}
     try:
-        if not todo:
-            return
         # A bounded window of chunks in flight: memory stays flat on huge sweeps.
         window = max(4, 2 * sum(client.nthreads().values()))
         pending = iter(todo)
