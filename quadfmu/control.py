@@ -1,0 +1,409 @@
+"""Closed-loop controllers for the FMU: a cascaded PID and an LQR, each a callable
+``ctrl(t, outputs) -> (n1, n2, n3, n4)`` that quadfmu.simulate calls every communication step.
+
+    import quadfmu
+    from quadfmu.control import LQR, Setpoint
+    ctrl = LQR("paper", setpoint=Setpoint(Z=1.0))
+    result = quadfmu.simulate(ctrl, stop_time=5.0, initial={"Xdot": 0.5})
+
+Both read the measured state from the FMU's outputs X Y Z phi theta psi Xdot Ydot Zdot p q r
+(the hybrid state of eq. 27), compute the controls U1..U4 (eqs. 16, 18-20) and turn them into
+rotor speeds with `rpm_from_controls`, the paper's mixer solved for ω². Gains belong to the
+controller, not to the vehicle: the vehicle parameters (mass, inertia, b, l, d) only convert
+the gains' accelerations into forces and torques and the controls into rotor speeds. The
+guide is docs/control.md.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from quadfmu import reference
+from quadfmu.errors import OptionError
+from quadfmu.linearize import RPM_PER_RAD_S, hover_omega, linearize, mixer_matrix, vehicle
+
+# The measured state, read from the FMU's outputs in this order (the hybrid state).
+STATE_NAMES = reference.STATE_NAMES["hybrid"]
+
+# Largest rotor speed a controller commands unless told otherwise, as a multiple of the
+# hover speed: √2 gives a thrust-to-weight ratio of 2, a common (modest) figure for a
+# camera quadcopter. It is an actuator limit of the controller's own until the vehicle
+# parameters carry rotor speed limits.
+DEFAULT_MAX_RPM_OVER_HOVER = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """Where to hover: position in the E-frame (m) and yaw angle psi (rad)."""
+
+    X: float = 0.0
+    Y: float = 0.0
+    Z: float = 0.0
+    psi: float = 0.0
+
+    def __post_init__(self):
+        for name in ("X", "Y", "Z", "psi"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                    or not math.isfinite(value):
+                raise OptionError(f"setpoint {name} must be a finite number, not {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self.X, self.Y, self.Z])
+
+
+# ---- the mixer and the measured state -----------------------------------------------------
+
+
+def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.ndarray:
+    """Rotor speeds n1..n4 (rpm) that give the controls U = (U1, U2, U3, U4).
+
+    Solves eqs. (16), (18)-(20) for the squared rotor speeds::
+
+        ω1² = U1/(4b) − U3/(2bl) − U4/(4d)      ω2² = U1/(4b) − U2/(2bl) + U4/(4d)
+        ω3² = U1/(4b) + U3/(2bl) − U4/(4d)      ω4² = U1/(4b) + U2/(2bl) + U4/(4d)
+
+    clips each ω² to [0, ω_max²] (a rotor cannot spin backwards, nor faster than max_rpm;
+    None means √2 times the hover speed), takes the root and converts to rpm. Inside the
+    limits, quadfmu.reference.controls of the result gives U back.
+    """
+    P = vehicle(params)
+    U = np.asarray(U, dtype=float)
+    b, bl, d = P.b, P.b * P.l, P.d
+    U1, U2, U3, U4 = U[..., 0], U[..., 1], U[..., 2], U[..., 3]
+    omega_sq = np.stack(
+        [
+            U1 / (4 * b) - U3 / (2 * bl) - U4 / (4 * d),
+            U1 / (4 * b) - U2 / (2 * bl) + U4 / (4 * d),
+            U1 / (4 * b) + U3 / (2 * bl) - U4 / (4 * d),
+            U1 / (4 * b) + U2 / (2 * bl) + U4 / (4 * d),
+        ],
+        axis=-1,
+    )
+    omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
+    return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
+
+
+def measured_state(outputs: Mapping[str, float]) -> np.ndarray:
+    """The hybrid state (X Y Z phi theta psi Xdot Ydot Zdot p q r) from the FMU's outputs."""
+    try:
+        return np.array([float(outputs[name]) for name in STATE_NAMES])
+    except KeyError as exc:
+        raise OptionError(
+            f"the controller needs output {exc.args[0]!r}; it reads {', '.join(STATE_NAMES)}"
+        ) from None
+
+
+def wrap_angle(a: float) -> float:
+    """a (rad) wrapped into (−π, π]."""
+    return float(reference.wrap_angle(a))
+
+
+def _max_rpm(P: reference.Parameters, max_rpm: float | None) -> float:
+    hover = hover_omega(P) * RPM_PER_RAD_S
+    if max_rpm is None:
+        return DEFAULT_MAX_RPM_OVER_HOVER * hover
+    value = float(max_rpm)
+    if not math.isfinite(value) or value <= hover:
+        raise OptionError(
+            f"max_rpm = {max_rpm!r} must be finite and above the hover speed {hover:.1f} rpm"
+        )
+    return value
+
+
+class _Controller:
+    """What both controllers share: parameters, setpoint, rpm limit, reset, bookkeeping.
+
+    After each call, `last_controls` holds the U1..U4 asked for (before the mixer's clip)
+    and `saturated_steps` counts the calls in which a rotor speed was clipped.
+    """
+
+    def __init__(self, params, setpoint: Setpoint | None, max_rpm: float | None):
+        self.parameters = vehicle(params)
+        self.max_rpm = _max_rpm(self.parameters, max_rpm)
+        self._setpoint = setpoint if setpoint is not None else Setpoint()
+        if not isinstance(self._setpoint, Setpoint):
+            raise OptionError(f"setpoint must be a Setpoint, not {type(setpoint).__name__}")
+        self.reset()
+
+    @property
+    def setpoint(self) -> Setpoint:
+        return self._setpoint
+
+    @setpoint.setter
+    def setpoint(self, value: Setpoint) -> None:
+        if not isinstance(value, Setpoint):
+            raise OptionError(f"setpoint must be a Setpoint, not {type(value).__name__}")
+        self._setpoint = value
+
+    def reset(self) -> None:
+        """Forget everything learnt in a run (integrators, last time, counters)."""
+        self.last_controls = np.array([self.parameters.m * self.parameters.g, 0.0, 0.0, 0.0])
+        self.saturated_steps = 0
+
+    def _rpm(self, U: np.ndarray) -> tuple[float, float, float, float]:
+        self.last_controls = U
+        P = self.parameters
+        rpm = rpm_from_controls(U, P, max_rpm=self.max_rpm)
+        unclipped = np.linalg.solve(mixer_matrix(P), U)
+        omega_max_sq = (self.max_rpm / RPM_PER_RAD_S) ** 2
+        if np.any(unclipped < 0.0) or np.any(unclipped > omega_max_sq):
+            self.saturated_steps += 1
+        return tuple(float(n) for n in rpm)
+
+
+# ---- cascaded PID --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LoopGains:
+    """One loop's gains on error e and the measured rate: kp·e + ki·∫e − kd·rate.
+
+    In accelerations: 1/s² (kp), 1/s³ (ki), 1/s (kd). Against wind-up the error is
+    integrated only while |e| < integral_zone (m), so a far setpoint does not fill the
+    integrator on the way, and |ki·∫e| is capped at integral_limit (m/s²). The attitude and
+    yaw loops of CascadedPID use kp and kd only (rad/s² per rad, per rad/s).
+    """
+
+    kp: float
+    kd: float
+    ki: float = 0.0
+    integral_limit: float = 0.0
+    integral_zone: float = 0.0
+
+    @classmethod
+    def from_poles(cls, omega_n: float, zeta: float, **integral) -> LoopGains:
+        """PD gains that place a double integrator's poles at s² + 2ζω_n·s + ω_n²; the
+        keywords ki, integral_limit and integral_zone pass through."""
+        return cls(kp=omega_n**2, kd=2.0 * zeta * omega_n, **integral)
+
+    @classmethod
+    def from_triple_pole(cls, omega: float, **limits) -> LoopGains:
+        """PID gains that put all three poles of a double integrator at s = −ω:
+        (s + ω)³ = s³ + kd·s² + kp·s + ki. The keywords integral_limit and integral_zone
+        pass through."""
+        return cls(kp=3.0 * omega**2, kd=3.0 * omega, ki=omega**3, **limits)
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of the cascade (docs/control.md says how they were chosen).
+
+    Outer loops (position and altitude): PID with all three closed-loop poles of the double
+    integrator at s = −1.5 rad/s, (s + 1.5)³ = s³ + kd·s² + kp·s + ki, integrating only
+    within 5 cm of the setpoint. Inner loops (attitude): PD at ω_n = 10 rad/s, ζ = 0.8,
+    about seven times faster than the outer loops, so that they see the attitude follow its
+    setpoint at once, and still sixty times slower than a 100 Hz communication rate. Yaw:
+    PD at 3 rad/s, ζ = 1, slow because the rotors' drag torque gives little yaw authority
+    (d/(b·l) = 0.18 with the paper's set).
+    """
+
+    horizontal: LoopGains = field(default_factory=lambda: LoopGains.from_triple_pole(
+        1.5, integral_limit=1.0, integral_zone=0.05))
+    vertical: LoopGains = field(default_factory=lambda: LoopGains.from_triple_pole(
+        1.5, integral_limit=2.0, integral_zone=0.05))
+    attitude: LoopGains = field(default_factory=lambda: LoopGains.from_poles(10.0, 0.8))
+    yaw: LoopGains = field(default_factory=lambda: LoopGains.from_poles(3.0, 1.0))
+    max_tilt: float = math.radians(20.0)  # rad, limit on the roll and pitch setpoints
+
+
+class CascadedPID(_Controller):
+    """Position → attitude → torques, and altitude → thrust, then the mixer to rpm.
+
+    Outer loops (E-frame): a = kp·(ξ_s − ξ) + ki·∫(ξ_s − ξ) − kd·ξ̇ is the acceleration wanted.
+    Its horizontal part sets the thrust direction: with f = (a_X, a_Y, g + a_Z) turned by −ψ
+    into the yaw frame, f' = Rz(ψ)ᵀ·f, the Z-Y-X angles that point e3 of the body along f are
+    θ_s = atan2(f'_x, f'_z), φ_s = atan2(−f'_y, √(f'_x² + f'_z²)) (eq. 7), each clipped to
+    max_tilt. U1 = m·(g + a_Z)/(cos φ·cos θ) keeps the vertical thrust whatever the tilt.
+    Inner loops (B-frame): U2 = Ixx·(kp·(φ_s − φ) − kd·p), likewise U3 with θ, Iyy, q and
+    U4 with the wrapped yaw error, Izz, r. The derivative acts on the measurement, never on
+    the error, so a new setpoint does not kick.
+    """
+
+    def __init__(self, params="paper", *, setpoint: Setpoint | None = None,
+                 gains: PIDGains | None = None, max_rpm: float | None = None):
+        self.gains = gains if gains is not None else PIDGains()
+        super().__init__(params, setpoint, max_rpm)
+
+    def reset(self) -> None:
+        super().reset()
+        self._t_last: float | None = None
+        self._integral = np.zeros(3)  # ∫(ξ_s − ξ) dt, m.s
+        self.attitude_setpoint = (0.0, 0.0)  # (φ_s, θ_s) of the last call, rad
+
+    def __call__(self, t: float, outputs: Mapping[str, float]) -> tuple[float, ...]:
+        x = measured_state(outputs)
+        P, G, s = self.parameters, self.gains, self.setpoint
+        xi, (phi, theta, psi), xi_dot, (p, q, r) = x[0:3], x[3:6], x[6:9], x[9:12]
+        dt = 0.0 if self._t_last is None else max(float(t) - self._t_last, 0.0)
+        self._t_last = float(t)
+
+        error = s.position - xi
+        loops = (G.horizontal, G.horizontal, G.vertical)
+        a = np.empty(3)
+        for i, gains in enumerate(loops):
+            integral = 0.0
+            if gains.ki:
+                if abs(error[i]) < gains.integral_zone:
+                    self._integral[i] += error[i] * dt
+                limit = gains.integral_limit / gains.ki
+                self._integral[i] = float(np.clip(self._integral[i], -limit, limit))
+                integral = gains.ki * self._integral[i]
+            a[i] = gains.kp * error[i] + integral - gains.kd * xi_dot[i]
+
+        # Thrust direction in the yaw frame, then the attitude that points e3 along it.
+        fz = max(P.g + a[2], 0.1 * P.g)  # never ask to point the thrust downwards
+        cp, sp = math.cos(psi), math.sin(psi)
+        fx, fy = cp * a[0] + sp * a[1], -sp * a[0] + cp * a[1]
+        theta_s = float(np.clip(math.atan2(fx, fz), -G.max_tilt, G.max_tilt))
+        phi_s = float(np.clip(math.atan2(-fy, math.hypot(fx, fz)), -G.max_tilt, G.max_tilt))
+        self.attitude_setpoint = (phi_s, theta_s)
+
+        U1 = P.m * fz / max(math.cos(phi) * math.cos(theta), 0.5)
+        att, yaw = G.attitude, G.yaw
+        U2 = P.Ixx * (att.kp * (phi_s - phi) - att.kd * p)
+        U3 = P.Iyy * (att.kp * (theta_s - theta) - att.kd * q)
+        U4 = P.Izz * (yaw.kp * wrap_angle(s.psi - psi) - yaw.kd * r)
+        return self._rpm(np.array([U1, U2, U3, U4]))
+
+
+# ---- LQR -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LQRWeights:
+    """Bryson's rule: each weight is 1/(largest acceptable deviation)².
+
+    Deviations of the state X Y Z, phi theta psi, Xdot Ydot Zdot, p q r (m, rad, m/s,
+    rad/s) and of the controls U1 (N) and U2 U3 U4 (N.m) from hover. See docs/control.md.
+    """
+
+    position: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    attitude: tuple[float, float, float] = (0.3, 0.3, 0.3)
+    velocity: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    rates: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    controls: tuple[float, float, float, float] = (2.0, 0.2, 0.2, 0.05)
+
+    def Q(self) -> np.ndarray:
+        scale = np.array([*self.position, *self.attitude, *self.velocity, *self.rates])
+        return np.diag(1.0 / scale**2)
+
+    def R(self) -> np.ndarray:
+        return np.diag(1.0 / np.asarray(self.controls, dtype=float) ** 2)
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """K of u = −K·x minimising ∫(xᵀQx + uᵀRu) dt: K = R⁻¹·Bᵀ·S with S from the continuous
+    algebraic Riccati equation AᵀS + SA − SBR⁻¹BᵀS + Q = 0."""
+    S = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ S)
+
+
+class LQR(_Controller):
+    """U = U0 − K·(x − x_s), K from the hover linearisation at the setpoint's yaw.
+
+    x is the measured hybrid state, x_s the hover state at the setpoint (its yaw difference
+    wrapped into (−π, π]), U0 = (m·g, 0, 0, 0). The model is quadfmu.linearize at hover with
+    inputs "U"; K is designed again whenever the setpoint's yaw changes (the position enters
+    only through x_s). Then the mixer turns U into rpm.
+    """
+
+    def __init__(self, params="paper", *, setpoint: Setpoint | None = None,
+                 weights: LQRWeights | None = None, max_rpm: float | None = None):
+        self.weights = weights if weights is not None else LQRWeights()
+        self._designed_for: float | None = None
+        super().__init__(params, setpoint, max_rpm)
+        self._design()
+
+    @property
+    def setpoint(self) -> Setpoint:
+        return self._setpoint
+
+    @setpoint.setter
+    def setpoint(self, value: Setpoint) -> None:
+        _Controller.setpoint.fset(self, value)
+        self._design()
+
+    def _design(self) -> None:
+        psi = self.setpoint.psi
+        if self._designed_for == psi:
+            return
+        self.model = linearize(self.parameters, trim={"psi": psi}, inputs="U")
+        self.K = lqr_gain(self.model.A, self.model.B, self.weights.Q(), self.weights.R())
+        self._designed_for = psi
+
+    def __call__(self, t: float, outputs: Mapping[str, float]) -> tuple[float, ...]:
+        x = measured_state(outputs)
+        s = self.setpoint
+        error = x - self.model.x0
+        error[0:3] = x[0:3] - s.position
+        error[5] = wrap_angle(x[5] - s.psi)
+        return self._rpm(self.model.u0 - self.K @ error)
+
+
+# ---- the same loop around the reference model ----------------------------------------------
+
+
+def closed_loop_reference(
+    controller,
+    *,
+    stop_time: float,
+    step: float = 0.01,
+    params="paper",
+    initial: Mapping[str, float] | None = None,
+    force_E=None,
+    internal_step: float = 1e-3,
+) -> dict[str, np.ndarray]:
+    """Closes the loop around quadfmu.reference (hybrid formulation, eq. 27) as
+    quadfmu.simulate does around the FMU: `controller(t_k, outputs)` at every communication
+    point, its rpm held over the step, RK4 in equal sub-steps no longer than internal_step.
+
+    force_E, if given, is f(t) -> (Fx, Fy, Fz), an external force in N in the E-frame added
+    to the translational dynamics (ξ̈ += F/m) and held over each step: the disturbance the FMU
+    cannot take yet. Returns the columns of quadfmu.reference.OUTPUT_NAMES plus n1..n4,
+    rows as in quadfmu.simulate (the row at t_k holds the state at t_k and the rpm applied
+    over the step that ended there; at t_0, those of the first step).
+    """
+    P = vehicle(params)
+    n_steps = round(stop_time / step)
+    if n_steps < 1 or abs(stop_time / step - n_steps) > 1e-9:
+        raise OptionError(f"stop_time {stop_time} is not a whole number of steps {step}")
+    n_sub = reference.number_of_substeps(step, internal_step)
+    h = step / n_sub
+    time = np.arange(n_steps + 1) * step
+    states = np.empty((n_steps + 1, 12))
+    states[0] = reference.initial_state("hybrid", initial)
+    rpm = np.empty((n_steps, 4))
+    for k in range(n_steps):
+        row = reference.outputs_from_states("hybrid", states[k : k + 1], np.zeros((1, 4)), P,
+                                            time[k : k + 1])
+        outputs = {name: float(column[0]) for name, column in row.items() if name != "time"}
+        rpm[k] = controller(float(time[k]), outputs)
+        inputs = reference.inputs_from_rpm(rpm[k], P)
+        push = np.zeros(12)
+        if force_E is not None:
+            push[6:9] = np.asarray(force_E(float(time[k])), dtype=float) / P.m
+
+        def f(x, inputs=inputs, push=push):
+            return reference.hybrid_derivative(x, inputs, P) + push
+
+        x = states[k]
+        for _ in range(n_sub):
+            k1 = f(x)
+            k2 = f(x + (0.5 * h) * k1)
+            k3 = f(x + (0.5 * h) * k2)
+            k4 = f(x + h * k3)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        states[k + 1] = x
+    rows = np.vstack([rpm[:1], rpm])
+    out = reference.outputs_from_states("hybrid", states, rows, P, time)
+    out.update({f"n{i + 1}": rows[:, i] for i in range(4)})
+    return out
