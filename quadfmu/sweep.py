@@ -128,11 +128,6 @@ _CHUNK_MEMORY = 64 * 2**20
 
 _CHUNK_FILE = re.compile(r"^runs-(\d{8,})-(\d{8,})\.parquet$")
 
-SPEC_FILE_KEYS = ("vary", "samples", "grid", "seed", "cases", "rpm", "fixed", "stop_time",
-                  "step", "internal_step", "formulation", "param_set", "box", "trajectories",
-                  "trajectory_every")
-
-
 class SweepError(QuadFMUError):
     """Base class of the errors a sweep raises that are not about a single input value."""
 
@@ -426,8 +421,9 @@ def _box(value) -> tuple[float, float, float] | None:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep flies. Every field has the CLI flag of the same name; see the module
-    docstring for the rules of `vary`. Plain data: `to_dict`/`from_dict`, `from_file`."""
+    """What a sweep flies; see the module docstring for the rules of `vary`. Each field is a
+    key of a spec file and a CLI option (--vary, --samples, ..., --set for fixed, --case for
+    cases). Plain data: `to_dict`/`from_dict`, `from_file`."""
 
     vary: tuple[Vary, ...] = ()
     samples: int | None = None  # random draws per input
@@ -598,6 +594,10 @@ class SweepSpec:
 
     def replace(self, **changes) -> SweepSpec:
         return dataclasses.replace(self, **changes)
+
+
+# The keys of a spec file: SweepSpec's fields, one source of truth.
+SPEC_FILE_KEYS = tuple(f.name for f in dataclasses.fields(SweepSpec))
 
 
 # --------------------------------------------------------------------------- planning
