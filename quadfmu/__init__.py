@@ -20,6 +20,7 @@ from quadfmu.errors import (
     UnknownNameError,
 )
 from quadfmu.fmu import FMUBuildError, build, ensure_fmu
+from quadfmu.linearization import linearize as linearize
 from quadfmu.parameters import (
     ParameterSet,
     drag_factor,

@@ -26,7 +26,7 @@ import scipy.linalg
 
 from quadfmu import reference
 from quadfmu.errors import OptionError
-from quadfmu.linearize import RPM_PER_RAD_S, hover_omega, linearize, mixer_matrix, vehicle
+from quadfmu.linearization import RPM_PER_RAD_S, hover_omega, linearize, mixer_matrix, vehicle
 
 # The measured state, read from the FMU's outputs in this order (the hybrid state).
 STATE_NAMES = reference.STATE_NAMES["hybrid"]
