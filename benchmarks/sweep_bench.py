@@ -31,9 +31,10 @@ def bench_spec(n_flights: int) -> SweepSpec:
 
 def _warm_worker() -> None:
     """Imports the sweep module and loads the batch library in a worker process."""
-    from quadfmu.batch import _load, ensure_library
+    import quadfmu.sweep  # noqa: F401 - what a chunk task imports first
+    from quadfmu.batch import run_batch
 
-    _load(str(ensure_library()))
+    run_batch(rpm=[3760.0] * 4, stop_time=0.01, step=0.01)
 
 
 def _timed(spec: SweepSpec, scheduler: str | None) -> float:
