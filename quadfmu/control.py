@@ -26,7 +26,8 @@ import scipy.linalg
 
 from quadfmu import reference
 from quadfmu.errors import OptionError
-from quadfmu.linearization import RPM_PER_RAD_S, hover_omega, linearize, mixer_matrix, vehicle
+from quadfmu.inputs import check_controller_output
+from quadfmu.linearization import RPM_PER_RAD_S, hover_omega, linearize, vehicle
 
 # The measured state, read from the FMU's outputs in this order (the hybrid state).
 STATE_NAMES = reference.STATE_NAMES["hybrid"]
@@ -76,10 +77,18 @@ def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.
     limits, quadfmu.reference.controls of the result gives U back.
     """
     P = vehicle(params)
+    omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
+    omega_sq = rpm_from_controls_squared(U, P)
+    return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
+
+
+def rpm_from_controls_squared(U, params="paper") -> np.ndarray:
+    """The squared rotor speeds ω1²..ω4² (rad²/s²) of `rpm_from_controls`, before the clip."""
+    P = vehicle(params)
     U = np.asarray(U, dtype=float)
     b, bl, d = P.b, P.b * P.l, P.d
     U1, U2, U3, U4 = U[..., 0], U[..., 1], U[..., 2], U[..., 3]
-    omega_sq = np.stack(
+    return np.stack(
         [
             U1 / (4 * b) - U3 / (2 * bl) - U4 / (4 * d),
             U1 / (4 * b) - U2 / (2 * bl) + U4 / (4 * d),
@@ -88,8 +97,27 @@ def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.
         ],
         axis=-1,
     )
-    omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
-    return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
+
+
+def limit_yaw(U, params="paper", *, max_rpm: float | None = None) -> np.ndarray:
+    """U with the yaw torque U4 cut back, if it must be, until every ω² of the mixer lies
+    in [0, ω_max²]: yaw gives way first, so that thrust and the roll and pitch torques are
+    kept. (U4 moves ω1², ω3² by −U4/(4d) and ω2², ω4² by +U4/(4d); with U1..U3 alone out of
+    range, U4 becomes 0 and the mixer's clip does the rest.)"""
+    P = vehicle(params)
+    U = np.array(U, dtype=float)
+    base = rpm_from_controls_squared((*U[:3], 0.0), P)
+    top = (_max_rpm(P, max_rpm) / RPM_PER_RAD_S) ** 2
+    sign = np.array([-1.0, 1.0, -1.0, 1.0])  # how U4/(4d) moves each ω²
+    # 0 <= base + sign·y <= top for y = U4/(4d)
+    low = np.max(np.where(sign > 0, -base, base - top))
+    high = np.min(np.where(sign > 0, top - base, base))
+    y = U[3] / (4.0 * P.d)
+    if low > high:
+        U[3] = 0.0
+    elif y < low or y > high:
+        U[3] = 4.0 * P.d * float(np.clip(y, low, high))
+    return U
 
 
 def measured_state(outputs: Mapping[str, float]) -> np.ndarray:
@@ -122,8 +150,10 @@ def _max_rpm(P: reference.Parameters, max_rpm: float | None) -> float:
 class _Controller:
     """What both controllers share: parameters, setpoint, rpm limit, reset, bookkeeping.
 
-    After each call, `last_controls` holds the U1..U4 asked for (before the mixer's clip)
-    and `saturated_steps` counts the calls in which a rotor speed was clipped.
+    Controls become rotor speeds through `limit_yaw` (yaw gives way first) and then
+    `rpm_from_controls`. After each call, `last_controls` holds the U1..U4 asked for and
+    `saturated_steps` counts the calls in which they could not be met within the rotor
+    limits (the yaw torque was cut back or a rotor speed clipped).
     """
 
     def __init__(self, params, setpoint: Setpoint | None, max_rpm: float | None):
@@ -150,14 +180,14 @@ class _Controller:
         self.saturated_steps = 0
 
     def _rpm(self, U: np.ndarray) -> tuple[float, float, float, float]:
-        self.last_controls = U
         P = self.parameters
-        rpm = rpm_from_controls(U, P, max_rpm=self.max_rpm)
-        unclipped = np.linalg.solve(mixer_matrix(P), U)
-        omega_max_sq = (self.max_rpm / RPM_PER_RAD_S) ** 2
-        if np.any(unclipped < 0.0) or np.any(unclipped > omega_max_sq):
+        self.last_controls = U
+        limited = limit_yaw(U, P, max_rpm=self.max_rpm)
+        omega_sq = rpm_from_controls_squared(limited, P)
+        top = (self.max_rpm / RPM_PER_RAD_S) ** 2
+        if limited[3] != U[3] or np.any(omega_sq < 0.0) or np.any(omega_sq > top):
             self.saturated_steps += 1
-        return tuple(float(n) for n in rpm)
+        return tuple(float(n) for n in rpm_from_controls(limited, P, max_rpm=self.max_rpm))
 
 
 # ---- cascaded PID --------------------------------------------------------------------------
@@ -383,14 +413,13 @@ def closed_loop_reference(
     states[0] = reference.initial_state("hybrid", initial)
     rpm = np.empty((n_steps, 4))
     for k in range(n_steps):
-        row = reference.outputs_from_states("hybrid", states[k : k + 1], np.zeros((1, 4)), P,
-                                            time[k : k + 1])
-        outputs = {name: float(column[0]) for name, column in row.items() if name != "time"}
-        rpm[k] = controller(float(time[k]), outputs)
+        outputs = _reference_outputs(states[k], rpm[k - 1] if k else None, P)
+        t = float(time[k])
+        rpm[k] = check_controller_output(controller(t, outputs), t)
         inputs = reference.inputs_from_rpm(rpm[k], P)
         push = np.zeros(12)
         if force_E is not None:
-            push[6:9] = np.asarray(force_E(float(time[k])), dtype=float) / P.m
+            push[6:9] = np.asarray(force_E(t), dtype=float) / P.m
 
         def f(x, inputs=inputs, push=push):
             return reference.hybrid_derivative(x, inputs, P) + push
@@ -407,3 +436,18 @@ def closed_loop_reference(
     out = reference.outputs_from_states("hybrid", states, rows, P, time)
     out.update({f"n{i + 1}": rows[:, i] for i in range(4)})
     return out
+
+
+def _reference_outputs(x: np.ndarray, last_rpm, P: reference.Parameters) -> dict[str, float]:
+    """The FMU's outputs at hybrid state x (what quadfmu.simulate hands a controller), U1..U4
+    from the rpm of the step that ended here (at t_0, hover's)."""
+    xi, eta, xi_dot, omega_B = reference.unpack_state(x)
+    R = reference.rotation_matrix(*eta)
+    U = (reference.controls(reference.omega_from_rpm(last_rpm), P) if last_rpm is not None
+         else (P.m * P.g, 0.0, 0.0, 0.0))
+    phi, theta, psi = eta
+    values = (*xi, reference.wrap_angle(phi), theta, reference.wrap_angle(psi), *(R.T @ xi_dot),
+              *xi_dot, *omega_B, *U, *reference.quaternion_from_rotation(R))
+    names = ("X", "Y", "Z", "phi", "theta", "psi", "u", "v", "w", "Xdot", "Ydot", "Zdot",
+             "p", "q", "r", "U1", "U2", "U3", "U4", "qw", "qx", "qy", "qz")
+    return {name: float(v) for name, v in zip(names, values, strict=True)}
