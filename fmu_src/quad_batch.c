@@ -114,13 +114,10 @@ QUAD_BATCH_EXPORT void quad_batch_run(long first, long count, long n_steps, doub
                     failed_step[i] = k;
                 }
             }
-            if (rec != NULL && (k + 1) % record_every == 0) {
-                /* A record at t_k+1 shows the rotor speeds applied from t_k+1 on, as a
-                 * master sees the FMU after setting the next inputs. */
-                const long next = k + 1 < n_steps ? k + 1 : k;
-                use_row(&par, rv, row_of(next, hold, n_rows), &row, &c);
+            /* A record at t_k+1 shows the controls of the step that ended there, as fmpy's
+             * results (and so quadfmu.simulate's) do. */
+            if (rec != NULL && (k + 1) % record_every == 0)
                 record(form, x, &c, rec + (long)QUAD_NOUT * ((k + 1) / record_every));
-            }
         }
         use_row(&par, rv, row_of(n_steps > 0 ? n_steps - 1 : 0, hold, n_rows), &row, &c);
         record(form, x, &c, final + (long)QUAD_NOUT * i);

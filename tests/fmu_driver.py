@@ -100,16 +100,17 @@ class Slave:
     def run(self, stop_time, h, names, rpm_of_step=None):
         """Steps to stop_time with communication step h (time as k*h) and returns a
         dict of lists of ``names`` at every communication point. rpm_of_step(k) is set at
-        t_k, before the outputs of t_k are read (a master's order)."""
+        t_k, before the step from t_k; the outputs read at t_k+1 (U1..U4 among them) are
+        those of that step, as in fmpy's results."""
         n = round((stop_time - self.time) / h)
         t0 = self.time
         if rpm_of_step is not None:
             self.rpm(*rpm_of_step(0))
         rows = {name: [v] for name, v in zip(names, self.getn(names), strict=True)}
         for k in range(n):
+            if rpm_of_step is not None:
+                self.rpm(*rpm_of_step(k))
             self.step(h, t0 + k * h)
-            if rpm_of_step is not None and k + 1 < n:
-                self.rpm(*rpm_of_step(k + 1))
             for name, v in zip(names, self.getn(names), strict=True):
                 rows[name].append(v)
         self.time = t0 + n * h

@@ -97,3 +97,18 @@ def test_bad_batch_input_is_named(kwargs, error, words):
     with pytest.raises(error) as info:
         run_batch(**kwargs)
     assert words in str(info.value)
+
+
+def test_batch_equals_quadfmu_simulate_row_for_row(fmu_path):
+    import quadfmu
+
+    rng = np.random.default_rng(21)
+    rows = 3760 + rng.uniform(-10, 10, size=(120, 4))
+    api = quadfmu.simulate(rows, stop_time=1.2, step=0.01, initial={"Z": 2.0, "r": 0.1})
+    batch = run_batch(rpm=rows[None], stop_time=1.2, step=0.01, rpm_interval=0.01,
+                      initial={"Z": 2.0, "r": 0.1})
+    np.testing.assert_array_equal(batch.time, api.time)
+    for name in OUTPUT_NAMES:
+        # Same C code, same inputs, and the same row convention (U1..U4 at t_k+1 are
+        # those of the step that ended there): exact equality.
+        np.testing.assert_array_equal(batch[name][0], api[name], err_msg=name)
