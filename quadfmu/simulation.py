@@ -2,9 +2,12 @@
 
 It reads like its steps: check every option against the FMU's variable table (so a typo
 fails at once, before anything is built or loaded), make sure the FMU is built and current,
-instantiate it with its logger on, run it, and free it. Tables, files, arrays and constant
-speeds run in fmpy's own co-simulation loop (`fmpy.simulate_fmu` with an input signal); a
-callable is called once per communication step in a loop of ours over `FMU2Slave`.
+instantiate it with its logger on, run it, and free it. Constant speeds, per-step arrays
+and held tables run in a tight loop of ours over the fmi2 functions fmpy loaded (no Python
+work per step beyond two ctypes calls, so fmpy's per-call cost is the floor); linearly
+interpolated tables and files run in fmpy's own loop (`fmpy.simulate_fmu`), which
+interpolates them as `fmpy simulate --input-file` does; a callable is called once per
+communication step in a loop of ours over `FMU2Slave`.
 """
 
 from __future__ import annotations
@@ -78,10 +81,14 @@ def simulate(
     with _Instance(model) as instance:
         if isinstance(schedule, inputs.Controller):
             time, table = _run_controller(instance, start_values, schedule.function, grid,
-                                          recorded)
-        else:
+                                          step, recorded)
+        elif isinstance(schedule, inputs.Table) and schedule.interpolation == "linear":
+            # Linear tables interpolate between communication points exactly as
+            # `fmpy simulate --input-file` does: let fmpy's loop do it.
             time, table = _run_fmpy(instance, start_values, schedule, grid, stop_time,
                                     step, recorded)
+        else:
+            time, table = _run_steps(instance, start_values, schedule, grid, step, recorded)
 
     used = model.default_parameters()
     used.update({k: v for k, v in start_values.items() if k in used})
@@ -369,8 +376,105 @@ def _run_fmpy(instance: _Instance, start_values: dict, schedule, grid, stop_time
     return np.asarray(result["time"], dtype=float), table
 
 
+def _initialize(instance: _Instance, start_values: dict, grid) -> None:
+    """Set-up, start values, initialisation: the FMU ready at grid[0]."""
+    fmu, model = instance.fmu, instance.model
+    vr = model.value_references
+    reals = {k: v for k, v in start_values.items() if model.types[k] == "Real"}
+    integers = {k: v for k, v in start_values.items() if model.types[k] == "Integer"}
+    fmu.setupExperiment(startTime=float(grid[0]), stopTime=float(grid[-1]))
+    if reals:
+        fmu.setReal([vr[k] for k in reals], list(reals.values()))
+    if integers:
+        fmu.setInteger([vr[k] for k in integers], [int(v) for v in integers.values()])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+
+
+def _step_sizes(grid, step) -> list[float]:
+    """The doStep sizes for `grid`: exactly `step` each (so that every path steps as the
+    batch library does), but for a shorter last step to a stop time off the grid."""
+    times = grid.tolist()
+    sizes = [step] * (len(times) - 1)
+    if sizes and not math.isclose(times[-1] - times[-2], step, rel_tol=inputs.TIME_RTOL):
+        sizes[-1] = times[-1] - times[-2]
+    return sizes
+
+
+def _raw_functions(fmu):
+    """fmi2DoStep, fmi2GetReal and fmi2SetReal of the loaded binary as fresh ctypes
+    objects taking plain addresses (fmpy's own objects stay untouched): the per-step cost
+    is then one foreign call each, with no argument conversion."""
+    import ctypes
+
+    addr, size = ctypes.c_void_p, ctypes.c_size_t
+    signatures = {
+        "fmi2DoStep": [addr, ctypes.c_double, ctypes.c_double, ctypes.c_int],
+        "fmi2GetReal": [addr, addr, size, addr],
+        "fmi2SetReal": [addr, addr, size, addr],
+    }
+    out = []
+    for name, argtypes in signatures.items():
+        function = fmu.dll[name]
+        function.argtypes = argtypes
+        function.restype = ctypes.c_int
+        out.append(function)
+    return out
+
+
+def _run_steps(instance: _Instance, start_values: dict, schedule, grid, step,
+               recorded) -> tuple[np.ndarray, np.ndarray]:
+    """Steps the FMU through `grid` with rotor speeds held over each step: constant, one
+    row per step, or a held table. Every step but a shorter last one is exactly `step`
+    long and starts at grid[k] = k*step, so the run equals the batch path bit for bit.
+    Rows follow fmpy's convention (see _run_controller)."""
+    fmu = instance.fmu
+    vr = instance.model.value_references
+    start = dict(start_values)
+    if isinstance(schedule, inputs.Constant):
+        start.update(zip(inputs.INPUT_NAMES, schedule.rpm, strict=True))
+        rows = None
+    elif isinstance(schedule, inputs.PerStep):
+        schedule.signal(grid)  # checks the row count against the grid
+        rows = np.ascontiguousarray(schedule.rpm, dtype=np.float64)
+    else:
+        signal = schedule.signal(grid)
+        rows = np.ascontiguousarray(
+            np.column_stack([signal[n] for n in inputs.INPUT_NAMES]), dtype=np.float64)
+        start.update(zip(inputs.INPUT_NAMES, rows[0], strict=True))
+    _initialize(instance, start, grid)
+
+    do_step, get_real, set_real = _raw_functions(fmu)
+    c = fmu.component
+    refs = np.array([vr[n] for n in recorded], dtype=np.uint32)
+    input_refs = np.array([vr[n] for n in inputs.INPUT_NAMES], dtype=np.uint32)
+    table = np.empty((len(grid), len(recorded)))
+    base, stride, n = table.ctypes.data, table.strides[0], len(recorded)
+
+    def check(status: int, function: str) -> None:
+        if status > 1:  # fmi2Discard or worse
+            raise FMUError(function, instance.messages)
+
+    last = len(grid) - 1
+    refs_at, inputs_at = refs.ctypes.data, input_refs.ctypes.data
+    rows_at = rows.ctypes.data if rows is not None else 0
+    if rows is not None:
+        check(set_real(c, inputs_at, 4, rows_at), "fmi2SetReal")
+    check(get_real(c, refs_at, n, base), "fmi2GetReal")
+    times, sizes = grid.tolist(), _step_sizes(grid, step)
+    for k in range(last):
+        if rows is not None and k > 0 and set_real(c, inputs_at, 4, rows_at + 32 * k) > 1:
+            check(2, "fmi2SetReal")
+        if do_step(c, times[k], sizes[k], 1) > 1:
+            check(2, "fmi2DoStep")
+        if get_real(c, refs_at, n, base + stride * (k + 1)) > 1:
+            check(2, "fmi2GetReal")
+    fmu.terminate()
+    return grid.copy(), table
+
+
 def _run_controller(instance: _Instance, start_values: dict, function: Callable, grid,
-                    recorded) -> tuple[np.ndarray, np.ndarray]:
+                    step, recorded) -> tuple[np.ndarray, np.ndarray]:
     """Steps the FMU from communication point to communication point, asking `function`
     for the rotor speeds at each. The rows follow fmpy's convention: the row at t_k holds
     the outputs reached at t_k and the speeds applied over the step that ended there (at
@@ -378,10 +482,7 @@ def _run_controller(instance: _Instance, start_values: dict, function: Callable,
     import ctypes
 
     fmu = instance.fmu
-    model = instance.model
-    vr = model.value_references
-    reals = {k: v for k, v in start_values.items() if model.types[k] == "Real"}
-    integers = {k: v for k, v in start_values.items() if model.types[k] == "Integer"}
+    vr = instance.model.value_references
 
     outputs = _all_outputs()
     names = (*inputs.INPUT_NAMES, *outputs)
@@ -402,20 +503,15 @@ def _run_controller(instance: _Instance, start_values: dict, function: Callable,
         input_values[:] = rpm
         fmu.fmi2SetReal(fmu.component, input_refs, 4, input_values)
 
-    fmu.setupExperiment(startTime=float(grid[0]), stopTime=float(grid[-1]))
-    if reals:
-        fmu.setReal([vr[k] for k in reals], list(reals.values()))
-    if integers:
-        fmu.setInteger([vr[k] for k in integers], [int(v) for v in integers.values()])
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    _initialize(instance, start_values, grid)
 
     rows = np.empty((len(grid), len(recorded)))
     apply(float(grid[0]), read())
     rows[0] = [read()[c] for c in columns]
+    sizes = _step_sizes(grid, step)
     for k in range(1, len(grid)):
         fmu.doStep(currentCommunicationPoint=float(grid[k - 1]),
-                   communicationStepSize=float(grid[k] - grid[k - 1]))
+                   communicationStepSize=sizes[k - 1])
         row = read()
         rows[k] = [row[c] for c in columns]
         if k < len(grid) - 1:

@@ -36,7 +36,7 @@ def outputs_in(path) -> dict[str, np.ndarray]:
 
 def drive_fmu_directly(fmu_path, rpm, stop_time=5.0, step=0.01) -> dict[str, float]:
     """The FMU through fmpy's FMU2Slave and nothing of quadfmu: start values, init, doStep
-    from t_k = k*h to t_k+1, then every output at the end."""
+    of h from t_k = k*h, then every output at the end."""
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
@@ -50,8 +50,7 @@ def drive_fmu_directly(fmu_path, rpm, stop_time=5.0, step=0.01) -> dict[str, flo
         fmu.exitInitializationMode()
         steps = round(stop_time / step)
         for k in range(steps):
-            t, t_next = k * step, (k + 1) * step
-            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=t_next - t)
+            fmu.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
         values = fmu.getReal([vr[n] for n in outputs])
         fmu.terminate()
     finally:
@@ -102,8 +101,11 @@ def test_fmpy_simulate_start_values_equals_quadfmu_simulate_case_2(tmp_path, fmu
     # fmpy's defaults come from the FMU's DefaultExperiment: 0..5 s at 0.01 s.
     assert len(theirs["time"]) == 501
     for name in theirs:  # fmpy records the outputs; quadfmu the inputs too
-        # One FMU, one sequence of fmi2 calls: identical numbers.
-        np.testing.assert_array_equal(mine[name], theirs[name], err_msg=name)
+        # One FMU and the same calls but for the step sizes: fmpy passes t_k+1 - t_k, which
+        # differs from h = 0.01 in the last bits, quadfmu passes h. Over 500 steps that is
+        # rounding (observed 7e-15 relative), far inside 1e-11.
+        np.testing.assert_allclose(mine[name], theirs[name], rtol=1e-11, atol=1e-13,
+                                   err_msg=name)
 
 
 def test_fmpy_simulate_input_file_equals_quadfmu_input_file(tmp_path, fmu_path):
