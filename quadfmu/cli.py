@@ -376,6 +376,7 @@ def _add_info(sub):
                     "by fmpy), and the parameter sets with their hover rotor speed.",
         epilog="examples:\n"
                "  quadfmu info\n"
+               "  quadfmu sweep --vary m=5% --samples 1000 --case 2 --out sweep-out\n"
                "  quadfmu info --fmu /tmp/Quadcopter.fmu\n",
     )
     p.add_argument("--fmu", type=Path, help="the FMU to describe (default: dist/Quadcopter.fmu)")
@@ -421,6 +422,35 @@ def _run_info(args) -> int:
         s = parameters.load(name)
         print(f"  {name:<11} hover {s.hover_rpm:8.1f} rpm  {s.title}")
     return 0
+
+
+# ---- sweep (quadfmu.sweep) ---------------------------------------------------------------
+
+
+def _add_sweep(sub):
+    try:
+        from quadfmu.sweep import (
+            SWEEP_DESCRIPTION,
+            SWEEP_EPILOG,
+            add_sweep_arguments,
+            run_sweep_command,
+        )
+    except ImportError as exc:  # pandas or pyarrow missing: the rest of the CLI still works
+        reason = str(exc)
+
+        def unavailable(args):
+            raise UsageError(reason)
+
+        p = sub.add_parser("sweep", help="parameter sweeps (needs the sweep extra)",
+                           formatter_class=_Formatter)
+        p.set_defaults(run=unavailable)
+        return
+
+    p = sub.add_parser("sweep", help="parameter sweeps and Monte Carlo over the batch path",
+                       formatter_class=_Formatter, description=SWEEP_DESCRIPTION,
+                       epilog=SWEEP_EPILOG)
+    add_sweep_arguments(p)
+    p.set_defaults(run=run_sweep_command)
 
 
 # ---- view (the viewer package) ------------------------------------------------------------
@@ -470,6 +500,7 @@ def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
                "  quadfmu paper --out paper-out          # the paper's Figures 5-14 + report\n"
                "  quadfmu simulate --case 2 --output run.csv\n"
                "  quadfmu info\n"
+               "  quadfmu sweep --vary m=5% --samples 1000 --case 2 --out sweep-out\n"
                "  fmpy simulate dist/Quadcopter.fmu --start-values n2 3759 n4 3761\n"
                "\n"
                "Run 'quadfmu COMMAND --help' for a command's options.",
@@ -479,6 +510,7 @@ def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
     _add_simulate(sub)
     _add_paper(sub)
     _add_info(sub)
+    _add_sweep(sub)
     _add_view(sub, load=load_viewer)
     return parser
 
@@ -490,7 +522,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         run = getattr(args, "run", None)
         if run is None:
-            raise UsageError("no command given: use build, simulate, paper, info or view "
+            raise UsageError("no command given: use build, simulate, paper, info, sweep or view "
                              "(see 'quadfmu --help')")
         return int(run(args) or 0)
     except (ValueError, QuadFMUError) as exc:
