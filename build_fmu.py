@@ -61,6 +61,14 @@ FMI2_CS_FUNCTIONS = [
     "fmi2GetBooleanStatus", "fmi2GetStringStatus",
 ]
 
+# The Model Exchange functions (FMI 2.0, section 3.2).
+FMI2_ME_FUNCTIONS = [
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+    "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
+    "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates",
+]
+
 
 class BuildError(RuntimeError):
     """A problem the user can fix (missing compiler, missing fmpy, bad table)."""
@@ -93,10 +101,34 @@ def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dic
     if len(set(vrs)) != len(vrs):
         raise BuildError(f"{model_toml}: duplicate value references")
     for var in spec["variable"]:
-        for dep in var.get("depends", []):
+        for dep in [*var.get("depends", []), *var.get("run_depends", [])]:
             if dep not in names:
                 raise BuildError(f"{model_toml}: {var['name']} depends on unknown {dep!r}")
+        needs_run_depends = var["causality"] == "output" or "derivative_of" in var
+        if needs_run_depends != ("run_depends" in var):
+            raise BuildError(f"{model_toml}: {var['name']}: outputs and state derivatives, and "
+                             "only they, give run_depends (ModelStructure)")
+    cnames = [c_name(v["name"]) for v in spec["variable"]]
+    if len(set(cnames)) != len(cnames):
+        raise BuildError(f"{model_toml}: two names map to the same C identifier")
+    states = [v["derivative_of"] for v in spec["variable"] if "derivative_of" in v]
+    for state in states:
+        if state not in names:
+            raise BuildError(f"{model_toml}: derivative of unknown state {state!r}")
+    if len(set(states)) != len(states):
+        raise BuildError(f"{model_toml}: a state has two derivatives")
     return spec
+
+
+def c_name(name: str) -> str:
+    """A variable's name as a C identifier: der(state.X) -> der_state_X."""
+    return "_".join(part for part in "".join(
+        ch if ch.isalnum() else " " for ch in name).split())
+
+
+def state_names(spec: dict) -> list[str]:
+    """The continuous states in the order of their derivatives (Model Exchange's x)."""
+    return [v["derivative_of"] for v in spec["variable"] if "derivative_of" in v]
 
 
 def _num(x: float | int) -> str:
@@ -124,8 +156,8 @@ def render_header(spec: dict, guid: str) -> str:
         "",
         f'#define QUAD_GUID "{guid}"',
         "",
-        "typedef enum { QUAD_CAUSALITY_PARAMETER, QUAD_CAUSALITY_INPUT, QUAD_CAUSALITY_OUTPUT }"
-        " QuadCausality;",
+        "typedef enum { QUAD_CAUSALITY_PARAMETER, QUAD_CAUSALITY_INPUT, QUAD_CAUSALITY_OUTPUT,"
+        " QUAD_CAUSALITY_LOCAL } QuadCausality;",
         "typedef enum { QUAD_INITIAL_NONE, QUAD_INITIAL_EXACT, QUAD_INITIAL_CALCULATED }"
         " QuadInitial;",
         "",
@@ -149,12 +181,12 @@ def render_header(spec: dict, guid: str) -> str:
         "} QuadIntegerVariable;",
         "",
         "enum {",
-        *[f"    QR_{v['name']}," for v in reals],
+        *[f"    QR_{c_name(v['name'])}," for v in reals],
         "    QUAD_NUM_REALS",
         "};",
         "",
         "enum {",
-        *[f"    QI_{v['name']}," for v in ints],
+        *[f"    QI_{c_name(v['name'])}," for v in ints],
         "    QUAD_NUM_INTEGERS",
         "};",
         "",
@@ -205,11 +237,25 @@ def render_header(spec: dict, guid: str) -> str:
             f"static int quad_{kind}_index(unsigned int vr)",
             "{",
             "    switch (vr) {",
-            *[f"    case {v['vr']}u: return {prefix}{v['name']};" for v in group],
+            *[f"    case {v['vr']}u: return {prefix}{c_name(v['name'])};" for v in group],
             "    default: return -1;",
             "    }",
             "}",
         ]
+    states = state_names(spec)
+    derivatives = [v["name"] for v in spec["variable"] if "derivative_of" in v]
+    out += [
+        "",
+        "/* Model Exchange: the continuous states x and their derivatives, in the order of",
+        " * fmi2GetContinuousStates, as indices into QUAD_REALS. */",
+        f"#define QUAD_NUM_STATES {len(states)}",
+        "static const int QUAD_STATE_REALS[QUAD_NUM_STATES] = {",
+        *[f"    QR_{c_name(name)}," for name in states],
+        "};",
+        "static const int QUAD_DERIVATIVE_REALS[QUAD_NUM_STATES] = {",
+        *[f"    QR_{c_name(name)}," for name in derivatives],
+        "};",
+    ]
     out += ["", "#endif", ""]
     return "\n".join(out)
 
@@ -223,12 +269,35 @@ def _unit_xml(name: str, unit: dict) -> str:
     return f'    <Unit name="{name}">\n' + "\n".join(inner) + "\n    </Unit>"
 
 
+def _capabilities(model: dict) -> list[str]:
+    """The attributes both interface elements share."""
+    return [
+        f'    modelIdentifier="{model["model_identifier"]}"',
+        '    needsExecutionTool="false"',
+        '    canBeInstantiatedOnlyOncePerProcess="false"',
+        '    canNotUseMemoryManagementFunctions="false"',
+        '    canGetAndSetFMUstate="true"',
+        '    canSerializeFMUstate="true"',
+        '    providesDirectionalDerivative="false"',
+    ]
+
+
+def _source_files(model: dict) -> list[str]:
+    return [
+        "    <SourceFiles>",
+        *[f'      <File name="{name}"/>' for name in model["sources"]],
+        "    </SourceFiles>",
+    ]
+
+
 def render_model_description(spec: dict, guid: str) -> str:
     model = spec["model"]
     variables = spec["variable"]
     index = {v["name"]: i + 1 for i, v in enumerate(variables)}
-    inputs = {v["name"] for v in variables if v["causality"] == "input"}
     exp = spec["default_experiment"]
+    interfaces = model["interfaces"]
+    if not set(interfaces) <= {"ModelExchange", "CoSimulation"} or not interfaces:
+        raise BuildError(f"[model] interfaces = {interfaces!r}: ModelExchange and/or CoSimulation")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<fmiModelDescription",
@@ -242,22 +311,30 @@ def render_model_description(spec: dict, guid: str) -> str:
         f'  generationTool="{model["generation_tool"]}"',
         '  variableNamingConvention="structured"',
         '  numberOfEventIndicators="0">',
-        "  <CoSimulation",
-        f'    modelIdentifier="{model["model_identifier"]}"',
-        '    needsExecutionTool="false"',
-        '    canHandleVariableCommunicationStepSize="true"',
-        '    canInterpolateInputs="false"',
-        '    maxOutputDerivativeOrder="0"',
-        '    canRunAsynchronuously="false"',
-        '    canBeInstantiatedOnlyOncePerProcess="false"',
-        '    canNotUseMemoryManagementFunctions="false"',
-        '    canGetAndSetFMUstate="true"',
-        '    canSerializeFMUstate="true"',
-        '    providesDirectionalDerivative="false">',
-        "    <SourceFiles>",
-        *[f'      <File name="{name}"/>' for name in model["sources"]],
-        "    </SourceFiles>",
-        "  </CoSimulation>",
+    ]
+    # The schema puts ModelExchange before CoSimulation.
+    if "ModelExchange" in interfaces:
+        lines += [
+            "  <ModelExchange",
+            *_capabilities(model)[:-1],
+            '    completedIntegratorStepNotNeeded="true"',
+            _capabilities(model)[-1] + ">",
+            *_source_files(model),
+            "  </ModelExchange>",
+        ]
+    if "CoSimulation" in interfaces:
+        lines += [
+            "  <CoSimulation",
+            *_capabilities(model)[:-1],
+            '    canHandleVariableCommunicationStepSize="true"',
+            '    canInterpolateInputs="false"',
+            '    maxOutputDerivativeOrder="0"',
+            '    canRunAsynchronuously="false"',
+            _capabilities(model)[-1] + ">",
+            *_source_files(model),
+            "  </CoSimulation>",
+        ]
+    lines += [
         "  <UnitDefinitions>",
         *[_unit_xml(name, unit) for name, unit in spec["units"].items()],
         "  </UnitDefinitions>",
@@ -288,22 +365,30 @@ def render_model_description(spec: dict, guid: str) -> str:
                 attrs.append(f'{key}="{_num(v[key])}"')
         if "start" in v:
             attrs.append(f'start="{_num(v["start"])}"')
+        if "derivative_of" in v:
+            attrs.append(f'derivative="{index[v["derivative_of"]]}"')
         lines.append(head)
         lines.append(f"      <{v['type']} {' '.join(attrs)}/>")
         lines.append("    </ScalarVariable>")
     lines.append("  </ModelVariables>")
+
+    def unknown(v, key):
+        deps = " ".join(str(i) for i in sorted(index[d] for d in v.get(key, [])))
+        return f'      <Unknown index="{index[v["name"]]}" dependencies="{deps}"/>'
+
+    states = set(state_names(spec))
     lines.append("  <ModelStructure>")
     lines.append("    <Outputs>")
-    for v in variables:
-        if v["causality"] == "output":
-            deps = " ".join(str(index[d]) for d in v.get("depends", []) if d in inputs)
-            lines.append(f'      <Unknown index="{index[v["name"]]}" dependencies="{deps}"/>')
+    lines += [unknown(v, "run_depends") for v in variables if v["causality"] == "output"]
     lines.append("    </Outputs>")
+    lines.append("    <Derivatives>")
+    lines += [unknown(v, "run_depends") for v in variables if "derivative_of" in v]
+    lines.append("    </Derivatives>")
+    # Outputs, states and derivatives whose initial value the FMU calculates (FMI 2.0, 2.2.8).
     lines.append("    <InitialUnknowns>")
-    for v in variables:
-        if v["causality"] == "output" and v.get("initial") == "calculated":
-            deps = " ".join(str(index[d]) for d in v.get("depends", []))
-            lines.append(f'      <Unknown index="{index[v["name"]]}" dependencies="{deps}"/>')
+    lines += [unknown(v, "depends") for v in variables
+              if v.get("initial") == "calculated"
+              and (v["causality"] == "output" or v["name"] in states or "derivative_of" in v)]
     lines.append("    </InitialUnknowns>")
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")

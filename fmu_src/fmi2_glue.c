@@ -1,5 +1,7 @@
 /*
- * FMI 2.0 co-simulation interface over the model core (quad_model.h).
+ * FMI 2.0 interface over the model core (quad_model.h): co-simulation, in which the FMU
+ * integrates with its own fixed-step RK4, and Model Exchange, in which the importer's
+ * integrator drives the continuous states (docs/model-exchange.md).
  *
  * The glue owns everything the core does not: the state machine of the standard, argument
  * and value checks, logging through the environment's callback, FMU states. Variable names,
@@ -15,7 +17,9 @@
 #include "quad_model.h"
 #include "quad_variables.h"
 
-/* Phases of the co-simulation state machine (FMI 2.0, section 4.2.4), as bits. */
+/* Phases of the state machines of FMI 2.0 (co-simulation: section 4.2.4; Model Exchange:
+ * section 3.2.3), as bits. The step phases occur only in co-simulation, the event and
+ * continuous-time modes only in Model Exchange; the others are shared. */
 enum {
     PH_INSTANTIATED = 1 << 0,
     PH_INIT = 1 << 1,
@@ -24,14 +28,24 @@ enum {
     PH_STEP_CANCELED = 1 << 4,
     PH_TERMINATED = 1 << 5,
     PH_ERROR = 1 << 6,
-    PH_FATAL = 1 << 7
+    PH_FATAL = 1 << 7,
+    PH_EVENT = 1 << 8,
+    PH_CONT = 1 << 9
 };
 
 #define PH_ANY_LIVE (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | \
-                     PH_STEP_CANCELED | PH_TERMINATED | PH_ERROR)
+                     PH_STEP_CANCELED | PH_TERMINATED | PH_ERROR | PH_EVENT | PH_CONT)
 #define PH_PRE_INIT (PH_INSTANTIATED | PH_INIT)
 #define PH_READABLE (PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_STEP_CANCELED | \
-                     PH_TERMINATED | PH_ERROR)
+                     PH_TERMINATED | PH_ERROR | PH_EVENT | PH_CONT)
+/* Phases in which inputs may change: between steps, or while the importer integrates. */
+#define PH_INPUTS_SETTABLE (PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT | PH_CONT)
+
+/* The table's continuous states are the core's state vector, element for element. */
+typedef char quad_states_are_the_core_state[QUAD_NUM_STATES == QUAD_NX ? 1 : -1];
+
+/* Which interface a function belongs to. */
+enum { FOR_BOTH = -1 };
 
 /* A doStep needing more sub-steps than this is refused rather than left to run for minutes. */
 #define MAX_SUBSTEPS_PER_DO_STEP 100000000L
@@ -39,6 +53,7 @@ enum {
 /* Everything an FMU state must restore: plain data, no pointers, so that a copy of its bytes
  * is a complete, serialisable snapshot. */
 typedef struct {
+    int fmu_type; /* fmi2ModelExchange or fmi2CoSimulation */
     int phase;
     double start_time;
     double time;
@@ -62,7 +77,8 @@ typedef struct {
     int log_on[QUAD_NUM_LOG_CATEGORIES];
 } Instance;
 
-static const char SERIAL_MAGIC[8] = {'Q', 'U', 'A', 'D', 'F', 'M', 'U', '1'};
+/* The serialised layout: these bytes, then a Snapshot. Version 2 added fmu_type. */
+static const char SERIAL_MAGIC[8] = {'Q', 'U', 'A', 'D', 'F', 'M', 'U', '2'};
 
 /* ---- logging ------------------------------------------------------------------------- */
 
@@ -108,18 +124,35 @@ static const char *phase_name(int phase)
     case PH_STEP_CANCELED: return "step canceled";
     case PH_TERMINATED: return "terminated";
     case PH_ERROR: return "error";
+    case PH_EVENT: return "event mode";
+    case PH_CONT: return "continuous-time mode";
     default: return "fatal";
     }
 }
 
-/* Common entry of every function taking an instance: the state machine check. */
-static fmi2Status enter(Instance *inst, const char *fn, int allowed)
+static const char *type_name(int fmu_type)
+{
+    return fmu_type == fmi2ModelExchange ? "Model Exchange" : "co-simulation";
+}
+
+/* Entry of a function of one interface (fmi2ModelExchange, fmi2CoSimulation) or of both
+ * (FOR_BOTH): the interface and state machine checks. */
+static fmi2Status enter_for(Instance *inst, const char *fn, int allowed, int interface_type)
 {
     if (inst == NULL) return fmi2Error;
+    if (interface_type != FOR_BOTH && inst->s.fmu_type != interface_type)
+        return fail(inst, "%s is a %s function; this instance was instantiated for %s", fn,
+                    type_name(interface_type), type_name(inst->s.fmu_type));
     if (!(inst->s.phase & allowed))
         return fail(inst, "%s may not be called in the %s state", fn, phase_name(inst->s.phase));
     LOG_CALL(inst, "%s", fn);
     return fmi2OK;
+}
+
+/* Common entry of the functions both interfaces share. */
+static fmi2Status enter(Instance *inst, const char *fn, int allowed)
+{
+    return enter_for(inst, fn, allowed, FOR_BOTH);
 }
 
 /* ---- derived data ------------------------------------------------------------------------ */
@@ -161,12 +194,30 @@ static void refresh(Instance *inst)
     inst->outputs_valid = 0;
 }
 
+/* The derivatives of the state as Model Exchange reports them (any |q| > 0). */
+static void derivatives(const Instance *inst, double dx[QUAD_NX])
+{
+    quad_derivatives_any_norm(&inst->par, formulation(inst), &inst->controls, inst->s.x, dx);
+}
+
 static void update_outputs(Instance *inst)
 {
     double *v = inst->s.real;
+    double x[QUAD_NX], dx[QUAD_NX];
     QuadOutputs o;
+    int i;
     if (inst->outputs_valid) return;
-    quad_outputs(formulation(inst), inst->s.x, &inst->controls, &o);
+    memcpy(x, inst->s.x, sizeof x);
+    /* Under an external integrator |q| drifts: the outputs are those of the attitude q/|q|.
+     * Co-simulation's own RK4 keeps |q| = 1 and its outputs use the state as it is, bit for
+     * bit (the batch runner relies on that). */
+    if (inst->s.fmu_type == fmi2ModelExchange) quad_normalise_state(x);
+    quad_outputs(formulation(inst), x, &inst->controls, &o);
+    derivatives(inst, dx);
+    for (i = 0; i < QUAD_NUM_STATES; ++i) {
+        v[QUAD_STATE_REALS[i]] = inst->s.x[i];
+        v[QUAD_DERIVATIVE_REALS[i]] = dx[i];
+    }
     if (!(inst->s.phase & PH_PRE_INIT)) {
         /* After initialisation the pose outputs come from the state; before, they are the
          * exact start values a tool has set. */
@@ -197,10 +248,11 @@ static void update_outputs(Instance *inst)
     inst->outputs_valid = 1;
 }
 
-static void set_defaults(Instance *inst)
+static void set_defaults(Instance *inst, int fmu_type)
 {
     int i;
     memset(&inst->s, 0, sizeof inst->s);
+    inst->s.fmu_type = fmu_type;
     inst->s.phase = PH_INSTANTIATED;
     for (i = 0; i < QUAD_NUM_REALS; ++i) inst->s.real[i] = QUAD_REALS[i].start;
     for (i = 0; i < QUAD_NUM_INTEGERS; ++i) inst->s.integer[i] = QUAD_INTEGERS[i].start;
@@ -270,9 +322,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 
     if (instanceName == NULL || instanceName[0] == '\0')
         INSTANTIATE_FAIL("fmi2Instantiate: instanceName must be a non-empty string");
-    if (fmuType != fmi2CoSimulation)
-        INSTANTIATE_FAIL("fmi2Instantiate: this FMU implements co-simulation only "
-                         "(fmuType must be fmi2CoSimulation)");
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange)
+        INSTANTIATE_FAIL("fmi2Instantiate: fmuType must be fmi2ModelExchange or "
+                         "fmi2CoSimulation");
     if (fmuGUID == NULL || strcmp(fmuGUID, QUAD_GUID) != 0)
         INSTANTIATE_FAIL("fmi2Instantiate: fmuGUID does not match this binary's "
                          "modelDescription.xml (" QUAD_GUID ")");
@@ -289,8 +341,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     memcpy(inst->instance_name, instanceName, len + 1);
     inst->cb = *functions;
     inst->logging_on_at_instantiate = loggingOn;
-    set_defaults(inst);
-    LOG_CALL(inst, "fmi2Instantiate: instance \"%.80s\"", instanceName);
+    set_defaults(inst, (int)fmuType);
+    LOG_CALL(inst, "fmi2Instantiate: %s instance \"%.80s\"", type_name((int)fmuType),
+             instanceName);
     return inst;
 }
 
@@ -341,7 +394,9 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     refresh(inst);
     if (!quad_state_is_finite(inst->s.x))
         return fail(inst, "fmi2ExitInitializationMode: the initial state is not finite");
-    inst->s.phase = PH_STEP_COMPLETE;
+    /* Model Exchange continues in event mode (there are no events: the importer goes on to
+     * continuous-time mode), co-simulation ready for the first step. */
+    inst->s.phase = inst->s.fmu_type == fmi2ModelExchange ? PH_EVENT : PH_STEP_COMPLETE;
     inst->outputs_valid = 0;
     return fmi2OK;
 }
@@ -349,7 +404,8 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 FMI2_Export fmi2Status fmi2Terminate(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED) != fmi2OK)
+    if (enter(inst, "fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED | PH_EVENT | PH_CONT) !=
+        fmi2OK)
         return fmi2Error;
     inst->s.phase = PH_TERMINATED;
     return fmi2OK;
@@ -359,7 +415,7 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (enter(inst, "fmi2Reset", PH_ANY_LIVE) != fmi2OK) return fmi2Error;
-    set_defaults(inst);
+    set_defaults(inst, inst->s.fmu_type);
     return fmi2OK;
 }
 
@@ -433,11 +489,15 @@ static const char *settable(const Instance *inst, QuadCausality causality, QuadI
     const int phase = inst->s.phase;
     switch (causality) {
     case QUAD_CAUSALITY_INPUT:
-        return (phase & (PH_PRE_INIT | PH_STEP_COMPLETE)) ? NULL
-               : "inputs can be set only before initialisation or after a completed step";
+        return (phase & PH_INPUTS_SETTABLE) ? NULL
+               : "inputs can be set only before initialisation, after a completed step, or in "
+                 "event or continuous-time mode";
     case QUAD_CAUSALITY_PARAMETER:
         return (phase & PH_PRE_INIT) ? NULL
                : "it is a fixed parameter: set it before fmi2ExitInitializationMode";
+    case QUAD_CAUSALITY_LOCAL:
+        return "it is a continuous state or derivative, computed by the FMU (an importer "
+               "sets the states with fmi2SetContinuousStates)";
     default:
         if (initial != QUAD_INITIAL_EXACT) return "it is a calculated output";
         return (phase & PH_PRE_INIT) ? NULL
@@ -451,7 +511,7 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
 {
     Instance *inst = (Instance *)c;
     size_t i;
-    if (enter(inst, "fmi2SetReal", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK) return fmi2Error;
+    if (enter(inst, "fmi2SetReal", PH_INPUTS_SETTABLE) != fmi2OK) return fmi2Error;
     if (check_array_args(inst, "fmi2SetReal", vr, nvr, value) != fmi2OK) return fmi2Error;
     /* Check all values first: a refused call changes nothing. */
     for (i = 0; i < nvr; ++i) {
@@ -485,7 +545,7 @@ FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference 
 {
     Instance *inst = (Instance *)c;
     size_t i;
-    if (enter(inst, "fmi2SetInteger", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+    if (enter(inst, "fmi2SetInteger", PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT) != fmi2OK)
         return fmi2Error;
     if (check_array_args(inst, "fmi2SetInteger", vr, nvr, value) != fmi2OK) return fmi2Error;
     for (i = 0; i < nvr; ++i) {
@@ -511,7 +571,7 @@ FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference 
                                       size_t nvr, const fmi2Boolean value[])
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2SetBoolean", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+    if (enter(inst, "fmi2SetBoolean", PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT) != fmi2OK)
         return fmi2Error;
     if (check_array_args(inst, "fmi2SetBoolean", vr, nvr, value) != fmi2OK) return fmi2Error;
     if (nvr > 0) return fail(inst, "fmi2SetBoolean: unknown value reference %u "
@@ -523,7 +583,7 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
                                      size_t nvr, const fmi2String value[])
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2SetString", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+    if (enter(inst, "fmi2SetString", PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT) != fmi2OK)
         return fmi2Error;
     if (check_array_args(inst, "fmi2SetString", vr, nvr, value) != fmi2OK) return fmi2Error;
     if (nvr > 0) return fail(inst, "fmi2SetString: unknown value reference %u "
@@ -538,12 +598,21 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
 static int snapshot_is_valid(const Snapshot *s)
 {
     int i;
+    if (s->fmu_type != fmi2ModelExchange && s->fmu_type != fmi2CoSimulation) return 0;
     switch (s->phase) {
-    case PH_INSTANTIATED: case PH_INIT: case PH_STEP_COMPLETE: case PH_STEP_FAILED:
-    case PH_STEP_CANCELED: case PH_TERMINATED: case PH_ERROR: break;
+    case PH_INSTANTIATED: case PH_INIT: case PH_TERMINATED: case PH_ERROR: break;
+    case PH_STEP_COMPLETE: case PH_STEP_FAILED: case PH_STEP_CANCELED:
+        if (s->fmu_type != fmi2CoSimulation) return 0;
+        break;
+    case PH_EVENT: case PH_CONT:
+        if (s->fmu_type != fmi2ModelExchange) return 0;
+        break;
     default: return 0;
     }
     if (!isfinite(s->start_time) || !isfinite(s->time) || !quad_state_is_finite(s->x)) return 0;
+    if (s->x[QUAD_QW] == 0.0 && s->x[QUAD_QX] == 0.0 && s->x[QUAD_QY] == 0.0 &&
+        s->x[QUAD_QZ] == 0.0)
+        return 0;
     for (i = 0; i < QUAD_NUM_REALS; ++i)
         if (!isfinite(s->real[i])) return 0;
     for (i = 0; i < QUAD_NUM_INTEGERS; ++i)
@@ -571,9 +640,15 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     Instance *inst = (Instance *)c;
+    const Snapshot *snap = (const Snapshot *)FMUstate;
     if (enter(inst, "fmi2SetFMUstate", PH_STATE_OPS) != fmi2OK) return fmi2Error;
     if (FMUstate == NULL) return fail(inst, "fmi2SetFMUstate: FMUstate is NULL");
-    inst->s = *(const Snapshot *)FMUstate;
+    if (!snapshot_is_valid(snap))
+        return fail(inst, "fmi2SetFMUstate: FMUstate is not a state of this FMU");
+    if (snap->fmu_type != inst->s.fmu_type)
+        return fail(inst, "fmi2SetFMUstate: the state was saved by a %s instance, this is a %s "
+                    "instance", type_name(snap->fmu_type), type_name(inst->s.fmu_type));
+    inst->s = *snap;
     refresh(inst);
     return fmi2OK;
 }
@@ -663,7 +738,8 @@ FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2Va
 {
     Instance *inst = (Instance *)c;
     (void)vr; (void)nvr; (void)order; (void)value;
-    if (enter(inst, "fmi2SetRealInputDerivatives", PH_PRE_INIT | PH_STEP_COMPLETE) != fmi2OK)
+    if (enter_for(inst, "fmi2SetRealInputDerivatives", PH_PRE_INIT | PH_STEP_COMPLETE,
+                  fmi2CoSimulation) != fmi2OK)
         return fmi2Error;
     return fail(inst, "fmi2SetRealInputDerivatives: inputs are held constant over a step "
                 "(canInterpolateInputs = false)");
@@ -675,7 +751,9 @@ FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c,
 {
     Instance *inst = (Instance *)c;
     (void)vr; (void)nvr; (void)order; (void)value;
-    if (enter(inst, "fmi2GetRealOutputDerivatives", PH_READABLE & ~PH_INIT) != fmi2OK)
+    if (enter_for(inst, "fmi2GetRealOutputDerivatives",
+                  PH_STEP_COMPLETE | PH_STEP_FAILED | PH_STEP_CANCELED | PH_TERMINATED | PH_ERROR,
+                  fmi2CoSimulation) != fmi2OK)
         return fmi2Error;
     return fail(inst, "fmi2GetRealOutputDerivatives: not provided "
                 "(maxOutputDerivativeOrder = 0)");
@@ -690,7 +768,8 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
     double x[QUAD_NX], tol;
     long n;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (enter(inst, "fmi2DoStep", PH_STEP_COMPLETE) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2DoStep", PH_STEP_COMPLETE, fmi2CoSimulation) != fmi2OK)
+        return fmi2Error;
     if (!isfinite(tc))
         return fail(inst, "fmi2DoStep: currentCommunicationPoint = %g is not finite", tc);
     if (!(isfinite(H) && H > 0.0))
@@ -727,7 +806,8 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
 FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2CancelStep", PH_ANY_LIVE) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2CancelStep", PH_ANY_LIVE, fmi2CoSimulation) != fmi2OK)
+        return fmi2Error;
     return fail(inst, "fmi2CancelStep: doStep never returns fmi2Pending "
                 "(canRunAsynchronuously = false)");
 }
@@ -738,7 +818,7 @@ FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s,
                                      fmi2Status *value)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2GetStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2GetStatus", PH_STATUS, fmi2CoSimulation) != fmi2OK) return fmi2Error;
     if (value == NULL) return fail(inst, "fmi2GetStatus: value is NULL");
     if (s != fmi2DoStepStatus) {
         log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
@@ -753,7 +833,7 @@ FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s
                                          fmi2Real *value)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2GetRealStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2GetRealStatus", PH_STATUS, fmi2CoSimulation) != fmi2OK) return fmi2Error;
     if (value == NULL) return fail(inst, "fmi2GetRealStatus: value is NULL");
     if (s != fmi2LastSuccessfulTime) {
         log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
@@ -769,7 +849,7 @@ FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKin
 {
     Instance *inst = (Instance *)c;
     (void)value;
-    if (enter(inst, "fmi2GetIntegerStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2GetIntegerStatus", PH_STATUS, fmi2CoSimulation) != fmi2OK) return fmi2Error;
     log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
                 "fmi2GetIntegerStatus: status kind %d is not an integer status", (int)s);
     return fmi2Discard;
@@ -779,7 +859,7 @@ FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKin
                                             fmi2Boolean *value)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2GetBooleanStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2GetBooleanStatus", PH_STATUS, fmi2CoSimulation) != fmi2OK) return fmi2Error;
     if (value == NULL) return fail(inst, "fmi2GetBooleanStatus: value is NULL");
     if (s != fmi2Terminated) {
         log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
@@ -794,7 +874,7 @@ FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
                                            fmi2String *value)
 {
     Instance *inst = (Instance *)c;
-    if (enter(inst, "fmi2GetStringStatus", PH_STATUS) != fmi2OK) return fmi2Error;
+    if (enter_for(inst, "fmi2GetStringStatus", PH_STATUS, fmi2CoSimulation) != fmi2OK) return fmi2Error;
     if (value == NULL) return fail(inst, "fmi2GetStringStatus: value is NULL");
     if (s != fmi2PendingStatus) {
         log_message(inst, fmi2Discard, QUAD_LOG_STATUS_WARNING,
@@ -802,5 +882,170 @@ FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
         return fmi2Discard;
     }
     *value = "no asynchronous step is pending";
+    return fmi2OK;
+}
+
+/* ---- Model Exchange ------------------------------------------------------------------------
+ * The importer integrates the 13 continuous states of quad_model.h. There are no events: no
+ * event indicators, no time events, and the model never changes its states at an event. The
+ * quaternion's norm is left to drift with the importer's integrator; the physics and the
+ * outputs use q/|q|, and the derivative pulls |q| back to 1 (quad_derivatives_any_norm). */
+
+#define PH_ME_EVAL (PH_INIT | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
+
+FMI2_Export fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter_for(inst, "fmi2EnterEventMode", PH_EVENT | PH_CONT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    inst->s.phase = PH_EVENT;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
+{
+    Instance *inst = (Instance *)c;
+    if (enter_for(inst, "fmi2NewDiscreteStates", PH_EVENT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (eventInfo == NULL) return fail(inst, "fmi2NewDiscreteStates: eventInfo is NULL");
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = fmi2False;
+    eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    Instance *inst = (Instance *)c;
+    if (enter_for(inst, "fmi2EnterContinuousTimeMode", PH_EVENT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    inst->s.phase = PH_CONT;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                                   fmi2Boolean *enterEventMode,
+                                                   fmi2Boolean *terminateSimulation)
+{
+    Instance *inst = (Instance *)c;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (enter_for(inst, "fmi2CompletedIntegratorStep", PH_CONT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (enterEventMode == NULL || terminateSimulation == NULL)
+        return fail(inst, "fmi2CompletedIntegratorStep: %s is NULL",
+                    enterEventMode == NULL ? "enterEventMode" : "terminateSimulation");
+    *enterEventMode = fmi2False; /* no step events: |q| needs no reset, see above */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    Instance *inst = (Instance *)c;
+    if (enter_for(inst, "fmi2SetTime", PH_EVENT | PH_CONT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (!isfinite(time)) return fail(inst, "fmi2SetTime: time = %g is not finite", time);
+    /* The model is autonomous: time enters no equation, and an integrator may go back in it
+     * to retry a step. */
+    inst->s.time = time;
+    return fmi2OK;
+}
+
+/* nx must be the number of states and the array present. */
+static fmi2Status check_state_array(Instance *inst, const char *fn, const void *array,
+                                    size_t n, size_t expected)
+{
+    if (n != expected)
+        return fail(inst, "%s: the array has %lu elements, this FMU has %lu", fn,
+                    (unsigned long)n, (unsigned long)expected);
+    if (n > 0 && array == NULL) return fail(inst, "%s: the array is NULL", fn);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    double n2;
+    if (enter_for(inst, "fmi2SetContinuousStates", PH_CONT, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (check_state_array(inst, "fmi2SetContinuousStates", x, nx, QUAD_NUM_STATES) != fmi2OK)
+        return fmi2Error;
+    /* Check everything first: a refused call changes nothing. */
+    for (i = 0; i < nx; ++i)
+        if (!isfinite(x[i]))
+            return fail(inst, "fmi2SetContinuousStates: %s = %g is not a finite number",
+                        QUAD_REALS[QUAD_STATE_REALS[i]].name, x[i]);
+    n2 = x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] + x[QUAD_QY] * x[QUAD_QY] +
+         x[QUAD_QZ] * x[QUAD_QZ];
+    /* An attitude needs a quaternion that can be normalised; the restoring term keeps an
+     * integrated |q| near 1, far from this bound. */
+    if (!(n2 > 1e-12 && n2 < 1e12))
+        return fail(inst, "fmi2SetContinuousStates: |q| = %g: the attitude quaternion "
+                    "(state.qw .. state.qz) must have a norm in (1e-6, 1e6)", sqrt(n2));
+    for (i = 0; i < nx; ++i) inst->s.x[i] = x[i];
+    inst->outputs_valid = 0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives_out[], size_t nx)
+{
+    Instance *inst = (Instance *)c;
+    double dx[QUAD_NX];
+    size_t i;
+    if (enter_for(inst, "fmi2GetDerivatives", PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR,
+                  fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (check_state_array(inst, "fmi2GetDerivatives", derivatives_out, nx, QUAD_NUM_STATES) !=
+        fmi2OK)
+        return fmi2Error;
+    derivatives(inst, dx);
+    for (i = 0; i < nx; ++i) derivatives_out[i] = dx[i];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[],
+                                              size_t ni)
+{
+    Instance *inst = (Instance *)c;
+    (void)eventIndicators;
+    if (enter_for(inst, "fmi2GetEventIndicators", PH_ME_EVAL, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (ni != 0)
+        return fail(inst, "fmi2GetEventIndicators: ni = %lu, this FMU has no event indicators "
+                    "(numberOfEventIndicators = 0)", (unsigned long)ni);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter_for(inst, "fmi2GetContinuousStates", PH_ME_EVAL, fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (check_state_array(inst, "fmi2GetContinuousStates", x, nx, QUAD_NUM_STATES) != fmi2OK)
+        return fmi2Error;
+    for (i = 0; i < nx; ++i) x[i] = inst->s.x[i];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                                         size_t nx)
+{
+    Instance *inst = (Instance *)c;
+    size_t i;
+    if (enter_for(inst, "fmi2GetNominalsOfContinuousStates",
+                  PH_INSTANTIATED | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR,
+                  fmi2ModelExchange) != fmi2OK)
+        return fmi2Error;
+    if (check_state_array(inst, "fmi2GetNominalsOfContinuousStates", x_nominal, nx,
+                          QUAD_NUM_STATES) != fmi2OK)
+        return fmi2Error;
+    /* Metres, metres per second, radians per second and a unit quaternion: all of order 1. */
+    for (i = 0; i < nx; ++i) x_nominal[i] = 1.0;
     return fmi2OK;
 }

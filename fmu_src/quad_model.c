@@ -107,6 +107,29 @@ static void normalise_quaternion(double x[QUAD_NX])
     for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] /= n;
 }
 
+void quad_normalise_state(double x[QUAD_NX])
+{
+    normalise_quaternion(x);
+}
+
+void quad_derivatives_any_norm(const QuadParams *par, QuadFormulation form,
+                               const QuadControls *u, const double x[QUAD_NX],
+                               double dx[QUAD_NX])
+{
+    const double n2 = x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
+                      x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ];
+    const double n = sqrt(n2);
+    double xs[QUAD_NX];
+    int i;
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i];
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i) xs[i] = x[i] / n;
+    quad_derivatives(par, form, u, xs, dx);
+    /* The quaternion rows are linear in q: scale those of q/|q| back to q, and add the term
+     * that restores |q| = 1. */
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i)
+        dx[i] = n * dx[i] + QUAD_NORM_GAIN * (1.0 - n2) * x[i];
+}
+
 void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                    double x[QUAD_NX], double h)
 {

@@ -61,6 +61,22 @@ void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *o
 void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                       const double x[QUAD_NX], double dx[QUAD_NX]);
 
+/* Gain [1/s] of the term that pulls |q| back to 1 in quad_derivatives_any_norm. */
+#define QUAD_NORM_GAIN 1.0
+
+/* The derivative for an external integrator (FMI Model Exchange), which knows nothing of the
+ * constraint |q| = 1 and lets it drift. Valid for any non-zero quaternion q: the physics sees
+ * the attitude q/|q| (so eqs. 3-8, 24, 27 are evaluated exactly as quad_derivatives does on a
+ * unit quaternion), and the quaternion rows are q_dot = q * [0, omega_B] / 2, tangent to the
+ * sphere |q| = const, plus QUAD_NORM_GAIN (1 - |q|^2) q, which is zero on the unit sphere and
+ * makes it attracting. On a unit quaternion this equals quad_derivatives up to rounding. */
+void quad_derivatives_any_norm(const QuadParams *par, QuadFormulation form,
+                               const QuadControls *u, const double x[QUAD_NX],
+                               double dx[QUAD_NX]);
+
+/* The state with its quaternion scaled to unit length, in place (|q| must be > 0). */
+void quad_normalise_state(double x[QUAD_NX]);
+
 /* One classical RK4 step of size h, in place; renormalises the quaternion afterwards. */
 void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                    double x[QUAD_NX], double h);

@@ -139,13 +139,21 @@ def test_model_structure_lists_outputs_and_initial_unknowns(xml_root, table):
                for u in xml_root.find("ModelStructure/Outputs")}
     expected_outputs = {index[v["name"]] for v in table["variable"] if v["causality"] == "output"}
     assert set(outputs) == expected_outputs
-    # The pose depends on the state only; U1 is a direct feedthrough of all four rpm.
-    assert outputs[index["X"]] == ""
+    # The pose depends on its state only; U1 is a direct feedthrough of all four rpm.
+    assert outputs[index["X"]] == str(index["state.X"])
     assert sorted(map(int, outputs[index["U1"]].split())) == [index[n] for n in
                                                               ("n1", "n2", "n3", "n4")]
+    derivatives = {int(u.get("index")): u.get("dependencies")
+                   for u in xml_root.find("ModelStructure/Derivatives")}
+    assert set(derivatives) == {index[v["name"]] for v in table["variable"]
+                                if "derivative_of" in v}
+    # dp/dt: the gyroscopic and Euler terms in q and r, the rotor torques in every rpm.
+    assert sorted(map(int, derivatives[index["der(state.p)"]].split())) == sorted(
+        index[n] for n in ("state.q", "state.r", "n1", "n2", "n3", "n4"))
     initial = {int(u.get("index")) for u in xml_root.find("ModelStructure/InitialUnknowns")}
     assert initial == {index[v["name"]] for v in table["variable"]
-                       if v["causality"] == "output" and v.get("initial") == "calculated"}
+                       if v.get("initial") == "calculated"
+                       and v["causality"] in ("output", "local")}
 
 
 def test_binary_exports_every_fmi2_cosimulation_function(fmu_path, tmp_path):
@@ -156,7 +164,7 @@ def test_binary_exports_every_fmi2_cosimulation_function(fmu_path, tmp_path):
                          text=True, check=True).stdout
     exported = {line.split()[-1] for line in out.splitlines() if " T " in line}
     build = fmu_module._build_module()
-    assert set(build.FMI2_CS_FUNCTIONS) <= exported
+    assert set(build.FMI2_CS_FUNCTIONS) | set(build.FMI2_ME_FUNCTIONS) <= exported
     # -fvisibility=hidden: the core's own symbols stay private.
     assert not any(name.startswith("quad_") for name in exported)
 

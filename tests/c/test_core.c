@@ -148,6 +148,35 @@ static void test_rk4_roll_is_quadratic_in_time(void)
           "phi(2 s) = U2/(2 Ixx) t^2 (err %g rad)", out.phi - 0.5 * u.U2 / p.Ixx * 4.0);
 }
 
+static void test_any_norm_derivative_sees_only_the_attitude(void)
+{
+    const QuadParams p = paper_like();
+    const double n[4] = {3770.0, 3750.0, 3761.0, 3758.0};
+    const double xi[3] = {1.0, -2.0, 3.0}, xi_dot[3] = {0.4, -0.2, 0.1}, w[3] = {0.3, -0.5, 0.7};
+    QuadEuler eta = {0.3, -0.4, 2.0};
+    QuadControls u;
+    double x[QUAD_NX], xs[QUAD_NX], d_unit[QUAD_NX], d_any[QUAD_NX], d_scaled[QUAD_NX];
+    double worst = 0.0, radial = 0.0;
+    int i;
+    quad_controls(&p, n, &u);
+    quad_state_from_pose(QUAD_BODY_FRAME, xi, &eta, xi_dot, w, x);
+    quad_derivatives(&p, QUAD_BODY_FRAME, &u, x, d_unit);
+    quad_derivatives_any_norm(&p, QUAD_BODY_FRAME, &u, x, d_any);
+    for (i = 0; i < QUAD_NX; ++i) worst = fmax(worst, fabs(d_any[i] - d_unit[i]));
+    /* On a unit quaternion only the rounding of |q| = 1 +- ulp separates the two. */
+    CHECK(worst < 1e-15, "any-norm derivative = quad_derivatives on |q| = 1 (diff %g)", worst);
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = i >= QUAD_QW ? -3.0 * x[i] : x[i];
+    quad_derivatives_any_norm(&p, QUAD_BODY_FRAME, &u, xs, d_scaled);
+    worst = 0.0;
+    for (i = 0; i < QUAD_QW; ++i) worst = fmax(worst, fabs(d_scaled[i] - d_unit[i]));
+    /* q -> -3q is the same attitude: the physics rows agree to rounding. */
+    CHECK(worst < 1e-14, "physics rows see q/|q| (diff %g)", worst);
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i) radial += xs[i] * d_scaled[i];
+    /* q . q_dot = (1 - |q|^2) |q|^2 * gain = (1 - 9) * 9 for |q| = 3. */
+    CHECK(fabs(radial - QUAD_NORM_GAIN * (1.0 - 9.0) * 9.0) < 1e-12,
+          "the norm is pulled back to 1 (q.q_dot = %g)", radial);
+}
+
 int main(void)
 {
     test_controls_follow_eqs_16_to_20();
@@ -157,6 +186,7 @@ int main(void)
     test_gimbal_lock_outputs_are_defined();
     test_substep_count();
     test_rk4_roll_is_quadratic_in_time();
+    test_any_norm_derivative_sees_only_the_attitude();
     printf("%d failed\n", failures);
     return failures == 0 ? 0 : 1;
 }
