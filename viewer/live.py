@@ -287,6 +287,7 @@ class LiveFlight:
             trail = np.array([[s["X"], s["Y"], s["Z"]] for s in self._history])
             paused = self._paused
         self.scene.show(sample, trail)
+        self.scene.settle_cameras()
         self.readouts.show(sample)
         state = "paused" if paused else f"running at {self.speed:g}× real time"
         self.status.content = f"t = {sample['time']:.2f} s · {state}"

@@ -162,6 +162,7 @@ class Player:
                     self._playing = False
                     self.play_button.label = "Play"
         self._draw(t)
+        self.scene.settle_cameras()
 
     def start(self) -> None:
         """Runs the playback clock in a background thread until `stop()`."""

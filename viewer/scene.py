@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Mapping
 
 import numpy as np
@@ -37,6 +38,9 @@ TRAIL_COLOUR = (200, 0, 160)  # magenta: stands out against the grid and the sky
 PATH_COLOUR = (235, 190, 225)  # the same, faded
 THRUST_COLOUR = (30, 170, 60)  # green
 ARM_COLOUR = (60, 60, 70)
+
+# For how long after a browser connects its camera is re-aimed until it shows the vehicle, s.
+SETTLE_SECONDS = 5.0
 
 # Most trail vertices sent per update: a long live flight is thinned to this many.
 MAX_TRAIL_POINTS = 2000
@@ -146,13 +150,21 @@ class QuadScene:
         self.camera_offset = np.array([-1.0, -1.8, 0.8]) * max(self.arm_length / 0.25, 0.4)
         self._last_position: np.ndarray | None = None
         self._placed: set[int] = set()  # browsers whose camera has been aimed once
+        self._settling: dict[int, float] = {}  # browser -> when it connected (monotonic)
         self._build()
+        server.on_client_connect(self._on_connect)
 
     # -- construction -------------------------------------------------------------------
     def _build(self) -> None:
         scene, l = self.server.scene, self.arm_length  # noqa: E741
         scene.set_up_direction("+z")
         scene.world_axes.visible = False
+        # Plain lights instead of viser's default image-based lighting: a software renderer
+        # (a headless browser, CI) spends seconds prefiltering the HDRI before the first
+        # frame, and shadows cost as much again.
+        scene.configure_environment_map(hdri=None)
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.add_light_ambient("/lights/ambient", intensity=1.6)
         self.earth = scene.add_frame("/earth", axes_length=1.0, axes_radius=0.012)
         self.ground = scene.add_grid(
             "/earth/ground",
@@ -263,6 +275,39 @@ class QuadScene:
         except (AssertionError, ValueError):
             return False
         return True
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        # Aim a new browser's camera at the vehicle now, even while nothing moves (a paused
+        # run), and keep re-aiming it for a few seconds (see `settle_cameras`).
+        self._settling[client.client_id] = time.monotonic()
+        if self.follow and self._last_position is not None:
+            if self._aim(client, self._last_position, self.camera_offset):
+                self._placed.add(client.client_id)
+
+    def settle_cameras(self) -> None:
+        """Re-aims browsers that connected in the last SETTLE_SECONDS until the camera
+        they report looks at the vehicle: a page still settling its own initial camera
+        can overwrite the first aim. Called by the playback and live loops every frame."""
+        if not self._settling:
+            return
+        now = time.monotonic()
+        clients = self.server.get_clients()
+        for client_id, since in list(self._settling.items()):
+            client = clients.get(client_id)
+            if client is None or now - since > SETTLE_SECONDS or not self.follow:
+                self._settling.pop(client_id, None)
+                continue
+            if self._last_position is None:
+                continue
+            try:
+                looking = np.linalg.norm(client.camera.look_at - self._last_position)
+            except AssertionError:
+                continue
+            if looking < 2.0 * self.arm_length and now - since > 1.0:
+                self._settling.pop(client_id, None)  # it shows the vehicle: done
+            elif looking >= 2.0 * self.arm_length:
+                if self._aim(client, self._last_position, self.camera_offset):
+                    self._placed.add(client_id)
 
     def _track(self, position: np.ndarray) -> None:
         """Keeps every camera looking at the vehicle from where its user put it: the
