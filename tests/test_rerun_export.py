@@ -1,0 +1,173 @@
+"""rerun recordings, read back with rerun's own reader (rerun.chunk.RrdReader)."""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import socket
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun", reason="rerun-sdk is in the 'viewer' extra")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from quadfmu.paper import CASES  # noqa: E402
+from viewer import rerun_export  # noqa: E402
+from viewer.frames import wxyz_to_xyzw  # noqa: E402
+from viewer.trajectory import load_parameter_set, read_csv, simulate_with_fmpy  # noqa: E402
+
+PARAMS = load_parameter_set("paper")
+NS_PER_S = 1_000_000_000
+
+
+@pytest.fixture(scope="module")
+def case4(fmu_path):
+    return simulate_with_fmpy(CASES[4], parameters=PARAMS, fmu_path=fmu_path, label="case 4")
+
+
+def read_entity(path, entity: str, *, static: bool = False, store=None) -> dict[str, list]:
+    """Every column of an entity's chunks, concatenated in time order."""
+    columns: dict[str, list] = {}
+    for chunk in RrdReader(path).stream(store=store):
+        if chunk.entity_path != entity or chunk.is_static != static:
+            continue
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            columns.setdefault(name, []).extend(batch.column(name).to_pylist())
+    if not static and "sim_time" in columns:
+        order = np.argsort([_seconds(t) for t in columns["sim_time"]], kind="stable")
+        columns = {k: [v[i] for i in order] for k, v in columns.items()}
+    return columns
+
+
+def _seconds(value) -> float:
+    if hasattr(value, "total_seconds"):
+        return value.total_seconds()
+    return float(value) / NS_PER_S
+
+
+def _rows(column) -> np.ndarray:
+    """A column of one vector per row (each row a batch of one) as an (N, k) array."""
+    return np.array([row[0] if isinstance(row[0], list) else row for row in column], dtype=float)
+
+
+def test_one_transform_per_sample_with_the_runs_positions_and_attitudes(tmp_path, case4):
+    path = rerun_export.write_rrd(case4, tmp_path / "case4.rrd")
+    vehicle = read_entity(path, "/world/vehicle")
+    assert len(vehicle["Transform3D:translation"]) == len(case4)
+    # sim_time is a duration in whole nanoseconds: 1e-9 s is its resolution.
+    np.testing.assert_allclose([_seconds(t) for t in vehicle["sim_time"]], case4.time, atol=1e-9)
+    # rerun stores translations as float32: 1e-6 relative is float32's resolution with margin.
+    np.testing.assert_allclose(_rows(vehicle["Transform3D:translation"]), case4.positions(),
+                               rtol=1e-6, atol=1e-6)
+    quaternions = _rows(vehicle["Transform3D:quaternion"])
+    np.testing.assert_allclose(quaternions, wxyz_to_xyzw(case4.quaternions()), rtol=1e-6,
+                               atol=1e-6)
+    # Case 4 yaws: the rotation about Z shows in the z and w components of rerun's xyzw.
+    assert abs(quaternions[-1, 2]) > 1e-3 and quaternions[-1, 3] > 0.9
+
+
+def test_geometry_is_static_and_series_are_on_sim_time(tmp_path, case4):
+    path = rerun_export.write_rrd(case4, tmp_path / "case4.rrd")
+    rotors = read_entity(path, "/world/vehicle/rotors", static=True)
+    centres = _rows(rotors["Cylinders3D:centers"][0])
+    l = PARAMS["l"]  # noqa: E741
+    np.testing.assert_allclose(centres[:, :2], [[l, 0], [0, -l], [-l, 0], [0, l]], atol=1e-6)
+    assert read_entity(path, "/world", static=True)["ViewCoordinates:xyz"]  # Z up
+    assert read_entity(path, "/world/trajectory", static=True)["LineStrips3D:strips"]
+    for entity, expected in (
+        ("/timeseries/rpm/n2", case4["n2"]),
+        ("/timeseries/controls/U4", case4["U4"]),
+        ("/timeseries/position/Z", case4["Z"]),
+        ("/timeseries/attitude/psi", np.degrees(case4["psi"])),
+    ):
+        series = read_entity(path, entity)
+        values = _rows(series["Scalars:scalars"]).ravel()
+        # Scalars are float64 end to end.
+        np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-15)
+    thrust = read_entity(path, "/world/vehicle/thrust")
+    assert len(thrust["Arrows3D:vectors"]) == len(case4)
+    assert all(len(row) == 4 for row in thrust["Arrows3D:vectors"])
+
+
+def test_recording_matches_the_csv_of_the_same_run(tmp_path, case4):
+    names = ["time", "n1", "n2", "n3", "n4", "X", "Y", "Z", "phi", "theta", "psi",
+             "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4"]
+    csv_path = tmp_path / "case4.csv"
+    np.savetxt(csv_path, np.column_stack([case4[n] for n in names]), delimiter=",",
+               header=",".join(names), comments="", fmt="%.17g")
+    from_csv = read_csv(csv_path)
+    path = rerun_export.write_rrd(from_csv, tmp_path / "from_csv.rrd")
+    vehicle = read_entity(path, "/world/vehicle")
+    assert len(vehicle["Transform3D:translation"]) == len(from_csv)
+    # float32 storage, as above.
+    np.testing.assert_allclose(_rows(vehicle["Transform3D:translation"]), from_csv.positions(),
+                               rtol=1e-6, atol=1e-6)
+
+
+def test_write_rrd_takes_a_dict_and_leaves_no_file_when_it_fails(tmp_path, case4, monkeypatch):
+    as_dict = {"time": case4.time, **case4.values}
+    assert rerun_export.write_rrd(as_dict, tmp_path / "dict.rrd").stat().st_size > 0
+
+    target = tmp_path / "broken.rrd"
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(rerun_export.rr.Scalars, "columns", fail)
+    with pytest.raises(RuntimeError, match="disk full"):
+        rerun_export.write_rrd(case4, target)
+    assert not target.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dict.rrd"]  # no temporary left
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# The rerun server writes what it receives without the footer an SDK file gets.
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4):
+    rerun = shutil.which("rerun")
+    if rerun is None:
+        pytest.skip("the rerun command (rerun-sdk) is not on PATH")
+    port = _free_port()
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        [rerun, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline or server.poll() is not None:
+                    pytest.fail("the rerun server did not start")
+                time.sleep(0.1)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        rerun_export.send_run(case4, url, parameters=PARAMS)  # flushes and disconnects
+        live = rerun_export.LiveRerun(url, PARAMS)
+        live.log_sample(case4.sample(10))
+        live.close()
+        # Ctrl-C makes the server finish its file; then the file holds both recordings.
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=15)
+        received = [read_entity(saved, "/world/vehicle", store=store)
+                    for store in RrdReader(saved).recordings()]
+        counts = sorted(len(v.get("Transform3D:translation", [])) for v in received)
+        assert counts == [1, len(case4)]  # the live sample, the whole run
+        whole = next(v for v in received if len(v["Transform3D:translation"]) == len(case4))
+        np.testing.assert_allclose(_rows(whole["Transform3D:translation"]), case4.positions(),
+                                   rtol=1e-6, atol=1e-6)
+    finally:
+        if server.poll() is None:
+            server.kill()
+            server.wait(timeout=10)
