@@ -312,22 +312,27 @@ class CascadedPID(_Controller):
 class LQRWeights:
     """Bryson's rule: each weight is 1/(largest acceptable deviation)².
 
-    Deviations of the state X Y Z, phi theta psi, Xdot Ydot Zdot, p q r (m, rad, m/s,
-    rad/s) and of the controls U1 (N) and U2 U3 U4 (N.m) from hover. See docs/control.md.
+    Deviations from hover of the state X Y Z, phi theta psi, Xdot Ydot Zdot, p q r (m, rad,
+    m/s, rad/s), and of the controls as the accelerations they cause: U1/m (m/s²) and
+    U2/Ixx, U3/Iyy, U4/Izz (rad/s²). Weighing accelerations rather than newtons keeps one
+    set of weights right for a 1 kg and a 30 g vehicle alike. See docs/control.md.
     """
 
     position: tuple[float, float, float] = (0.1, 0.1, 0.1)
     attitude: tuple[float, float, float] = (0.3, 0.3, 0.3)
     velocity: tuple[float, float, float] = (0.5, 0.5, 0.5)
     rates: tuple[float, float, float] = (2.0, 2.0, 2.0)
-    controls: tuple[float, float, float, float] = (2.0, 0.2, 0.2, 0.05)
+    accelerations: tuple[float, float, float, float] = (2.0, 13.0, 13.0, 1.6)
 
     def Q(self) -> np.ndarray:
         scale = np.array([*self.position, *self.attitude, *self.velocity, *self.rates])
         return np.diag(1.0 / scale**2)
 
-    def R(self) -> np.ndarray:
-        return np.diag(1.0 / np.asarray(self.controls, dtype=float) ** 2)
+    def R(self, params) -> np.ndarray:
+        """R for controls in N and N.m: each acceleration times the mass or inertia."""
+        P = vehicle(params)
+        scale = np.asarray(self.accelerations, dtype=float) * [P.m, P.Ixx, P.Iyy, P.Izz]
+        return np.diag(1.0 / scale**2)
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -367,7 +372,8 @@ class LQR(_Controller):
         if self._designed_for == psi:
             return
         self.model = linearize(self.parameters, trim={"psi": psi}, inputs="U")
-        self.K = lqr_gain(self.model.A, self.model.B, self.weights.Q(), self.weights.R())
+        self.K = lqr_gain(self.model.A, self.model.B, self.weights.Q(),
+                          self.weights.R(self.parameters))
         self._designed_for = psi
 
     def __call__(self, t: float, outputs: Mapping[str, float]) -> tuple[float, ...]:

@@ -242,18 +242,21 @@ def test_reset_makes_a_second_run_repeat_the_first_bit_for_bit():
         np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
 
-def test_controllers_use_the_parameter_set_they_are_given():
-    # os4 is a 0.53 kg vehicle hovering near 1946 rpm: the LQR must fly it, not the
-    # paper's 1 kg one, so a kick settles on os4 just as on the paper set.
-    lqr = LQR("os4", setpoint=HOVER)
-    result = quadfmu.simulate(lqr, stop_time=5.0, step=STEP, parameter_set="os4",
+@pytest.mark.parametrize("controller", [LQR, CascadedPID], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("set_name", ["os4", "crazyflie2"])
+def test_controllers_fly_the_parameter_set_they_are_given(controller, set_name):
+    # os4 weighs 0.53 kg and hovers near 1946 rpm, crazyflie2 0.027 kg near 17800 rpm: the
+    # gains are accelerations, so the same defaults fly both as they fly the paper set.
+    ctrl = controller(set_name, setpoint=HOVER)
+    result = quadfmu.simulate(ctrl, stop_time=5.0, step=STEP, parameter_set=set_name,
                               initial={"Z": HOVER.Z, "Xdot": 0.5})
-    _assert_sane(result, lqr)
-    assert _back_within(result, result.time, HOVER, 0.01) <= 5.0
-    hover = quadfmu.load_parameter_set("os4").hover_rpm
-    # Back at hover, the rotors are back at the set's hover speed (to 0.1 rpm: the
-    # remaining state error times K, mixed).
-    assert abs(result["n1"][-1] - hover) < 0.1
+    _assert_sane(result, ctrl)
+    assert _back_within(result, result.time, HOVER, 0.01) <= 5.0  # measured 0.9 s
+    assert ctrl.saturated_steps == 0
+    hover = quadfmu.load_parameter_set(set_name).hover_rpm
+    # Back at hover, the rotors are back at the set's own hover speed (to 1e-4 of it:
+    # what remains of the state error, times the gains, mixed).
+    assert result["n1"][-1] == pytest.approx(hover, rel=1e-4)
 
 
 def test_controllers_reject_bad_setpoints_and_missing_outputs():
