@@ -332,15 +332,34 @@ def test_run_view_uses_the_result_loader_and_exports(tmp_path, case2):
         calls.append(case)
         return {"time": case2.time, **case2.values}
 
+    def loader_with_options(case, **options):
+        calls.append((case, options))
+        return {"time": case2.time, **case2.values}
+
     out = tmp_path / "case2.viser"
     assert run_view(_args("--case", "2", "--export", str(out)), loader) == 0
     assert calls == [2] and out.stat().st_size > 1000
+    argv = ("--case", "3", "--stop-time", "2", "--param-set", "os4", "--export", str(out))
+    assert run_view(_args(*argv), loader_with_options) == 0
+    assert calls[1] == (3, {"stop_time": 2.0, "step": 0.01, "parameter_set": "os4"})
 
 
-def _start_view(*argv):
+def test_read_csv_takes_the_runs_parameters_from_its_metadata(tmp_path, case2):
+    import json
+
+    path = tmp_path / "run.csv"
+    names = ["time", "X", "Y", "Z", "qw", "qx", "qy", "qz"]
+    np.savetxt(path, np.column_stack([case2[n] for n in names]), delimiter=",",
+               header=",".join(names), comments="", fmt="%.17g")
+    (tmp_path / "run.csv.json").write_text(json.dumps({"parameters": {"l": 0.4, "b": 2e-5}}))
+    t = read_csv(path, parameters=PARAMS)
+    assert t.parameters["l"] == 0.4 and t.parameters["m"] == PARAMS["m"]
+
+
+def _start_view(command, *argv):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(
-        [sys.executable, "-m", "viewer", *argv, "--port", "0"],
+        [sys.executable, "-m", *command, *argv, "--port", "0"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
 
@@ -365,11 +384,16 @@ def _read_url(proc, timeout=30.0) -> str:
     raise AssertionError(f"no URL printed; stderr: {proc.stderr.read()}")
 
 
-@pytest.mark.parametrize("source", [("--case", "2"), ("--live",)], ids=["case", "live"])
-def test_view_command_serves_on_loopback_and_stops_on_sigint(source):
+@pytest.mark.parametrize(
+    ("command", "source"),
+    [(("viewer",), ("--case", "2")), (("viewer",), ("--live",)),
+     (("quadfmu", "view"), ("--case", "2"))],
+    ids=["python -m viewer --case", "python -m viewer --live", "quadfmu view --case"],
+)
+def test_view_command_serves_on_loopback_and_stops_on_sigint(command, source):
     import urllib.request
 
-    proc = _start_view(*source)
+    proc = _start_view(command, *source)
     try:
         url = _read_url(proc)
         assert url.startswith("http://127.0.0.1:")

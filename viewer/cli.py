@@ -21,6 +21,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 import threading
 from collections.abc import Callable
@@ -153,6 +154,19 @@ def _source(args) -> tuple[str, object]:
     return given[0], {"CSV": csv_path, "--case": args.case, "--rpm": args.rpm}[given[0]]
 
 
+def _loader_options(result_loader, args) -> dict:
+    """The run's options for a loader that takes them (quadfmu's passes them to
+    quadfmu.simulate); a plain `loader(case)` gets the case alone."""
+    try:
+        signature = inspect.signature(result_loader)
+    except (TypeError, ValueError):
+        return {}
+    params = signature.parameters.values()
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params)
+    wanted = {"stop_time": args.stop_time, "step": args.step, "parameter_set": args.param_set}
+    return {k: v for k, v in wanted.items() if takes_any or k in signature.parameters}
+
+
 def load_trajectory(args, result_loader: Callable[[int], object] | None, parameters) -> Trajectory:
     """The run the arguments name, with the parameter set filling what the run lacks."""
     from .trajectory import simulate_with_fmpy
@@ -162,7 +176,8 @@ def load_trajectory(args, result_loader: Callable[[int], object] | None, paramet
         return read_csv(value, parameters=parameters)
     if kind == "--case":
         if result_loader is not None:
-            trajectory = from_result(result_loader(value), label=f"case {value}")
+            result = result_loader(value, **_loader_options(result_loader, args))
+            trajectory = from_result(result, label=f"case {value}")
             merged = dict(parameters)
             merged.update(trajectory.parameters)
             trajectory.parameters = merged

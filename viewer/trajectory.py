@@ -10,6 +10,7 @@ source lacks stays absent: the viewer shows what is there and derives no rotor s
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
 import tomllib
@@ -32,6 +33,7 @@ NAMES = POSITION + ATTITUDE + QUATERNION + RPM + CONTROLS + VELOCITY
 # The vehicle parameters the viewer draws with: arm length and the thrust and drag factors.
 DRAWING_PARAMETERS = ("l", "b", "d")
 
+# Where quadfmu keeps its parameter sets; read directly only when quadfmu.parameters is absent.
 PARAMETER_SETS = Path(__file__).resolve().parent.parent / "quadfmu" / "parameter_sets"
 
 # Two samples closer than this in time are the same communication point, s.
@@ -214,18 +216,43 @@ def read_csv(path: str | Path, *, parameters: Mapping | None = None) -> Trajecto
                     f"{path}, line {line_no}, column {col + 1} ({names[col]}): "
                     f"not a number: {cell!r}"
                 ) from None
+    sidecar = _sidecar(path)
+    sidecar_units = sidecar.get("units", {}) if isinstance(sidecar.get("units"), dict) else {}
     columns = {}
     for col, (name, unit) in enumerate(zip(names, units, strict=True)):
         values = data[:, col]
+        unit = unit or str(sidecar_units.get(name, ""))
         if unit.lower() in ("deg", "degree", "degrees"):
             values = np.radians(values)
         columns[name] = values
     time = columns.pop("time")
-    return Trajectory(time, columns, parameters_from(parameters or {}), label=path.name)
+    params = parameters_from(parameters or {})
+    params.update(parameters_from(sidecar.get("parameters") or {}))
+    return Trajectory(time, columns, params, label=path.name)
+
+
+def _sidecar(csv_path: Path) -> dict:
+    """The metadata `quadfmu simulate` writes beside its CSV (NAME.csv.json), if any:
+    the units and the parameters the run used."""
+    path = csv_path.with_name(csv_path.name + ".json")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def load_parameter_set(name_or_path: str | Path = "paper") -> dict[str, float]:
-    """A parameter set's values by name (quadfmu/parameter_sets/NAME.toml) or TOML path."""
+    """A parameter set's values by name ("paper", "os4", ...) or TOML path, read by
+    quadfmu.parameters (the one reader of that format) where it is importable."""
+    try:
+        from quadfmu.parameters import load
+    except ImportError:
+        return _read_parameter_toml(name_or_path)
+    return dict(load(name_or_path).values())
+
+
+def _read_parameter_toml(name_or_path: str | Path) -> dict[str, float]:
     path = Path(name_or_path)
     if path.suffix != ".toml":
         path = PARAMETER_SETS / f"{name_or_path}.toml"
