@@ -9,6 +9,15 @@ sources give a byte-identical file). The FMU appears whole or not at all.
 
     python build_fmu.py                 # dist/Quadcopter.fmu and dist/libquadbatch.so
     python build_fmu.py --output X.fmu --cc clang
+    python build_fmu.py --platforms all # + win64 and darwin64, cross-compiled with zig
+
+The default build is for this machine only, with its C compiler. ``--platforms all`` builds
+linux64, win64 and darwin64 with zig's C compiler (``pip install ziglang``): linux64 against
+glibc 2.17, so that it loads on old distributions; win64 as a DLL on the Universal C Runtime
+(Windows 10, or older with the UCRT update); darwin64 as one universal library for x86_64 and
+arm64, macOS 11 or newer. zig caches its C runtimes in ~/.cache/quadfmu-zig (or
+$ZIG_GLOBAL_CACHE_DIR): the first Windows build compiles one and takes minutes, later ones
+seconds.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ import importlib.util
 import os
 import platform
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -68,6 +78,17 @@ FMI2_ME_FUNCTIONS = [
     "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
     "fmi2GetNominalsOfContinuousStates",
 ]
+
+
+# How --platforms builds each FMI 2.0 platform with zig: the targets (one each, two joined into a
+# universal library for darwin64), and the library's suffix.
+ZIG_TARGETS = {
+    "linux64": ["x86_64-linux-gnu.2.17"],
+    "win64": ["x86_64-windows-gnu"],
+    "darwin64": ["x86_64-macos.11.0", "aarch64-macos.11.0"],
+}
+SUFFIXES = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}
+ZIG_CACHE = Path.home() / ".cache" / "quadfmu-zig"
 
 
 class BuildError(RuntimeError):
@@ -461,6 +482,87 @@ def platform_dir() -> str:
     return system + bits
 
 
+def parse_platforms(text: str) -> dict[str, str]:
+    """--platforms: platform directory -> "host" (the system compiler) or "zig".
+
+    "host" is this machine's platform with its compiler, "all" every platform with zig, and
+    a comma-separated list names platforms (linux64, win64, darwin64) to cross-compile."""
+    chosen: dict[str, str] = {}
+    for word in (w.strip() for w in text.split(",")):
+        if word == "host":
+            entries = [(platform_dir(), "host")]
+        elif word == "all":
+            entries = [(name, "zig") for name in ZIG_TARGETS]
+        elif word in ZIG_TARGETS:
+            entries = [(word, "zig")]
+        else:
+            raise BuildError(f"--platforms: unknown platform {word!r}; choose from host, all, "
+                             + ", ".join(ZIG_TARGETS))
+        for name, how in entries:
+            if name in chosen:
+                raise BuildError(f"--platforms: {name} is named twice")
+            chosen[name] = how
+    return chosen
+
+
+def zig_cc() -> list[str]:
+    """The zig C compiler from the ziglang package."""
+    if importlib.util.find_spec("ziglang") is None:
+        raise BuildError("cross-compiling needs zig: install it with 'pip install ziglang'")
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def zig_environment() -> dict[str, str]:
+    """zig's cache in a stable place, so that its C runtimes are built once per machine."""
+    env = dict(os.environ)
+    env.setdefault("ZIG_GLOBAL_CACHE_DIR", str(ZIG_CACHE))
+    return env
+
+
+def compile_with_zig(target: str, sources_dir: Path, sources: list[str], out: Path,
+                     extra_cflags: list[str]) -> None:
+    """One library for one zig target, written to ``out`` alone: what else the linker writes
+    (a .pdb, an import library .lib) stays in a scratch directory."""
+    flags = [*CFLAGS, "-target", target, "-s"]
+    if "macos" in target:
+        # A relative install name: the importer dlopens the file by its path.
+        flags += [f"-Wl,-install_name,@rpath/{out.name}"]
+    with tempfile.TemporaryDirectory(prefix="quadfmu-zig-") as scratch:
+        staged = Path(scratch) / out.name
+        cmd = [
+            *zig_cc(), *flags, *extra_cflags, "-I", str(fmi_headers_dir()), "-I", ".",
+            f"-ffile-prefix-map={sources_dir}=.", *sources, "-o", str(staged), "-lm",
+        ]
+        result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True,
+                                env=zig_environment())
+        if result.returncode != 0:
+            raise BuildError(f"compilation for {target} failed:\n" + " ".join(cmd) + "\n"
+                             + result.stderr)
+        shutil.copyfile(staged, out)
+
+
+def write_universal_macho(slices: list[Path], out: Path) -> None:
+    """Joins thin Mach-O libraries into one universal ("fat") file, as lipo does: a big-endian
+    header listing each slice's CPU type, offset and size, the slices page-aligned after it."""
+    parts = [path.read_bytes() for path in slices]
+    align = 14  # 2**14 = 16 KiB, the arm64 page size, for every slice
+    entries, offset = [], 8 + 20 * len(parts)
+    for data in parts:
+        magic, cputype, cpusubtype = struct.unpack_from("<Iii", data)
+        if magic != 0xFEEDFACF:
+            raise BuildError(f"not a 64-bit Mach-O file: {magic:#x}")
+        start = -(-offset // (1 << align)) * (1 << align)
+        entries.append((cputype, cpusubtype, start, len(data), align))
+        offset = start + len(data)
+    out_bytes = bytearray(struct.pack(">II", 0xCAFEBABE, len(parts)))
+    for entry in entries:
+        out_bytes += struct.pack(">iiIII", *entry)
+    for (_, _, start, _, _), data in zip(entries, parts, strict=True):
+        out_bytes += b"\0" * (start - len(out_bytes))
+        out_bytes += data
+    out.write_bytes(bytes(out_bytes))
+
+
 def source_digest(spec_files: list[Path], sources: list[Path]) -> str:
     h = hashlib.sha256()
     for path in [*spec_files, *sources]:
@@ -504,10 +606,14 @@ def write_zip(staging: Path, target: Path) -> None:
 
 
 def build(output: Path | str = DEFAULT_OUTPUT, *, cc: str | None = None,
-          extra_cflags: list[str] | None = None, quiet: bool = True) -> Path:
-    """Builds the FMU and returns its path."""
+          extra_cflags: list[str] | None = None, platforms: str = "host",
+          quiet: bool = True) -> Path:
+    """Builds the FMU for ``platforms`` (see parse_platforms) and returns its path."""
     output = Path(output)
-    compiler = find_compiler(cc)
+    chosen = parse_platforms(platforms)
+    compiler = find_compiler(cc) if "host" in chosen.values() else None
+    if "zig" in chosen.values():
+        zig_cc()  # fail early and clearly if zig is missing
     fmi_headers_dir()  # fail early and clearly if fmpy is missing
     spec = load_spec()
     model = spec["model"]
@@ -528,11 +634,28 @@ def build(output: Path | str = DEFAULT_OUTPUT, *, cc: str | None = None,
         doc = staging / "documentation"
         doc.mkdir()
         (doc / "index.html").write_text(render_documentation(spec), encoding="utf-8")
-        bin_dir = staging / "binaries" / platform_dir()
-        bin_dir.mkdir(parents=True)
-        suffix = {"linux": ".so", "darwin": ".dylib", "win": ".dll"}[platform_dir()[:-2]]
-        compile_binary(compiler, src_out, model["sources"],
-                       bin_dir / (model["model_identifier"] + suffix), extra_cflags or [])
+        for name, how in chosen.items():
+            bin_dir = staging / "binaries" / name
+            bin_dir.mkdir(parents=True)
+            target = bin_dir / (model["model_identifier"] + SUFFIXES[name])
+            if how == "host":
+                compile_binary(compiler, src_out, model["sources"], target, extra_cflags or [])
+            elif len(ZIG_TARGETS[name]) == 1:
+                compile_with_zig(ZIG_TARGETS[name][0], src_out, model["sources"], target,
+                                 extra_cflags or [])
+            else:
+                slices = []
+                with tempfile.TemporaryDirectory(prefix="quadfmu-slices-") as slice_dir:
+                    for zig_target in ZIG_TARGETS[name]:
+                        # Each slice under the final file name: the linker records it in
+                        # the install name and the code signature.
+                        slices.append(Path(slice_dir) / zig_target / target.name)
+                        slices[-1].parent.mkdir()
+                        compile_with_zig(zig_target, src_out, model["sources"], slices[-1],
+                                         extra_cflags or [])
+                    write_universal_macho(slices, target)
+            if not quiet:
+                print(f"built binaries/{name}/{target.name} ({how})")
         write_zip(staging, output)
     if not quiet:
         print(f"wrote {output} (GUID {guid})")
@@ -572,12 +695,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
     parser.add_argument("--extra-cflags", default="",
                         help="extra compiler flags, e.g. '-fsanitize=address -g'")
+    parser.add_argument("--platforms", default="host",
+                        help="host (default: this machine, its compiler), all (linux64, win64 "
+                             "and darwin64, cross-compiled with zig), or a comma-separated "
+                             "list of those platforms")
     parser.add_argument("--no-batch", action="store_true",
                         help="build only the FMU, not the batch library dist/libquadbatch.so")
     args = parser.parse_args(argv)
     try:
         flags = args.extra_cflags.split()
-        build(args.output, cc=args.cc, extra_cflags=flags, quiet=False)
+        build(args.output, cc=args.cc, extra_cflags=flags, platforms=args.platforms,
+              quiet=False)
         if not args.no_batch:
             build_batch_library(cc=args.cc, extra_cflags=flags, quiet=False)
     except BuildError as exc:

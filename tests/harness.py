@@ -1,0 +1,101 @@
+"""Building and running tests/c/fmu_harness.c, the C importer that the memory checkers and
+wine run, and the tools those tests need.
+
+A missing tool skips its test on a developer's machine with the command that installs it,
+and fails it under CI (CI=true), where .ci/run installs everything: a green CI must not
+hide a run that never happened.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from quadfmu import fmu as fmu_module
+
+ROOT = Path(__file__).resolve().parent.parent
+HARNESS = ROOT / "tests" / "c" / "fmu_harness.c"
+C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", "-g"]
+SANITIZERS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+              "-fno-omit-frame-pointer", "-g"]
+
+
+def require(available: bool, what: str, install: str) -> None:
+    if available:
+        return
+    message = f"{what} is not available: {install}"
+    if os.environ.get("CI"):
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+def require_zig() -> None:
+    require(importlib.util.find_spec("ziglang") is not None, "zig (the ziglang package)",
+            "pip install ziglang")
+
+
+def wine_command() -> list[str] | None:
+    """Debian's wine64 package installs its loader outside PATH."""
+    for candidate in ("wine64", "/usr/lib/wine/wine64", "wine"):
+        found = shutil.which(candidate)
+        if found:
+            return [found]
+    return None
+
+
+def fmi_headers() -> Path:
+    return fmu_module._build_module().fmi_headers_dir()
+
+
+def guid(fmu_path: Path) -> str:
+    return read_model_description(str(fmu_path)).guid
+
+
+def extract_binary(fmu_path: Path, platform: str, into: Path) -> Path:
+    suffix = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}[platform]
+    name = f"binaries/{platform}/Quadcopter{suffix}"
+    with zipfile.ZipFile(fmu_path) as zf:
+        zf.extract(name, into)
+    return into / name
+
+
+def build_host_harness(out: Path, *, sanitize: bool = False) -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is required to build the FMU and its tests"
+    cmd = [cc, *C_FLAGS, *(SANITIZERS if sanitize else []), "-I", str(fmi_headers()),
+           str(HARNESS), "-o", str(out), "-ldl", "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return out
+
+
+def build_windows_harness(out: Path) -> Path:
+    """The harness as a Windows executable, cross-compiled with zig (cached like the FMU's
+    own Windows build: the first one builds zig's C runtime for executables)."""
+    build = fmu_module._build_module()
+    cmd = [*build.zig_cc(), "-target", "x86_64-windows-gnu", *C_FLAGS, "-ffp-contract=off",
+           "-I", str(fmi_headers()), str(HARNESS), "-o", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, env=build.zig_environment(),
+                   cwd=out.parent)
+    return out
+
+
+def parse_outputs(text: str) -> dict[str, float]:
+    """The "cs VR VALUE" and "me VR VALUE" lines of a harness run."""
+    values = {}
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] in ("cs", "me"):
+            values[f"{parts[0]} {parts[1]}"] = float(parts[2])
+    return values
+
+
+def run(cmd: list[str], *, env: dict | None = None, timeout: float = 300):
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})

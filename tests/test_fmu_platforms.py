@@ -1,0 +1,167 @@
+"""The FMU for every FMI 2.0 platform (build_fmu.py --platforms all, cross-compiled with zig):
+each binary's format and exports read from its headers, the Windows DLL run under wine, and
+the FMU's sources rebuilt by fmpy's own build step."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from binary_formats import (
+    CPU_ARM64,
+    CPU_X86_64,
+    glibc_version,
+    kind,
+    read_elf,
+    read_macho,
+    read_pe,
+    read_universal,
+)
+from fmpy import extract, simulate_fmu
+from fmpy.validation import validate_fmu
+from harness import (
+    build_host_harness,
+    build_windows_harness,
+    extract_binary,
+    guid,
+    parse_outputs,
+    require,
+    require_zig,
+    run,
+    wine_command,
+)
+
+from quadfmu import fmu as fmu_module
+
+BINARIES = {
+    "binaries/linux64/Quadcopter.so",
+    "binaries/win64/Quadcopter.dll",
+    "binaries/darwin64/Quadcopter.dylib",
+}
+NAMES = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "p", "q", "r", "qw", "qx", "qy", "qz"]
+START = {"n1": 3759.0, "n3": 3761.0, "n2": 3762.0, "Z": 1.0, "r": 0.3, "Xdot": 0.5}
+
+
+def fmi2_functions() -> set[str]:
+    build = fmu_module._build_module()
+    return set(build.FMI2_CS_FUNCTIONS) | set(build.FMI2_ME_FUNCTIONS)
+
+
+@pytest.fixture(scope="module")
+def all_fmu(tmp_path_factory):
+    require_zig()
+    return fmu_module.build(tmp_path_factory.mktemp("all") / "Quadcopter.fmu", platforms="all")
+
+
+def read(fmu_path, name) -> bytes:
+    with zipfile.ZipFile(fmu_path) as zf:
+        return zf.read(name)
+
+
+def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
+    with zipfile.ZipFile(all_fmu) as zf:
+        binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
+    # No .pdb debug database, no .lib import library, no stray object files.
+    assert binaries == BINARIES
+    assert validate_fmu(str(all_fmu)) == []
+
+
+def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):
+    elf = read_elf(read(all_fmu, "binaries/linux64/Quadcopter.so"))
+    assert (elf.machine, elf.type) == (62, 3)  # x86-64, ET_DYN
+    assert fmi2_functions() <= elf.exports
+    assert not any(name.startswith("quad_") for name in elf.exports)
+    assert set(elf.needed) <= {"libc.so.6", "libm.so.6"}
+    # glibc 2.17 (2012, RHEL/CentOS 7) is the oldest the build targets.
+    assert glibc_version(elf.versions) <= (2, 17), sorted(elf.versions)
+
+
+def test_win64_is_a_dll_exporting_exactly_the_fmi2_api(all_fmu):
+    pe = read_pe(read(all_fmu, "binaries/win64/Quadcopter.dll"))
+    assert pe.machine == 0x8664 and pe.is_dll
+    assert pe.exports == fmi2_functions()
+    # Only Windows' own libraries: the C runtime (UCRT) and the kernel, no MinGW DLLs.
+    for dll in pe.imports:
+        assert dll.lower() == "kernel32.dll" or dll.lower().startswith("api-ms-win-crt-"), dll
+
+
+def test_darwin64_is_one_universal_library_for_x86_64_and_arm64(all_fmu):
+    data = read(all_fmu, "binaries/darwin64/Quadcopter.dylib")
+    assert kind(data) == "macho-universal"
+    slices = read_universal(data)
+    assert sorted(cpu for cpu, *_ in slices) == sorted([CPU_X86_64, CPU_ARM64])
+    for cpu, offset, size, align in slices:
+        assert offset % (1 << align) == 0 and offset + size <= len(data)
+        macho = read_macho(data[offset:offset + size])
+        assert macho.cputype == cpu and macho.filetype == 6  # MH_DYLIB
+        assert macho.install_name == "@rpath/Quadcopter.dylib"
+        assert macho.min_os == (11, 0, 0)
+        assert macho.libraries == ["/usr/lib/libSystem.B.dylib"]
+        assert fmi2_functions() <= macho.exports
+        assert not any(name.startswith("quad_") for name in macho.exports)
+        if cpu == CPU_ARM64:
+            assert macho.signed  # Apple silicon loads no unsigned code, not even ad hoc
+
+
+def test_all_platforms_build_is_byte_identical(all_fmu, tmp_path):
+    again = fmu_module.build(tmp_path / "again.fmu", platforms="all")
+    assert hashlib.sha256(again.read_bytes()).digest() == \
+        hashlib.sha256(all_fmu.read_bytes()).digest()
+
+
+def test_zig_linux64_binary_computes_what_the_host_build_does(all_fmu, fmu_path):
+    zig = simulate_fmu(str(all_fmu), stop_time=2.0, output_interval=0.01, start_values=START,
+                       output=NAMES)
+    host = simulate_fmu(str(fmu_path), stop_time=2.0, output_interval=0.01, start_values=START,
+                        output=NAMES)
+    for name in NAMES:
+        # Two compilers (gcc, zig's clang), both IEEE double without contraction
+        # (-ffp-contract=off) and the same glibc libm at run time: bit for bit.
+        np.testing.assert_array_equal(zig[name], host[name], err_msg=name)
+
+
+def test_win64_dll_runs_a_full_life_cycle_under_wine(all_fmu, tmp_path):
+    wine = wine_command()
+    require(wine is not None, "wine", "apt-get install wine64")
+    dll = extract_binary(all_fmu, "win64", tmp_path)
+    exe = build_windows_harness(tmp_path / "fmu_harness.exe")
+    out = run([*wine, str(exe), str(dll), guid(all_fmu)],
+              env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert "0 failed" in out.stdout
+    native = run([str(build_host_harness(tmp_path / "fmu_harness")),
+                  str(extract_binary(all_fmu, "linux64", tmp_path)), guid(all_fmu)])
+    assert native.returncode == 0, native.stdout[-3000:]
+    on_windows, on_linux = parse_outputs(out.stdout), parse_outputs(native.stdout)
+    assert on_windows.keys() == on_linux.keys() and len(on_linux) == 46
+    for key, value in on_linux.items():
+        # The same code under two C runtimes: atan2, sin and cos come from the UCRT (wine's)
+        # instead of glibc and may round differently in the last bit; seen: identical.
+        assert abs(on_windows[key] - value) <= 1e-12 * max(1.0, abs(value)), key
+
+
+def test_sources_rebuild_with_fmpys_build_step(fmu_path, tmp_path):
+    from fmpy.build import build_platform_binary
+
+    require(shutil.which("cmake") is not None, "cmake (fmpy's build step)",
+            "apt-get install cmake")
+    unzipdir = Path(extract(str(fmu_path), unzipdir=str(tmp_path / "rebuilt")))
+    shutil.rmtree(unzipdir / "binaries")
+    build_platform_binary(unzipdir, build_dir=None)
+    assert (unzipdir / "binaries" / "linux64" / "Quadcopter.so").is_file()
+    for fmi_type in ("CoSimulation", "ModelExchange"):
+        rebuilt = simulate_fmu(str(unzipdir), fmi_type=fmi_type, stop_time=2.0,
+                               output_interval=0.01, start_values=START, output=NAMES,
+                               relative_tolerance=1e-10)
+        original = simulate_fmu(str(fmu_path), fmi_type=fmi_type, stop_time=2.0,
+                                output_interval=0.01, start_values=START, output=NAMES,
+                                relative_tolerance=1e-10)
+        for name in NAMES:
+            # fmpy's CMake build uses its own flags (-O3, no -ffp-contract=off): on a CPU
+            # with fused multiply-add the compiler may contract a*b+c and change last bits,
+            # which 200 steps grow to far below 1e-9.
+            assert np.max(np.abs(rebuilt[name] - original[name])) < 1e-9, (fmi_type, name)
