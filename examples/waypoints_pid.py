@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 import quadfmu
-from quadfmu.control import CascadedPID, Setpoint
+from quadfmu.control import CascadedPID, Setpoint, wrap_angle
 
 WAYPOINTS = (
     Setpoint(X=1.0, Y=0.0, Z=1.5, psi=0.0),
@@ -56,7 +56,7 @@ def main():
         print(f"only {len(flight.reached)} of {len(WAYPOINTS)} waypoints reached")
     last = WAYPOINTS[-1]
     end = np.array([result["X"][-1], result["Y"][-1], result["Z"][-1]])
-    yaw = math.degrees(quadfmu.reference.wrap_angle(result["psi"][-1] - last.psi))
+    yaw = math.degrees(wrap_angle(result["psi"][-1] - last.psi))
     rpm = np.column_stack([result[f"n{i}"] for i in range(1, 5)])
     print(f"at t = {result.time[-1]:g} s: {np.linalg.norm(end - last.position) * 1000:.1f} mm "
           f"from the last waypoint, yaw off by {yaw:.3f}°; rotor speeds "

@@ -4,7 +4,7 @@
     import quadfmu
     from quadfmu.control import LQR, Setpoint
     ctrl = LQR("paper", setpoint=Setpoint(Z=1.0))
-    result = quadfmu.simulate(ctrl, stop_time=5.0, initial={"Xdot": 0.5})
+    result = quadfmu.simulate(ctrl, stop_time=5.0, initial={"Z": 1.0, "Xdot": 0.5})
 
 Both read the measured state from the FMU's outputs X Y Z phi theta psi Xdot Ydot Zdot p q r
 (the hybrid state of eq. 27), compute the controls U1..U4 (eqs. 16, 18-20) and turn them into

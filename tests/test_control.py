@@ -233,11 +233,15 @@ def test_pid_returns_to_hover_after_a_velocity_kick():
 
 def test_reset_makes_a_second_run_repeat_the_first_bit_for_bit():
     pid = CascadedPID("paper", setpoint=Setpoint(X=1.0, Z=1.0))
-    first = quadfmu.simulate(pid, stop_time=2.0, step=STEP, initial={"Z": 1.0})
-    integral = pid._integral.copy()
+
+    def run():
+        return quadfmu.simulate(pid, stop_time=2.0, step=STEP, initial={"Z": 1.0})
+
+    first = run()
+    unreset = run()  # the integrators and the last time still hold the first run's
     pid.reset()
-    second = quadfmu.simulate(pid, stop_time=2.0, step=STEP, initial={"Z": 1.0})
-    assert np.any(integral != 0.0)  # the first run did leave state behind
+    second = run()
+    assert np.any(unreset["X"] != first["X"])  # so reset has something to do
     for name in first.names:
         np.testing.assert_array_equal(first[name], second[name], err_msg=name)
 
