@@ -78,11 +78,11 @@ def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.
     """
     P = vehicle(params)
     omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
-    omega_sq = rpm_from_controls_squared(U, P)
+    omega_sq = omega_squared_from_controls(U, P)
     return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
 
 
-def rpm_from_controls_squared(U, params="paper") -> np.ndarray:
+def omega_squared_from_controls(U, params="paper") -> np.ndarray:
     """The squared rotor speeds ω1²..ω4² (rad²/s²) of `rpm_from_controls`, before the clip."""
     P = vehicle(params)
     U = np.asarray(U, dtype=float)
@@ -106,7 +106,7 @@ def limit_yaw(U, params="paper", *, max_rpm: float | None = None) -> np.ndarray:
     range, U4 becomes 0 and the mixer's clip does the rest.)"""
     P = vehicle(params)
     U = np.array(U, dtype=float)
-    base = rpm_from_controls_squared((*U[:3], 0.0), P)
+    base = omega_squared_from_controls((*U[:3], 0.0), P)
     top = (_max_rpm(P, max_rpm) / RPM_PER_RAD_S) ** 2
     sign = np.array([-1.0, 1.0, -1.0, 1.0])  # how U4/(4d) moves each ω²
     # 0 <= base + sign·y <= top for y = U4/(4d)
@@ -183,7 +183,7 @@ class _Controller:
         P = self.parameters
         self.last_controls = U
         limited = limit_yaw(U, P, max_rpm=self.max_rpm)
-        omega_sq = rpm_from_controls_squared(limited, P)
+        omega_sq = omega_squared_from_controls(limited, P)
         top = (self.max_rpm / RPM_PER_RAD_S) ** 2
         if limited[3] != U[3] or np.any(omega_sq < 0.0) or np.any(omega_sq > top):
             self.saturated_steps += 1
