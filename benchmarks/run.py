@@ -11,7 +11,6 @@ like with like. The table names the machine it ran on.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import math
 import os
 import platform
@@ -56,7 +55,8 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    load = f", load average {os.getloadavg()[0]:.1f} at start" if hasattr(os, "getloadavg") else ""
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}{load}"
 
 
 # ---- the rows ---------------------------------------------------------------------------
@@ -86,30 +86,33 @@ def simulate_10s(repeats: int) -> float:
 
 
 def fmu_share(repeats: int) -> tuple[float, float]:
-    """(time inside the FMU's C code, time of a bare fmpy doStep+getReal loop) for 10 s at
-    1 ms: the first is the batch path's time for the same flight (the same C code), the
-    second the floor that fmpy's per-call cost sets for any Python driver."""
+    """(time inside the FMU's C code, time of the bare foreign calls) for 10 s at 1 ms: the
+    first is the batch path's time for the same flight (the same C code), the second
+    10,000 x (fmi2DoStep + fmi2GetReal of every output) through ctypes and nothing else,
+    the floor that per-call cost sets for any Python driver of the FMU."""
     inside = best_of(lambda: run_batch(rpm=CASE_2, stop_time=10.0, step=1e-3), repeats)
 
-    sys.path.insert(0, str(ROOT / "tests"))
-    from fmu_driver import Slave
-
-    names = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
-             "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4"]
+    from quadfmu import simulation
 
     def loop():
-        s = Slave(ensure_fmu(), logging_on=False).initialize(n2=3759.0, n4=3761.0)
-        vrs = (ctypes.c_uint * len(names))(*[s.vr(n) for n in names])
-        buf = (ctypes.c_double * len(names))()
-        do_step, get_real = s.fmu._functions["fmi2DoStep"], s.fmu._functions["fmi2GetReal"]
-        out = np.empty((10001, len(names)))
-        for k in range(10000):
-            do_step(s.c, k * 1e-3, 1e-3, 1)
-            get_real(s.c, vrs, len(names), buf)
-            out[k + 1] = buf
-        s.free()
+        model = simulation._load_model(ensure_fmu())
+        names = simulation.output_names()
+        with simulation._Instance(model) as instance:
+            simulation._initialize(instance, {"n2": 3759.0, "n4": 3761.0}, np.array([0, 10.0]))
+            do_step, get_real, _ = simulation._raw_functions(instance.fmu)
+            c = instance.fmu.component
+            refs = np.array([model.value_references[n] for n in names], dtype=np.uint32)
+            out = np.empty((10001, len(names)))
+            refs_at, base, stride = refs.ctypes.data, out.ctypes.data, out.strides[0]
+            start = time.perf_counter()
+            for k in range(10000):
+                do_step(c, k * 1e-3, 1e-3, 1)
+                get_real(c, refs_at, len(names), base + stride * (k + 1))
+            elapsed = time.perf_counter() - start
+            instance.fmu.terminate()
+        return elapsed
 
-    return inside, best_of(loop, repeats)
+    return inside, min(loop() for _ in range(repeats))
 
 
 def reference_rk4_10s(repeats: int) -> float:
@@ -203,8 +206,8 @@ def main(argv=None) -> int:
     inside, floor = fmu_share(r)
     row("  of which inside the FMU's C code (same flight, batch path)",
         f"{inside * 1e3:.2f} ms", f"= {inside / sim * 100:.1f} % of simulate")
-    row("  fmpy floor: bare doStep + getReal loop through ctypes", f"{floor * 1e3:.1f} ms",
-        f"= {floor / sim * 100:.0f} % of simulate")
+    row("  of which the bare fmi2DoStep + fmi2GetReal calls through ctypes",
+        f"{floor * 1e3:.1f} ms", f"= {floor / sim * 100:.0f} % of simulate (the floor)")
     ref = reference_rk4_10s(1 if args.quick else 2)
     row("numpy reference model (RK4, same steps)", f"{ref * 1e3:.0f} ms",
         f"simulate is {ref / sim:.0f}x faster")
