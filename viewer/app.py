@@ -181,7 +181,12 @@ def export_run(
     path = Path(path)
     server = start_server("127.0.0.1", 0)
     try:
-        scene = QuadScene(server, parameters=parameters)
+        scene = QuadScene(server, parameters=parameters, hud=True)
+        # viser's file player redraws labels on child nodes late, so the rotor numbers
+        # would trail behind their rotors. The body axes still tell them apart: X_B (red)
+        # runs through rotor 1, Y_B (green) through rotor 4.
+        for label in scene.rotor_labels.values():
+            label.visible = False
         positions = trajectory.positions()
         scene.set_path(positions)
         scene.frame_camera(positions)  # what a viewer of the file sees if it cannot follow

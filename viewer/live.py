@@ -24,7 +24,7 @@ import numpy as np
 import viser
 
 from .mixer import controls_from_rpm, rpm_from_controls
-from .scene import QuadScene, Readouts
+from .scene import QuadScene, Readouts, add_view_controls
 from .trajectory import NAMES, RPM, Trajectory, hover_rpm
 
 DRAW_RATE = 30.0  # frames per second sent to the browsers
@@ -189,7 +189,7 @@ class LiveFlight:
                 for i in range(4)
             ]
         U = controls_from_rpm(self._rpm, b=b, l=l, d=d)
-        u1_max = float(controls_from_rpm([MAX_RPM] * 4, b=b, l=l, d=d)[0])
+        u1_max = float(math.ceil(controls_from_rpm([MAX_RPM] * 4, b=b, l=l, d=d)[0]))
         with gui.add_folder("Mixer U1..U4 (eqs. 16, 18-20)"):
             self.u_sliders = [
                 gui.add_slider("U1 [N]", min=0.0, max=u1_max, step=1e-3, initial_value=U[0]),
@@ -199,6 +199,7 @@ class LiveFlight:
             ]
             self.mixer_note = gui.add_markdown("")
         self.readouts = Readouts(self.server)
+        add_view_controls(self.server, self.scene)
 
         self.pause_button.on_click(lambda _: self.toggle_pause())
         self.reset_button.on_click(lambda _: self.reset())

@@ -12,7 +12,7 @@ import time
 
 import viser
 
-from .scene import QuadScene, Readouts
+from .scene import QuadScene, Readouts, add_view_controls
 from .trajectory import Trajectory
 
 FRAME_RATE = 30.0  # frames per second sent to the browsers
@@ -62,6 +62,7 @@ class Player:
             self.speed_dropdown = gui.add_dropdown("speed ×", options, initial_value=_short(speed))
             self.loop_checkbox = gui.add_checkbox("loop", initial_value=loop)
         self.readouts = Readouts(server)
+        add_view_controls(server, scene, self._positions)
 
         self.play_button.on_click(lambda _: self.toggle())
         self.time_slider.on_update(self._on_scrub)

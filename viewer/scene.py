@@ -30,7 +30,7 @@ from collections.abc import Mapping
 import numpy as np
 import viser
 
-from .frames import ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B  # noqa: F401
+from .frames import CCW, CW, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B
 from .mixer import thrust_per_rotor
 from .trajectory import CONTROLS, RPM
 
@@ -40,7 +40,7 @@ THRUST_COLOUR = (30, 170, 60)  # green
 ARM_COLOUR = (60, 60, 70)
 
 # For how long after a browser connects its camera is re-aimed until it shows the vehicle, s.
-SETTLE_SECONDS = 5.0
+SETTLE_SECONDS = 20.0
 
 # Most trail vertices sent per update: a long live flight is thinned to this many.
 MAX_TRAIL_POINTS = 2000
@@ -120,12 +120,33 @@ def readout_markdown(sample: Mapping[str, float]) -> str:
     return "\n".join(lines)
 
 
+def hud_text(sample: Mapping[str, float]) -> str:
+    """One line of the readouts for the label that follows the vehicle."""
+    angles = " ".join(
+        f"{sym} {math.degrees(sample[n]):+.1f}°"
+        for sym, n in (("φ", "phi"), ("θ", "theta"), ("ψ", "psi"))
+        if n in sample
+    )
+    return f"t = {sample.get('time', float('nan')):.2f} s  {angles}"
+
+
+LEGEND = (
+    f"Rotors: **orange** {', '.join(str(r.number) for r in ROTORS if r.spin == CCW)} "
+    f"{SPIN_NAMES[CCW]}, **blue** {', '.join(str(r.number) for r in ROTORS if r.spin == CW)} "
+    f"{SPIN_NAMES[CW]} (seen from above); 1 front on X_B, 4 left on Y_B. "
+    "**Green** arrows: thrust b·ω² of each rotor (l long at m·g/4). "
+    "**Magenta**: the trail. Axes: X red, Y green, Z blue (E-frame at the origin, "
+    "B-frame on the vehicle)."
+)
+
+
 class QuadScene:
     """Builds the scene on a viser server and moves the vehicle to a sample.
 
     `arm_length` is l (m); `b` (N.s²) turns rotor speeds into thrusts for the arrows,
     which are drawn `thrust_scale` metres long per newton (by default an arrow is l long
-    at the hover thrust m·g/4 when m and g are known).
+    at the hover thrust m·g/4 when m and g are known). `hud` adds a label beside the
+    vehicle with the time and attitude, for recordings that carry no GUI panel.
     """
 
     def __init__(
@@ -134,6 +155,7 @@ class QuadScene:
         *,
         parameters: Mapping[str, float],
         thrust_scale: float | None = None,
+        hud: bool = False,
     ) -> None:
         self.server = server
         self.arm_length = float(parameters["l"])
@@ -152,6 +174,11 @@ class QuadScene:
         self._placed: set[int] = set()  # browsers whose camera has been aimed once
         self._settling: dict[int, float] = {}  # browser -> when it connected (monotonic)
         self._build()
+        self.hud = (
+            server.scene.add_label("/hud", "", anchor="bottom-left", font_screen_scale=1.2)
+            if hud
+            else None
+        )
         server.on_client_connect(self._on_connect)
 
     # -- construction -------------------------------------------------------------------
@@ -199,6 +226,7 @@ class QuadScene:
         vertices, faces = disc_mesh(rotor_radius, 0.02 * l + 0.004)
         self.rotor_nodes = {}
         self.thrust_arrows = {}
+        self.rotor_labels = {}
         for rotor, centre in zip(ROTORS, rotor_positions_B(l), strict=True):
             colour = SPIN_COLOURS[rotor.spin]
             name = f"/vehicle/rotor_{rotor.number}"
@@ -220,7 +248,7 @@ class QuadScene:
                 head_length=0.06,
                 visible=False,
             )
-            scene.add_label(
+            self.rotor_labels[rotor.number] = scene.add_label(
                 f"{name}/label",
                 str(rotor.number),
                 position=(0.0, 0.0, 0.05 * l),
@@ -235,6 +263,11 @@ class QuadScene:
             return
         self.path.points = trail_segments(positions)
         self.path.visible = True
+
+    @property
+    def position(self) -> np.ndarray | None:
+        """Where the vehicle was last shown (E-frame, m), None before the first sample."""
+        return self._last_position
 
     def frame_camera(self, positions: np.ndarray) -> None:
         """Points every camera, and that of browsers yet to connect, at the whole run,
@@ -278,35 +311,35 @@ class QuadScene:
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         # Aim a new browser's camera at the vehicle now, even while nothing moves (a paused
-        # run), and keep re-aiming it for a few seconds (see `settle_cameras`).
-        self._settling[client.client_id] = time.monotonic()
-        if self.follow and self._last_position is not None:
-            if self._aim(client, self._last_position, self.camera_offset):
-                self._placed.add(client.client_id)
+        # run), and again whenever it reports looking elsewhere while it settles.
+        client_id = client.client_id
+        self._settling[client_id] = {"since": time.monotonic(), "aimed": -math.inf, "far": True}
+        client.camera.on_update(lambda camera: self._on_camera_report(client_id, camera))
+        self.settle_cameras()
+
+    def _on_camera_report(self, client_id: int, camera) -> None:
+        state = self._settling.get(client_id)
+        if state is not None and self._last_position is not None:
+            distance = np.linalg.norm(camera.look_at - self._last_position)
+            state["far"] = bool(distance >= 2.0 * self.arm_length)
 
     def settle_cameras(self) -> None:
-        """Re-aims browsers that connected in the last SETTLE_SECONDS until the camera
-        they report looks at the vehicle: a page still settling its own initial camera
-        can overwrite the first aim. Called by the playback and live loops every frame."""
+        """For SETTLE_SECONDS after a browser connects, aims its camera at the vehicle
+        whenever the camera it reports looks elsewhere: a page still setting up its own
+        initial camera (seconds, on a software renderer) can overwrite the first aim.
+        Called on connect and by the playback and live loops every frame."""
         if not self._settling:
             return
         now = time.monotonic()
         clients = self.server.get_clients()
-        for client_id, since in list(self._settling.items()):
+        for client_id, state in list(self._settling.items()):
             client = clients.get(client_id)
-            if client is None or now - since > SETTLE_SECONDS or not self.follow:
+            if client is None or not self.follow or now - state["since"] > SETTLE_SECONDS:
                 self._settling.pop(client_id, None)
-                continue
-            if self._last_position is None:
-                continue
-            try:
-                looking = np.linalg.norm(client.camera.look_at - self._last_position)
-            except AssertionError:
-                continue
-            if looking < 2.0 * self.arm_length and now - since > 1.0:
-                self._settling.pop(client_id, None)  # it shows the vehicle: done
-            elif looking >= 2.0 * self.arm_length:
+            elif state["far"] and self._last_position is not None and now - state["aimed"] > 0.5:
                 if self._aim(client, self._last_position, self.camera_offset):
+                    state["aimed"] = now
+                    state["far"] = False  # until the browser reports otherwise
                     self._placed.add(client_id)
 
     def _track(self, position: np.ndarray) -> None:
@@ -346,7 +379,33 @@ class QuadScene:
                     arrow.visible = False
             if trail is not None:
                 self.trail.points = trail_segments(trail)
+            if self.hud is not None:
+                self.hud.position = position + (0.0, 0.0, 2.0 * self.arm_length)
+                self.hud.text = hud_text(sample)
         self._track(position)
+
+
+def add_view_controls(server: viser.ViserServer, scene: QuadScene, positions=None) -> None:
+    """GUI: follow the vehicle (on by default), and, for a finished run, a whole-run view."""
+    with server.gui.add_folder("View"):
+        follow = server.gui.add_checkbox("follow vehicle", initial_value=scene.follow)
+
+        def _follow(event) -> None:
+            if event.target.value and scene.position is not None:
+                scene.look_at_vehicle(scene.position)
+            else:
+                scene.follow = bool(event.target.value)
+
+        follow.on_update(_follow)
+        if positions is not None:
+            whole = server.gui.add_button("show the whole run")
+
+            def _whole(_) -> None:
+                scene.frame_camera(positions)
+                follow.value = False
+
+            whole.on_click(_whole)
+        server.gui.add_markdown(LEGEND)
 
 
 class Readouts:
