@@ -417,3 +417,43 @@ def test_trajectory_rejects_runs_it_cannot_show():
         Trajectory(np.arange(3.0), {"X": np.zeros(3)})
     with pytest.raises(TrajectoryError, match="attitude"):
         Trajectory(np.arange(3.0), {n: np.zeros(3) for n in ("X", "Y", "Z")})
+
+
+def test_follow_keeps_a_browsers_orbit_and_whole_run_view_stops_it(server, case2):
+    from websockets.sync.client import connect
+
+    scene = QuadScene(server, parameters=PARAMS)
+    player = Player(server, scene, case2, playing=False)
+    url = f"ws://127.0.0.1:{server.get_port()}"
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10) as ws:
+        # A browser reports its camera; viser registers it then (see ViewerCameraMessage).
+        from viser import _messages
+
+        report = _messages.ViewerCameraMessage(
+            wxyz=(1.0, 0.0, 0.0, 0.0), position=(-1.0, -1.8, 0.8), look_at=(0.0, 0.0, 0.0),
+            up_direction=(0.0, 0.0, 1.0), fov=0.9, near=0.01, far=1000.0,
+            image_height=600, image_width=800,
+        )
+        ws.send(_encode(report))
+        deadline = time.monotonic() + 10
+        while not server.get_clients() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        (client,) = server.get_clients().values()
+        player.seek(4.0)
+        target = case2.positions()[case2.index_at(4.0)]
+        # The camera looks at the vehicle, from the default offset (this client had no
+        # orbit of its own yet).
+        np.testing.assert_allclose(client.camera.look_at, target, atol=1e-6)
+        np.testing.assert_allclose(client.camera.position - client.camera.look_at,
+                                   scene.camera_offset, atol=1e-6)
+        scene.frame_camera(case2.positions())
+        assert not scene.follow
+        player.seek(1.0)
+        assert np.linalg.norm(client.camera.look_at - case2.positions()[case2.index_at(1.0)]) > 1
+
+
+def _encode(message) -> bytes:
+    """A browser's message to the server: plain msgpack of the message's fields."""
+    import msgspec
+
+    return msgspec.msgpack.encode(message.as_serializable_dict())
