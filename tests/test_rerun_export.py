@@ -171,3 +171,25 @@ def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4)
         if server.poll() is None:
             server.kill()
             server.wait(timeout=10)
+
+
+def test_quadfmu_simulate_rrd_matches_its_csv(tmp_path):
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    csv_path, rrd_path = tmp_path / "run.csv", tmp_path / "r.rrd"
+    done = subprocess.run(
+        [sys.executable, "-m", "quadfmu", "simulate", "--case", "4", "--output", str(csv_path),
+         "--rrd", str(rrd_path)],
+        cwd=repo, capture_output=True, text=True, timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    run = read_csv(csv_path)
+    vehicle = read_entity(rrd_path, "/world/vehicle")
+    assert len(vehicle["Transform3D:translation"]) == len(run)
+    # float32 in the recording against the CSV's doubles.
+    np.testing.assert_allclose(_rows(vehicle["Transform3D:translation"]), run.positions(),
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(_rows(vehicle["Transform3D:quaternion"]),
+                               wxyz_to_xyzw(run.quaternions()), rtol=1e-6, atol=1e-6)
