@@ -163,6 +163,7 @@ class LiveFlight:
         self._paused = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._anchor: tuple[float, int] | None = None  # (wall time, step) the pace counts from
         self._history: collections.deque[dict[str, float]] = collections.deque(
             maxlen=int(HISTORY_SECONDS / step) + 1
         )
@@ -323,7 +324,7 @@ class LiveFlight:
 
     def _run(self) -> None:
         h = self.stepper.step
-        self._anchor = None  # (wall time, step index) the pace is measured from
+        self._anchor = None
         last_draw = 0.0
         while not self._stop.is_set():
             now = time.monotonic()

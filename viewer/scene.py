@@ -15,6 +15,8 @@ Scene tree (names are stable; tests look them up):
     /vehicle/rotor_i/spin   arc with an arrowhead showing the sense of rotation
     /vehicle/rotor_i/thrust arrow along Z_B, length proportional to f_i = b·ω_i²
     /vehicle/rotor_i/label  the rotor's number
+    /hud                    time and attitude beside the vehicle (exports only)
+    /lights/ambient         plain lighting (see _build)
 
 Poses go straight from the run to viser: viser takes scalar-first quaternions (wxyz),
 the FMU's order, so no conversion happens here.
@@ -172,7 +174,9 @@ class QuadScene:
         self.camera_offset = np.array([-1.0, -1.8, 0.8]) * max(self.arm_length / 0.25, 0.4)
         self._last_position: np.ndarray | None = None
         self._placed: set[int] = set()  # browsers whose camera has been aimed once
-        self._settling: dict[int, float] = {}  # browser -> when it connected (monotonic)
+        # browser -> {"since": connected (monotonic s), "aimed": last aim, "far": its last
+        # report looked away from the vehicle}, while its camera settles
+        self._settling: dict[int, dict] = {}
         self._build()
         self.hud = (
             server.scene.add_label("/hud", "", anchor="bottom-left", font_screen_scale=1.2)
