@@ -29,6 +29,8 @@ from .trajectory import NAMES, RPM, Trajectory, hover_rpm
 
 DRAW_RATE = 30.0  # frames per second sent to the browsers
 HISTORY_SECONDS = 120.0  # simulated seconds of history kept for the trail
+# The rotor speed sliders reach MAX_RPM, or twice the hover speed for a small vehicle that
+# hovers faster (the crazyflie2 set hovers at 17 785 rpm), rpm.
 MAX_RPM = 8000.0
 # If the stepping thread falls this far behind the wall clock (a slow machine, a paused
 # debugger), it drops the backlog instead of racing to catch up, s.
@@ -155,6 +157,7 @@ class LiveFlight:
         self.speed = float(speed)
         self.rerun_stream = rerun_stream
         self.hover = hover_rpm(self.parameters)
+        self.max_rpm = max(MAX_RPM, 1000.0 * math.ceil(2.0 * self.hover / 1000.0))
         self._initial_rpm = tuple(float(n) for n in (rpm or (self.hover,) * 4))
         self._rpm = list(self._initial_rpm)
         self.stepper = FmuStepper(parameters=self.parameters, step=step, fmu_path=fmu_path)
@@ -185,12 +188,12 @@ class LiveFlight:
         with gui.add_folder("Rotor speeds n1..n4 [rpm]"):
             self.rpm_sliders = [
                 gui.add_slider(
-                    f"n{i + 1}", min=0.0, max=MAX_RPM, step=0.5, initial_value=self._rpm[i]
+                    f"n{i + 1}", min=0.0, max=self.max_rpm, step=0.5, initial_value=self._rpm[i]
                 )
                 for i in range(4)
             ]
         U = controls_from_rpm(self._rpm, b=b, l=l, d=d)
-        u1_max = float(math.ceil(controls_from_rpm([MAX_RPM] * 4, b=b, l=l, d=d)[0]))
+        u1_max = float(math.ceil(controls_from_rpm([self.max_rpm] * 4, b=b, l=l, d=d)[0]))
         with gui.add_folder("Mixer U1..U4 (eqs. 16, 18-20)"):
             self.u_sliders = [
                 gui.add_slider("U1 [N]", min=0.0, max=u1_max, step=1e-3, initial_value=U[0]),
@@ -230,13 +233,14 @@ class LiveFlight:
             self.mixer_note.content = (
                 f"**Not reachable:** rotor {', '.join(rotors)} would need ω² < 0; set to 0 rpm."
             )
-        self.set_rpm(tuple(min(n, MAX_RPM) for n in mix.rpm), from_mixer=True)
+        self.set_rpm(tuple(min(n, self.max_rpm) for n in mix.rpm), from_mixer=True)
 
     def set_rpm(self, rpm, *, from_mixer: bool = False) -> None:
         """The rotor speeds used from the next step on; the sliders follow."""
         rpm = [float(n) for n in rpm]
-        if len(rpm) != 4 or not all(0.0 <= n <= MAX_RPM and math.isfinite(n) for n in rpm):
-            raise ValueError(f"four rotor speeds in [0, {MAX_RPM:g}] rpm expected, got {rpm}")
+        top = self.max_rpm
+        if len(rpm) != 4 or not all(0.0 <= n <= top and math.isfinite(n) for n in rpm):
+            raise ValueError(f"four rotor speeds in [0, {top:g}] rpm expected, got {rpm}")
         with self._lock:
             self._rpm = rpm
             self._syncing = True
