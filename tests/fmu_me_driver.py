@@ -18,6 +18,8 @@ from fmpy.fmi2 import (
 )
 from fmu_driver import ERROR, unpacked
 
+# The core's own states, first in the state vector (fmu_src/quad_model.h); extensions of the
+# model may append more.
 NX = 13
 
 
@@ -42,6 +44,7 @@ class Model:
         )
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
         self.c = self.fmu.component
+        self.nx = self.md.numberOfContinuousStates
 
     def _log(self, env, name, status, category, message):
         self.messages.append((status, category.decode(), message.decode()))
@@ -77,16 +80,16 @@ class Model:
     # ---- the continuous states, as lists -----------------------------------------------
 
     def states(self):
-        x = (ctypes.c_double * NX)()
-        self.fmu.getContinuousStates(x, NX)
+        x = (ctypes.c_double * self.nx)()
+        self.fmu.getContinuousStates(x, self.nx)
         return list(x)
 
     def set_states(self, values):
-        self.fmu.setContinuousStates((ctypes.c_double * NX)(*values), NX)
+        self.fmu.setContinuousStates((ctypes.c_double * self.nx)(*values), self.nx)
 
     def derivatives(self):
-        dx = (ctypes.c_double * NX)()
-        self.fmu.getDerivatives(dx, NX)
+        dx = (ctypes.c_double * self.nx)()
+        self.fmu.getDerivatives(dx, self.nx)
         return list(dx)
 
     # ---- raw calls ---------------------------------------------------------------------

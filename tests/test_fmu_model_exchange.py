@@ -41,12 +41,12 @@ def test_fmu_declares_model_exchange_with_13_states_and_no_events(fmu_path):
     variables = root.find("ModelVariables").findall("ScalarVariable")
     names = [v.get("name") for v in variables]
     derivatives = [int(u.get("index")) for u in root.find("ModelStructure/Derivatives")]
-    assert len(derivatives) == NX
-    # Each derivative names its state, in the core's state-vector order.
+    assert len(derivatives) >= NX
+    # Each derivative names its state; the core's 13 come first, in its state-vector order.
     states = [names[int(variables[i - 1].find("Real").get("derivative")) - 1]
               for i in derivatives]
-    assert tuple(states) == STATES
-    assert [names[i - 1] for i in derivatives] == [f"der({s})" for s in STATES]
+    assert tuple(states[:NX]) == STATES
+    assert [names[i - 1] for i in derivatives] == [f"der({s})" for s in states]
     for i in derivatives:
         assert variables[i - 1].get("causality") == "local"
 
@@ -99,12 +99,12 @@ def test_co_simulation_reports_the_states_and_their_derivatives(fmu_path):
 def test_states_and_derivatives_through_model_exchange_functions_match_get_real(fmu_path):
     m = Model(fmu_path).initialize(n2=3765.0, **INITIAL)
     x = m.states()
-    assert x == m.getn(list(STATES))
+    assert x[:NX] == m.getn(list(STATES))
     dx = m.derivatives()
-    assert dx == m.getn([f"der({n})" for n in STATES])
-    nominals = (ctypes.c_double * NX)()
-    m.fmu.getNominalsOfContinuousStates(nominals, NX)
-    assert list(nominals) == [1.0] * NX
+    assert dx[:NX] == m.getn([f"der({n})" for n in STATES])
+    nominals = (ctypes.c_double * m.nx)()
+    m.fmu.getNominalsOfContinuousStates(nominals, m.nx)
+    assert all(v > 0 for v in nominals)
     m.free()
 
 
@@ -115,7 +115,7 @@ def test_quaternion_norm_does_not_reach_outputs_or_physics(fmu_path):
     unit_out = m.getn(names)
     unit_dx = m.derivatives()
     # The same attitude with |q| = 2 and the opposite sign.
-    scaled = x[:9] + [-2.0 * c for c in x[9:]]
+    scaled = x[:9] + [-2.0 * c for c in x[9:NX]] + x[NX:]
     m.set_states(scaled)
     for name, a, b in zip(names, unit_out, m.getn(names), strict=True):
         # q/|q| of -2q is -q: the same rotation; dividing by 2 is exact, so only the
@@ -126,7 +126,7 @@ def test_quaternion_norm_does_not_reach_outputs_or_physics(fmu_path):
         assert abs(dx[i] - unit_dx[i]) < 1e-14, STATES[i]
     # The quaternion rows: tangent part scaled with q, plus the pull back to |q| = 1:
     # d|q|^2/dt = 2 q.q_dot = 2 (1 - |q|^2) |q|^2 / s = -24 for |q| = 2.
-    q, qdot = np.array(scaled[9:]), np.array(dx[9:])
+    q, qdot = np.array(scaled[9:NX]), np.array(dx[9:NX])
     assert abs(2 * q @ qdot - 2 * (1 - 4) * 4) < 1e-12
     m.free()
 
@@ -136,9 +136,9 @@ def test_model_exchange_refuses_states_it_cannot_read_an_attitude_from(fmu_path)
     x = m.states()
     saved = m.fmu.getFMUstate()
     for bad, words in (([math.nan] + x[1:], "state.X = nan"),
-                       (x[:9] + [0.0, 0.0, 0.0, 0.0], "|q| = 0"),
+                       (x[:9] + [0.0, 0.0, 0.0, 0.0] + x[NX:], "|q| = 0"),
                        (x[:4] + [math.inf] + x[5:], "state.V2 = inf")):
-        status = m.raw("fmi2SetContinuousStates", m.c, (ctypes.c_double * NX)(*bad), NX)
+        status = m.raw("fmi2SetContinuousStates", m.c, (ctypes.c_double * m.nx)(*bad), m.nx)
         assert status == 3  # fmi2Error
         assert words in m.errors()[-1], m.errors()[-1]
         # The refused call changed nothing, and a saved state leaves the error state.

@@ -1,0 +1,55 @@
+"""Fuzzing the fmi2 call sequence (tests/fmu_fuzz.py) in a subprocess: no sequence of calls
+crashes or hangs the FMU, legal calls succeed and illegal ones return fmi2Error. Once against
+the FMU as built, once against the build with AddressSanitizer and UBSan."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from harness import SANITIZERS, require
+
+from quadfmu import fmu as fmu_module
+
+FUZZ = Path(__file__).with_name("fmu_fuzz.py")
+# Enough to reach every function in every phase of both interfaces many times (the run
+# prints the count of legal and illegal calls per function); QUADFMU_FUZZ_EXAMPLES raises it.
+EXAMPLES = int(os.environ.get("QUADFMU_FUZZ_EXAMPLES", "500"))
+
+
+def fuzz(fmu_path, examples, env=None):
+    out = subprocess.run([sys.executable, str(FUZZ), str(fmu_path), str(examples)],
+                         capture_output=True, text=True, timeout=600, cwd=FUZZ.parent,
+                         env={**os.environ, **(env or {})})
+    # A negative return code is a signal (a crash); hypothesis prints the failing sequence.
+    assert out.returncode == 0, f"exit {out.returncode}:\n{out.stdout[-3000:]}{out.stderr[-5000:]}"
+    found = re.search(r"examples: (\d+), fmi2 calls: (\d+)", out.stdout)
+    assert found and int(found.group(1)) >= examples, out.stdout[-2000:]
+    legal = dict(re.findall(r"^(fmi2\w+): (\d+) legal", out.stdout, re.M))
+    return {name: int(n) for name, n in legal.items()}
+
+
+def test_no_call_sequence_breaks_the_fmu(fmu_path):
+    legal = fuzz(fmu_path, EXAMPLES)
+    # The sequences went deep: stepping, integrating and terminating all happened.
+    for name in ("fmi2DoStep", "fmi2SetContinuousStates", "fmi2GetDerivatives",
+                 "fmi2ExitInitializationMode", "fmi2Terminate"):
+        assert legal.get(name, 0) > 10, (name, legal.get(name))
+
+
+def test_no_call_sequence_trips_the_sanitizers(tmp_path):
+    cc = shutil.which("cc") or shutil.which("gcc")
+    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
+                               text=True, check=True).stdout.strip()
+                for name in ("libasan.so", "libubsan.so")]
+    require(all(Path(r).is_file() for r in runtimes), "the sanitizer runtimes",
+            "apt-get install gcc (libasan, libubsan)")
+    sanitized = fmu_module.build(tmp_path / "Quadcopter.fmu", extra_cflags=SANITIZERS)
+    fuzz(sanitized, EXAMPLES // 2, env={
+        "LD_PRELOAD": " ".join(runtimes),
+        "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+        "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
