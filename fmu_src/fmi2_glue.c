@@ -173,7 +173,8 @@ static void state_from_start_values(Instance *inst)
     eta.phi = v[QR_phi];
     eta.theta = v[QR_theta];
     eta.psi = v[QR_psi];
-    quad_state_from_pose(formulation(inst), xi, &eta, xi_dot, omega_B, inst->s.x);
+    quad_state_from_pose(formulation(inst), xi, &eta, xi_dot, omega_B, &inst->controls,
+                         inst->s.x);
 }
 
 static void refresh(Instance *inst)
@@ -189,7 +190,22 @@ static void refresh(Instance *inst)
     inst->par.b = v[QR_b];
     inst->par.d = v[QR_d];
     inst->par.Jtp = v[QR_Jtp];
+    inst->par.configuration = (QuadConfiguration)inst->s.integer[QI_configuration];
+    inst->par.tau_rotor = v[QR_tau_rotor];
+    inst->par.n_min = v[QR_n_min];
+    inst->par.n_max = v[QR_n_max];
+    inst->par.drag_lin = v[QR_drag_lin];
+    inst->par.drag_quad = v[QR_drag_quad];
+    inst->par.drag_rot = v[QR_drag_rot];
+    inst->par.ground = inst->s.integer[QI_ground];
+    inst->par.ground_effect_radius = v[QR_ground_effect_radius];
     quad_controls(&inst->par, n_rpm, &inst->controls);
+    {
+        const double wind_E[3] = {v[QR_wind_x_E], v[QR_wind_y_E], v[QR_wind_z_E]};
+        const double F_E[3] = {v[QR_Fx_E], v[QR_Fy_E], v[QR_Fz_E]};
+        const double M_B[3] = {v[QR_Mx_B], v[QR_My_B], v[QR_Mz_B]};
+        quad_set_disturbances(&inst->controls, wind_E, F_E, M_B);
+    }
     if (inst->s.phase & PH_PRE_INIT) state_from_start_values(inst);
     inst->outputs_valid = 0;
 }
@@ -212,7 +228,7 @@ static void update_outputs(Instance *inst)
      * Co-simulation's own RK4 keeps |q| = 1 and its outputs use the state as it is, bit for
      * bit (the batch runner relies on that). */
     if (inst->s.fmu_type == fmi2ModelExchange) quad_normalise_state(x);
-    quad_outputs(formulation(inst), x, &inst->controls, &o);
+    quad_outputs(&inst->par, formulation(inst), x, &inst->controls, &o);
     derivatives(inst, dx);
     for (i = 0; i < QUAD_NUM_STATES; ++i) {
         v[QUAD_STATE_REALS[i]] = inst->s.x[i];
@@ -245,6 +261,10 @@ static void update_outputs(Instance *inst)
     v[QR_U2] = o.U2;
     v[QR_U3] = o.U3;
     v[QR_U4] = o.U4;
+    v[QR_n1_actual] = o.n1_actual;
+    v[QR_n2_actual] = o.n2_actual;
+    v[QR_n3_actual] = o.n3_actual;
+    v[QR_n4_actual] = o.n4_actual;
     inst->outputs_valid = 1;
 }
 
@@ -391,6 +411,10 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
     if (enter(inst, "fmi2ExitInitializationMode", PH_INIT) != fmi2OK) return fmi2Error;
+    if (inst->s.real[QR_n_min] > inst->s.real[QR_n_max])
+        return fail(inst, "fmi2ExitInitializationMode: the rotor speed limits are reversed: "
+                    "n_min = %g rpm > n_max = %g rpm", inst->s.real[QR_n_min],
+                    inst->s.real[QR_n_max]);
     refresh(inst);
     if (!quad_state_is_finite(inst->s.x))
         return fail(inst, "fmi2ExitInitializationMode: the initial state is not finite");
@@ -886,7 +910,8 @@ FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
 }
 
 /* ---- Model Exchange ------------------------------------------------------------------------
- * The importer integrates the 13 continuous states of quad_model.h. There are no events: no
+ * The importer integrates the 17 continuous states of quad_model.h (the paper's 13 and the
+ * four rotor speeds of the lag). There are no events: no
  * event indicators, no time events, and the model never changes its states at an event. The
  * quaternion's norm is left to drift with the importer's integrator; the physics and the
  * outputs use q/|q|, and the derivative pulls |q| back to 1 (quad_derivatives_any_norm). */

@@ -22,17 +22,17 @@
 /* Number of doubles per vehicle in the `params` and `initial` arrays. */
 QUAD_BATCH_EXPORT int quad_batch_layout(int *n_params, int *n_initial, int *n_outputs)
 {
-    *n_params = 9;   /* m g l Ixx Iyy Izz b d Jtp */
+    *n_params = 18;  /* see quad_batch_run */
     *n_initial = 12; /* X Y Z phi theta psi Xdot Ydot Zdot p q r */
     *n_outputs = QUAD_NOUT;
     return QUAD_NX;
 }
 
-static void record(QuadFormulation form, const double x[QUAD_NX], const QuadControls *c,
-                   double *dst)
+static void record(const QuadParams *par, QuadFormulation form, const double x[QUAD_NX],
+                   const QuadControls *c, double *dst)
 {
     QuadOutputs o;
-    quad_outputs(form, x, c, &o);
+    quad_outputs(par, form, x, c, &o);
     /* QuadOutputs is a struct of doubles only: copy it field by field into the row. */
     {
         const double *src = &o.X;
@@ -60,7 +60,9 @@ static void use_row(const QuadParams *par, const double *rv, long want, long *ro
  * Vehicles [first, first + count) of a batch of n_vehicles, each flown for n_steps
  * communication steps of `step` seconds with RK4 sub-steps no longer than internal_step.
  *
- *   params       [n_vehicles][9]        m g l Ixx Iyy Izz b d Jtp
+ *   params       [n_vehicles][18]       m g l Ixx Iyy Izz b d Jtp (the paper's), then
+ *                                       configuration tau_rotor n_min n_max drag_lin
+ *                                       drag_quad drag_rot ground ground_effect_radius
  *   formulation  [n_vehicles]           1 body frame (eq. 24), 2 hybrid (eq. 27)
  *   initial      [n_vehicles][12]       X Y Z phi theta psi Xdot Ydot Zdot p q r
  *   rpm          [n_vehicles][n_rows][4]  row k holds on steps k*hold .. (k+1)*hold - 1;
@@ -82,7 +84,7 @@ QUAD_BATCH_EXPORT void quad_batch_run(long first, long count, long n_steps, doub
     const long n_records = record_every > 0 ? n_steps / record_every + 1 : 0;
     long i;
     for (i = first; i < first + count; ++i) {
-        const double *pv = params + 9 * i;
+        const double *pv = params + 18 * i;
         const double *iv = initial + 12 * i;
         const double *rv = rpm + 4 * n_rows * i;
         const QuadFormulation form = (QuadFormulation)formulation[i];
@@ -97,11 +99,16 @@ QUAD_BATCH_EXPORT void quad_batch_run(long first, long count, long n_steps, doub
         par.m = pv[0]; par.g = pv[1]; par.l = pv[2];
         par.Ixx = pv[3]; par.Iyy = pv[4]; par.Izz = pv[5];
         par.b = pv[6]; par.d = pv[7]; par.Jtp = pv[8];
+        quad_params_defaults(&par);
+        par.configuration = (QuadConfiguration)(int)pv[9];
+        par.tau_rotor = pv[10]; par.n_min = pv[11]; par.n_max = pv[12];
+        par.drag_lin = pv[13]; par.drag_quad = pv[14]; par.drag_rot = pv[15];
+        par.ground = (int)pv[16]; par.ground_effect_radius = pv[17];
         eta.phi = iv[3]; eta.theta = iv[4]; eta.psi = iv[5];
-        quad_state_from_pose(form, &iv[0], &eta, &iv[6], &iv[9], x);
         failed_step[i] = -1;
         use_row(&par, rv, row_of(0, hold, n_rows), &row, &c);
-        if (rec != NULL) record(form, x, &c, rec);
+        quad_state_from_pose(form, &iv[0], &eta, &iv[6], &iv[9], &c, x);
+        if (rec != NULL) record(&par, form, x, &c, rec);
 
         for (k = 0; k < n_steps; ++k) {
             use_row(&par, rv, row_of(k, hold, n_rows), &row, &c);
@@ -117,9 +124,9 @@ QUAD_BATCH_EXPORT void quad_batch_run(long first, long count, long n_steps, doub
             /* A record at t_k+1 shows the controls of the step that ended there, as fmpy's
              * results (and so quadfmu.simulate's) do. */
             if (rec != NULL && (k + 1) % record_every == 0)
-                record(form, x, &c, rec + (long)QUAD_NOUT * ((k + 1) / record_every));
+                record(&par, form, x, &c, rec + (long)QUAD_NOUT * ((k + 1) / record_every));
         }
         use_row(&par, rv, row_of(n_steps > 0 ? n_steps - 1 : 0, hold, n_rows), &row, &c);
-        record(form, x, &c, final + (long)QUAD_NOUT * i);
+        record(&par, form, x, &c, final + (long)QUAD_NOUT * i);
     }
 }

@@ -6,6 +6,14 @@
 
 #define QUAD_PI 3.14159265358979323846
 
+/* Building with -DQUAD_PAPER_ONLY compiles every extension beyond the paper out, leaving
+ * the paper's model alone; a test compares it with the default build, bit for bit. */
+#ifdef QUAD_PAPER_ONLY
+#define EXTENDED 0
+#else
+#define EXTENDED 1
+#endif
+
 /* Below this cos(theta) the roll and yaw of eq. (7) can no longer be told apart. */
 #define QUAD_GIMBAL_COS 1e-10
 
@@ -14,7 +22,23 @@ double quad_rad_per_s(double n_rpm)
     return n_rpm * (QUAD_PI / 30.0);
 }
 
-void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *out)
+void quad_params_defaults(QuadParams *par)
+{
+    par->configuration = QUAD_PLUS;
+    par->tau_rotor = 0.0;
+    par->n_min = 0.0;
+    par->n_max = 1e5;
+    par->drag_lin = 0.0;
+    par->drag_quad = 0.0;
+    par->drag_rot = 0.0;
+    par->ground = 0;
+    par->ground_effect_radius = 0.0;
+}
+
+/* Eqs. (16), (18)-(20) and (14) from rotor speeds in rpm. The 'X' layout turns every arm
+ * by 45 deg: rotor i sits at (l/sqrt 2)(+-1, +-1) and its thrust b w^2 gives the roll and
+ * pitch torques y_i b w_i^2 and -x_i b w_i^2. */
+static void mix(const QuadParams *par, const double n_rpm[4], QuadControls *out)
 {
     double w[4], w2[4];
     int i;
@@ -23,10 +47,55 @@ void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *o
         w2[i] = w[i] * w[i];
     }
     out->U1 = par->b * (w2[0] + w2[1] + w2[2] + w2[3]);      /* eq. (16) */
-    out->U2 = par->b * par->l * (w2[3] - w2[1]);             /* eq. (18) */
-    out->U3 = par->b * par->l * (w2[2] - w2[0]);             /* eq. (19) */
+    if (EXTENDED && par->configuration == QUAD_CROSS) {
+        const double arm = par->b * par->l * 0.70710678118654752440;
+        out->U2 = arm * ((w2[0] + w2[3]) - (w2[1] + w2[2]));
+        out->U3 = arm * ((w2[2] + w2[3]) - (w2[0] + w2[1]));
+    } else {
+        out->U2 = par->b * par->l * (w2[3] - w2[1]);         /* eq. (18) */
+        out->U3 = par->b * par->l * (w2[2] - w2[0]);         /* eq. (19) */
+    }
     out->U4 = par->d * (-w2[0] + w2[1] - w2[2] + w2[3]);     /* eq. (20) */
     out->Omega = -w[0] + w[1] - w[2] + w[3];                 /* eq. (14) */
+}
+
+void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *out)
+{
+    int i;
+    for (i = 0; i < 4; ++i) {
+        double n = n_rpm[i];
+        if (EXTENDED && n < par->n_min) n = par->n_min;
+        if (EXTENDED && n > par->n_max) n = par->n_max;
+        out->n_cmd[i] = n;
+        out->wind_E[i % 3] = out->F_E[i % 3] = out->M_B[i % 3] = 0.0;
+    }
+    out->disturbed = 0;
+    mix(par, out->n_cmd, out);
+}
+
+void quad_set_disturbances(QuadControls *u, const double wind_E[3], const double F_E[3],
+                           const double M_B[3])
+{
+    int i;
+    u->disturbed = 0;
+    for (i = 0; i < 3; ++i) {
+        u->wind_E[i] = wind_E[i];
+        u->F_E[i] = F_E[i];
+        u->M_B[i] = M_B[i];
+        if (F_E[i] != 0.0 || M_B[i] != 0.0) u->disturbed = 1;
+    }
+}
+
+/* Thrust factor in ground effect (Cheeseman and Bennett): 1 / (1 - (r / 4Z)^2), held at its
+ * value at Z = r/2 below that height, where the formula stops being meaningful. */
+static double ground_effect(const QuadParams *par, double Z)
+{
+    const double r = par->ground_effect_radius;
+    double k;
+    if (!EXTENDED || r <= 0.0) return 1.0;
+    if (Z < 0.5 * r) Z = 0.5 * r;
+    k = r / (4.0 * Z);
+    return 1.0 / (1.0 - k * k);
 }
 
 /* R of eq. (7) from a quaternion. The doubled components make every entry one product
@@ -59,8 +128,20 @@ void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadCon
 {
     const double p = x[QUAD_P], q = x[QUAD_Q], r = x[QUAD_R];
     const double qw = x[QUAD_QW], qx = x[QUAD_QX], qy = x[QUAD_QY], qz = x[QUAD_QZ];
-    const double a_thrust = u->U1 / par->m;
-    double R[9];
+    const int lagging = EXTENDED && par->tau_rotor > 0.0;
+    const int dragged = EXTENDED && (par->drag_lin > 0.0 || par->drag_quad > 0.0);
+    QuadControls actual;
+    double R[9], a_thrust;
+    int i;
+
+    if (lagging) {
+        /* The controls follow the actual rotor speeds, which lag the commanded ones. */
+        actual = *u;
+        mix(par, &x[QUAD_N1], &actual);
+        u = &actual;
+    }
+    a_thrust = u->U1 / par->m;
+    if (EXTENDED && par->ground_effect_radius > 0.0) a_thrust *= ground_effect(par, x[QUAD_Z]);
 
     rotation_from_quaternion(&x[QUAD_QW], R);
 
@@ -85,11 +166,36 @@ void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadCon
         dx[QUAD_V3] = q * vu - p * vv - par->g * R[8] + a_thrust;
     }
 
+    if (dragged || (EXTENDED && u->disturbed)) {
+        /* Beyond the paper: drag against the air's velocity relative to the vehicle, and an
+         * external force, both in the E-frame; in eq. (24) they enter through R^T. */
+        double F[3];
+        const double *v_E = &dx[QUAD_X]; /* xi_dot, just computed */
+        const double v_rel[3] = {v_E[0] - u->wind_E[0], v_E[1] - u->wind_E[1],
+                                 v_E[2] - u->wind_E[2]};
+        const double speed = sqrt(v_rel[0] * v_rel[0] + v_rel[1] * v_rel[1] +
+                                  v_rel[2] * v_rel[2]);
+        const double c = par->drag_lin + par->drag_quad * speed;
+        for (i = 0; i < 3; ++i) F[i] = (u->F_E[i] - c * v_rel[i]) / par->m;
+        if (form == QUAD_HYBRID_FRAME) {
+            for (i = 0; i < 3; ++i) dx[QUAD_V1 + i] += F[i];
+        } else {
+            for (i = 0; i < 3; ++i)
+                dx[QUAD_V1 + i] += R[i] * F[0] + R[3 + i] * F[1] + R[6 + i] * F[2];
+        }
+    }
+
     /* eq. (24)/(27), angular rows: I omega_dot = -omega x (I omega) + gyroscopic torque of
      * eq. (14), -Jtp (omega_B x e_z) Omega = [-Jtp q Omega, Jtp p Omega, 0], + [U2 U3 U4]. */
     dx[QUAD_P] = ((par->Iyy - par->Izz) * q * r - par->Jtp * q * u->Omega + u->U2) / par->Ixx;
     dx[QUAD_Q] = ((par->Izz - par->Ixx) * p * r + par->Jtp * p * u->Omega + u->U3) / par->Iyy;
     dx[QUAD_R] = ((par->Ixx - par->Iyy) * p * q + u->U4) / par->Izz;
+    if (EXTENDED && (par->drag_rot > 0.0 || u->disturbed)) {
+        /* Beyond the paper: rotational drag and an external torque, B-frame. */
+        dx[QUAD_P] += (u->M_B[0] - par->drag_rot * p) / par->Ixx;
+        dx[QUAD_Q] += (u->M_B[1] - par->drag_rot * q) / par->Iyy;
+        dx[QUAD_R] += (u->M_B[2] - par->drag_rot * r) / par->Izz;
+    }
 
     /* Attitude kinematics, the quaternion form of eta_dot = T omega_B (eq. 8):
      * q_dot = q * [0, omega_B] / 2. */
@@ -97,6 +203,10 @@ void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadCon
     dx[QUAD_QX] = 0.5 * (qw * p + qy * r - qz * q);
     dx[QUAD_QY] = 0.5 * (qw * q + qz * p - qx * r);
     dx[QUAD_QZ] = 0.5 * (qw * r + qx * q - qy * p);
+
+    /* Rotor lag: tau n_dot = n_cmd - n; without a lag the rotors are set, not integrated. */
+    for (i = 0; i < 4; ++i)
+        dx[QUAD_N1 + i] = lagging ? (u->n_cmd[i] - x[QUAD_N1 + i]) / par->tau_rotor : 0.0;
 }
 
 static void normalise_quaternion(double x[QUAD_NX])
@@ -159,13 +269,52 @@ long quad_substep_count(double H, double h_max)
     return n < 1 ? 1 : n;
 }
 
+/* The ground at Z = 0 as a constraint applied after each sub-step: the vehicle cannot go
+ * below it, and while the thrust's vertical part and any external force cannot lift it, it
+ * rests there (legs and friction take every velocity and rate). Takes off as soon as the
+ * net vertical force is upward. */
+static void ground_contact(const QuadParams *par, QuadFormulation form, const QuadControls *u,
+                           double x[QUAD_NX])
+{
+    double R[9], v_E[3], v_B[3], lift;
+    QuadControls actual;
+    int i;
+    if (x[QUAD_Z] > 0.0) return;
+    if (par->tau_rotor > 0.0) {
+        actual = *u;
+        mix(par, &x[QUAD_N1], &actual);
+        u = &actual;
+    }
+    rotation_from_quaternion(&x[QUAD_QW], R);
+    lift = R[8] * u->U1 * ground_effect(par, 0.0) + u->F_E[2] - par->m * par->g;
+    quad_velocities(form, x, v_E, v_B);
+    x[QUAD_Z] = 0.0;
+    if (lift <= 0.0 && v_E[2] <= 0.0) {
+        for (i = 0; i < 3; ++i) v_E[i] = x[QUAD_P + i] = 0.0;
+    } else if (v_E[2] < 0.0) {
+        v_E[2] = 0.0;
+    }
+    if (form == QUAD_HYBRID_FRAME) {
+        for (i = 0; i < 3; ++i) x[QUAD_V1 + i] = v_E[i];
+    } else {
+        for (i = 0; i < 3; ++i)
+            x[QUAD_V1 + i] = R[i] * v_E[0] + R[3 + i] * v_E[1] + R[6 + i] * v_E[2];
+    }
+}
+
 void quad_integrate(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                     double x[QUAD_NX], double H, double h_max)
 {
     const long n = quad_substep_count(H, h_max);
     const double h = H / (double)n;
     long k;
-    for (k = 0; k < n; ++k) quad_rk4_step(par, form, u, x, h);
+    int i;
+    if (!(EXTENDED && par->tau_rotor > 0.0))
+        for (i = 0; i < 4; ++i) x[QUAD_N1 + i] = u->n_cmd[i]; /* no lag: rotors follow at once */
+    for (k = 0; k < n; ++k) {
+        quad_rk4_step(par, form, u, x, h);
+        if (EXTENDED && par->ground) ground_contact(par, form, u, x);
+    }
 }
 
 void quad_quat_from_euler(const QuadEuler *eta, double quat[4])
@@ -204,9 +353,11 @@ void quad_euler_from_quat(const double quat[4], QuadEuler *eta)
 }
 
 void quad_state_from_pose(QuadFormulation form, const double xi[3], const QuadEuler *eta,
-                          const double xi_dot[3], const double omega_B[3], double x[QUAD_NX])
+                          const double xi_dot[3], const double omega_B[3],
+                          const QuadControls *u, double x[QUAD_NX])
 {
     int i;
+    for (i = 0; i < 4; ++i) x[QUAD_N1 + i] = u->n_cmd[i];
     for (i = 0; i < 3; ++i) {
         x[QUAD_X + i] = xi[i];
         x[QUAD_P + i] = omega_B[i];
@@ -240,9 +391,11 @@ void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_do
     }
 }
 
-void quad_outputs(QuadFormulation form, const double x[QUAD_NX], const QuadControls *c,
-                  QuadOutputs *out)
+void quad_outputs(const QuadParams *par, QuadFormulation form, const double x[QUAD_NX],
+                  const QuadControls *c, QuadOutputs *out)
 {
+    const int lagging = EXTENDED && par->tau_rotor > 0.0;
+    QuadControls actual;
     double xi_dot[3], v_B[3];
     /* q and -q are the same attitude; report the one with qw >= 0. */
     const double sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
@@ -268,10 +421,20 @@ void quad_outputs(QuadFormulation form, const double x[QUAD_NX], const QuadContr
     out->qx = sign * x[QUAD_QX];
     out->qy = sign * x[QUAD_QY];
     out->qz = sign * x[QUAD_QZ];
+    if (lagging) {
+        /* What acts on the body: the controls of the actual, lagging rotor speeds. */
+        actual = *c;
+        mix(par, &x[QUAD_N1], &actual);
+        c = &actual;
+    }
     out->U1 = c->U1;
     out->U2 = c->U2;
     out->U3 = c->U3;
     out->U4 = c->U4;
+    out->n1_actual = lagging ? x[QUAD_N1] : c->n_cmd[0];
+    out->n2_actual = lagging ? x[QUAD_N2] : c->n_cmd[1];
+    out->n3_actual = lagging ? x[QUAD_N3] : c->n_cmd[2];
+    out->n4_actual = lagging ? x[QUAD_N4] : c->n_cmd[3];
 }
 
 int quad_state_is_finite(const double x[QUAD_NX])

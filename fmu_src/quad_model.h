@@ -8,7 +8,15 @@
 #ifndef QUAD_MODEL_H
 #define QUAD_MODEL_H
 
-/* Vehicle parameters, SI units, symbols as in the paper. */
+/* Rotor layouts. The paper's is '+'; its conclusion names the X as a modification. */
+typedef enum {
+    QUAD_PLUS = 1,  /* X_B through rotor 1, Y_B through rotor 4 (the paper) */
+    QUAD_CROSS = 2  /* 'X': every rotor 45 deg from the axes, rotor 1 front-left */
+} QuadConfiguration;
+
+/* Vehicle parameters, SI units, symbols as in the paper. The fields after Jtp extend the
+ * paper (its conclusion's further work); quad_params_defaults sets them so that they change
+ * nothing, and then every result is the paper's model bit for bit. */
 typedef struct {
     double m;    /* mass [kg] (eq. 10) */
     double g;    /* gravitational acceleration along -Z_E [m/s^2] (eq. 13) */
@@ -19,7 +27,19 @@ typedef struct {
     double b;    /* thrust coefficient [N s^2] (eq. 17) */
     double d;    /* drag (yaw torque) coefficient [N m s^2] (eq. 21) */
     double Jtp;  /* rotor + propeller moment of inertia [kg m^2] (eq. 14) */
+
+    QuadConfiguration configuration;
+    double tau_rotor;        /* first-order lag from commanded to actual rpm [s]; 0: none */
+    double n_min, n_max;     /* rotor speed limits [rpm] */
+    double drag_lin;         /* translational drag -drag_lin v_rel [N s/m] */
+    double drag_quad;        /* translational drag -drag_quad |v_rel| v_rel [N s^2/m^2] */
+    double drag_rot;         /* rotational drag -drag_rot omega_B [N m s] */
+    int ground;              /* 1: the ground Z = 0 carries the vehicle (co-simulation) */
+    double ground_effect_radius; /* rotor radius for the ground effect [m]; 0: none */
 } QuadParams;
+
+/* The extensions switched off: the paper's model. The paper's own fields are left alone. */
+void quad_params_defaults(QuadParams *par);
 
 /* Translational dynamics: which velocity is integrated. */
 typedef enum {
@@ -35,14 +55,20 @@ enum {
     QUAD_V1, QUAD_V2, QUAD_V3,
     QUAD_P, QUAD_Q, QUAD_R,
     QUAD_QW, QUAD_QX, QUAD_QY, QUAD_QZ,
+    QUAD_N1, QUAD_N2, QUAD_N3, QUAD_N4, /* actual rotor speeds [rpm] (the rotor lag) */
     QUAD_NX
 };
 
-/* Controllable variables of eq. (15) and the gyroscopic residual of eq. (14), computed once
- * per rotor-speed change: the rotor speeds are constant over a communication step. */
+/* What is held over a communication step: the controllable variables of eq. (15) and the
+ * gyroscopic residual of eq. (14) from the commanded rotor speeds, and the disturbances. */
 typedef struct {
     double U1, U2, U3, U4;  /* [N], [N m], [N m], [N m] (eqs. 16, 18-20) */
     double Omega;           /* -w1 + w2 - w3 + w4 [rad/s] (eq. 14) */
+    double n_cmd[4];        /* commanded rotor speeds within [n_min, n_max] [rpm] */
+    double wind_E[3];       /* wind velocity, E-frame [m/s]; acts through the drag */
+    double F_E[3];          /* external force, E-frame [N] */
+    double M_B[3];          /* external torque, B-frame [N m] */
+    int disturbed;          /* any of F_E, M_B non-zero (set by quad_set_disturbances) */
 } QuadControls;
 
 /* Attitude as roll-pitch-yaw (eq. 2), with the conventions of docs/conventions.md. */
@@ -53,8 +79,13 @@ typedef struct {
 /* omega = n * pi / 30 for n in rpm. */
 double quad_rad_per_s(double n_rpm);
 
-/* Eqs. (16), (18)-(20) and (14) from the four rotor speeds in rpm. */
+/* Eqs. (16), (18)-(20) and (14) from the four commanded rotor speeds in rpm, limited to
+ * [n_min, n_max]; no disturbances. */
 void quad_controls(const QuadParams *par, const double n_rpm[4], QuadControls *out);
+
+/* Sets the wind, external force and external torque of a QuadControls. */
+void quad_set_disturbances(QuadControls *u, const double wind_E[3], const double F_E[3],
+                           const double M_B[3]);
 
 /* The time derivative of the state vector: eq. (24) or (27) with the kinematics of eqs.
  * (3)-(8) (the attitude through q_dot = q * [0, omega_B] / 2). */
@@ -84,7 +115,9 @@ void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadContro
 /* Number of equal RK4 sub-steps, none longer than h_max, that cover an interval H > 0. */
 long quad_substep_count(double H, double h_max);
 
-/* Integrates over H with quad_substep_count(H, h_max) equal RK4 sub-steps, in place. */
+/* Integrates over H with quad_substep_count(H, h_max) equal RK4 sub-steps, in place; with
+ * par->ground, the ground constraint after each sub-step (co-simulation only: an external
+ * integrator sees the free-flight derivative). */
 void quad_integrate(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                     double x[QUAD_NX], double H, double h_max);
 
@@ -98,9 +131,11 @@ void quad_quat_from_euler(const QuadEuler *eta, double quat[4]);
  * where cos(theta) vanishes only psi - phi (or psi + phi) is defined and phi is set to 0. */
 void quad_euler_from_quat(const double quat[4], QuadEuler *eta);
 
-/* Sets the state from a pose, the earth-frame velocity xi_dot and the body rates. */
+/* Sets the state from a pose, the earth-frame velocity xi_dot and the body rates; the
+ * rotors start at the commanded speeds of u (in steady state). */
 void quad_state_from_pose(QuadFormulation form, const double xi[3], const QuadEuler *eta,
-                          const double xi_dot[3], const double omega_B[3], double x[QUAD_NX]);
+                          const double xi_dot[3], const double omega_B[3],
+                          const QuadControls *u, double x[QUAD_NX]);
 
 /* Earth-frame velocity xi_dot and body-frame velocity v_B of a state. */
 void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_dot[3],
@@ -115,13 +150,14 @@ typedef struct {
     double u, v, w;            /* body-frame velocity [m/s] (eq. 5) */
     double qw, qx, qy, qz;     /* attitude quaternion, scalar first, qw >= 0 */
     double U1, U2, U3, U4;     /* controls (eqs. 16, 18-20) */
+    double n1_actual, n2_actual, n3_actual, n4_actual; /* rotor speeds after the lag [rpm] */
 } QuadOutputs;
 
 enum { QUAD_NOUT = (int)(sizeof(QuadOutputs) / sizeof(double)) };
 
 /* The outputs of a state under the given controls. */
-void quad_outputs(QuadFormulation form, const double x[QUAD_NX], const QuadControls *c,
-                  QuadOutputs *out);
+void quad_outputs(const QuadParams *par, QuadFormulation form, const double x[QUAD_NX],
+                  const QuadControls *c, QuadOutputs *out);
 
 /* 1 if every element is finite, else 0. */
 int quad_state_is_finite(const double x[QUAD_NX]);

@@ -31,12 +31,17 @@ import numpy as np
 from quadfmu import fmu as fmu_module
 from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
 
-PARAMETER_NAMES = ("m", "g", "l", "Ixx", "Iyy", "Izz", "b", "d", "Jtp")
+# The paper's parameters, then the extensions beyond it (their defaults switch them off),
+# in the order of quad_batch_run's params rows.
+PARAMETER_NAMES = ("m", "g", "l", "Ixx", "Iyy", "Izz", "b", "d", "Jtp",
+                   "configuration", "tau_rotor", "n_min", "n_max", "drag_lin", "drag_quad",
+                   "drag_rot", "ground", "ground_effect_radius")
 INITIAL_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
 # The fields of QuadOutputs (fmu_src/quad_model.h), in order; a test checks them against
 # the FMU's outputs by name.
 OUTPUT_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
-                "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4")
+                "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
+                "n1_actual", "n2_actual", "n3_actual", "n4_actual")
 
 _double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _int_p = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
@@ -224,7 +229,7 @@ def run_batch(
             raise OptionError(f"rpm_interval = {rpm_interval:g} s is not a whole number of "
                               f"steps of {step:g} s")
 
-    base = parameter_sets.load(param_set).values()
+    base = {**{n: rows[n]["start"] for n in PARAMETER_NAMES}, **parameter_sets.load(param_set).values()}
     unknown = set(params or {}) - set(PARAMETER_NAMES)
     if unknown:
         raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)

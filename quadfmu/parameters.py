@@ -85,8 +85,16 @@ class ParameterSet:
 
 
 def vehicle_parameters() -> dict[str, dict]:
-    """The FMU's vehicle parameters (name -> its row of fmu_src/model.toml), in table order."""
-    return {name: row for name, row in _fmu_parameters().items() if name not in SETTINGS}
+    """The paper's vehicle parameters, which every set gives (name -> its row of
+    fmu_src/model.toml), in table order."""
+    return {name: row for name, row in _fmu_parameters().items()
+            if name not in SETTINGS and not row.get("extension")}
+
+
+def extension_parameters() -> dict[str, dict]:
+    """Parameters beyond the paper (rotor lag, drag, ground, X frame): a set may give them;
+    their defaults switch them off."""
+    return {name: row for name, row in _fmu_parameters().items() if row.get("extension")}
 
 
 @lru_cache(maxsize=1)
@@ -145,8 +153,9 @@ def _load_file(path: Path) -> ParameterSet:
         raise ParameterSetError(f"{path}: no [parameters] table")
 
     expected = vehicle_parameters()
+    optional = extension_parameters()
     for name in table:
-        if name not in expected:
+        if name not in expected and name not in optional:
             if name in SETTINGS:
                 raise ParameterSetError(
                     f"{path}: {name!r} is a simulation setting, not a vehicle parameter; "
@@ -158,7 +167,7 @@ def _load_file(path: Path) -> ParameterSet:
         raise ParameterSetError(f"{path}: missing parameter(s) {', '.join(missing)}")
 
     parameters = {}
-    for name, row in expected.items():
+    for name, row in {**expected, **{k: v for k, v in optional.items() if k in table}}.items():
         entry = _entry(path, "parameters", name, table[name])
         if entry.unit != row["unit"]:
             raise ParameterSetError(

@@ -25,8 +25,8 @@ def test_output_layout_is_the_fmus(fmu_path):
     table = fmu_module.variable_table()["variable"]
     outputs = [v["name"] for v in table if v["causality"] == "output"]
     assert OUTPUT_NAMES == tuple(outputs)
-    assert set(PARAMETER_NAMES) | {"internal_step"} == {
-        v["name"] for v in table if v["causality"] == "parameter" and v["type"] == "Real"}
+    assert set(PARAMETER_NAMES) | {"internal_step", "formulation"} == {
+        v["name"] for v in table if v["causality"] == "parameter"}
     assert set(INITIAL_NAMES) == {v["name"] for v in table if v.get("initial") == "exact"
                                   and v["causality"] == "output"}
 

@@ -139,17 +139,24 @@ def test_model_structure_lists_outputs_and_initial_unknowns(xml_root, table):
                for u in xml_root.find("ModelStructure/Outputs")}
     expected_outputs = {index[v["name"]] for v in table["variable"] if v["causality"] == "output"}
     assert set(outputs) == expected_outputs
-    # The pose depends on its state only; U1 is a direct feedthrough of all four rpm.
+    # The pose depends on its state only; U1 is a direct feedthrough of all four rpm and
+    # of no other input, and follows the rotor states of the lag.
     assert outputs[index["X"]] == str(index["state.X"])
-    assert sorted(map(int, outputs[index["U1"]].split())) == [index[n] for n in
-                                                              ("n1", "n2", "n3", "n4")]
+    inputs = {index[v["name"]] for v in table["variable"] if v["causality"] == "input"}
+    u1 = set(map(int, outputs[index["U1"]].split()))
+    assert u1 & inputs == {index[n] for n in ("n1", "n2", "n3", "n4")}
+    assert u1 - inputs == {index[f"state.n{i}"] for i in range(1, 5)}
     derivatives = {int(u.get("index")): u.get("dependencies")
                    for u in xml_root.find("ModelStructure/Derivatives")}
     assert set(derivatives) == {index[v["name"]] for v in table["variable"]
                                 if "derivative_of" in v}
-    # dp/dt: the gyroscopic and Euler terms in q and r, the rotor torques in every rpm.
+    # dp/dt: the gyroscopic and Euler terms in q and r, the rotor torques in every rpm;
+    # beyond the paper, the rotational drag in p, the rotor states of the lag and the
+    # external torques.
     assert sorted(map(int, derivatives[index["der(state.p)"]].split())) == sorted(
-        index[n] for n in ("state.q", "state.r", "n1", "n2", "n3", "n4"))
+        index[n] for n in ("state.q", "state.r", "n1", "n2", "n3", "n4", "state.p",
+                           "state.n1", "state.n2", "state.n3", "state.n4",
+                           "Mx_B", "My_B", "Mz_B"))
     initial = {int(u.get("index")) for u in xml_root.find("ModelStructure/InitialUnknowns")}
     assert initial == {index[v["name"]] for v in table["variable"]
                        if v.get("initial") == "calculated"

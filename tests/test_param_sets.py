@@ -29,7 +29,10 @@ def test_every_set_has_every_vehicle_parameter_with_unit_origin_and_source(name,
     pset = quadfmu.load_parameter_set(name)
     md = read_model_description(str(fmu_path))
     units = {v.name: v.unit for v in md.modelVariables if v.causality == "parameter"}
-    assert set(pset.parameters) == set(units) - {"internal_step", "formulation"}
+    # Every parameter of the paper; the extensions beyond it (drag, rotor lag, ...) are
+    # optional in a set, their defaults switching them off.
+    assert set(parameters.vehicle_parameters()) <= set(pset.parameters)
+    assert set(pset.parameters) <= set(units) - {"internal_step", "formulation"}
     for pname, p in pset.parameters.items():
         assert p.unit == units[pname], pname  # the built FMU's unit, not just the table's
         assert p.origin in parameters.ORIGINS

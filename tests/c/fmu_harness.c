@@ -2,7 +2,7 @@
  * A whole FMU life cycle from C, as an importer runs it: the target of the memory checkers
  * (valgrind, AddressSanitizer, UndefinedBehaviorSanitizer) and, built for Windows, of wine.
  *
- *     fmu_harness BINARY GUID [REPEAT]
+ *     fmu_harness BINARY GUID [REPEAT [NX]]
  *
  * loads the FMU's shared library (dlopen or LoadLibrary), resolves every fmi2 function by
  * name, and runs: a co-simulation instance through initialisation, steps with changing rpm,
@@ -10,7 +10,8 @@
  * bit for bit the original), refused bad calls and recovery from them, terminate, reset and a
  * second run; then a Model Exchange instance integrated by a small RK4 loop here. It prints
  * the final outputs as exact decimal numbers and "N passed, N failed". Exit status 0 only if
- * every check passed. Test driver: tests/test_fmu_robustness.py.
+ * every check passed. NX is the number of continuous states (default 13, the core's; a model
+ * extension may append more). Drivers: tests/test_fmu_robustness.py, test_fmu_platforms.py.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -46,7 +47,8 @@ enum {
 static const fmi2ValueReference OUTPUTS[] = {10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21,
                                              22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32};
 #define N_OUTPUTS (sizeof OUTPUTS / sizeof OUTPUTS[0])
-#define NX 13
+#define MAX_NX 64
+static size_t NX = 13;
 
 static int passed = 0, failed = 0;
 static unsigned long log_count = 0;
@@ -229,12 +231,14 @@ static void model_exchange(const Api *api, const char *guid, fmi2Real out[N_OUTP
     fmi2Component c = api->Instantiate("me", fmi2ModelExchange, guid, "", &CALLBACKS,
                                        fmi2False, fmi2True);
     fmi2EventInfo info;
-    fmi2Real x[NX], k1[NX], k2[NX], k3[NX], k4[NX], xs[NX], nominal[NX];
+    fmi2Real x[MAX_NX], k1[MAX_NX], k2[MAX_NX], k3[MAX_NX], k4[MAX_NX], xs[MAX_NX];
+    fmi2Real nominal[MAX_NX];
     fmi2Boolean enter_event = fmi2True, terminate = fmi2True;
     const fmi2ValueReference vr_rpm[2] = {VR_N1, VR_N3};
     const fmi2Real rpm[2] = {3759.0, 3761.0};
     const double h = 1e-3;
-    int k, i, ok = 1;
+    int k, ok = 1;
+    size_t i;
     CHECK(c != NULL, "instantiate Model Exchange");
     if (c == NULL) return;
     CHECK(api->GetNominalsOfContinuousStates(c, nominal, NX) == fmi2OK, "nominals");
@@ -290,10 +294,15 @@ int main(int argc, char **argv)
     int repeat, r;
     size_t i;
     if (argc < 3) {
-        fprintf(stderr, "usage: %s BINARY GUID [REPEAT]\n", argv[0]);
+        fprintf(stderr, "usage: %s BINARY GUID [REPEAT [NX]]\n", argv[0]);
         return 2;
     }
     repeat = argc > 3 ? atoi(argv[3]) : 1;
+    if (argc > 4) NX = (size_t)atoi(argv[4]);
+    if (NX < 13 || NX > MAX_NX) {
+        fprintf(stderr, "NX must be in [13, %d]\n", MAX_NX);
+        return 2;
+    }
     lib = open_library(argv[1]);
     if (lib == NULL) {
         printf("FAIL cannot load %s\n", argv[1]);
