@@ -4,10 +4,9 @@ The LQR of quadfmu.control holds the vehicle at 1 m above the origin while somet
 it away: a 0.5 m/s horizontal velocity kick, a 10° tilt, or a horizontal 1 N gust for
 0.5 s. Each line says how far it was pushed and when it was back within 1 cm for good.
 
-Initial-condition kicks fly the FMU through quadfmu.simulate. The FMU has no external force
-inputs yet (issue 7's physics); until it has, `fly` runs a force on the reference model
-with the same controller (quadfmu.control.closed_loop_reference; one RK4 step per 10 ms
-communication step, which stays within 1e-8 m of the FMU's closed loop).
+Every flight is the FMU through quadfmu.simulate: kicks and tilts as initial conditions,
+the gust through the FMU's external force inputs Fx_E, Fy_E, Fz_E, which the controller
+callable returns next to the rotor speeds.
 
     python examples/hover_lqr.py
 """
@@ -17,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import quadfmu
-from quadfmu.control import LQR, Setpoint, closed_loop_reference
+from quadfmu.control import LQR, Setpoint
 
 HOVER = Setpoint(X=0.0, Y=0.0, Z=1.0)  # m; 1 m up, clear of the ground
 TOLERANCE = 0.01  # m, "back at the hover point"
@@ -57,16 +56,15 @@ def fly(disturbance: Disturbance, *, stop_time: float = 6.0, step: float = 0.01)
     """One closed-loop flight: the columns time, X, Y, Z, n1..n4, and where it flew."""
     controller = LQR("paper", setpoint=HOVER)
     initial = {"X": HOVER.X, "Y": HOVER.Y, "Z": HOVER.Z, **disturbance.initial}
-    if disturbance.force_E is None:
-        result = quadfmu.simulate(controller, stop_time=stop_time, step=step, initial=initial)
-        columns = {name: result[name] for name in result.names}
-        columns["time"], where = result.time, "FMU"
-    else:
-        columns = closed_loop_reference(controller, stop_time=stop_time, step=step,
-                                        initial=initial, force_E=disturbance.force_at,
-                                        internal_step=step)
-        where = "reference model"
-    columns["where"] = where
+
+    def rotors_and_gust(t, outputs):
+        n1, n2, n3, n4 = controller(t, outputs)
+        fx, fy, fz = disturbance.force_at(t)
+        return {"n1": n1, "n2": n2, "n3": n3, "n4": n4, "Fx_E": fx, "Fy_E": fy, "Fz_E": fz}
+
+    result = quadfmu.simulate(rotors_and_gust, stop_time=stop_time, step=step, initial=initial)
+    columns = {name: result[name] for name in result.names}
+    columns["time"], columns["where"] = result.time, "FMU"
     columns["saturated_steps"] = controller.saturated_steps
     return columns
 

@@ -22,13 +22,13 @@ finite and in [0, 1e5] rpm before the FMU sees them.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from quadfmu.errors import InputFileError, OptionError, RpmError
+from quadfmu.errors import InputFileError, OptionError, RpmError, UnknownNameError
 
 INPUT_NAMES = ("n1", "n2", "n3", "n4")
 
@@ -168,6 +168,45 @@ def check_rpm(name: str, value, where: str = "") -> float:
             f"[{RPM_MIN:g}, {RPM_MAX:g}] rpm"
         )
     return number
+
+
+def disturbance_names() -> tuple[str, ...]:
+    """The FMU's inputs other than the rotor speeds (wind, external force and torque),
+    from fmu_src/model.toml."""
+    from quadfmu.fmu import variable_table
+
+    return tuple(v["name"] for v in variable_table()["variable"]
+                 if v["causality"] == "input" and v["name"] not in INPUT_NAMES)
+
+
+def controller_inputs(value, t: float) -> dict[str, float]:
+    """What a controller returned at time t, checked, as FMU input name -> value: four rotor
+    speeds (n1, n2, n3, n4), or a mapping with n1..n4 and any disturbance inputs (e.g.
+    {"n1": ..., ..., "Fx_E": 1.0} for a gust)."""
+    if not isinstance(value, Mapping):
+        return dict(zip(INPUT_NAMES, check_controller_output(value, t), strict=True))
+    missing = [n for n in INPUT_NAMES if n not in value]
+    if missing:
+        raise RpmError(f"the rpm callable returned a mapping without {', '.join(missing)} at "
+                       f"t = {t:g} s")
+    out = dict(zip(INPUT_NAMES, check_controller_output([value[n] for n in INPUT_NAMES], t),
+                   strict=True))
+    others = disturbance_names()
+    for name, raw in value.items():
+        if name in INPUT_NAMES:
+            continue
+        if name not in others:
+            raise UnknownNameError("input", name, (*INPUT_NAMES, *others))
+        try:
+            number = float(raw)
+        except (TypeError, ValueError):
+            raise RpmError(f"the rpm callable returned {name} = {raw!r} at t = {t:g} s; "
+                           "it must be a number") from None
+        if not math.isfinite(number):
+            raise RpmError(f"the rpm callable returned {name} = {number} at t = {t:g} s; "
+                           "it must be finite")
+        out[name] = number
+    return out
 
 
 def check_controller_output(value, t: float) -> list[float]:

@@ -498,10 +498,13 @@ def _run_controller(instance: _Instance, start_values: dict, function: Callable,
         return list(read_values)
 
     def apply(t: float, row: list[float]) -> None:
-        rpm = inputs.check_controller_output(
+        values = inputs.controller_inputs(
             function(t, dict(zip(outputs, row[4:], strict=True))), t)
-        input_values[:] = rpm
-        fmu.fmi2SetReal(fmu.component, input_refs, 4, input_values)
+        if len(values) == 4:
+            input_values[:] = [values[n] for n in inputs.INPUT_NAMES]
+            fmu.fmi2SetReal(fmu.component, input_refs, 4, input_values)
+        else:  # rotor speeds and disturbances
+            fmu.setReal([vr[n] for n in values], list(values.values()))
 
     _initialize(instance, start_values, grid)
 

@@ -157,8 +157,28 @@ def test_lqr_closed_loop_is_stable_when_sampled_at_the_communication_step(lqr):
     assert radius == pytest.approx(math.exp(continuous * STEP), abs=1e-3)
 
 
+def test_lqr_returns_within_1cm_after_a_1n_gust_through_the_fmus_force_input(fmu_path):
+    # Issue 7's gust test on the FMU: 1 N along X_E for 0.5 s through the input Fx_E, which
+    # the controller callable returns next to the rotor speeds.
+    controller = LQR("paper", setpoint=HOVER)
+
+    def rotors_and_gust(t, outputs):
+        n = controller(t, outputs)
+        fx = 1.0 if t < 0.5 - 1e-9 else 0.0
+        return {"n1": n[0], "n2": n[1], "n3": n[2], "n4": n[3], "Fx_E": fx}
+
+    result = quadfmu.simulate(rotors_and_gust, stop_time=6.0, step=STEP,
+                              initial={"Z": HOVER.Z})
+    run = {name: result[name] for name in ("X", "Y", "Z")}
+    back = _back_within(run, result.time, HOVER, 0.01)
+    assert back <= 5.0  # from the gust's start; measured 1.26 s
+    assert controller.saturated_steps == 0
+    # Unopposed, 1 N on 1 kg for 0.5 s carries it 12.5 cm; the LQR holds it to ~9.5 cm.
+    assert 0.05 < _position_error(run, HOVER).max() < 0.125
+
+
 def test_lqr_rejects_a_1n_gust_for_half_a_second_on_the_reference_model():
-    # Issue 7's gust test, run on the reference model until the FMU has force inputs.
+    # The same gust on the reference model: the oracle agrees with the FMU's closed loop.
     controller = LQR("paper", setpoint=HOVER)
 
     def gust(t):  # 1 N along X_E on [0, 0.5) s
