@@ -229,7 +229,9 @@ def run_batch(
             raise OptionError(f"rpm_interval = {rpm_interval:g} s is not a whole number of "
                               f"steps of {step:g} s")
 
-    base = {**{n: rows[n]["start"] for n in PARAMETER_NAMES}, **parameter_sets.load(param_set).values()}
+    # The table's defaults (extensions off), under the set's values.
+    base = {n: rows[n]["start"] for n in PARAMETER_NAMES}
+    base.update(parameter_sets.load(param_set).values())
     unknown = set(params or {}) - set(PARAMETER_NAMES)
     if unknown:
         raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)
