@@ -112,3 +112,20 @@ def test_batch_equals_quadfmu_simulate_row_for_row(fmu_path):
         # Same C code, same inputs, and the same row convention (U1..U4 at t_k+1 are
         # those of the step that ended there): exact equality.
         np.testing.assert_array_equal(batch[name][0], api[name], err_msg=name)
+
+
+def test_batch_equals_fmu_with_the_extensions_on(fmu_path):
+    extras = {"tau_rotor": 0.03, "drag_lin": 0.2, "drag_quad": 0.05, "drag_rot": 1e-3,
+              "configuration": 2, "ground": 1, "ground_effect_radius": 0.12, "n_max": 3770.0}
+    rpm = np.array([[3765.0, 3755.0, 3780.0, 3752.0]])
+    batch = run_batch(rpm=rpm, stop_time=1.0, step=0.01, params=extras,
+                      initial={"Z": 0.3, "Xdot": 1.0})
+    s = Slave(fmu_path).initialize(**extras, Z=0.3, Xdot=1.0,
+                                   **dict(zip(("n1", "n2", "n3", "n4"), rpm[0], strict=True)))
+    rows = s.run(1.0, 0.01, list(OUTPUT_NAMES))
+    s.free()
+    for name in OUTPUT_NAMES:
+        np.testing.assert_array_equal(batch[name][0], np.array(rows[name]), err_msg=name)
+    # The lag has settled after 33 time constants; n3 is held to n_max.
+    assert batch.final_value("n1_actual")[0] == pytest.approx(3765.0, abs=1e-9)
+    assert batch.final_value("n3_actual")[0] == pytest.approx(3770.0, abs=1e-9)
