@@ -58,6 +58,12 @@ def guid(fmu_path: Path) -> str:
     return read_model_description(str(fmu_path)).guid
 
 
+def harness_args(fmu_path: Path, repeat: int = 1) -> list[str]:
+    """GUID, REPEAT and NX for the harness, from the FMU's model description."""
+    md = read_model_description(str(fmu_path))
+    return [md.guid, str(repeat), str(md.numberOfContinuousStates)]
+
+
 def extract_binary(fmu_path: Path, platform: str, into: Path) -> Path:
     suffix = {"linux64": ".so", "win64": ".dll", "darwin64": ".dylib"}[platform]
     name = f"binaries/{platform}/Quadcopter{suffix}"

@@ -27,7 +27,7 @@ from harness import (
     build_host_harness,
     build_windows_harness,
     extract_binary,
-    guid,
+    harness_args,
     parse_outputs,
     require,
     require_zig,
@@ -129,12 +129,13 @@ def test_win64_dll_runs_a_full_life_cycle_under_wine(all_fmu, tmp_path):
     require(wine is not None, "wine", "apt-get install wine64")
     dll = extract_binary(all_fmu, "win64", tmp_path)
     exe = build_windows_harness(tmp_path / "fmu_harness.exe")
-    out = run([*wine, str(exe), str(dll), guid(all_fmu)],
+    out = run([*wine, str(exe), str(dll), *harness_args(all_fmu)],
               env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     assert "0 failed" in out.stdout
     native = run([str(build_host_harness(tmp_path / "fmu_harness")),
-                  str(extract_binary(all_fmu, "linux64", tmp_path)), guid(all_fmu)])
+                  str(extract_binary(all_fmu, "linux64", tmp_path)),
+                  *harness_args(all_fmu)])
     assert native.returncode == 0, native.stdout[-3000:]
     on_windows, on_linux = parse_outputs(out.stdout), parse_outputs(native.stdout)
     assert on_windows.keys() == on_linux.keys() and len(on_linux) == 46

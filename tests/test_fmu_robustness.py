@@ -22,7 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmu_driver import Slave
-from harness import SANITIZERS, build_host_harness, extract_binary, guid, require, run
+from harness import (
+    SANITIZERS,
+    build_host_harness,
+    extract_binary,
+    harness_args,
+    require,
+    run,
+)
 
 from quadfmu import fmu as fmu_module
 
@@ -40,7 +47,7 @@ def test_valgrind_finds_no_error_and_no_leak_in_a_full_life_cycle(fmu_path, tmp_
     binary = extract_binary(fmu_path, "linux64", tmp_path)
     out = run([valgrind, "--error-exitcode=99", "--leak-check=full",
                "--errors-for-leak-kinds=all", "--show-leak-kinds=all",
-               str(harness), str(binary), guid(fmu_path), "2"])
+               str(harness), str(binary), *harness_args(fmu_path, 2)])
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     assert "0 failed" in out.stdout
     assert "ERROR SUMMARY: 0 errors" in out.stderr
@@ -66,7 +73,8 @@ SANITIZER_ENV = {
 def test_sanitizers_find_nothing_in_a_full_life_cycle(sanitized_fmu, tmp_path):
     harness = build_host_harness(tmp_path / "fmu_harness", sanitize=True)
     binary = extract_binary(sanitized_fmu, "linux64", tmp_path)
-    out = run([str(harness), str(binary), guid(sanitized_fmu), "2"], env=SANITIZER_ENV)
+    out = run([str(harness), str(binary), *harness_args(sanitized_fmu, 2)],
+              env=SANITIZER_ENV)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     assert "0 failed" in out.stdout
     assert "runtime error" not in out.stderr and "AddressSanitizer" not in out.stderr
