@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import colorsys
 import io
+import re
 import time
 from pathlib import Path
 from urllib.parse import urlparse
@@ -123,6 +124,13 @@ def vehicle_and_trail(counts) -> bool:
     return min(counts["ccw"], counts["cw"], counts["trail"]) >= MIN_PIXELS
 
 
+def number_box(page, label: str):
+    """The number box of the GUI slider labelled `label` (its row holds the label and the
+    box)."""
+    label = page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$"))
+    return page.locator(".mantine-Flex-root").filter(has=label).locator("input[type=text]").first
+
+
 def hosts(urls) -> set[str]:
     web = ("http", "https", "ws", "wss")
     return {urlparse(u).netloc for u in urls if urlparse(u).scheme in web}
@@ -183,8 +191,7 @@ def test_live_flight_follows_a_rotor_speed_typed_into_the_browser(page, fmu_path
         flight.start()
         page.goto(f"http://127.0.0.1:{server.get_port()}/")
         wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
-        # The GUI's number boxes in panel order: n1, n2, n3, n4, then U1..U4.
-        n2 = page.locator("input[type=text]").nth(1)
+        n2 = number_box(page, "n2")
         assert float(n2.input_value()) == pytest.approx(flight.hover, abs=0.5)
         n2.fill("3700")
         n2.press("Enter")

@@ -1,10 +1,22 @@
 """Live flight: the FMU stepping in real time inside the server, flown from the GUI.
 
 fmpy's FMU2Slave runs the co-simulation FMU; a background thread calls doStep every
-communication step h at wall-clock pace (times `speed`), with the rotor speeds the GUI
-sliders hold at that moment. Time is t_k = k·h, never accumulated. The mixer turns
-U1..U4 into rotor speeds by the paper's equations (viewer.mixer), so a user can set a
-pure roll, pitch or yaw torque and watch the paper's four basic movements.
+communication step h at wall-clock pace (times `speed`). Time is t_k = k·h, never
+accumulated. The GUI's "mode" chooses who sets the rotor speeds:
+
+- open loop: the user, with the n1..n4 sliders or the U1..U4 mixer, which turns controls
+  into rotor speeds by the paper's equations (viewer.mixer), so a user can set a pure
+  roll, pitch or yaw torque and watch the paper's four basic movements;
+- closed loop: a controller of quadfmu.control (LQR or cascaded PID), called at every
+  t_k with the FMU's outputs there, flying to the position X, Y, Z and yaw ψ the setpoint
+  sliders give (viewer.closed_loop: the setpoint moves toward them at a bounded speed,
+  and a vehicle caught far from hover is braked first). The rotor and mixer sliders are
+  disabled and show the controller's commands.
+
+Switching is bumpless: into closed loop the setpoint starts where the vehicle is and the
+controller is reset; back into open loop the rotors keep the controller's last command
+until the user moves a slider. `step_once` advances the flight by one step whatever the
+wall clock says, so tests fly it faster than real time.
 
 All connected browsers share one flight: the GUI and scene live on the server.
 """
@@ -12,6 +24,7 @@ All connected browsers share one flight: the GUI and scene live on the server.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import shutil
 import tempfile
@@ -23,6 +36,9 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from quadfmu.control import Setpoint
+
+from .closed_loop import CONTROLLERS, SETPOINT_SPEED, YAW_RATE, ClosedLoop
 from .mixer import controls_from_rpm, rpm_from_controls
 from .scene import QuadScene, Readouts, add_view_controls
 from .trajectory import NAMES, RPM, Trajectory, hover_rpm
@@ -35,6 +51,12 @@ MAX_RPM = 8000.0
 # If the stepping thread falls this far behind the wall clock (a slow machine, a paused
 # debugger), it drops the backlog instead of racing to catch up, s.
 MAX_LAG = 0.5
+
+OPEN_LOOP, CLOSED_LOOP = "open loop", "closed loop"
+MODES = (OPEN_LOOP, CLOSED_LOOP)
+# Ranges of the position setpoint sliders, m. Closing the loop farther out widens a range
+# to take the vehicle in (the setpoint starts where the vehicle is).
+SETPOINT_RANGES = {"X": (-5.0, 5.0), "Y": (-5.0, 5.0), "Z": (-2.0, 6.0)}
 
 CASE_RPM = {
     "1": (3760.0, 3760.0, 3760.0, 3760.0),
@@ -135,7 +157,8 @@ class FmuStepper:
 
 
 class LiveFlight:
-    """Real-time flight of the FMU with GUI sliders for n1..n4 and a U1..U4 mixer."""
+    """Real-time flight of the FMU: open loop from sliders for n1..n4 and a U1..U4 mixer,
+    or closed loop by a controller flying to setpoint sliders for X, Y, Z and yaw."""
 
     def __init__(
         self,
@@ -161,8 +184,10 @@ class LiveFlight:
         self._initial_rpm = tuple(float(n) for n in (rpm or (self.hover,) * 4))
         self._rpm = list(self._initial_rpm)
         self.stepper = FmuStepper(parameters=self.parameters, step=step, fmu_path=fmu_path)
+        self.loop = ClosedLoop(self.parameters, step=self.stepper.step)
+        self._mode = OPEN_LOOP
         self._lock = threading.RLock()
-        self._syncing = False
+        self._quiet = threading.local()
         self._paused = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -170,21 +195,69 @@ class LiveFlight:
         self._history: collections.deque[dict[str, float]] = collections.deque(
             maxlen=int(HISTORY_SECONDS / step) + 1
         )
-        self._record(self.stepper.outputs())
+        self._outputs = self.stepper.outputs()  # at t_k, what a controller sees
+        self._record(self._outputs)
         self._build_gui()
         self.scene.look_at_vehicle(np.zeros(3))
         self.draw()
 
     # -- GUI ------------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _quietly(self):
+        """Writes to the GUI from the server, not a user's change. viser runs the update
+        callbacks of a value the server assigns at once, in the assigning thread, and a
+        browser's changes on its thread pool, so a flag of this thread tells them apart."""
+        before = getattr(self._quiet, "on", False)
+        self._quiet.on = True
+        try:
+            yield
+        finally:
+            self._quiet.on = before
+
+    def _from_user(self) -> bool:
+        return not getattr(self._quiet, "on", False)
+
     def _build_gui(self) -> None:
         gui = self.server.gui
         b, l, d = (self.parameters[k] for k in ("b", "l", "d"))  # noqa: E741
         with gui.add_folder("Live flight"):
             self.status = gui.add_markdown("")
+            self.mode_dropdown = gui.add_dropdown(
+                "mode",
+                MODES,
+                initial_value=self._mode,
+                hint="open loop: you set the rotor speeds; closed loop: a controller flies "
+                "to the setpoint",
+            )
             self.pause_button = gui.add_button("Pause")
             self.reset_button = gui.add_button("Reset")
             self.case_buttons = gui.add_button_group("Table 1 case", ("1", "2", "3", "4"))
             self.hover_button = gui.add_button(f"Hover ({self.hover:.1f} rpm)")
+        with gui.add_folder("Closed loop: setpoint"):
+            self.controller_dropdown = gui.add_dropdown(
+                "controller", CONTROLLERS, initial_value=self.loop.name
+            )
+            here = self._outputs
+            self.setpoint_sliders = {
+                name: gui.add_slider(
+                    f"{name} [m]",
+                    min=lo,
+                    max=hi,
+                    step=0.01,
+                    initial_value=float(np.clip(here[name], lo, hi)),
+                    disabled=True,
+                )
+                for name, (lo, hi) in SETPOINT_RANGES.items()
+            }
+            self.setpoint_sliders["psi"] = gui.add_slider(
+                "ψ [°]",
+                min=-180.0,
+                max=180.0,
+                step=1.0,
+                initial_value=math.degrees(here["psi"]),
+                disabled=True,
+            )
+            self.loop_note = gui.add_markdown("")
         with gui.add_folder("Rotor speeds n1..n4 [rpm]"):
             self.rpm_sliders = [
                 gui.add_slider(
@@ -205,22 +278,56 @@ class LiveFlight:
         self.readouts = Readouts(self.server)
         add_view_controls(self.server, self.scene)
 
+        self.mode_dropdown.on_update(lambda e: self._from_user() and self.set_mode(e.target.value))
+        self.controller_dropdown.on_update(
+            lambda e: self._from_user() and self.set_controller(e.target.value)
+        )
         self.pause_button.on_click(lambda _: self.toggle_pause())
         self.reset_button.on_click(lambda _: self.reset())
-        self.hover_button.on_click(lambda _: self.set_rpm((self.hover,) * 4))
-        self.case_buttons.on_click(lambda e: self.set_rpm(_paper_cases()[e.target.value]))
+        self.hover_button.on_click(lambda _: self._on_rpm_button((self.hover,) * 4))
+        self.case_buttons.on_click(lambda e: self._on_rpm_button(_paper_cases()[e.target.value]))
         for slider in self.rpm_sliders:
             slider.on_update(lambda _: self._on_rpm_slider())
         for slider in self.u_sliders:
             slider.on_update(lambda _: self._on_mixer_slider())
+        for slider in self.setpoint_sliders.values():
+            slider.on_update(lambda _: self._on_setpoint_slider())
+        self._show_mode()
+
+    def _show_mode(self) -> None:
+        """Enables the sliders of the mode flown and disables the others; the open loop's
+        presets are hidden in closed loop (viser cannot disable a button group)."""
+        closed = self._mode == CLOSED_LOOP
+        for slider in (*self.rpm_sliders, *self.u_sliders):
+            slider.disabled = closed
+        for button in (self.case_buttons, self.hover_button):
+            button.visible = not closed
+        for slider in self.setpoint_sliders.values():
+            slider.disabled = not closed
+        with self._quietly():
+            self.mode_dropdown.value = self._mode
+            self.controller_dropdown.value = self.loop.name
+        if closed:
+            self.mixer_note.content = "Closed loop: the controller's commands."
+        else:
+            self.mixer_note.content = ""
+            self.loop_note.content = (
+                f"Choose **{CLOSED_LOOP}** above and the controller flies to these sliders "
+                f"(the setpoint follows them at {SETPOINT_SPEED:g} m/s and "
+                f"{math.degrees(YAW_RATE):g}°/s)."
+            )
+
+    def _on_rpm_button(self, rpm) -> None:
+        if self._mode == OPEN_LOOP:  # the buttons are hidden in closed loop
+            self.set_rpm(rpm)
 
     def _on_rpm_slider(self) -> None:
-        if self._syncing:
+        if not self._from_user() or self._mode != OPEN_LOOP:
             return
         self.set_rpm(tuple(float(s.value) for s in self.rpm_sliders))
 
     def _on_mixer_slider(self) -> None:
-        if self._syncing:
+        if not self._from_user() or self._mode != OPEN_LOOP:
             return
         p = self.parameters
         mix = rpm_from_controls(
@@ -235,30 +342,106 @@ class LiveFlight:
             )
         self.set_rpm(tuple(min(n, self.max_rpm) for n in mix.rpm), from_mixer=True)
 
+    def _on_setpoint_slider(self) -> None:
+        if not self._from_user() or self._mode != CLOSED_LOOP:
+            return
+        value = {name: float(s.value) for name, s in self.setpoint_sliders.items()}
+        target = Setpoint(X=value["X"], Y=value["Y"], Z=value["Z"], psi=math.radians(value["psi"]))
+        with self._lock:
+            self.loop.target = target
+
     def set_rpm(self, rpm, *, from_mixer: bool = False) -> None:
-        """The rotor speeds used from the next step on; the sliders follow."""
+        """The rotor speeds used from the next step on, in open loop; the sliders follow."""
         rpm = [float(n) for n in rpm]
         top = self.max_rpm
         if len(rpm) != 4 or not all(0.0 <= n <= top and math.isfinite(n) for n in rpm):
             raise ValueError(f"four rotor speeds in [0, {top:g}] rpm expected, got {rpm}")
         with self._lock:
+            if self._mode != OPEN_LOOP:
+                raise RuntimeError(
+                    f"in {self._mode} the controller sets the rotor speeds; "
+                    f"set the mode to {OPEN_LOOP} first"
+                )
             self._rpm = rpm
-            self._syncing = True
-            try:
-                for slider, n in zip(self.rpm_sliders, rpm, strict=True):
-                    slider.value = n
-                if not from_mixer:
-                    p = self.parameters
-                    U = controls_from_rpm(rpm, b=p["b"], l=p["l"], d=p["d"])
-                    for slider, u in zip(self.u_sliders, U, strict=True):
-                        slider.value = float(np.clip(u, slider.min, slider.max))
-                    self.mixer_note.content = ""
-            finally:
-                self._syncing = False
+            self._show_rpm(rpm, mixer=not from_mixer)
+            if not from_mixer:
+                self.mixer_note.content = ""
+
+    def _show_rpm(self, rpm, *, mixer: bool = True) -> None:
+        """Puts rotor speeds on the n1..n4 sliders and, with `mixer`, their U1..U4 on the
+        mixer's (clipped to the sliders' ranges; the readouts give the exact values)."""
+        with self._quietly():
+            for slider, n in zip(self.rpm_sliders, rpm, strict=True):
+                slider.value = float(min(n, slider.max))
+            if mixer:
+                p = self.parameters
+                U = controls_from_rpm(rpm, b=p["b"], l=p["l"], d=p["d"])
+                for slider, u in zip(self.u_sliders, U, strict=True):
+                    slider.value = float(np.clip(u, slider.min, slider.max))
 
     @property
     def rpm(self) -> tuple[float, float, float, float]:
         return tuple(self._rpm)
+
+    # -- open and closed loop -------------------------------------------------------------
+    @property
+    def mode(self) -> str:
+        """OPEN_LOOP or CLOSED_LOOP."""
+        return self._mode
+
+    def set_mode(self, mode: str) -> None:
+        """Open loop (the sliders set the rotor speeds) or closed loop (the controller
+        flies to the setpoint), switched without a bump: into closed loop the setpoint
+        starts at the vehicle's position and yaw and the controller is reset; into open
+        loop the rotors keep the controller's last command."""
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}, not {mode!r}")
+        with self._lock:
+            if mode != self._mode:
+                self._mode = mode
+                if mode == CLOSED_LOOP:
+                    self._engage()
+                else:
+                    self._show_rpm(self._rpm)
+            self._show_mode()
+        self.draw()
+
+    def set_controller(self, name: str) -> None:
+        """The controller that flies in closed loop (one of closed_loop.CONTROLLERS);
+        chosen in flight it takes over, reset, at the same setpoint."""
+        with self._lock:
+            self.loop.select(name)
+            self._show_mode()
+        self.draw()
+
+    def _engage(self) -> None:
+        """The controller takes over at the vehicle; the setpoint sliders move there."""
+        target = self.loop.engage(self._outputs)
+        with self._quietly():
+            for name in SETPOINT_RANGES:
+                slider, value = self.setpoint_sliders[name], getattr(target, name)
+                lo, hi = SETPOINT_RANGES[name]
+                slider.min = min(lo, math.floor(value) - 1.0)
+                slider.max = max(hi, math.ceil(value) + 1.0)
+                slider.value = value
+            self.setpoint_sliders["psi"].value = math.degrees(target.psi)
+
+    def _loop_markdown(self) -> str:
+        loop = self.loop
+        flying = loop.flying
+        if loop.catching:
+            return (
+                f"**PID catching** the vehicle: braking it to a hover, then **{loop.name}** "
+                "takes over from where it stops and flies to the setpoint sliders."
+            )
+        s, sample = loop.setpoint, self._history[-1]
+        off = math.dist((s.X, s.Y, s.Z), (sample["X"], sample["Y"], sample["Z"]))
+        return (
+            f"**{loop.name}** flying to X · Y · Z = {s.X:.2f} · {s.Y:.2f} · {s.Z:.2f} m, "
+            f"ψ = {math.degrees(s.psi):.1f}° (on its way to the sliders at "
+            f"{SETPOINT_SPEED:g} m/s, {math.degrees(YAW_RATE):g}°/s); off by {off:.3f} m. "
+            f"Rotor limit {flying.max_rpm:.0f} rpm, reached in {flying.saturated_steps} steps."
+        )
 
     # -- stepping -------------------------------------------------------------------------
     def _record(self, outputs: Mapping[str, float]) -> dict[str, float]:
@@ -270,10 +453,13 @@ class LiveFlight:
         return sample
 
     def step_once(self) -> dict[str, float]:
-        """Advances the flight by one communication step and returns the new sample."""
+        """Advances the flight by one communication step and returns the new sample; in
+        closed loop the controller sets the rotor speeds from the outputs at t_k first."""
         with self._lock:
-            outputs = self.stepper.do_step(self._rpm)
-            return self._record(outputs)
+            if self._mode == CLOSED_LOOP:
+                self._rpm = [float(n) for n in self.loop(self.stepper.time, self._outputs)]
+            self._outputs = self.stepper.do_step(self._rpm)
+            return self._record(self._outputs)
 
     def history(self) -> Trajectory:
         """The flight so far (at most HISTORY_SECONDS) as a Trajectory."""
@@ -292,11 +478,20 @@ class LiveFlight:
             sample = dict(self._history[-1])
             trail = np.array([[s["X"], s["Y"], s["Z"]] for s in self._history])
             paused = self._paused
+            closed = self._mode == CLOSED_LOOP
+            if closed:
+                rpm = tuple(self._rpm)
+                note = self._loop_markdown()
+                flown = "PID catching" if self.loop.catching else self.loop.name
         self.scene.show(sample, trail)
         self.scene.settle_cameras()
         self.readouts.show(sample)
         state = "paused" if paused else f"running at {self.speed:g}× real time"
-        self.status.content = f"t = {sample['time']:.2f} s · {state}"
+        mode = f"{CLOSED_LOOP} ({flown})" if closed else OPEN_LOOP
+        self.status.content = f"t = {sample['time']:.2f} s · {state} · {mode}"
+        if closed:
+            self._show_rpm(rpm)
+            self.loop_note.content = note
         if self.rerun_stream is not None:
             self.rerun_stream.log_sample(sample)
 
@@ -311,12 +506,18 @@ class LiveFlight:
         return self._paused
 
     def reset(self) -> None:
-        """Back to t = 0 at the origin, level, with the initial rotor speeds."""
+        """Back to t = 0 at the origin, level: in open loop with the initial rotor speeds,
+        in closed loop holding the start (the controller reset, the setpoint there)."""
         with self._lock:
             self.stepper.reset()
             self._history.clear()
-            self.set_rpm(self._initial_rpm)
-            self._record(self.stepper.outputs())
+            self._outputs = self.stepper.outputs()
+            if self._mode == OPEN_LOOP:
+                self.set_rpm(self._initial_rpm)
+            else:
+                self._rpm = [self.hover] * 4  # until the controller's first command
+                self._engage()
+            self._record(self._outputs)
             self._anchor = None
         self.scene.look_at_vehicle(np.zeros(3))
         self.draw()
