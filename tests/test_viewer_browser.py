@@ -26,7 +26,7 @@ PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with rerun-sdk and m
 from quadfmu.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer.frames import CCW, CW, SPIN_COLOURS  # noqa: E402
-from viewer.live import LiveFlight  # noqa: E402
+from viewer.live import CLOSED_LOOP, OPEN_LOOP, LiveFlight  # noqa: E402
 from viewer.playback import Player  # noqa: E402
 from viewer.scene import TRAIL_COLOUR, QuadScene  # noqa: E402
 from viewer.trajectory import load_parameter_set, simulate_with_fmpy  # noqa: E402
@@ -124,11 +124,22 @@ def vehicle_and_trail(counts) -> bool:
     return min(counts["ccw"], counts["cw"], counts["trail"]) >= MIN_PIXELS
 
 
-def number_box(page, label: str):
-    """The number box of the GUI slider labelled `label` (its row holds the label and the
-    box)."""
+def gui_row(page, label: str):
+    """The row of the GUI control labelled `label`: the label and its input."""
     label = page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$"))
-    return page.locator(".mantine-Flex-root").filter(has=label).locator("input[type=text]").first
+    return page.locator(".mantine-Flex-root").filter(has=label).first
+
+
+def number_box(page, label: str):
+    """The number box of the GUI slider labelled `label`."""
+    return gui_row(page, label).locator("input[type=text]").first
+
+
+def wait_until(condition, timeout=10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return condition()
 
 
 def hosts(urls) -> set[str]:
@@ -195,14 +206,61 @@ def test_live_flight_follows_a_rotor_speed_typed_into_the_browser(page, fmu_path
         assert float(n2.input_value()) == pytest.approx(flight.hover, abs=0.5)
         n2.fill("3700")
         n2.press("Enter")
-        deadline = time.monotonic() + 10
-        while flight.rpm[1] != 3700.0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert flight.rpm[1] == 3700.0
+        assert wait_until(lambda: flight.rpm[1] == 3700.0)
         # Less thrust on rotor 2 (right) than on 4 (left): U2 > 0 rolls the vehicle (eq. 18).
         time.sleep(0.5)
         assert flight.history()["phi"][-1] > 0
         (tmp_path / "live.png").write_bytes(page.screenshot())
+    finally:
+        page.context.close()  # drops the browser's connections: the server stops at once
+        if flight is not None:
+            flight.close()
+        app.stop_server(server)
+
+
+def test_mode_control_renders_and_closes_the_loop_from_the_browser(page, fmu_path, tmp_path):
+
+    server = app.start_server("127.0.0.1", 0)
+    flight = None
+    try:
+        scene = QuadScene(server, parameters=PARAMS)
+        flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+        flight.start()
+        page.goto(f"http://127.0.0.1:{server.get_port()}/")
+        wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
+        mode = gui_row(page, "mode").locator("input").first
+        assert mode.input_value() == OPEN_LOOP
+        assert gui_row(page, "controller").locator("input").first.input_value() == "LQR"
+        z_track, n2_track = (gui_row(page, n).locator("[role=slider]") for n in ("Z [m]", "n2"))
+        assert z_track.get_attribute("aria-disabled") == "true"
+        assert n2_track.get_attribute("aria-disabled") == "false"
+        (tmp_path / "open-loop.png").write_bytes(page.screenshot())
+
+        mode.click()
+        page.get_by_role("option", name=CLOSED_LOOP).click()
+        assert wait_until(lambda: flight.mode == CLOSED_LOOP)
+        # The server's switch reaches the page: setpoint sliders on, rotor sliders off.
+        sync_api.expect(z_track).to_have_attribute("aria-disabled", "false", timeout=10_000)
+        sync_api.expect(n2_track).to_have_attribute("aria-disabled", "true", timeout=10_000)
+        z_box = number_box(page, "Z [m]")
+        z_box.fill("0.5")
+        z_box.press("Enter")
+        assert wait_until(lambda: flight.loop.target.Z == 0.5)
+        assert wait_until(lambda: abs(flight.history()["Z"][-1] - 0.5) < 0.02, timeout=15.0)
+        # viser 1.1 leaves a disabled slider's number box editable: a speed typed there
+        # reaches the server, which ignores it and puts the controller's command back.
+        n2_box = number_box(page, "n2")
+        n2_box.fill("3000")
+        n2_box.press("Enter")
+        sync_api.expect(n2_box).not_to_have_value("3000", timeout=10_000)
+        assert 3000.0 not in flight.history()["n2"]
+        (tmp_path / "closed-loop.png").write_bytes(page.screenshot())
+        # A second tab watches the same flight, in the same mode, at the same setpoint.
+        other = page.context.new_page()
+        other.goto(f"http://127.0.0.1:{server.get_port()}/")
+        other_mode = gui_row(other, "mode").locator("input").first
+        sync_api.expect(other_mode).to_have_value(CLOSED_LOOP, timeout=10_000)
+        sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5", timeout=10_000)
     finally:
         page.context.close()  # drops the browser's connections: the server stops at once
         if flight is not None:
