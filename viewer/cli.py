@@ -13,7 +13,8 @@ through fmpy. `python -m viewer` is the same command on its own.
 Examples:
     python -m viewer --case 2                  play case 2 of Table 1
     python -m viewer run.csv --speed 0.5       play a CSV written by `quadfmu simulate`
-    python -m viewer --live                    fly the FMU live from the browser
+    python -m viewer --live                    fly the FMU live from the browser (mode:
+                                               open loop, or closed loop by LQR or PID)
     python -m viewer --live --case 3           ... starting from case 3's rotor speeds
     python -m viewer --case 4 --export run.html   a page that plays the run, no Python
 """
@@ -61,8 +62,9 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     source.add_argument(
         "--live",
         action="store_true",
-        help="fly the FMU live: it steps in real time in the server, "
-        "with sliders for n1..n4 and the U1..U4 mixer",
+        help="fly the FMU live: it steps in real time in the server, in open loop from "
+        "sliders for n1..n4 and the U1..U4 mixer, or in closed loop by the LQR or PID "
+        "flying to setpoint sliders for X, Y, Z and yaw",
     )
     run = parser.add_argument_group("simulation")
     run.add_argument(
