@@ -114,6 +114,17 @@ def _output_index(name: str) -> int:
         raise UnknownNameError("output", name, OUTPUT_NAMES) from None
 
 
+def parameter_defaults(param_set: str = "paper") -> dict[str, float]:
+    """Every batch parameter: the set's values over the table's defaults (the extensions
+    beyond the paper, which a set may leave out, off)."""
+    from quadfmu import parameters as parameter_sets
+
+    rows = _table_rows()
+    base = {name: float(rows[name]["start"]) for name in PARAMETER_NAMES}
+    base.update(parameter_sets.load(param_set).values())
+    return base
+
+
 def _table_rows() -> dict[str, dict]:
     return {v["name"]: v for v in fmu_module.variable_table()["variable"]}
 
@@ -183,7 +194,6 @@ def run_batch(
     record_every: record the outputs every this many steps (0: only the final outputs).
     threads: worker threads over vehicles (None or 1: this thread; 0: one per core).
     """
-    from quadfmu import parameters as parameter_sets
 
     stop_time = _positive("stop_time", stop_time)
     step = _positive("step", step)
@@ -229,9 +239,7 @@ def run_batch(
             raise OptionError(f"rpm_interval = {rpm_interval:g} s is not a whole number of "
                               f"steps of {step:g} s")
 
-    # The table's defaults (extensions off), under the set's values.
-    base = {n: rows[n]["start"] for n in PARAMETER_NAMES}
-    base.update(parameter_sets.load(param_set).values())
+    base = parameter_defaults(param_set)
     unknown = set(params or {}) - set(PARAMETER_NAMES)
     if unknown:
         raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)

@@ -98,7 +98,14 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
 
 from quadfmu import fmu as fmu_module
 from quadfmu import parameters as parameter_sets
-from quadfmu.batch import INITIAL_NAMES, OUTPUT_NAMES, PARAMETER_NAMES, ensure_library, run_batch
+from quadfmu.batch import (
+    INITIAL_NAMES,
+    OUTPUT_NAMES,
+    PARAMETER_NAMES,
+    ensure_library,
+    parameter_defaults,
+    run_batch,
+)
 from quadfmu.errors import (
     OptionError,
     ParameterValueError,
@@ -615,7 +622,7 @@ class _Plan:
 
     def __init__(self, spec: SweepSpec):
         self.spec = spec
-        base_set = parameter_sets.load(spec.param_set).values()
+        base_set = parameter_defaults(spec.param_set)
         self.base = {name: float(base_set[name]) for name in PARAMETER_NAMES}
         self.base.update({k: v for k, v in spec.fixed.items() if k in PARAMETER_NAMES})
         self.base.update({name: float(spec.fixed.get(name, 0.0)) for name in INITIAL_INPUTS})
@@ -703,7 +710,7 @@ class ChunkTask:
     draws were made by the caller)."""
 
     first: int
-    params: np.ndarray  # (n, 9) in PARAMETER_NAMES order
+    params: np.ndarray  # (n, len(PARAMETER_NAMES)) in PARAMETER_NAMES order
     initial: np.ndarray  # (n, 12) in INITIAL_NAMES order
     rpm: np.ndarray  # (n, 4)
     stop_time: float

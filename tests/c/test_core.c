@@ -25,6 +25,7 @@ static QuadParams paper_like(void)
 {
     QuadParams p;
     const double w = 3760.0 * PI / 30.0;
+    quad_params_defaults(&p); /* the extensions beyond the paper off */
     p.m = 1.0; p.g = 9.81; p.l = 0.25;
     p.Ixx = 0.015; p.Iyy = 0.015; p.Izz = 0.03;
     p.b = p.m * p.g / (4.0 * w * w);
@@ -61,7 +62,7 @@ static void test_hover_has_zero_derivative(void)
     int i, form;
     quad_controls(&p, n, &u);
     for (form = QUAD_BODY_FRAME; form <= QUAD_HYBRID_FRAME; ++form) {
-        quad_state_from_pose((QuadFormulation)form, zero, &eta, zero, zero, x);
+        quad_state_from_pose((QuadFormulation)form, zero, &eta, zero, zero, &u, x);
         quad_derivatives(&p, (QuadFormulation)form, &u, x, dx);
         for (i = 0; i < QUAD_NX; ++i) worst = fmax(worst, fabs(dx[i]));
     }
@@ -141,7 +142,7 @@ static void test_rk4_roll_is_quadratic_in_time(void)
     double x[QUAD_NX];
     quad_controls(&p, n, &u);
     u.U4 = 0.0; /* isolate the roll */
-    quad_state_from_pose(QUAD_BODY_FRAME, zero, &eta, zero, zero, x);
+    quad_state_from_pose(QUAD_BODY_FRAME, zero, &eta, zero, zero, &u, x);
     quad_integrate(&p, QUAD_BODY_FRAME, &u, x, 2.0, 1e-3);
     quad_euler_from_quat(&x[QUAD_QW], &out);
     CHECK(fabs(out.phi - 0.5 * u.U2 / p.Ixx * 4.0) < 1e-12,
@@ -159,13 +160,13 @@ static void test_any_norm_derivative_sees_only_the_attitude(void)
     double worst = 0.0, radial = 0.0;
     int i;
     quad_controls(&p, n, &u);
-    quad_state_from_pose(QUAD_BODY_FRAME, xi, &eta, xi_dot, w, x);
+    quad_state_from_pose(QUAD_BODY_FRAME, xi, &eta, xi_dot, w, &u, x);
     quad_derivatives(&p, QUAD_BODY_FRAME, &u, x, d_unit);
     quad_derivatives_any_norm(&p, QUAD_BODY_FRAME, &u, x, d_any);
     for (i = 0; i < QUAD_NX; ++i) worst = fmax(worst, fabs(d_any[i] - d_unit[i]));
     /* On a unit quaternion only the rounding of |q| = 1 +- ulp separates the two. */
     CHECK(worst < 1e-15, "any-norm derivative = quad_derivatives on |q| = 1 (diff %g)", worst);
-    for (i = 0; i < QUAD_NX; ++i) xs[i] = i >= QUAD_QW ? -3.0 * x[i] : x[i];
+    for (i = 0; i < QUAD_NX; ++i) xs[i] = i >= QUAD_QW && i <= QUAD_QZ ? -3.0 * x[i] : x[i];
     quad_derivatives_any_norm(&p, QUAD_BODY_FRAME, &u, xs, d_scaled);
     worst = 0.0;
     for (i = 0; i < QUAD_QW; ++i) worst = fmax(worst, fabs(d_scaled[i] - d_unit[i]));
