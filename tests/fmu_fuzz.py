@@ -229,10 +229,12 @@ class FmuCalls(RuleBasedStateMachine):
         if self.phase == CONT:
             x = (ctypes.c_double * self.nx)()
             dx = (ctypes.c_double * self.nx)()
-            self.expect(self.call("fmi2GetContinuousStates", x, self.nx), True, "getStates")
-            self.expect(self.call("fmi2GetDerivatives", dx, self.nx), True, "getDerivatives")
+            self.expect(self.call("fmi2GetContinuousStates", x, self.nx), True,
+                        "fmi2GetContinuousStates")
+            self.expect(self.call("fmi2GetDerivatives", dx, self.nx), True, "fmi2GetDerivatives")
             new = (ctypes.c_double * self.nx)(*[a + h * b for a, b in zip(x, dx, strict=True)])
-            self.expect(self.call("fmi2SetContinuousStates", new, self.nx), True, "setStates")
+            self.expect(self.call("fmi2SetContinuousStates", new, self.nx), True,
+                        "fmi2SetContinuousStates")
             self.completed_integrator_step()
 
     @rule()
@@ -408,7 +410,8 @@ class FmuCalls(RuleBasedStateMachine):
     @rule()
     def enter_continuous_time_mode(self):
         legal = self.me and self.phase == EVENT
-        if self.expect(self.call("fmi2EnterContinuousTimeMode"), legal, "enterCTMode"):
+        if self.expect(self.call("fmi2EnterContinuousTimeMode"), legal,
+                       "fmi2EnterContinuousTimeMode"):
             self.phase = CONT
 
     @precondition(lambda self: self.me)
@@ -417,7 +420,7 @@ class FmuCalls(RuleBasedStateMachine):
         event, terminate = ctypes.c_int(1), ctypes.c_int(1)
         status = self.call("fmi2CompletedIntegratorStep", 1, ctypes.byref(event),
                            ctypes.byref(terminate))
-        if self.expect(status, self.me and self.phase == CONT, "completedIntegratorStep"):
+        if self.expect(status, self.me and self.phase == CONT, "fmi2CompletedIntegratorStep"):
             assert event.value == 0 and terminate.value == 0
 
     @precondition(lambda self: self.me)
