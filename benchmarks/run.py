@@ -236,7 +236,7 @@ def main(argv=None) -> int:
         else:
             row(f"sweep: {n_flights} flights of 10 s at 10 ms, embedded", f"{embedded:.2f} s")
             row("sweep: same on a 2-worker local Dask cluster", f"{dask:.2f} s",
-                "includes scheduling; workers load the library themselves")
+                "cluster started and warmed beforehand; scheduling and transfer included")
 
     print()
     print(f"Measured on: {machine()}")
