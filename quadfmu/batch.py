@@ -159,7 +159,10 @@ def _per_vehicle(name: str, value, n: int) -> np.ndarray:
     return arr
 
 
-def _positive(name: str, value) -> float:
+def positive_option(name: str, value) -> float:
+    """`value` as a float if it is a positive finite number, else OptionError naming it."""
+    if isinstance(value, bool):
+        raise OptionError(f"{name} = {value!r} is not a number")
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -195,9 +198,9 @@ def run_batch(
     threads: worker threads over vehicles (None or 1: this thread; 0: one per core).
     """
 
-    stop_time = _positive("stop_time", stop_time)
-    step = _positive("step", step)
-    internal_step = _positive("internal_step", internal_step)
+    stop_time = positive_option("stop_time", stop_time)
+    step = positive_option("step", step)
+    internal_step = positive_option("internal_step", internal_step)
     n_steps = round(stop_time / step)
     if n_steps < 1 or abs(n_steps * step - stop_time) > 1e-9 * max(1.0, stop_time):
         raise OptionError(f"stop_time = {stop_time:g} s is not a whole number of steps "
@@ -234,7 +237,7 @@ def run_batch(
             raise OptionError(f"{n_rows} rpm rows do not divide {n_steps} steps: "
                               "give rpm_interval")
     else:
-        hold = round(_positive("rpm_interval", rpm_interval) / step)
+        hold = round(positive_option("rpm_interval", rpm_interval) / step)
         if hold < 1 or abs(hold * step - rpm_interval) > 1e-9 * max(1.0, rpm_interval):
             raise OptionError(f"rpm_interval = {rpm_interval:g} s is not a whole number of "
                               f"steps of {step:g} s")

@@ -104,6 +104,7 @@ from quadfmu.batch import (
     PARAMETER_NAMES,
     ensure_library,
     parameter_defaults,
+    positive_option,
     run_batch,
 )
 from quadfmu.errors import (
@@ -375,18 +376,6 @@ def _int_option(name: str, value, minimum: int) -> int:
     return int(value)
 
 
-def _float_option(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise OptionError(f"{name} = {value!r} is not a number")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise OptionError(f"{name} = {value!r} is not a number") from None
-    if not (math.isfinite(number) and number > 0):
-        raise OptionError(f"{name} = {value!r} must be a positive finite number")
-    return number
-
-
 def _rpm_set(value, where: str) -> tuple[float, float, float, float]:
     if isinstance(value, str):
         parts = [p for p in re.split(r"[,\s]+", value.strip()) if p]
@@ -422,7 +411,7 @@ def _box(value) -> tuple[float, float, float] | None:
         parts = list(value)
     if len(parts) not in (1, 3):
         raise OptionError(f"box = {value!r}: give one half-width or three (hx, hy, hz), m")
-    widths = [_float_option(f"box = {value!r}: half-width", p) for p in parts]
+    widths = [positive_option(f"box = {value!r}: half-width", p) for p in parts]
     return tuple(widths * 3) if len(widths) == 1 else tuple(widths)
 
 
@@ -507,7 +496,7 @@ class SweepSpec:
         put("rpm", rpm)
 
         for name in ("stop_time", "step", "internal_step"):
-            put(name, _float_option(name, getattr(self, name)))
+            put(name, positive_option(name, getattr(self, name)))
         n_steps = round(self.stop_time / self.step)
         if n_steps < 1 or abs(n_steps * self.step - self.stop_time) > 1e-9 * max(
                 1.0, self.stop_time):

@@ -41,6 +41,18 @@ def require_zig() -> None:
             "pip install ziglang")
 
 
+def sanitizer_runtimes() -> list[str]:
+    """The compiler's libasan and libubsan, to preload into a Python host of a sanitized
+    FMU; the test is skipped (failed under CI) without them."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
+                               text=True, check=True).stdout.strip()
+                for name in ("libasan.so", "libubsan.so")]
+    require(all(Path(r).is_file() for r in runtimes), "the sanitizer runtimes",
+            "apt-get install gcc (libasan, libubsan)")
+    return runtimes
+
+
 def wine_command() -> list[str] | None:
     """Debian's wine64 package installs its loader outside PATH."""
     for candidate in ("wine64", "/usr/lib/wine/wine64", "wine"):

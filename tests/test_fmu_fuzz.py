@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-from harness import SANITIZERS, require
+from harness import SANITIZERS, sanitizer_runtimes
 
 from quadfmu import fmu as fmu_module
 
@@ -42,12 +41,7 @@ def test_no_call_sequence_breaks_the_fmu(fmu_path):
 
 
 def test_no_call_sequence_trips_the_sanitizers(tmp_path):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
-                               text=True, check=True).stdout.strip()
-                for name in ("libasan.so", "libubsan.so")]
-    require(all(Path(r).is_file() for r in runtimes), "the sanitizer runtimes",
-            "apt-get install gcc (libasan, libubsan)")
+    runtimes = sanitizer_runtimes()
     sanitized = fmu_module.build(tmp_path / "Quadcopter.fmu", extra_cflags=SANITIZERS)
     fuzz(sanitized, EXAMPLES // 2, env={
         "LD_PRELOAD": " ".join(runtimes),

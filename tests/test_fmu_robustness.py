@@ -29,6 +29,7 @@ from harness import (
     harness_args,
     require,
     run,
+    sanitizer_runtimes,
 )
 
 from quadfmu import fmu as fmu_module
@@ -89,12 +90,7 @@ def test_sanitized_binary_is_instrumented(sanitized_fmu, tmp_path):
 
 
 def test_fmu_tests_pass_against_the_sanitized_build(sanitized_fmu):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
-                               text=True, check=True).stdout.strip()
-                for name in ("libasan.so", "libubsan.so")]
-    require(all(Path(r).is_file() for r in runtimes), "the sanitizer runtimes",
-            "apt-get install gcc (libasan, libubsan)")
+    runtimes = sanitizer_runtimes()
     env = {**SANITIZER_ENV, "LD_PRELOAD": " ".join(runtimes),
            # The Python interpreter's own allocations are not the FMU's: no leak report.
            "ASAN_OPTIONS": SANITIZER_ENV["ASAN_OPTIONS"].replace("detect_leaks=1",
