@@ -430,14 +430,7 @@ def closed_loop_reference(
         def f(x, inputs=inputs, push=push):
             return reference.hybrid_derivative(x, inputs, P) + push
 
-        x = states[k]
-        for _ in range(n_sub):
-            k1 = f(x)
-            k2 = f(x + (0.5 * h) * k1)
-            k3 = f(x + (0.5 * h) * k2)
-            k4 = f(x + h * k3)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        states[k + 1] = x
+        states[k + 1] = reference.rk4(f, states[k], h, n_sub)
     rows = np.vstack([rpm[:1], rpm])
     out = reference.outputs_from_states("hybrid", states, rows, P, time)
     out.update({f"n{i + 1}": rows[:, i] for i in range(4)})

@@ -577,7 +577,7 @@ def _rpm_per_interval(schedule, n_intervals: int) -> np.ndarray:
     return rpm
 
 
-def _rk4(f, x, h, n_sub):
+def rk4(f, x, h, n_sub):
     """n_sub classical RK4 steps of length h for the autonomous ODE ẋ = f(x)."""
     for _ in range(n_sub):
         k1 = f(x)
@@ -636,7 +636,7 @@ def simulate(
             return derivative(x, inputs, P)
 
         if method == "rk4":
-            states[k + 1] = _rk4(f, states[k], h, n_sub)
+            states[k + 1] = rk4(f, states[k], h, n_sub)
         else:
             solution = solve_ivp(
                 lambda t, x: f(x),

@@ -31,8 +31,11 @@ def unpacked(fmu_path: str):
     return md, extract(fmu_path, unzipdir=tempfile.mkdtemp(prefix="quadfmu-test-"))
 
 
-class Slave:
-    """One FMU instance, instantiated; call ``initialize`` to reach step mode."""
+class Instance:
+    """What both interfaces' drivers share: the instance with a log collector, and values
+    by name. Subclasses say which fmpy class and which model identifier."""
+
+    fmpy_class = FMU2Slave
 
     def __init__(self, fmu_path, *, instance_name="quad", logging_on=True):
         self.md, unzipdir = unpacked(str(fmu_path))
@@ -43,35 +46,26 @@ class Slave:
         self.callbacks.logger = self._logger
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(
+        self.fmu = self.fmpy_class(
             guid=self.md.guid,
             unzipDirectory=unzipdir,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            modelIdentifier=self.model_identifier(),
             instanceName=instance_name,
         )
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
         self.c = self.fmu.component
         self.time = 0.0
 
+    def model_identifier(self) -> str:
+        return self.md.coSimulation.modelIdentifier
+
     def _log(self, env, name, status, category, message):
         self.messages.append((status, category.decode(), message.decode()))
-
-    # ---- life cycle --------------------------------------------------------------------
-
-    def initialize(self, start_time=0.0, stop_time=None, **values):
-        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
-        self.set(**values)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        self.time = start_time
-        return self
 
     def free(self):
         if self.fmu is not None:
             self.fmu.freeInstance()
             self.fmu = None
-
-    # ---- values ------------------------------------------------------------------------
 
     def vr(self, name):
         return self.variables[name].valueReference
@@ -83,6 +77,32 @@ class Slave:
             self.fmu.setReal([self.vr(k) for k in reals], [float(v) for v in reals.values()])
         if ints:
             self.fmu.setInteger([self.vr(k) for k in ints], [int(v) for v in ints.values()])
+
+    def getn(self, names):
+        return self.fmu.getReal([self.vr(n) for n in names])
+
+    def raw(self, fname, *args):
+        """Calls an fmi2 function through ctypes and returns its status, never raising."""
+        return self.fmu._functions[fname](*args)
+
+    def errors(self):
+        return [m for s, _, m in self.messages if s >= ERROR]
+
+
+class Slave(Instance):
+    """One co-simulation instance, instantiated; call ``initialize`` to reach step mode."""
+
+    # ---- life cycle --------------------------------------------------------------------
+
+    def initialize(self, start_time=0.0, stop_time=None, **values):
+        self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.set(**values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+        return self
+
+    # ---- values ------------------------------------------------------------------------
 
     def get(self, *names):
         values = self.fmu.getReal([self.vr(n) for n in names])
@@ -116,14 +136,7 @@ class Slave:
         self.time = t0 + n * h
         return rows
 
-    def getn(self, names):
-        return self.fmu.getReal([self.vr(n) for n in names])
-
     # ---- raw calls ---------------------------------------------------------------------
-
-    def raw(self, fname, *args):
-        """Calls an fmi2 function through ctypes and returns its status, never raising."""
-        return self.fmu._functions[fname](*args)
 
     def raw_set_real(self, names, values):
         n = len(names)
@@ -140,6 +153,3 @@ class Slave:
 
     def raw_do_step(self, t, h):
         return self.raw("fmi2DoStep", self.c, ctypes.c_double(t), ctypes.c_double(h), 1)
-
-    def errors(self):
-        return [m for s, _, m in self.messages if s >= ERROR]
