@@ -159,6 +159,26 @@ def served_case2(case2):
     app.stop_server(server)
 
 
+@pytest.fixture
+def live(page, fmu_path):
+    """(page, server, flight): the FMU flying live on 127.0.0.1, the page showing it; the
+    page, the flight and the server closed afterwards."""
+    server = app.start_server("127.0.0.1", 0)
+    flight = None
+    try:
+        scene = QuadScene(server, parameters=PARAMS)
+        flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+        flight.start()
+        page.goto(f"http://127.0.0.1:{server.get_port()}/")
+        wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
+        yield page, server, flight
+    finally:
+        page.context.close()  # drops the browser's connections: the server stops at once
+        if flight is not None:
+            flight.close()
+        app.stop_server(server)
+
+
 def test_browser_renders_vehicle_and_trail_and_the_picture_changes_as_it_plays(
     served_case2, page, tmp_path
 ):
@@ -193,79 +213,54 @@ def test_browser_renders_vehicle_and_trail_and_the_picture_changes_as_it_plays(
     assert hosts(page.requested) == {f"127.0.0.1:{server.get_port()}"}
 
 
-def test_live_flight_follows_a_rotor_speed_typed_into_the_browser(page, fmu_path, tmp_path):
-    server = app.start_server("127.0.0.1", 0)
-    flight = None
-    try:
-        scene = QuadScene(server, parameters=PARAMS)
-        flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
-        flight.start()
-        page.goto(f"http://127.0.0.1:{server.get_port()}/")
-        wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
-        n2 = number_box(page, "n2")
-        assert float(n2.input_value()) == pytest.approx(flight.hover, abs=0.5)
-        n2.fill("3700")
-        n2.press("Enter")
-        assert wait_until(lambda: flight.rpm[1] == 3700.0)
-        # Less thrust on rotor 2 (right) than on 4 (left): U2 > 0 rolls the vehicle (eq. 18).
-        time.sleep(0.5)
-        assert flight.history()["phi"][-1] > 0
-        (tmp_path / "live.png").write_bytes(page.screenshot())
-    finally:
-        page.context.close()  # drops the browser's connections: the server stops at once
-        if flight is not None:
-            flight.close()
-        app.stop_server(server)
+def test_live_flight_follows_a_rotor_speed_typed_into_the_browser(live, tmp_path):
+    page, server, flight = live
+    n2 = number_box(page, "n2")
+    assert float(n2.input_value()) == pytest.approx(flight.hover, abs=0.5)
+    n2.fill("3700")
+    n2.press("Enter")
+    assert wait_until(lambda: flight.rpm[1] == 3700.0)
+    # Less thrust on rotor 2 (right) than on 4 (left): U2 > 0 rolls the vehicle (eq. 18).
+    time.sleep(0.5)
+    assert flight.history()["phi"][-1] > 0
+    (tmp_path / "live.png").write_bytes(page.screenshot())
 
 
-def test_mode_control_renders_and_closes_the_loop_from_the_browser(page, fmu_path, tmp_path):
+def test_mode_control_renders_and_closes_the_loop_from_the_browser(live, tmp_path):
+    page, server, flight = live
+    mode = gui_row(page, "mode").locator("input").first
+    assert mode.input_value() == OPEN_LOOP
+    assert gui_row(page, "controller").locator("input").first.input_value() == "LQR"
+    z_track, n2_track = (gui_row(page, n).locator("[role=slider]") for n in ("Z [m]", "n2"))
+    assert z_track.get_attribute("aria-disabled") == "true"
+    assert n2_track.get_attribute("aria-disabled") == "false"
+    (tmp_path / "open-loop.png").write_bytes(page.screenshot())
 
-    server = app.start_server("127.0.0.1", 0)
-    flight = None
-    try:
-        scene = QuadScene(server, parameters=PARAMS)
-        flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
-        flight.start()
-        page.goto(f"http://127.0.0.1:{server.get_port()}/")
-        wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
-        mode = gui_row(page, "mode").locator("input").first
-        assert mode.input_value() == OPEN_LOOP
-        assert gui_row(page, "controller").locator("input").first.input_value() == "LQR"
-        z_track, n2_track = (gui_row(page, n).locator("[role=slider]") for n in ("Z [m]", "n2"))
-        assert z_track.get_attribute("aria-disabled") == "true"
-        assert n2_track.get_attribute("aria-disabled") == "false"
-        (tmp_path / "open-loop.png").write_bytes(page.screenshot())
-
-        mode.click()
-        page.get_by_role("option", name=CLOSED_LOOP).click()
-        assert wait_until(lambda: flight.mode == CLOSED_LOOP)
-        # The server's switch reaches the page: setpoint sliders on, rotor sliders off.
-        sync_api.expect(z_track).to_have_attribute("aria-disabled", "false", timeout=10_000)
-        sync_api.expect(n2_track).to_have_attribute("aria-disabled", "true", timeout=10_000)
-        z_box = number_box(page, "Z [m]")
-        z_box.fill("0.5")
-        z_box.press("Enter")
-        assert wait_until(lambda: flight.loop.target.Z == 0.5)
-        assert wait_until(lambda: abs(flight.history()["Z"][-1] - 0.5) < 0.02, timeout=15.0)
-        # viser 1.1 leaves a disabled slider's number box editable: a speed typed there
-        # reaches the server, which ignores it and puts the controller's command back.
-        n2_box = number_box(page, "n2")
-        n2_box.fill("3000")
-        n2_box.press("Enter")
-        sync_api.expect(n2_box).not_to_have_value("3000", timeout=10_000)
-        assert 3000.0 not in flight.history()["n2"]
-        (tmp_path / "closed-loop.png").write_bytes(page.screenshot())
-        # A second tab watches the same flight, in the same mode, at the same setpoint.
-        other = page.context.new_page()
-        other.goto(f"http://127.0.0.1:{server.get_port()}/")
-        other_mode = gui_row(other, "mode").locator("input").first
-        sync_api.expect(other_mode).to_have_value(CLOSED_LOOP, timeout=10_000)
-        sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5", timeout=10_000)
-    finally:
-        page.context.close()  # drops the browser's connections: the server stops at once
-        if flight is not None:
-            flight.close()
-        app.stop_server(server)
+    mode.click()
+    page.get_by_role("option", name=CLOSED_LOOP).click()
+    assert wait_until(lambda: flight.mode == CLOSED_LOOP)
+    # The server's switch reaches the page: setpoint sliders on, rotor sliders off.
+    sync_api.expect(z_track).to_have_attribute("aria-disabled", "false", timeout=10_000)
+    sync_api.expect(n2_track).to_have_attribute("aria-disabled", "true", timeout=10_000)
+    z_box = number_box(page, "Z [m]")
+    z_box.fill("0.5")
+    z_box.press("Enter")
+    assert wait_until(lambda: flight.loop.target.Z == 0.5)
+    assert wait_until(lambda: abs(flight.history()["Z"][-1] - 0.5) < 0.02, timeout=15.0)
+    # viser 1.1 leaves a disabled slider's number box editable: a speed typed there
+    # reaches the server, which ignores it and puts the controller's command back.
+    n2_box = number_box(page, "n2")
+    n2_box.fill("3000")
+    n2_box.press("Enter")
+    sync_api.expect(n2_box).not_to_have_value("3000", timeout=10_000)
+    assert 3000.0 not in flight.history()["n2"]
+    (tmp_path / "closed-loop.png").write_bytes(page.screenshot())
+    # A second tab watches the same flight, in the same mode, at the same setpoint.
+    other = page.context.new_page()
+    other.goto(f"http://127.0.0.1:{server.get_port()}/")
+    other_mode = gui_row(other, "mode").locator("input").first
+    sync_api.expect(other_mode).to_have_value(CLOSED_LOOP, timeout=10_000)
+    sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5", timeout=10_000)
 
 
 def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
