@@ -133,6 +133,19 @@ def artefact_list() -> list[dict[str, str]]:
     manifest = _installed_manifest()
     if manifest is not None:
         return manifest["artefacts"]
+    return _checkout_artefacts(_table_stamps())
+
+
+def _table_stamps() -> tuple:
+    """What a checkout's artefact list is derived from, by name and modification time: the
+    variable tables and build_fmu.py. Reading the tables takes ~60 ms, which every batch run
+    paid before its flight; this lets the list be kept while they are unchanged."""
+    files = [BUILD_SCRIPT, *sorted(FMU_SRC.glob("*.toml"))]
+    return tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists())
+
+
+@lru_cache(maxsize=1)
+def _checkout_artefacts(stamps: tuple) -> list[dict[str, str]]:
     return [item.describe() for item in _build_module().artefacts("host")]
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from fmu_driver import Slave
@@ -144,3 +146,26 @@ def test_batch_equals_fmu_with_every_parameter_off_its_default(fmu_path):
     # 1e-12 rpm; seen: exact); n3 is held to n_max.
     assert batch.final_value("n1_actual")[0] == pytest.approx(3765.0, abs=1e-9)
     assert batch.final_value("n3_actual")[0] == pytest.approx(3770.0, abs=1e-9)
+
+
+def test_a_checkout_reads_its_tables_once_until_one_changes(tmp_path, monkeypatch):
+    # Reading the tables took ~60 ms, paid by every run_batch before its flight.
+    module = fmu_module._build_module()
+    calls = []
+    real = module.artefacts
+    monkeypatch.setattr(module, "artefacts", lambda *a, **k: calls.append(a) or real(*a, **k))
+    fmu_module._checkout_artefacts.cache_clear()
+    first = fmu_module.artefact_list()
+    assert fmu_module.artefact_list() == first
+    assert len(calls) == (0 if fmu_module.installed_dir() else 1)
+    # A table edited (or added) is seen at the next call.
+    table = tmp_path / "model.toml"
+    table.write_text("")
+    monkeypatch.setattr(fmu_module, "FMU_SRC", tmp_path)
+    before = fmu_module._table_stamps()
+    stat = table.stat()
+    os.utime(table, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    assert fmu_module._table_stamps() != before
+    (tmp_path / "other.toml").write_text("")
+    assert len(fmu_module._table_stamps()) == len(before) + 1
+    fmu_module._checkout_artefacts.cache_clear()
