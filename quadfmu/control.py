@@ -72,7 +72,31 @@ class Setpoint:
 # ---- the mixer and the measured state -----------------------------------------------------
 
 
-def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.ndarray:
+# Rotor layouts the mixer knows, by the FMU's `configuration` (1 '+', 2 'X'): the paper's
+# '+' frame with rotors on the body axes, and the 'X' frame with them at 45° between the
+# axes (fmu_src/quad_physics.h phys_mix).
+LAYOUTS = {"+": 1, "X": 2}
+# The X frame's lever arm of each rotor about the body axes, as a fraction of l: 1/√2
+# (fmu_src/quad_physics.h writes the same constant).
+X_ARM = 0.70710678118654752440
+
+
+def layout_of(configuration) -> str:
+    """The layout ('+' or 'X') of an FMU `configuration` value (1 or 2)."""
+    for name, value in LAYOUTS.items():
+        if configuration == value:
+            return name
+    raise OptionError(f"configuration must be 1 ('+') or 2 ('X'), not {configuration!r}")
+
+
+def _check_layout(layout: str) -> str:
+    if layout not in LAYOUTS:
+        raise OptionError(f"layout must be '+' or 'X', not {layout!r}")
+    return layout
+
+
+def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None,
+                      layout: str = "+") -> np.ndarray:
     """Rotor speeds n1..n4 (rpm) that give the controls U = (U1, U2, U3, U4).
 
     Solves eqs. (16), (18)-(20) for the squared rotor speeds::
@@ -80,22 +104,44 @@ def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None) -> np.
         ω1² = U1/(4b) − U3/(2bl) − U4/(4d)      ω2² = U1/(4b) − U2/(2bl) + U4/(4d)
         ω3² = U1/(4b) + U3/(2bl) − U4/(4d)      ω4² = U1/(4b) + U2/(2bl) + U4/(4d)
 
-    clips each ω² to [0, ω_max²] (a rotor cannot spin backwards, nor faster than max_rpm;
-    None means √2 times the hover speed), takes the root and converts to rpm. Inside the
-    limits, quadfmu.reference.controls of the result gives U back.
+    (layout 'X': see `omega_squared_from_controls`), clips each ω² to [0, ω_max²] (a rotor
+    cannot spin backwards, nor faster than max_rpm; None means √2 times the hover speed),
+    takes the root and converts to rpm. Inside the limits, `controls_from_omega_squared`
+    (and quadfmu.reference.controls for '+') of the result gives U back.
     """
     P = vehicle(params)
     omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
-    omega_sq = omega_squared_from_controls(U, P)
+    omega_sq = omega_squared_from_controls(U, P, layout=layout)
     return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
 
 
-def omega_squared_from_controls(U, params="paper") -> np.ndarray:
-    """The squared rotor speeds ω1²..ω4² (rad²/s²) of `rpm_from_controls`, before the clip."""
+def omega_squared_from_controls(U, params="paper", *, layout: str = "+") -> np.ndarray:
+    """The squared rotor speeds ω1²..ω4² (rad²/s²) of `rpm_from_controls`, before the clip.
+
+    Layout '+' solves eqs. (16), (18)-(20). Layout 'X' solves the FMU's X-frame mixer,
+    U2 = a·(ω1² + ω4² − ω2² − ω3²), U3 = a·(ω3² + ω4² − ω1² − ω2²) with a = b·l/√2 (U1 and
+    U4 as in '+'); its four rows are orthogonal, so the inverse is their transpose::
+
+        ω1² = U1/(4b) + U2/(4a) − U3/(4a) − U4/(4d)
+        ω2² = U1/(4b) − U2/(4a) − U3/(4a) + U4/(4d)
+        ω3² = U1/(4b) − U2/(4a) + U3/(4a) − U4/(4d)
+        ω4² = U1/(4b) + U2/(4a) + U3/(4a) + U4/(4d)
+    """
     P = vehicle(params)
     U = np.asarray(U, dtype=float)
     b, bl, d = P.b, P.b * P.l, P.d
     U1, U2, U3, U4 = U[..., 0], U[..., 1], U[..., 2], U[..., 3]
+    if _check_layout(layout) == "X":
+        a4 = 4.0 * bl * X_ARM
+        return np.stack(
+            [
+                U1 / (4 * b) + U2 / a4 - U3 / a4 - U4 / (4 * d),
+                U1 / (4 * b) - U2 / a4 - U3 / a4 + U4 / (4 * d),
+                U1 / (4 * b) - U2 / a4 + U3 / a4 - U4 / (4 * d),
+                U1 / (4 * b) + U2 / a4 + U3 / a4 + U4 / (4 * d),
+            ],
+            axis=-1,
+        )
     return np.stack(
         [
             U1 / (4 * b) - U3 / (2 * bl) - U4 / (4 * d),
@@ -107,14 +153,34 @@ def omega_squared_from_controls(U, params="paper") -> np.ndarray:
     )
 
 
-def limit_yaw(U, params="paper", *, max_rpm: float | None = None) -> np.ndarray:
+def controls_from_omega_squared(omega_sq, params="paper", *, layout: str = "+") -> np.ndarray:
+    """U1..U4 of squared rotor speeds ω1²..ω4² (rad²/s²): the FMU's mixer (phys_mix in
+    fmu_src/quad_physics.h) for layout '+' (eqs. 16, 18-20) or 'X', the forward map that
+    `omega_squared_from_controls` inverts."""
+    P = vehicle(params)
+    w2 = np.asarray(omega_sq, dtype=float)
+    w1, w2_, w3, w4 = w2[..., 0], w2[..., 1], w2[..., 2], w2[..., 3]
+    U1 = P.b * (w1 + w2_ + w3 + w4)
+    U4 = P.d * (-w1 + w2_ - w3 + w4)
+    if _check_layout(layout) == "X":
+        arm = P.b * P.l * X_ARM
+        U2 = arm * ((w1 + w4) - (w2_ + w3))
+        U3 = arm * ((w3 + w4) - (w1 + w2_))
+    else:
+        U2 = P.b * P.l * (w4 - w2_)
+        U3 = P.b * P.l * (w3 - w1)
+    return np.stack([U1, U2, U3, U4], axis=-1)
+
+
+def limit_yaw(U, params="paper", *, max_rpm: float | None = None,
+              layout: str = "+") -> np.ndarray:
     """U with the yaw torque U4 cut back, if it must be, until every ω² of the mixer lies
     in [0, ω_max²]: yaw gives way first, so that thrust and the roll and pitch torques are
     kept. (U4 moves ω1², ω3² by −U4/(4d) and ω2², ω4² by +U4/(4d); with U1..U3 alone out of
     range, U4 becomes 0 and the mixer's clip does the rest.)"""
     P = vehicle(params)
     U = np.array(U, dtype=float)
-    base = omega_squared_from_controls((*U[:3], 0.0), P)
+    base = omega_squared_from_controls((*U[:3], 0.0), P, layout=layout)
     top = (_max_rpm(P, max_rpm) / RPM_PER_RAD_S) ** 2
     sign = np.array([-1.0, 1.0, -1.0, 1.0])  # how U4/(4d) moves each ω²
     # 0 <= base + sign·y <= top for y = U4/(4d)

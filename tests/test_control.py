@@ -20,8 +20,11 @@ from quadfmu.control import (
     CascadedPID,
     Setpoint,
     closed_loop_reference,
+    controls_from_omega_squared,
+    layout_of,
     limit_yaw,
     measured_state,
+    omega_squared_from_controls,
     rpm_from_controls,
 )
 from quadfmu.errors import OptionError
@@ -82,6 +85,59 @@ def test_mixer_inverse_reproduces_the_controls():
     np.testing.assert_allclose(back, rpm, rtol=1e-10)
     again = np.stack(reference.controls(reference.omega_from_rpm(back), PAPER), axis=-1)
     np.testing.assert_allclose(again, U, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("layout", ["+", "X"])
+def test_mixer_of_each_layout_and_its_inverse_undo_each_other(layout):
+    rng = np.random.default_rng(11)
+    omega_sq = (rng.uniform(500.0, 5000.0, (200, 4)) * math.pi / 30) ** 2
+    U = controls_from_omega_squared(omega_sq, PAPER, layout=layout)
+    back = omega_squared_from_controls(U, PAPER, layout=layout)
+    # Sums and differences of four terms of ~1e5 rad²/s²: rounding of a few ulps of them.
+    np.testing.assert_allclose(back, omega_sq, rtol=1e-12)
+    U_rng = np.column_stack([rng.uniform(0.0, 20.0, 200), rng.uniform(-0.1, 0.1, (200, 3))])
+    np.testing.assert_allclose(
+        controls_from_omega_squared(omega_squared_from_controls(U_rng, PAPER, layout=layout),
+                                    PAPER, layout=layout), U_rng, rtol=1e-9, atol=1e-15)
+
+
+def test_x_layout_differs_from_plus_and_plus_is_the_papers_mixer():
+    omega_sq = (np.array([3765.0, 3758.0, 3761.0, 3756.0]) * math.pi / 30) ** 2
+    plus = controls_from_omega_squared(omega_sq, PAPER, layout="+")
+    np.testing.assert_allclose(
+        plus, reference.controls(np.sqrt(omega_sq), PAPER), rtol=1e-12, atol=1e-18)
+    x = controls_from_omega_squared(omega_sq, PAPER, layout="X")
+    # The same thrust and yaw torque, other roll and pitch torques.
+    assert x[0] == plus[0] and x[3] == plus[3]
+    assert abs(x[1] - plus[1]) > 1e-3 * abs(plus[1])
+    U = np.array([PAPER.m * PAPER.g, 0.02, 0.0, 0.0])  # a pure roll torque
+    # '+' rolls with rotors 2 and 4 alone; 'X' with all four, 1 and 4 against 2 and 3.
+    dp = omega_squared_from_controls(U, PAPER, layout="+") - PAPER.m * PAPER.g / (4 * PAPER.b)
+    dx = omega_squared_from_controls(U, PAPER, layout="X") - PAPER.m * PAPER.g / (4 * PAPER.b)
+    assert abs(dp[0]) < 1e-9 * abs(dp[1]) and dp[1] < 0 < dp[3]
+    assert dx[0] > 0 and dx[3] > 0 and dx[1] < 0 and dx[2] < 0
+
+
+def test_x_layout_inverse_gives_the_fmus_own_controls(fmu_path):
+    U = np.array([PAPER.m * PAPER.g * 1.01, 0.01, -0.008, 0.002])
+    rpm = rpm_from_controls(U, PAPER, layout="X", max_rpm=1e5)
+    result = quadfmu.simulate(tuple(float(n) for n in rpm), stop_time=0.01,
+                              parameters={"configuration": 2}, fmu=fmu_path)
+    got = np.array([result[n][-1] for n in ("U1", "U2", "U3", "U4")])
+    # The FMU's phys_mix of the speeds: U back to the rounding of sqrt, π/30 and the square.
+    np.testing.assert_allclose(got, U, rtol=1e-9)
+    plus = rpm_from_controls(U, PAPER, layout="+", max_rpm=1e5)
+    result = quadfmu.simulate(tuple(float(n) for n in plus), stop_time=0.01,
+                              parameters={"configuration": 2}, fmu=fmu_path)
+    assert abs(result["U2"][-1] - U[1]) > 1e-3  # the '+' inverse is wrong for 'X'
+
+
+def test_layout_names_the_bad_value():
+    assert layout_of(1) == "+" and layout_of(2) == "X"
+    with pytest.raises(OptionError, match="configuration must be 1 .* not 3"):
+        layout_of(3)
+    with pytest.raises(OptionError, match="layout must be '\\+' or 'X', not 'x'"):
+        omega_squared_from_controls([1.0, 0.0, 0.0, 0.0], PAPER, layout="x")
 
 
 def test_mixer_clips_rotor_speeds_to_zero_and_the_limit():

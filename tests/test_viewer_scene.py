@@ -291,6 +291,33 @@ def test_live_mixer_slider_sets_rotor_speeds_by_the_paper(server, fmu_path):
         flight.close()
 
 
+def test_live_mixer_sliders_fly_an_x_frame_through_its_own_mixer(server, fmu_path):
+    from quadfmu.control import controls_from_omega_squared
+
+    x_frame = {**PARAMS, "configuration": 2}
+    scene = QuadScene(server, parameters=x_frame)
+    flight = LiveFlight(server, scene, parameters=x_frame, fmu_path=fmu_path)
+    try:
+        assert not any(slider.disabled for slider in flight.u_sliders)
+        # Uneven speeds (a roll, a pitch and a yaw torque at once) through the X frame's
+        # mixer: the U a user would set for them.
+        rpm = np.array([3790.0, 3745.0, 3770.0, 3752.0])
+        omega_sq = reference.omega_from_rpm(rpm) ** 2
+        U = controls_from_omega_squared(omega_sq, PARAMS, layout="X")
+        for slider, u in zip(flight.u_sliders, U, strict=True):
+            slider.value = float(u)
+        # The sliders' steps round U (1e-3 N, 1e-5 and 1e-6 N·m): 0.1 rpm.
+        np.testing.assert_allclose(flight.rpm, rpm, atol=0.1)
+        flight.step_once()
+        flight.draw()
+        # The FMU's own U1..U4 of those speeds, flown in its X frame, are what was asked.
+        flown = flight.history()
+        np.testing.assert_allclose([flown[n][-1] for n in ("U1", "U2", "U3", "U4")], U,
+                                   rtol=1e-3, atol=2e-6)
+    finally:
+        flight.close()
+
+
 def test_live_flight_steps_in_real_time_and_pauses(server, fmu_path):
     scene = QuadScene(server, parameters=PARAMS)
     flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)

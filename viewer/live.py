@@ -5,9 +5,10 @@ communication step h at wall-clock pace (times `speed`). Time is t_k = k·h, nev
 accumulated. The GUI's "mode" chooses who sets the rotor speeds:
 
 - open loop: the user, with the n1..n4 sliders or the U1..U4 mixer, which turns controls
-  into rotor speeds by the paper's equations solved for ω² (quadfmu.control's, the one the
-  controllers use), so a user can set a pure roll, pitch or yaw torque and watch the
-  paper's four basic movements; the U sliders then show the FMU's own U1..U4;
+  into rotor speeds by the FMU's mixer solved for ω² (quadfmu.control's, the one the
+  controllers use: the paper's eqs. for the '+' frame, its own for the 'X' frame), so a
+  user can set a pure roll, pitch or yaw torque and watch the paper's four basic
+  movements; the U sliders then show the FMU's own U1..U4;
 - closed loop: a controller of quadfmu.control (LQR or cascaded PID), called at every
   t_k with the FMU's outputs there, flying to the position X, Y, Z and yaw ψ the setpoint
   sliders give (viewer.closed_loop: the setpoint moves toward them at a bounded speed,
@@ -35,7 +36,7 @@ import numpy as np
 import viser
 
 import quadfmu
-from quadfmu.control import Setpoint, omega_squared_from_controls
+from quadfmu.control import Setpoint, layout_of, omega_squared_from_controls
 from quadfmu.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
 from quadfmu.paper import CASES
 from quadfmu.stepper import Stepper
@@ -141,9 +142,9 @@ class LiveFlight:
         self.stepper = Stepper(step=step, rpm=self._initial_rpm, parameters=self.parameters,
                                fmu=fmu_path)
         self._u_from_fmu_after: int | None = None  # the U sliders show the FMU's U after k
-        # The U1..U4 mixer solves the paper's '+' frame (quadfmu.control); an 'X' frame
-        # flies from the rotor sliders only.
-        self.x_frame = int(self.stepper.parameters["configuration"]) == 2
+        # The U1..U4 sliders go through quadfmu.control's inverse of the FMU's mixer, '+'
+        # (the paper's) or 'X' as the vehicle is built.
+        self.layout = layout_of(int(self.stepper.parameters["configuration"]))
         self.loop = ClosedLoop(self.parameters, step=self.stepper.step)
         self._mode = OPEN_LOOP
         self._lock = threading.RLock()
@@ -261,7 +262,7 @@ class LiveFlight:
         for slider in self.rpm_sliders:
             slider.disabled = closed
         for slider in self.u_sliders:
-            slider.disabled = closed or self.x_frame
+            slider.disabled = closed
         for button in (self.case_buttons, self.hover_button):
             button.visible = not closed
         for slider in self.setpoint_sliders.values():
@@ -269,9 +270,7 @@ class LiveFlight:
         with self._quietly():
             self.mode_dropdown.value = self._mode
             self.controller_dropdown.value = self.loop.name
-        if self.x_frame:
-            self.mixer_note.content = "The mixer solves the '+' frame; this vehicle is 'X'."
-        elif closed:
+        if closed:
             self.mixer_note.content = "Closed loop: the controller's commands."
         else:
             self.mixer_note.content = ""
@@ -294,7 +293,7 @@ class LiveFlight:
         if not self._from_user() or self._mode != OPEN_LOOP:
             return
         omega_sq = omega_squared_from_controls([float(s.value) for s in self.u_sliders],
-                                               self.vehicle)
+                                               self.vehicle, layout=self.layout)
         if np.all(omega_sq >= 0):
             self.mixer_note.content = ""
         else:
