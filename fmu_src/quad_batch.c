@@ -59,7 +59,7 @@ static void step_scalar(const QuadLaneInputs *in, QuadFormulation form, QuadFeat
         long why;
         if (stop[l] != QUAD_STOP_NONE) continue;
         quad_lane_load(in, x, l, f, &v);
-        phys_substeps(&v.p, form, f, &v.c, v.x, n, h);
+        phys_substeps(&v.p, &v.inv, form, f, &v.c, v.x, n, h);
         why = quad_lane_stop_reason(limits, v.x);
         if (why != QUAD_STOP_NOT_FINITE) quad_lane_put(x, l, v.x);
         stop[l] = why;
@@ -259,10 +259,8 @@ static void fly_block(const Batch *B, Block *b)
         const double omega_B[3] = {iv[QPOSE_p], iv[QPOSE_q], iv[QPOSE_r]};
         QuadEuler eta;
         double xl[QUAD_NX];
-        int j;
         params_from_row(B->params + (long)QUAD_NUM_PARAMS * v, &b->par[l]);
-        for (j = 0; j < QUAD_NUM_PARAMS; ++j)
-            b->in.par[j][l] = B->params[(long)QUAD_NUM_PARAMS * v + j];
+        quad_lane_set_params(&b->in, l, B->params + (long)QUAD_NUM_PARAMS * v, &b->par[l]);
         eta.phi = iv[QPOSE_phi]; eta.theta = iv[QPOSE_theta]; eta.psi = iv[QPOSE_psi];
         controls_of_row(&b->par[l], B->inputs + (long)QUAD_NIN * B->n_rows * v, &b->c[l]);
         quad_lane_set_controls(&b->in, l, &b->c[l]);

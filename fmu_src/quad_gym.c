@@ -215,7 +215,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
     for (j = 0; j < e->n_blocks; ++j) {
         GymBlock *b = &e->block[j];
         for (l = 0; l < QUAD_LANES; ++l) {
-            for (i = 0; i < QUAD_NUM_PARAMS; ++i) b->in.par[i][l] = params[i];
+            quad_lane_set_params(&b->in, l, params, &e->par);
             b->rng[l] = (uint64_t)(j * QUAD_LANES + l);
             reset_lane(e, b, l);
         }

@@ -25,7 +25,7 @@ PHYS_INLINE void lanes_rk4(const QuadLaneInputs *restrict in, QuadFormulation fo
     for (l = 0; l < QUAD_LANES; ++l) {
         QuadLane v;
         quad_lane_load(in, x, l, f, &v);
-        phys_rk4_step(&v.p, form, f, &v.c, v.x, h);
+        phys_rk4_step(&v.p, &v.inv, form, f, &v.c, v.x, h);
         quad_lane_put(x, l, v.x);
     }
 }

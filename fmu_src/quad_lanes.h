@@ -44,8 +44,22 @@ enum {
 typedef char quad_control_fields_complete[
     sizeof(QuadControls) <= QUAD_NCTL * sizeof(double) + sizeof(double) ? 1 : -1];
 
+/* The fields of QuadInverses. */
+#define QUAD_INVERSE_FIELDS(X) X(m) X(Ixx) X(Iyy) X(Izz) X(tau_rotor)
+
+enum {
+#define QI_ENUM(name) QI_##name,
+    QUAD_INVERSE_FIELDS(QI_ENUM)
+#undef QI_ENUM
+    QUAD_NINV
+};
+
+typedef char quad_inverse_fields_complete[
+    sizeof(QuadInverses) == QUAD_NINV * sizeof(double) ? 1 : -1];
+
 typedef struct {
     double par[QUAD_NUM_PARAMS][QUAD_LANES]; /* parameter rows (quad_parameters.h order) */
+    double inv[QUAD_NINV][QUAD_LANES];       /* their reciprocals (phys_inverses) */
     double ctl[QUAD_NCTL][QUAD_LANES];       /* controls held over the step */
 } QuadLaneInputs;
 
@@ -58,6 +72,27 @@ PHYS_INLINE void quad_lane_params(const QuadLaneInputs *in, int l, QuadParams *p
     QUAD_PARAMS_FIELDS(FROM_REAL, FROM_INTEGER)
 #undef FROM_REAL
 #undef FROM_INTEGER
+}
+
+PHYS_INLINE void quad_lane_inverses(const QuadLaneInputs *in, int l, QuadInverses *inv)
+{
+#define FROM_INV(name) inv->name = in->inv[QI_##name][l];
+    QUAD_INVERSE_FIELDS(FROM_INV)
+#undef FROM_INV
+}
+
+/* Sets lane l's parameters: the row (quad_parameters.h order) and par, the same values as a
+ * QuadParams, whose reciprocals the lane's derivative uses. */
+PHYS_INLINE void quad_lane_set_params(QuadLaneInputs *in, int l, const double *row,
+                                      const QuadParams *par)
+{
+    QuadInverses inv;
+    int k;
+    for (k = 0; k < QUAD_NUM_PARAMS; ++k) in->par[k][l] = row[k];
+    phys_inverses(par, &inv);
+#define TO_INV(name) in->inv[QI_##name][l] = inv.name;
+    QUAD_INVERSE_FIELDS(TO_INV)
+#undef TO_INV
 }
 
 PHYS_INLINE void quad_lane_controls(const QuadLaneInputs *in, int l, QuadFeatures f,
@@ -93,6 +128,7 @@ PHYS_INLINE void quad_lane_put(QuadLaneState x, int l, const double xl[QUAD_NX])
 /* One lane as the scalar core takes it: its parameters, controls and state. */
 typedef struct {
     QuadParams p;
+    QuadInverses inv;
     QuadControls c;
     double x[QUAD_NX];
 } QuadLane;
@@ -101,6 +137,7 @@ PHYS_INLINE void quad_lane_load(const QuadLaneInputs *in, QuadLaneState x, int l
                                 QuadFeatures f, QuadLane *lane)
 {
     quad_lane_params(in, l, &lane->p);
+    quad_lane_inverses(in, l, &lane->inv);
     quad_lane_controls(in, l, f, &lane->c);
     quad_lane_get(x, l, lane->x);
 }

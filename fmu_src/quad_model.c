@@ -33,7 +33,9 @@ void quad_rotation_matrix(const double quat[4], double R[9])
 void quad_derivatives(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                       const double x[QUAD_NX], double dx[QUAD_NX])
 {
-    phys_derivatives(par, form, phys_features(par, u), u, x, dx);
+    QuadInverses inv;
+    phys_inverses(par, &inv);
+    phys_derivatives(par, &inv, form, phys_features(par, u), u, x, dx);
 }
 
 void quad_normalise_state(double x[QUAD_NX])
@@ -51,7 +53,9 @@ void quad_derivatives_any_norm(const QuadParams *par, QuadFormulation form,
 void quad_rk4_step(const QuadParams *par, QuadFormulation form, const QuadControls *u,
                    double x[QUAD_NX], double h)
 {
-    phys_rk4_step(par, form, phys_features(par, u), u, x, h);
+    QuadInverses inv;
+    phys_inverses(par, &inv);
+    phys_rk4_step(par, &inv, form, phys_features(par, u), u, x, h);
 }
 
 long quad_substep_count(double H, double h_max)
@@ -68,7 +72,9 @@ void quad_substep(const QuadParams *par, QuadFormulation form, const QuadControl
                   double x[QUAD_NX], double h)
 {
     const QuadFeatures f = phys_features(par, u);
-    phys_rk4_step(par, form, f, u, x, h);
+    QuadInverses inv;
+    phys_inverses(par, &inv);
+    phys_rk4_step(par, &inv, form, f, u, x, h);
     if (f.ground) phys_ground_contact(par, form, f, u, x);
 }
 

@@ -77,6 +77,24 @@ PHYS_INLINE QuadFeatures phys_features(const QuadParams *par, const QuadControls
     return f;
 }
 
+/* The reciprocals the derivative multiplies by, computed once per vehicle (a division costs
+ * several multiplications, and the derivative is evaluated four times a sub-step). The one
+ * vehicle's functions (quad_model.c) and the lane blocks (quad_lanes.h) both take them from
+ * phys_inverses, so both multiply by the same values. */
+typedef struct {
+    double m, Ixx, Iyy, Izz; /* 1/m [1/kg], 1/Ixx ... [1/(kg m^2)] */
+    double tau_rotor;        /* 1/tau_rotor [1/s]; 0 without a lag */
+} QuadInverses;
+
+PHYS_INLINE void phys_inverses(const QuadParams *par, QuadInverses *inv)
+{
+    inv->m = 1.0 / par->m;
+    inv->Ixx = 1.0 / par->Ixx;
+    inv->Iyy = 1.0 / par->Iyy;
+    inv->Izz = 1.0 / par->Izz;
+    inv->tau_rotor = par->tau_rotor > 0.0 ? 1.0 / par->tau_rotor : 0.0;
+}
+
 PHYS_INLINE double phys_rad_per_s(double n_rpm)
 {
     return n_rpm * (QUAD_PI / 30.0);
@@ -348,8 +366,8 @@ PHYS_INLINE void phys_rotation(const double *quat, double R[9])
 }
 
 /* The time derivative of the state vector, see quad_derivatives in quad_model.h. */
-PHYS_INLINE void phys_derivatives(const QuadParams *par, QuadFormulation form,
-                                  QuadFeatures f, const QuadControls *u,
+PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv,
+                                  QuadFormulation form, QuadFeatures f, const QuadControls *u,
                                   const double x[QUAD_NX], double dx[QUAD_NX])
 {
     const double p = x[QUAD_P], q = x[QUAD_Q], r = x[QUAD_R];
@@ -370,7 +388,7 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, QuadFormulation form,
     } else {
         dx[QUAD_SOC] = 0.0;
     }
-    a_thrust = u->U1 / par->m;
+    a_thrust = u->U1 * inv->m;
     if (f.ground_effect) a_thrust *= phys_ground_effect(par, x[QUAD_Z]);
 
     phys_rotation(&x[QUAD_QW], R);
@@ -406,7 +424,7 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, QuadFormulation form,
         const double speed = sqrt(v_rel[0] * v_rel[0] + v_rel[1] * v_rel[1] +
                                   v_rel[2] * v_rel[2]);
         const double c = par->drag_lin + par->drag_quad * speed;
-        for (i = 0; i < 3; ++i) F[i] = (u->F_E[i] - c * v_rel[i]) / par->m;
+        for (i = 0; i < 3; ++i) F[i] = (u->F_E[i] - c * v_rel[i]) * inv->m;
         if (form == QUAD_HYBRID_FRAME) {
             for (i = 0; i < 3; ++i) dx[QUAD_V1 + i] += F[i];
         } else {
@@ -419,20 +437,20 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, QuadFormulation form,
      * of eq. (14), -omega_B x h e_z = [-q h, p h, 0] with h of phys_rotor_momentum,
      * + [U2 U3 U4]. */
     h = phys_rotor_momentum(par, f, u->Omega);
-    dx[QUAD_P] = ((par->Iyy - par->Izz) * q * r - q * h + u->U2) / par->Ixx;
-    dx[QUAD_Q] = ((par->Izz - par->Ixx) * p * r + p * h + u->U3) / par->Iyy;
-    dx[QUAD_R] = ((par->Ixx - par->Iyy) * p * q + u->U4) / par->Izz;
+    dx[QUAD_P] = ((par->Iyy - par->Izz) * q * r - q * h + u->U2) * inv->Ixx;
+    dx[QUAD_Q] = ((par->Izz - par->Ixx) * p * r + p * h + u->U3) * inv->Iyy;
+    dx[QUAD_R] = ((par->Ixx - par->Iyy) * p * q + u->U4) * inv->Izz;
     if (f.motors) {
         /* The motors' reaction to spinning their rotors up, -J_tp sum s_k w_dot_k about Z_B
          * with eq. (20)'s spins s = (+1, -1, +1, -1): with it the yaw torque is the sum of
          * the motors' reactions, U4 only in steady state. */
-        dx[QUAD_R] -= par->Jtp * (w_dot[0] - w_dot[1] + w_dot[2] - w_dot[3]) / par->Izz;
+        dx[QUAD_R] -= par->Jtp * (w_dot[0] - w_dot[1] + w_dot[2] - w_dot[3]) * inv->Izz;
     }
     if (f.rot_dragged || f.disturbed) {
         /* Beyond the paper: rotational drag and an external torque, B-frame. */
-        dx[QUAD_P] += (u->M_B[0] - par->drag_rot * p) / par->Ixx;
-        dx[QUAD_Q] += (u->M_B[1] - par->drag_rot * q) / par->Iyy;
-        dx[QUAD_R] += (u->M_B[2] - par->drag_rot * r) / par->Izz;
+        dx[QUAD_P] += (u->M_B[0] - par->drag_rot * p) * inv->Ixx;
+        dx[QUAD_Q] += (u->M_B[1] - par->drag_rot * q) * inv->Iyy;
+        dx[QUAD_R] += (u->M_B[2] - par->drag_rot * r) * inv->Izz;
     }
 
     /* Attitude kinematics, the quaternion form of eta_dot = T omega_B (eq. 8):
@@ -448,7 +466,7 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, QuadFormulation form,
         if (f.motors)
             dx[QUAD_N1 + i] = w_dot[i] * (30.0 / QUAD_PI);
         else
-            dx[QUAD_N1 + i] = f.lagging ? (u->n_cmd[i] - x[QUAD_N1 + i]) / par->tau_rotor : 0.0;
+            dx[QUAD_N1 + i] = f.lagging ? (u->n_cmd[i] - x[QUAD_N1 + i]) * inv->tau_rotor : 0.0;
     }
 }
 
@@ -456,8 +474,9 @@ PHYS_INLINE void phys_normalise_quaternion(double x[QUAD_NX])
 {
     const double n = sqrt(x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
                           x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ]);
+    const double s = 1.0 / n; /* one division, not four */
     int i;
-    for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] /= n;
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] *= s;
 }
 
 /* See quad_derivatives_any_norm in quad_model.h. */
@@ -468,33 +487,47 @@ PHYS_INLINE void phys_derivatives_any_norm(const QuadParams *par, QuadFormulatio
     const double n2 = x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
                       x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ];
     const double n = sqrt(n2);
+    QuadInverses inv;
     double xs[QUAD_NX];
     int i;
     for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i];
     for (i = QUAD_QW; i <= QUAD_QZ; ++i) xs[i] = x[i] / n;
-    phys_derivatives(par, form, phys_features(par, u), u, xs, dx);
+    phys_inverses(par, &inv);
+    phys_derivatives(par, &inv, form, phys_features(par, u), u, xs, dx);
     /* The quaternion rows are linear in q: scale those of q/|q| back to q, and add the term
      * that restores |q| = 1. */
     for (i = QUAD_QW; i <= QUAD_QZ; ++i)
         dx[i] = n * dx[i] + QUAD_NORM_GAIN * (1.0 - n2) * x[i];
 }
 
+/* The states RK4 integrates: rows [0, n) of the state vector. The rotor speeds are states
+ * only with a lag or motors, the state of charge only with motors; the other rows have a zero
+ * derivative, and adding h times zero would leave them as they are (but for the sign of a
+ * zero), so they are not carried through the stages. */
+PHYS_INLINE int phys_integrated_states(QuadFeatures f)
+{
+    return f.motors ? QUAD_NX : f.lagging ? QUAD_SOC : QUAD_N1;
+}
+
 /* One classical RK4 step of size h, in place; renormalises the quaternion afterwards. */
-PHYS_INLINE void phys_rk4_step(const QuadParams *par, QuadFormulation form, QuadFeatures f,
-                               const QuadControls *u, double x[QUAD_NX], double h)
+PHYS_INLINE void phys_rk4_step(const QuadParams *par, const QuadInverses *inv,
+                               QuadFormulation form, QuadFeatures f, const QuadControls *u,
+                               double x[QUAD_NX], double h)
 {
     double k1[QUAD_NX], k2[QUAD_NX], k3[QUAD_NX], k4[QUAD_NX], xs[QUAD_NX];
     const double h2 = 0.5 * h, h6 = h / 6.0;
+    const int nx = phys_integrated_states(f);
     int i;
 
-    phys_derivatives(par, form, f, u, x, k1);
-    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h2 * k1[i];
-    phys_derivatives(par, form, f, u, xs, k2);
-    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h2 * k2[i];
-    phys_derivatives(par, form, f, u, xs, k3);
-    for (i = 0; i < QUAD_NX; ++i) xs[i] = x[i] + h * k3[i];
-    phys_derivatives(par, form, f, u, xs, k4);
-    for (i = 0; i < QUAD_NX; ++i) x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+    for (i = nx; i < QUAD_NX; ++i) xs[i] = x[i];
+    phys_derivatives(par, inv, form, f, u, x, k1);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + h2 * k1[i];
+    phys_derivatives(par, inv, form, f, u, xs, k2);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + h2 * k2[i];
+    phys_derivatives(par, inv, form, f, u, xs, k3);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + h * k3[i];
+    phys_derivatives(par, inv, form, f, u, xs, k4);
+    for (i = 0; i < nx; ++i) x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 
     /* RK4 does not keep |q| = 1; the drift per step is O(h^5), removed at once. */
     phys_normalise_quaternion(x);
@@ -585,13 +618,14 @@ PHYS_INLINE void phys_after_substep(const QuadParams *par, QuadFormulation form,
 }
 
 /* n sub-steps of h. */
-PHYS_INLINE void phys_substeps(const QuadParams *par, QuadFormulation form, QuadFeatures f,
-                               const QuadControls *u, double x[QUAD_NX], long n, double h)
+PHYS_INLINE void phys_substeps(const QuadParams *par, const QuadInverses *inv,
+                               QuadFormulation form, QuadFeatures f, const QuadControls *u,
+                               double x[QUAD_NX], long n, double h)
 {
     long k;
     phys_set_rotors(f, u, x);
     for (k = 0; k < n; ++k) {
-        phys_rk4_step(par, form, f, u, x, h);
+        phys_rk4_step(par, inv, form, f, u, x, h);
         phys_after_substep(par, form, f, u, x);
     }
 }
@@ -602,7 +636,9 @@ PHYS_INLINE void phys_integrate(const QuadParams *par, QuadFormulation form,
                                 double h_max)
 {
     const long n = phys_substep_count(H, h_max);
-    phys_substeps(par, form, phys_features(par, u), u, x, n, H / (double)n);
+    QuadInverses inv;
+    phys_inverses(par, &inv);
+    phys_substeps(par, &inv, form, phys_features(par, u), u, x, n, H / (double)n);
 }
 
 PHYS_INLINE void phys_quat_from_euler(const QuadEuler *eta, double quat[4])

@@ -50,8 +50,8 @@ class Mutant:
 
 MUTANTS = [
     Mutant("gyroscopic term's sign flipped", "quad_physics.h", (
-        ("- q * h + u->U2) / par->Ixx;", "+ q * h + u->U2) / par->Ixx;"),
-        ("+ p * h + u->U3) / par->Iyy;", "- p * h + u->U3) / par->Iyy;"),
+        ("- q * h + u->U2) * inv->Ixx;", "+ q * h + u->U2) * inv->Ixx;"),
+        ("+ p * h + u->U3) * inv->Iyy;", "- p * h + u->U3) * inv->Iyy;"),
     )),
     Mutant("RK4 weights 1, 3, 3, 1", "quad_physics.h", (
         ("h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])",
@@ -70,8 +70,8 @@ MUTANTS = [
         ("- par->g * R[8] + a_thrust;", "+ par->g * R[8] + a_thrust;"),
     )),
     Mutant("quaternion normalisation leaves qz out", "quad_physics.h", (
-        ("for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] /= n;",
-         "for (i = QUAD_QW; i < QUAD_QZ; ++i) x[i] /= n;"),
+        ("for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] *= s;",
+         "for (i = QUAD_QW; i < QUAD_QZ; ++i) x[i] *= s;"),
     )),
     Mutant("one sub-step too many", "quad_physics.h", (
         ("return n < 1 ? 1 : n;", "return n < 1 ? 1 : n + 1;"),
