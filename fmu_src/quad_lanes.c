@@ -96,23 +96,23 @@ void LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulati
                                 double (*restrict trial)[QUAD_LANES],
                                 long *restrict stop)
 {
-    long keep[QUAD_LANES];
+    double code[QUAD_LANES];
     int k, l;
     for (k = 0; k < QUAD_NX; ++k) /* a loop, not memcpy: vector moves, not rep movs */
         for (l = 0; l < QUAD_LANES; ++l) trial[k][l] = x[k][l];
-    integrate(in, form, f, n, h, trial);
+    integrate(in, form, f, n, h, x);
     for (l = 0; l < QUAD_LANES; ++l) {
         double xl[QUAD_NX];
-        const long flying = stop[l] == QUAD_STOP_NONE;
-        long why;
-        quad_lane_get(trial, l, xl);
-        why = quad_lane_stop_reason(limits, xl);
-        keep[l] = flying & (why != QUAD_STOP_NOT_FINITE);
-        stop[l] += flying * why;
+        quad_lane_get(x, l, xl);
+        code[l] = quad_lane_stop_code(limits, xl);
     }
-    for (k = 0; k < QUAD_NX; ++k)
-        for (l = 0; l < QUAD_LANES; ++l) {
-            const double kept = x[k][l], stepped = trial[k][l];
-            x[k][l] = keep[l] ? stepped : kept;
-        }
+    /* Lanes that stopped before, or whose step is not finite, keep the state they had: the
+     * rare case, lane by lane. */
+    for (l = 0; l < QUAD_LANES; ++l) {
+        long why = (long)code[l];
+        if (stop[l] == QUAD_STOP_NONE) stop[l] = why;
+        else why = QUAD_STOP_NOT_FINITE; /* not to be advanced */
+        if (why == QUAD_STOP_NOT_FINITE)
+            for (k = 0; k < QUAD_NX; ++k) x[k][l] = trial[k][l];
+    }
 }

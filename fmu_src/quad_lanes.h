@@ -152,27 +152,39 @@ typedef struct {
 enum { QUAD_STOP_NONE = 0, QUAD_STOP_NOT_FINITE = 1, QUAD_STOP_TILT = 2, QUAD_STOP_BOX = 3,
        QUAD_STOP_UNUSED = 4 /* a lane with no vehicle */ };
 
-/* Why a lane's state may not go on, in arithmetic rather than branches so that a loop over
- * lanes vectorises. */
-PHYS_INLINE long quad_lane_stop_reason(const QuadLaneLimits *lim, const double xl[QUAD_NX])
+/* Why a lane's state may not go on (QUAD_STOP_*), as a double and in selects of doubles rather
+ * than branches, so that a loop over lanes vectorises. A value times zero is zero if it is
+ * finite and NaN if not, and NaN stays NaN through the sum: one multiply and one add a state,
+ * not a branch. */
+PHYS_INLINE double quad_lane_stop_code(const QuadLaneLimits *lim, const double xl[QUAD_NX])
 {
-    double R[9];
-    long bad = 0, outside = 0, tilted;
+    double R[9], zero = 0.0, outside = 0.0, tilted, bad;
     int k;
-    for (k = 0; k < QUAD_NX; ++k) bad |= !(fabs(xl[k]) <= DBL_MAX); /* NaN compares false */
+    for (k = 0; k < QUAD_NX; ++k) zero += xl[k] * 0.0;
     phys_rotation(&xl[QUAD_QW], R);
-    tilted = R[8] < lim->cos_tilt;
-    for (k = 0; k < 3; ++k)
-        outside |= (xl[QUAD_X + k] < lim->low[k]) | (xl[QUAD_X + k] > lim->high[k]);
-    return bad * QUAD_STOP_NOT_FINITE +
-           (1 - bad) * (tilted * QUAD_STOP_TILT + (1 - tilted) * outside * QUAD_STOP_BOX);
+    /* Every comparison made whatever the others give: one that is skipped on some lanes would
+     * be a branch. */
+    for (k = 0; k < 3; ++k) {
+        outside = xl[QUAD_X + k] < lim->low[k] ? 1.0 : outside;
+        outside = xl[QUAD_X + k] > lim->high[k] ? 1.0 : outside;
+    }
+    tilted = R[8] < lim->cos_tilt ? 1.0 : 0.0;
+    bad = zero == 0.0 ? 0.0 : 1.0;
+    return bad > 0.0 ? (double)QUAD_STOP_NOT_FINITE
+           : tilted > 0.0 ? (double)QUAD_STOP_TILT : outside * QUAD_STOP_BOX;
 }
 
-/* One communication step of every lane still flying (stop[l] == 0): n RK4 sub-steps of h from
- * x, exactly as phys_integrate steps one vehicle whose features are f, in `trial`; then each
- * lane's trial state is committed to x unless it is not finite, and a lane that ended beyond
- * the limits (or not finite) gets its reason in stop[l]. One function per instruction set the
- * build compiled (quad_lanes.c). */
+PHYS_INLINE long quad_lane_stop_reason(const QuadLaneLimits *lim, const double xl[QUAD_NX])
+{
+    return (long)quad_lane_stop_code(lim, xl);
+}
+
+/* One communication step of every lane still flying (stop[l] == 0): n RK4 sub-steps of h of
+ * x, exactly as phys_integrate steps one vehicle whose features are f; a lane that ended beyond
+ * the limits (or not finite) gets its reason in stop[l], and a lane that had stopped before or
+ * whose result is not finite gets its state back from `trial`, where the stepper keeps the
+ * state it started from. One function per instruction set the build compiled
+ * (quad_lanes.c). */
 typedef void QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
                              long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                              QuadLaneState trial, long stop[QUAD_LANES]);
