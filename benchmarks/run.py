@@ -87,19 +87,72 @@ def batch_throughput(n_vehicles: int, seconds: float, threads: int, repeats: int
 
 def side_by_side(runs: dict[str, object], repeats: int) -> dict[str, float]:
     """Shortest wall time of each run, the runs taking turns within every repeat, so that a
-    change in the machine's load falls on all of them alike."""
+    change in the machine's load falls on all of them alike. A run that returns a number
+    returns its own time (ProcessPair: the time inside its processes)."""
     best = dict.fromkeys(runs, math.inf)
     for _ in range(repeats):
         for name, fn in runs.items():
             t = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - t)
+            took = fn()
+            if not isinstance(took, float):
+                took = time.perf_counter() - t
+            best[name] = min(best[name], took)
     return best
 
 
+def _pair_worker(conn, barrier, kwargs) -> None:
+    """One of ProcessPair's processes: on each request, waits for the other at the barrier,
+    flies its vehicles on one thread, and sends back how long that took."""
+    from quadfmu.batch import run_batch as fly
+
+    fly(**{**kwargs, "stop_time": kwargs["step"]})  # the library loaded before any timing
+    conn.send(None)
+    while conn.recv():
+        barrier.wait()
+        t = time.perf_counter()
+        fly(**kwargs)
+        conn.send(time.perf_counter() - t)
+
+
+class ProcessPair:
+    """Two processes, each flying half of the vehicles on one thread, started together: the
+    most two threads could give on this machine. Independent processes share nothing but
+    the hardware (two vCPUs may be hyperthreads of one core, and share its vector units)."""
+
+    def __init__(self, halves: list[dict]):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork" if hasattr(os, "fork") else "spawn")
+        barrier = ctx.Barrier(len(halves))
+        self.conns, self.procs = [], []
+        for kwargs in halves:
+            ours, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_pair_worker, args=(theirs, barrier, kwargs), daemon=True)
+            proc.start()
+            self.conns.append(ours)
+            self.procs.append(proc)
+        for conn in self.conns:
+            conn.recv()
+
+    def __call__(self) -> float:
+        """The wall time of the slower process, from the moment both started."""
+        for conn in self.conns:
+            conn.send(True)
+        return max(conn.recv() for conn in self.conns)
+
+    def close(self) -> None:
+        for conn in self.conns:
+            conn.send(False)
+        for proc in self.procs:
+            proc.join(timeout=10)
+
+
 def lane_rows(row, quick: bool) -> None:
-    """The scalar path, the baseline lanes and the widest lanes on one thread, and the widest on
-    every core, side by side; then the vector env against the raw core in the same run."""
+    """The scalar path, the baseline lanes and the widest lanes on one thread, in the body frame
+    (eq. 24, run_batch's default) and the hybrid frame (eq. 27, the issue's prototype), the
+    widest on two threads and two processes of one thread each started together (what two
+    threads could give here), side by side; then the vector env against the raw core in the
+    same run."""
     from quadfmu.batch import available_isas
 
     isas = [name for name, runs in available_isas() if runs]
@@ -108,29 +161,46 @@ def lane_rows(row, quick: bool) -> None:
     rng = np.random.default_rng(0)
     rpm = 3760 + rng.uniform(-5, 5, size=(n_veh, 4))
 
-    def fly(isa, threads=1):
-        return lambda: run_batch(rpm=rpm, stop_time=seconds, step=1e-3, record_every=0,
-                                 threads=threads, isa=isa)
+    def kwargs(isa, formulation=1, part=slice(None)):
+        return dict(rpm=rpm[part], stop_time=seconds, step=1e-3, record_every=0, isa=isa,
+                    formulation=formulation)
+
+    def fly(isa, threads=1, formulation=1):
+        return lambda: run_batch(**kwargs(isa, formulation), threads=threads)
 
     runs = {"scalar": fly("scalar"), "baseline": fly("baseline"), widest: fly(widest),
-            "two": fly(widest, threads=2)}
-    best = side_by_side(runs, repeats)
+            "baseline hybrid": fly("baseline", formulation=2),
+            f"{widest} hybrid": fly(widest, formulation=2), "two": fly(widest, threads=2)}
+    pair = ProcessPair([kwargs(widest, part=slice(0, n_veh // 2)),
+                        kwargs(widest, part=slice(n_veh // 2, None))])
+    try:
+        runs["processes"] = pair
+        best = side_by_side(runs, repeats)
+    finally:
+        pair.close()
     steps = n_veh * round(seconds / 1e-3)
     rate = {k: steps / v for k, v in best.items()}
     row(f"batch paths ran: widest here {isas[-1]}", "", f"compiled: {', '.join(isas)}")
     row(f"batch scalar path: {n_veh} vehicles x {seconds:g} s at 1 ms, 1 thread",
         f"{rate['scalar'] / 1e6:.1f} M veh-steps/s", "one vehicle at a time (before lanes)")
-    ok = "met" if rate["baseline"] >= TARGETS["lanes_baseline"] else "NOT MET"
-    row("batch lanes, baseline x86-64 (SSE2), 1 thread",
-        f"{rate['baseline'] / 1e6:.1f} M veh-steps/s",
-        f"{rate['baseline'] / rate['scalar']:.1f}x scalar; target >= 30 M quiet: {ok}")
-    ok = "met" if rate[widest] >= TARGETS["lanes_widest"] else "NOT MET"
-    row(f"batch lanes, {widest}, 1 thread", f"{rate[widest] / 1e6:.1f} M veh-steps/s",
-        f"{rate[widest] / rate['scalar']:.1f}x scalar; target >= 45 M quiet: {ok}")
+    for frame, suffix in (("body frame", ""), ("hybrid frame", " hybrid")):
+        base, wide = rate["baseline" + suffix], rate[widest + suffix]
+        ok = "met" if base >= TARGETS["lanes_baseline"] else "NOT MET"
+        row(f"batch lanes, baseline x86-64 (SSE2), 1 thread, {frame}",
+            f"{base / 1e6:.1f} M veh-steps/s",
+            f"{base / rate['scalar']:.1f}x scalar; target >= 30 M quiet: {ok}")
+        ok = "met" if wide >= TARGETS["lanes_widest"] else "NOT MET"
+        row(f"batch lanes, {widest}, 1 thread, {frame}", f"{wide / 1e6:.1f} M veh-steps/s",
+            f"{wide / rate['scalar']:.1f}x scalar; target >= 45 M quiet: {ok}")
+    ceiling = rate["processes"] / rate[widest]
+    row(f"two processes of 1 thread, {widest}, started together, each half the vehicles",
+        f"{rate['processes'] / 1e6:.1f} M veh-steps/s",
+        f"{ceiling:.2f}x one thread: what two threads could give here")
     ratio = rate["two"] / rate[widest]
     ok = "met" if ratio >= TARGETS["lanes_two_threads_ratio"] else "NOT MET"
-    row(f"batch lanes, {widest}, 2 threads", f"{rate['two'] / 1e6:.1f} M veh-steps/s",
-        f"{ratio:.2f}x one thread; target >= 1.8x quiet: {ok}")
+    row(f"batch lanes, {widest}, 2 threads, body frame", f"{rate['two'] / 1e6:.1f} M veh-steps/s",
+        f"{ratio:.2f}x one thread, {ratio / ceiling:.2f} of two processes'; "
+        f"target >= 1.8x quiet: {ok}")
     vector_env_row(row, quick, widest)
 
 
