@@ -93,8 +93,11 @@ LANE_ISAS_X86 = {"baseline": ("x86-64", "x86_64"), "avx2": ("x86-64-v3", "x86_64
 # no result: errno is never read). -ffp-contract=off stays, from CFLAGS.
 LANE_CFLAGS = ["-O3", "-fno-math-errno"]
 # GCC vectorises the lane loop only once the loops over the 17 states inside it are unrolled
-# (its default unrolls loops of at most 16 iterations).
-GCC_LANE_CFLAGS = ["--param", "max-completely-peel-times=32"]
+# (its default unrolls loops of at most 16 iterations). Scheduling before register allocation,
+# weighing register pressure, spills less of the long RK4 body (a few per cent on one
+# thread, more with SSE2's 16 registers); it reorders instructions, never an operation.
+GCC_LANE_CFLAGS = ["--param", "max-completely-peel-times=32", "-fschedule-insns",
+                   "-fsched-pressure"]
 
 CFLAGS = [
     "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden", "-O2",
