@@ -82,7 +82,7 @@ DEFAULT_OUTPUT_FMI3 = ROOT / "dist" / "fmi3" / "Quadcopter.fmu"
 FMI_VERSIONS = ("2.0", "3.0")
 # The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
 BATCH_SOURCES = ["quad_batch.c", "quad_gym.c"]
-BATCH_HEADERS = ["quad_model.h", "quad_physics.h", "quad_lanes.h"]
+BATCH_HEADERS = ["quad_model.h", "quad_physics.h", "quad_math.h", "quad_lanes.h"]
 # The lane loops (quad_lanes.c), compiled once per instruction set; quad_batch.c's dispatcher
 # picks the widest the CPU runs. For x86-64: any x86-64 (SSE2), x86-64-v3 (AVX2), x86-64-v4
 # (AVX-512), as GCC spells the levels and as zig does; other targets get the baseline alone.

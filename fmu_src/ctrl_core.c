@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "ctrl_core.h"
+#include "quad_math.h" /* sin, cos, atan2, hypot: the same bits on every C runtime */
 
 #define CTRL_PI 3.14159265358979323846
 #define RPM_PER_RAD_S (30.0 / CTRL_PI)
@@ -41,7 +42,7 @@ void ctrl_hover_model(const CtrlParams *p, double psi, double A[CTRL_NX][CTRL_NX
     /* The hover controls from the hover rotor speeds, as eqs. (16), (18)-(20) give them. */
     const double w = ctrl_hover_rpm(p) * CTRL_PI / 30.0, w2 = w * w;
     const double gU = p->b * (w2 + w2 + w2 + w2) / p->m; /* U1/m at hover: g to rounding */
-    const double c = cos(psi), s = sin(psi);
+    const double c = qm_cos(psi), s = qm_sin(psi);
     int i;
     memset(A, 0, sizeof(double) * CTRL_NX * CTRL_NX);
     memset(B, 0, sizeof(double) * CTRL_NX * CTRL_NU);
@@ -71,11 +72,14 @@ void ctrl_hover_model(const CtrlParams *p, double psi, double A[CTRL_NX][CTRL_NX
 /* ---- dense linear algebra for the Riccati equation ----------------------------------------- */
 
 /* LU decomposition with partial pivoting of the n x n matrix a (row stride NH), in place.
- * Returns 0, or 1 if a is singular; *logdet gets log|det a|. */
-static int lu_decompose(double a[NH][NH], int n, int piv[NH], double *logdet)
+ * Returns 0, or 1 if a is singular; *log2det gets log2|det a| to within 0.09: |det a| =
+ * f 2^e (frexp, exact), f in [0.5, 1), log2 f taken as 2 (f - 1). Not log(): the C runtimes'
+ * log and exp differ in the last bit, and the scaling it serves needs no more. */
+static int lu_decompose(double a[NH][NH], int n, int piv[NH], double *log2det)
 {
     int i, j, k;
-    *logdet = 0.0;
+    long e = 0;
+    double frac = 1.0;
     for (k = 0; k < n; ++k) {
         int best = k;
         for (i = k + 1; i < n; ++i)
@@ -88,13 +92,18 @@ static int lu_decompose(double a[NH][NH], int n, int piv[NH], double *logdet)
                 a[k][j] = a[best][j];
                 a[best][j] = t;
             }
-        *logdet += log(fabs(a[k][k]));
+        {
+            int ek, ef;
+            frac = frexp(frac * fabs(frexp(a[k][k], &ek)), &ef);
+            e += ek + ef;
+        }
         for (i = k + 1; i < n; ++i) {
             const double f = a[i][k] / a[k][k];
             a[i][k] = f;
             for (j = k + 1; j < n; ++j) a[i][j] -= f * a[k][j];
         }
     }
+    *log2det = (double)e + 2.0 * (frac - 1.0);
     return 0;
 }
 
@@ -115,13 +124,13 @@ static void lu_solve(double lu[NH][NH], int n, const int piv[NH], double x[NH])
     }
 }
 
-/* inv = a⁻¹ (n x n, a unchanged); returns non-zero if a is singular. *logdet gets log|det a|. */
-static int invert(double a[NH][NH], int n, double inv[NH][NH], double *logdet)
+/* inv = a⁻¹ (n x n, a unchanged); returns non-zero if a is singular. *log2det: as lu_decompose. */
+static int invert(double a[NH][NH], int n, double inv[NH][NH], double *log2det)
 {
     double lu[NH][NH], col[NH];
     int piv[NH], i, j;
     memcpy(lu, a, sizeof lu);
-    if (lu_decompose(lu, n, piv, logdet)) return 1;
+    if (lu_decompose(lu, n, piv, log2det)) return 1;
     for (j = 0; j < n; ++j) {
         for (i = 0; i < n; ++i) col[i] = i == j ? 1.0 : 0.0;
         lu_solve(lu, n, piv, col);
@@ -131,16 +140,18 @@ static int invert(double a[NH][NH], int n, double inv[NH][NH], double *logdet)
 }
 
 /* The matrix sign function of the Hamiltonian by Newton's iteration with determinant
- * scaling, Z ← (c·Z + (c·Z)⁻¹)/2, c = |det Z|^(−1/n). Returns 0 once converged. */
+ * scaling, Z ← (c·Z + (c·Z)⁻¹)/2, c = |det Z|^(−1/n) to the nearest power of 2 (exact to
+ * multiply by, and the same on every C runtime; scaling needs only the order of magnitude).
+ * Returns 0 once converged. */
 static int matrix_sign(double Z[NH][NH])
 {
-    double inv[NH][NH], logdet, last = HUGE_VAL;
+    double inv[NH][NH], log2det, last = HUGE_VAL;
     int it, i, j, scaled = 1;
     for (it = 0; it < 100; ++it) {
         double c, diff = 0.0, size = 0.0;
-        if (invert(Z, NH, inv, &logdet)) return 1;
+        if (invert(Z, NH, inv, &log2det)) return 1;
         /* Scaling speeds up the first iterations; near convergence it only adds rounding. */
-        c = scaled ? exp(-logdet / NH) : 1.0;
+        c = scaled ? ldexp(1.0, (int)floor(0.5 - (double)log2det / NH)) : 1.0;
         for (i = 0; i < NH; ++i)
             for (j = 0; j < NH; ++j) {
                 const double z = 0.5 * (c * Z[i][j] + inv[i][j] / c);
@@ -159,7 +170,8 @@ static int matrix_sign(double Z[NH][NH])
 int ctrl_design_lqr(const CtrlParams *p, double psi, CtrlGain *gain)
 {
     double A[CTRL_NX][CTRL_NX], B[CTRL_NX][CTRL_NU], u0[CTRL_NU], Rinv[CTRL_NU];
-    double H[NH][NH], M[NH][NH], N[CTRL_NX][CTRL_NX], S[CTRL_NX][CTRL_NX], logdet;
+    double H[NH][NH], M[NH][NH], N[CTRL_NX][CTRL_NX], S[CTRL_NX][CTRL_NX];
+    double log2det;
     int piv[NH], i, j, k;
     const double scale_u[CTRL_NU] = {p->m, p->Ixx, p->Iyy, p->Izz};
 
@@ -200,7 +212,7 @@ int ctrl_design_lqr(const CtrlParams *p, double psi, CtrlGain *gain)
             M[i][j] = mm;
             N[i][j] = mn;
         }
-    if (lu_decompose(M, CTRL_NX, piv, &logdet)) return 1;
+    if (lu_decompose(M, CTRL_NX, piv, &log2det)) return 1;
     for (j = 0; j < CTRL_NX; ++j) {
         double col[NH];
         for (i = 0; i < CTRL_NX; ++i) col[i] = N[i][j];
@@ -295,13 +307,13 @@ static void pid_law(const CtrlParams *p, const CtrlMemory *memory, double t,
     }
     /* Thrust direction in the yaw frame, then the attitude that points e3 along it (eq. 7). */
     fz = fmax(p->g + a[2], 0.1 * p->g); /* never ask to point the thrust downwards */
-    cp = cos(psi);
-    sp = sin(psi);
+    cp = qm_cos(psi);
+    sp = qm_sin(psi);
     fx = cp * a[0] + sp * a[1];
     fy = -sp * a[0] + cp * a[1];
-    theta_s = clip(atan2(fx, fz), -p->max_tilt, p->max_tilt);
-    phi_s = clip(atan2(-fy, hypot(fx, fz)), -p->max_tilt, p->max_tilt);
-    U[0] = p->m * fz / fmax(cos(phi) * cos(theta), 0.5);
+    theta_s = clip(qm_atan2(fx, fz), -p->max_tilt, p->max_tilt);
+    phi_s = clip(qm_atan2(-fy, qm_hypot(fx, fz)), -p->max_tilt, p->max_tilt);
+    U[0] = p->m * fz / fmax(qm_cos(phi) * qm_cos(theta), 0.5);
     U[1] = p->Ixx * (p->attitude.kp * (phi_s - phi) - p->attitude.kd * x[CX_P]);
     U[2] = p->Iyy * (p->attitude.kp * (theta_s - theta) - p->attitude.kd * x[CX_Q]);
     U[3] = p->Izz * (p->yaw.kp * ctrl_wrap_angle(ref[3] - psi) - p->yaw.kd * x[CX_R]);

@@ -355,7 +355,7 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.final = final;
     B.stop_step = stop_step;
     B.stop_reason = stop_reason;
-    B.lim.cos_tilt = limits[LIM_TILT] < QUAD_PI ? cos(limits[LIM_TILT]) : -HUGE_VAL;
+    B.lim.cos_tilt = limits[LIM_TILT] < QUAD_PI ? qm_cos(limits[LIM_TILT]) : -HUGE_VAL;
     for (j = 0; j < 3; ++j) {
         B.lim.low[j] = limits[LIM_LOW + j];
         B.lim.high[j] = limits[LIM_HIGH + j];

@@ -204,7 +204,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
     e->n_blocks = (n + QUAD_LANES - 1) / QUAD_LANES;
     e->substeps = (long)config[CFG_PHYSICS_STEPS];
     e->h = config[CFG_INTERNAL_STEP];
-    e->limits.cos_tilt = cos(config[CFG_TILT]);
+    e->limits.cos_tilt = qm_cos(config[CFG_TILT]);
     for (i = 0; i < 3; ++i) {
         e->limits.low[i] = config[CFG_TARGET + i] - config[CFG_BOX];
         e->limits.high[i] = config[CFG_TARGET + i] + config[CFG_BOX];

@@ -20,6 +20,7 @@
 
 #include <math.h>
 
+#include "quad_math.h"
 #include "quad_model.h"
 
 #define QUAD_PI 3.14159265358979323846
@@ -643,9 +644,10 @@ PHYS_INLINE void phys_integrate(const QuadParams *par, QuadFormulation form,
 
 PHYS_INLINE void phys_quat_from_euler(const QuadEuler *eta, double quat[4])
 {
-    const double cf = cos(0.5 * eta->phi), sf = sin(0.5 * eta->phi);
-    const double ct = cos(0.5 * eta->theta), st = sin(0.5 * eta->theta);
-    const double cp = cos(0.5 * eta->psi), sp = sin(0.5 * eta->psi);
+    /* quad_math.h's sin and cos, not the C runtime's: the same bits on every platform. */
+    const double cf = qm_cos(0.5 * eta->phi), sf = qm_sin(0.5 * eta->phi);
+    const double ct = qm_cos(0.5 * eta->theta), st = qm_sin(0.5 * eta->theta);
+    const double cp = qm_cos(0.5 * eta->psi), sp = qm_sin(0.5 * eta->psi);
     /* q = q_z(psi) * q_y(theta) * q_x(phi), the order of eq. (7). */
     quat[0] = cf * ct * cp + sf * st * sp;
     quat[1] = sf * ct * cp - cf * st * sp;
@@ -655,7 +657,7 @@ PHYS_INLINE void phys_quat_from_euler(const QuadEuler *eta, double quat[4])
 
 PHYS_INLINE double phys_wrap_half_open(double a)
 {
-    /* atan2 returns [-pi, pi]; the outputs use (-pi, pi]. */
+    /* qm_atan2 returns [-pi, pi]; the outputs use (-pi, pi]. */
     return a <= -QUAD_PI ? QUAD_PI : a;
 }
 
@@ -663,16 +665,17 @@ PHYS_INLINE void phys_euler_from_quat(const double quat[4], QuadEuler *eta)
 {
     double R[9], cos_theta;
     phys_rotation(quat, R);
-    /* eq. (7): R31 = -sin(theta), R11 = cos(psi) cos(theta), R21 = sin(psi) cos(theta). */
+    /* eq. (7): R31 = -sin(theta), R11 = cos(psi) cos(theta), R21 = sin(psi) cos(theta).
+     * quad_math.h's atan2, correctly rounded on every platform (the C runtimes' differ). */
     cos_theta = sqrt(R[0] * R[0] + R[3] * R[3]);
-    eta->theta = atan2(-R[6], cos_theta);
+    eta->theta = qm_atan2(-R[6], cos_theta);
     if (cos_theta > QUAD_GIMBAL_COS) {
-        eta->phi = phys_wrap_half_open(atan2(R[7], R[8]));
-        eta->psi = phys_wrap_half_open(atan2(R[3], R[0]));
+        eta->phi = phys_wrap_half_open(qm_atan2(R[7], R[8]));
+        eta->psi = phys_wrap_half_open(qm_atan2(R[3], R[0]));
     } else {
         /* Gimbal lock: with phi = 0, R12 = -sin(psi) and R22 = cos(psi) for theta = +-90. */
         eta->phi = 0.0;
-        eta->psi = phys_wrap_half_open(atan2(-R[1], R[4]));
+        eta->psi = phys_wrap_half_open(qm_atan2(-R[1], R[4]));
     }
 }
 

@@ -103,6 +103,5 @@ def test_fmi3_windows_dll_runs_a_full_life_cycle_under_wine(all_fmu3, tmp_path):
     assert native.returncode == 0, native.stdout[-3000:]
     on_windows, on_linux = parse_outputs(out.stdout), parse_outputs(native.stdout)
     assert on_windows.keys() == on_linux.keys() and len(on_linux) == 46
-    for key, value in on_linux.items():
-        # As for FMI 2.0: atan2, sin and cos of two C runtimes may differ in the last bit.
-        assert abs(on_windows[key] - value) <= 1e-12 * max(1.0, abs(value)), key
+    # As for FMI 2.0: bit for bit, on quad_math.h's sin, cos and atan2.
+    assert on_windows == on_linux

@@ -140,10 +140,9 @@ def test_win64_dll_runs_a_full_life_cycle_under_wine(all_fmu, tmp_path):
     assert native.returncode == 0, native.stdout[-3000:]
     on_windows, on_linux = parse_outputs(out.stdout), parse_outputs(native.stdout)
     assert on_windows.keys() == on_linux.keys() and len(on_linux) == 46
-    for key, value in on_linux.items():
-        # The same code under two C runtimes: atan2, sin and cos come from the UCRT (wine's)
-        # instead of glibc and may round differently in the last bit; seen: identical.
-        assert abs(on_windows[key] - value) <= 1e-12 * max(1.0, abs(value)), key
+    # The same code under two C runtimes (wine's UCRT, glibc): bit for bit, since its sin,
+    # cos and atan2 are quad_math.h's, not the C runtime's (which differ in the last bit).
+    assert on_windows == on_linux
 
 
 def test_sources_rebuild_with_fmpys_build_step(fmu_path, tmp_path):

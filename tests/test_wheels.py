@@ -458,15 +458,11 @@ def test_windows_wheel_fmu_and_batch_library_under_wine_equal_linux_bit_for_bit(
     on_windows = _batch_output((win / "batch.out").read_bytes(), len(batch.OUTPUT_NAMES))
     on_linux = _batch_output((linux / "batch.out").read_bytes(), len(batch.OUTPUT_NAMES))
     assert on_windows.keys() == on_linux.keys() and len(on_linux) >= 2  # scalar and lanes
-    angles = [batch.OUTPUT_NAMES.index(name) for name in ("phi", "theta", "psi")]
-    others = [j for j in range(len(batch.OUTPUT_NAMES)) if j not in angles]
     for isa, final in on_windows.items():
-        # The state and every output computed from it by arithmetic: bit for bit.
-        np.testing.assert_array_equal(final[:, others], on_linux[isa][:, others])
-        # The Euler angles are atan2 and asin of that same quaternion, from the C runtime's
-        # libm (wine's UCRT, glibc): seen 1 ulp apart (psi ~ 6e-6 rad in case 2, 2e-22 off).
-        ulp = np.spacing(np.maximum(np.abs(final[:, angles]), np.abs(on_linux[isa][:, angles])))
-        assert np.all(np.abs(final[:, angles] - on_linux[isa][:, angles]) <= ulp), isa
+        # Every output, the Euler angles included: their atan2 is quad_math.h's, not the C
+        # runtime's (wine's UCRT and glibc differ in the last bit of 18% of atan2).
+        np.testing.assert_array_equal(final.view("<u8"), on_linux[isa].view("<u8"),
+                                      err_msg=f"isa {isa}")
     # And the harness flies what quadfmu.batch flies, with the Linux wheel's library.
     direct = batch.run_batch(library=linux_lib, record_every=0, **options)
     for isa, final in on_linux.items():
