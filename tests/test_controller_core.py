@@ -109,3 +109,46 @@ def test_wrap_angle_matches_reference(core):
     core.ctrl_wrap_angle.argtypes = [ctypes.c_double]
     for a in (0.0, math.pi, -math.pi, 3 * math.pi, -7.5, 7.5, 1e3, -1e-300):
         assert core.ctrl_wrap_angle(a) == float(wrap_angle(a)), a
+
+
+def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
+    """QuadController.fmu's arithmetic on two C runtimes: ctrl_core.c built by zig for Windows
+    and run under wine (tests/c/ctrl_harness.c), against gcc's Linux build, on 300 states
+    and yaws: the LQR gains, rotor speeds, U and the PID's integrals bit for bit (its sin,
+    cos, atan2 and hypot are quad_math.h's; the C runtimes' differ in the last bit)."""
+    import shutil
+    import subprocess
+
+    from harness import fmu_module, require, run, wine_command
+
+    wine = wine_command()
+    require(wine is not None, "wine", "apt-get install wine64")
+    rng = np.random.default_rng(12)
+    n = 300
+    records = np.column_stack([
+        rng.uniform(-math.pi, math.pi, n), rng.uniform(0, 10, n),  # psi of the design, t
+        rng.uniform(-5, 5, (n, 3)), rng.uniform(-0.5, 0.5, (n, 2)),  # X Y Z, phi theta
+        rng.uniform(-math.pi, math.pi, n), rng.uniform(-3, 3, (n, 3)),  # psi, velocities
+        rng.uniform(-2, 2, (n, 3)), rng.uniform(-5, 5, (n, 3)),  # p q r, X Y Z ref
+        rng.uniform(-math.pi, math.pi, n)])  # psi ref
+    (tmp_path / "in.bin").write_bytes(bytes(cc.params("paper")) + records.astype("<f8").tobytes())
+    source = ROOT / "tests" / "c" / "ctrl_harness.c"
+    flags = [*cc.CFLAGS[:-2], "-I", str(ROOT / "fmu_src"), str(source),
+             str(ROOT / "fmu_src" / "ctrl_core.c")]
+    build = fmu_module._build_module()
+    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *flags, "-o",
+                    str(tmp_path / "ctrl_harness.exe")], check=True, capture_output=True,
+                   text=True, env=build.zig_environment(), cwd=tmp_path)
+    subprocess.run([shutil.which("cc") or "gcc", *flags, "-o", str(tmp_path / "ctrl_harness"),
+                    "-lm"], check=True, capture_output=True, text=True)
+    out = run([*wine, str(tmp_path / "ctrl_harness.exe"), str(tmp_path / "in.bin"),
+               str(tmp_path / "win.bin")],
+              env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    out = run([str(tmp_path / "ctrl_harness"), str(tmp_path / "in.bin"),
+               str(tmp_path / "linux.bin")])
+    assert out.returncode == 0, out.stderr[-2000:]
+    on_windows, on_linux = (np.fromfile(tmp_path / f, "<u8").reshape(n, -1)
+                            for f in ("win.bin", "linux.bin"))
+    assert on_linux.shape == (n, 52 + 2 * 11)
+    np.testing.assert_array_equal(on_windows, on_linux)  # the bits, as integers

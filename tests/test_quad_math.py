@@ -143,7 +143,8 @@ def atan2_sets(n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         "near +-pi": (tiny * sign(), -near),
         "near +-pi/2": (near * sign(), tiny * sign()),
         "near 0": (tiny * sign(), near),
-        "near the diagonals": (x * sign(), x * (1 + 2.0 ** -rng.uniform(1, 60, n) * sign()) * sign()),
+        "near the diagonals": (x * sign(),
+                               x * (1 + 2.0 ** -rng.uniform(1, 60, n) * sign()) * sign()),
         # Ratios at and beside the table's points k/64 and the midpoints between them.
         "beside the table's points": (x * np.minimum(ratio, 1.0) * sign(), x * sign()),
         # Exact ratios a few ulps from those points, where the rounding of 64 q + 0.5 once
@@ -174,7 +175,8 @@ def hypot_sets(n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return {
         "controller forces": (rng.uniform(-50, 50, n), rng.uniform(-50, 50, n)),
         "any magnitudes": (2.0 ** rng.uniform(-1020, 1020, n), 2.0 ** rng.uniform(-1020, 1020, n)),
-        "near one axis": (rng.uniform(0.5, 2, n), rng.uniform(0.5, 2, n) * 2.0 ** -rng.uniform(20, 70, n)),
+        "near one axis": (rng.uniform(0.5, 2, n),
+                          rng.uniform(0.5, 2, n) * 2.0 ** -rng.uniform(20, 70, n)),
     }
 
 
@@ -299,7 +301,8 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
                     "-o", str(exe)], check=True, capture_output=True, text=True,
                    env=build.zig_environment(), cwd=tmp_path)
     subprocess.run([shutil.which("cc") or "gcc", *CFLAGS, str(BITS_SOURCE), "-o",
-                    str(tmp_path / "quad_math_bits"), "-lm"], check=True, capture_output=True, text=True)
+                    str(tmp_path / "quad_math_bits"), "-lm"],
+                   check=True, capture_output=True, text=True)
     out = run([*wine, str(exe), str(tmp_path / "in.bin"), str(tmp_path / "win.bin")],
               env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
@@ -328,10 +331,11 @@ def main() -> None:
         rows = [("atan2", k, v) for k, v in atan2_sets(n).items()]
         rows += [(f, k, (v,)) for f in ("sin", "cos") for k, v in sincos_sets(n).items()]
         rows += [("hypot", k, v) for k, v in hypot_sets(n).items()]
-        print(f"{'function':8s} {'arguments':28s} {'n':>7s} {'max ulp':>9s} {'correctly rounded':>18s}")
+        print(f"{'function':8s} {'arguments':36s} {'n':>7s} {'max ulp':>9s}"
+              f" {'correctly rounded':>18s}")
         for function, name, args in rows:
             worst, wrong = accuracy(function, call(function, *args), *args)
-            print(f"{function:8s} {name:28s} {n:7d} {worst:9.6f} {1 - wrong / n:18.6%}")
+            print(f"{function:8s} {name:36s} {n:7d} {worst:9.6f} {1 - wrong / n:18.6%}")
 
 
 if __name__ == "__main__":
