@@ -47,10 +47,11 @@ QUAD_BATCH_EXPORT int quad_batch_layout(int *n_params, int *n_initial, int *n_ou
 /* ---- the dispatcher ------------------------------------------------------------------ */
 
 /* One vehicle at a time, each through the FMU's own sub-step loop: no lanes. The yardstick
- * the lane steppers are measured against (benchmarks/run.py). */
-static void step_scalar(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f, long n,
-                        double h, const QuadLaneLimits *limits, QuadLaneState x,
-                        QuadLaneState trial, long stop[QUAD_LANES])
+ * the lane steppers are measured against (benchmarks/run.py), and what they fly the kinds of
+ * vehicle with that they have no vectorised loop for (quad_lanes.c's kind_of). */
+void quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
+                           long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
+                           QuadLaneState trial, long stop[QUAD_LANES])
 {
     int l;
     (void)trial;
@@ -72,7 +73,7 @@ static const struct {
     const char *name;
     QuadLaneStepper *step;
 } ISAS[] = {
-    {"scalar (one vehicle at a time)", step_scalar},
+    {"scalar (one vehicle at a time)", quad_lanes_one_by_one},
 #if defined(QUAD_LANES_X86)
     {"baseline (x86-64, SSE2)", quad_lanes_step_baseline},
     {"avx2 (x86-64-v3)", quad_lanes_step_avx2},

@@ -4,6 +4,9 @@
  * once per instruction set, naming the function by QUAD_LANES_ISA (baseline, avx2, avx512);
  * quad_batch.c picks one at run time. Every build keeps -ffp-contract=off, so each lane's
  * arithmetic is the scalar core's, operation for operation, whatever the vector width.
+ * The loop is compiled once per kind of vehicle (LANE_KINDS), with the kind's features as
+ * constants: features known only at run time leave branches in the loop, which stops it
+ * vectorising.
  */
 #include <string.h>
 
@@ -30,63 +33,84 @@ PHYS_INLINE void lanes_rk4(const QuadLaneInputs *restrict in, QuadFormulation fo
     }
 }
 
-/* The paper's model (the default parameter set), one copy per formulation. */
-static void paper_body(const QuadLaneInputs *restrict in, long n, double h,
-                       double (*restrict x)[QUAD_LANES])
-{
-    long k;
-    for (k = 0; k < n; ++k) lanes_rk4(in, QUAD_BODY_FRAME, PHYS_PAPER, h, x);
-}
-
-static void paper_hybrid(const QuadLaneInputs *restrict in, long n, double h,
-                         double (*restrict x)[QUAD_LANES])
-{
-    long k;
-    for (k = 0; k < n; ++k) lanes_rk4(in, QUAD_HYBRID_FRAME, PHYS_PAPER, h, x);
-}
-
-/* Any extension: the same lane loop with the features known only at run time, then what
- * follows each sub-step lane by lane (the motors' limits, the ground contact: branches that
- * differ between lanes). */
-static void extended(const QuadLaneInputs *restrict in, QuadFormulation form, QuadFeatures f,
-                     long n, double h, double (*restrict x)[QUAD_LANES])
+/* n sub-steps of every lane: the lane loop, then what follows each sub-step lane by lane (the
+ * ground contact: branches that differ between lanes), when f has any. */
+PHYS_INLINE void lanes_substeps(const QuadLaneInputs *restrict in, QuadFormulation form,
+                                QuadFeatures f, long n, double h,
+                                double (*restrict x)[QUAD_LANES])
 {
     long k;
     int l;
     for (k = 0; k < n; ++k) {
         lanes_rk4(in, form, f, h, x);
-        for (l = 0; l < QUAD_LANES; ++l) {
-            QuadLane v;
-            quad_lane_load(in, x, l, f, &v);
-            phys_after_substep(&v.p, form, f, &v.c, v.x);
-            quad_lane_put(x, l, v.x);
-        }
+        if (f.motors || f.ground)
+            for (l = 0; l < QUAD_LANES; ++l) {
+                QuadLane v;
+                quad_lane_load(in, x, l, f, &v);
+                phys_after_substep(&v.p, form, f, &v.c, v.x);
+                quad_lane_put(x, l, v.x);
+            }
     }
 }
 
-static int is_paper(QuadFeatures f)
-{
-    return memcmp(&f, &PHYS_PAPER, sizeof f) == 0; /* ints only: no padding */
-}
+/* The kinds of vehicle the lane loop is compiled for with its features constant, one copy per
+ * formulation each: the paper's model, each extension on its own but the motors (whose
+ * battery curve is a table lookup, a loop per lane), and the air's usual combinations (drag
+ * with wind and gusts). With constant features the derivative has no branch left and the
+ * loop vectorises (check with -fopt-info-vec: two loops per kind); see kind_of for the rest. */
+#define LANE_KINDS(X) \
+    X(paper, .gyro_printed = !EXTENDED) \
+    X(disturbed, .disturbed = 1, .gyro_printed = !EXTENDED) \
+    X(dragged, .dragged = 1, .gyro_printed = !EXTENDED) \
+    X(dragged_disturbed, .dragged = 1, .disturbed = 1, .gyro_printed = !EXTENDED) \
+    X(air, .dragged = 1, .rot_dragged = 1, .gyro_printed = !EXTENDED) \
+    X(air_disturbed, .dragged = 1, .rot_dragged = 1, .disturbed = 1, \
+      .gyro_printed = !EXTENDED) \
+    X(rot_dragged, .rot_dragged = 1, .gyro_printed = !EXTENDED) \
+    X(lagging, .lagging = 1, .gyro_printed = !EXTENDED) \
+    X(cross, .cross = 1, .gyro_printed = !EXTENDED) \
+    X(ground_effect, .ground_effect = 1, .gyro_printed = !EXTENDED) \
+    X(ground, .ground = 1, .gyro_printed = !EXTENDED) \
+    X(printed, .gyro_printed = 1)
 
-static void integrate(const QuadLaneInputs *restrict in, QuadFormulation form, QuadFeatures f,
-                      long n, double h, double (*restrict x)[QUAD_LANES])
-{
-    int l;
-    for (l = 0; l < QUAD_LANES; ++l) {
-        QuadControls c;
-        double xl[QUAD_NX];
-        quad_lane_controls(in, l, f, &c);
-        quad_lane_get(x, l, xl);
-        phys_set_rotors(f, &c, xl);
-        quad_lane_put(x, l, xl);
+typedef void LaneKind(const QuadLaneInputs *restrict in, QuadFormulation form, long n, double h,
+                      double (*restrict x)[QUAD_LANES]);
+
+#define KIND_FEATURES(name, ...) static const QuadFeatures KIND_##name = {__VA_ARGS__};
+LANE_KINDS(KIND_FEATURES)
+#undef KIND_FEATURES
+
+#define KIND_STEPPER(name, ...) \
+    static void fly_##name(const QuadLaneInputs *restrict in, QuadFormulation form, long n, \
+                           double h, double (*restrict x)[QUAD_LANES]) \
+    { \
+        if (form == QUAD_HYBRID_FRAME) \
+            lanes_substeps(in, QUAD_HYBRID_FRAME, KIND_##name, n, h, x); \
+        else \
+            lanes_substeps(in, QUAD_BODY_FRAME, KIND_##name, n, h, x); \
     }
-    if (!is_paper(f))
-        extended(in, form, f, n, h, x);
-    else if (form == QUAD_HYBRID_FRAME)
-        paper_hybrid(in, n, h, x);
-    else
-        paper_body(in, n, h, x);
+LANE_KINDS(KIND_STEPPER)
+#undef KIND_STEPPER
+
+static const struct {
+    const QuadFeatures *f;
+    LaneKind *fly;
+} KINDS[] = {
+#define KIND_ENTRY(name, ...) {&KIND_##name, fly_##name},
+    LANE_KINDS(KIND_ENTRY)
+#undef KIND_ENTRY
+};
+
+/* The vectorised loop for vehicles of features f, or NULL if there is none: any other kind
+ * (the motors, or several extensions at once) has the features known only at run time, the
+ * lane loop does not vectorise, and what GCC makes of it at -O3 flies slower than the scalar
+ * core; such blocks are flown one lane at a time by quad_batch.c's quad_lanes_one_by_one. */
+static LaneKind *kind_of(QuadFeatures f)
+{
+    size_t j;
+    for (j = 0; j < sizeof KINDS / sizeof KINDS[0]; ++j)
+        if (memcmp(&f, KINDS[j].f, sizeof f) == 0) return KINDS[j].fly; /* ints: no padding */
+    return NULL;
 }
 
 void LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulation form,
@@ -96,11 +120,24 @@ void LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulati
                                 double (*restrict trial)[QUAD_LANES],
                                 long *restrict stop)
 {
+    LaneKind *fly = kind_of(f);
     double code[QUAD_LANES];
     int k, l;
+    if (fly == NULL) {
+        quad_lanes_one_by_one(in, form, f, n, h, limits, x, trial, stop);
+        return;
+    }
     for (k = 0; k < QUAD_NX; ++k) /* a loop, not memcpy: vector moves, not rep movs */
         for (l = 0; l < QUAD_LANES; ++l) trial[k][l] = x[k][l];
-    integrate(in, form, f, n, h, x);
+    for (l = 0; l < QUAD_LANES; ++l) {
+        QuadControls c;
+        double xl[QUAD_NX];
+        quad_lane_controls(in, l, f, &c);
+        quad_lane_get(x, l, xl);
+        phys_set_rotors(f, &c, xl);
+        quad_lane_put(x, l, xl);
+    }
+    fly(in, form, n, h, x);
     for (l = 0; l < QUAD_LANES; ++l) {
         double xl[QUAD_NX];
         quad_lane_get(x, l, xl);

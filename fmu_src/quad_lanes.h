@@ -189,6 +189,10 @@ typedef void QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, Qua
                              long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                              QuadLaneState trial, long stop[QUAD_LANES]);
 
+/* The stepper that flies one lane at a time through the scalar core (quad_batch.c, its
+ * "scalar" integrator): what the lane steppers fly the kinds of vehicle with that they have no
+ * vectorised loop for. */
+QuadLaneStepper quad_lanes_one_by_one;
 QuadLaneStepper quad_lanes_step_baseline;
 #if defined(__x86_64__) || defined(_M_X64)
 #define QUAD_LANES_X86 1

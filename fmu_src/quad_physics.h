@@ -324,14 +324,20 @@ PHYS_INLINE void phys_set_disturbances(QuadControls *u, const double wind_E[3],
 
 /* Thrust factor in ground effect (Cheeseman and Bennett): 1 / (1 - (r / 4Z)^2), held at its
  * value at Z = r/2 below that height, where the formula stops being meaningful. */
-PHYS_INLINE double phys_ground_effect(const QuadParams *par, double Z)
+PHYS_INLINE double phys_ground_effect_of(double r, double Z)
 {
-    const double r = par->ground_effect_radius;
     double k;
-    if (!EXTENDED || r <= 0.0) return 1.0;
     if (Z < 0.5 * r) Z = 0.5 * r;
     k = r / (4.0 * Z);
     return 1.0 / (1.0 - k * k);
+}
+
+/* The same for any radius: 1 without ground effect (radius 0). */
+PHYS_INLINE double phys_ground_effect(const QuadParams *par, double Z)
+{
+    const double r = par->ground_effect_radius;
+    if (!EXTENDED || r <= 0.0) return 1.0;
+    return phys_ground_effect_of(r, Z);
 }
 
 /* Angular momentum of the four rotors relative to the body, along Z_B [kg m^2/s]. Eq. (20)'s
@@ -390,7 +396,8 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv
         dx[QUAD_SOC] = 0.0;
     }
     a_thrust = u->U1 * inv->m;
-    if (f.ground_effect) a_thrust *= phys_ground_effect(par, x[QUAD_Z]);
+    /* f.ground_effect: the radius is > 0, no test left to branch on. */
+    if (f.ground_effect) a_thrust *= phys_ground_effect_of(par->ground_effect_radius, x[QUAD_Z]);
 
     phys_rotation(&x[QUAD_QW], R);
 

@@ -175,3 +175,41 @@ def test_bad_disturbance_and_limit_inputs_are_named(kwargs, words):
     with pytest.raises(OptionError) as info:
         run_batch(**kwargs)
     assert words in str(info.value)
+
+
+LANE_LOOP = "double (*restrict x)[QUAD_LANES])\n{\n    int l;\n    for (l = 0;"
+
+
+@pytest.mark.parametrize("isa", ["baseline", "avx512"])
+def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, isa):
+    """A branch left in the inlined physics (a feature read at run time, a struct copied
+    whole) stops GCC vectorising the loop over lanes, and the lanes fly no faster than one
+    vehicle at a time, with every result still bit for bit right: only the compiler's report
+    tells. Each kind of LANE_KINDS, in each formulation, must give one vectorised lane loop."""
+    import re
+    import subprocess
+
+    from quadfmu import fmu as fmu_module
+
+    build = fmu_module._build_module()
+    cc = build.find_compiler()
+    if not build._compiler_is_gcc([cc]) or not build.platform.machine().lower() in (
+            "x86_64", "amd64"):
+        pytest.skip("the report read here is GCC's, for x86-64")
+    source = (build.FMU_SRC / "quad_lanes.c").read_text(encoding="utf-8")
+    kinds = re.findall(r"^    X\((\w+),", source, flags=re.M)
+    assert "paper" in kinds and len(kinds) == len(set(kinds)) >= 10
+    for name in ["quad_lanes.c", *build.BATCH_HEADERS]:
+        (tmp_path / name).write_text((build.FMU_SRC / name).read_text(encoding="utf-8"))
+    (tmp_path / "quad_parameters.h").write_text(
+        build.render_parameters_header(build.load_spec()))
+    # Without identical code folding: kinds whose code is the same (the 'X' frame without a
+    # rotor lag is the paper's model) keep a copy, and a report, each.
+    flags = [*build._lane_builds(True, True, False)[isa], "-fno-ipa-icf"]
+    out = subprocess.run([cc, *build.CFLAGS, *flags, "-I", ".", "-c", "quad_lanes.c", "-o",
+                          "lanes.o", "-fopt-info-vec-optimized"], cwd=tmp_path,
+                         capture_output=True, text=True, check=True)
+    line = source[:source.index(LANE_LOOP) + len(LANE_LOOP)].count("\n") + 1
+    vectorised = [m for m in out.stderr.splitlines()
+                  if m.startswith(f"quad_lanes.c:{line}:") and "loop vectorized" in m]
+    assert len(vectorised) == 2 * len(kinds), out.stderr[-3000:]
