@@ -26,22 +26,39 @@ from viewer.playback import Player
 from viewer.scene import QuadScene
 from viewer.trajectory import Trajectory, load_parameter_set, simulate_run
 
+CHROMIUM = "/usr/bin/chromium"
+
 COUNT = """(seconds) => new Promise(done => {
-  const charts = () => Object.values(window.__viserTestpoints?.uplots || {});
-  const cursor = () => { const c = charts()[0]?.chart; if (!c) return null;
-    const y = c.data[c.data.length - 1];
-    for (let i = 0; i < y.length; i++) if (y[i] === 0) return c.data[0][i]; return null; };
+  // The time the plots' cursor shows: the page's line (viewer.plots.CURSOR_JS), or the
+  // fallback's cursor series in the chart data.
+  const cursor = () => {
+    const u = Object.values(window.__viserTestpoints?.uplots || {})[0]?.chart;
+    if (!u) return null;
+    const line = u.over?.querySelector('.quadfmu-cursor');
+    if (line) return line.dataset.t;
+    const y = u.data[u.data.length - 1];
+    for (let i = 0; i < y.length; i++) if (y[i] === 0) return u.data[0][i];
+    return null; };
+  const info = window.__viserTestpoints?.rendererInfo?.render;
+  const scene0 = info ? info.frame : 0;
   let frames = 0, moves = 0, last = cursor(); const t0 = performance.now();
   const step = () => { frames++; const now = cursor(); if (now !== last) { moves++; last = now; }
     if (performance.now() - t0 < seconds * 1000) requestAnimationFrame(step);
-    else done({frames, moves, seconds: (performance.now() - t0) / 1000}); };
+    else done({frames, moves, scene: (info ? info.frame : 0) - scene0,
+               seconds: (performance.now() - t0) / 1000}); };
   requestAnimationFrame(step);
 })"""
 
 
-def runs_of(seconds: float, vehicles: int) -> list[Trajectory]:
-    base = [simulate_run(CASES[k % 4 + 1], stop_time=seconds, label=f"case {k % 4 + 1}")
-            for k in range(min(vehicles, 4))]
+
+# The cases flown, in this order: case 2 first (roll grows, Y drifts: the vehicle moves
+# and turns every frame, as in Figs. 8 and 9), case 1 (hover: nothing moves) last.
+CASE_ORDER = (2, 3, 4, 1)
+
+
+def runs_of(seconds: float, vehicles: int, step: float = 0.01) -> list[Trajectory]:
+    base = [simulate_run(CASES[c], stop_time=seconds, step=step, label=f"case {c}")
+            for c in CASE_ORDER[:min(vehicles, 4)]]
     out = []
     for k in range(vehicles):
         run = base[k % len(base)]
@@ -51,7 +68,7 @@ def runs_of(seconds: float, vehicles: int) -> list[Trajectory]:
 
 
 def measure(browser, runs, seconds: float, *, plots: bool = True,
-            viewport=(1280, 800)) -> dict:
+            viewport=(1280, 800), pixel_ratio: float = 1.0) -> dict:
     params = load_parameter_set("paper")
     server = app.start_server("127.0.0.1", 0)
     scene = QuadScene(server, parameters=params, labels=app.run_labels(runs))
@@ -60,7 +77,9 @@ def measure(browser, runs, seconds: float, *, plots: bool = True,
     context = browser.new_context(viewport={"width": viewport[0], "height": viewport[1]})
     page = context.new_page()
     try:
-        page.goto(f"http://127.0.0.1:{server.get_port()}/")
+        # A fixed pixel ratio: viser otherwise lowers it on its own after a few slow
+        # seconds, in the middle of a measurement.
+        page.goto(f"http://127.0.0.1:{server.get_port()}/?fixedDpr={pixel_ratio:g}")
         deadline = time.monotonic() + 60
         while plots and page.evaluate(
                 "Object.keys(window.__viserTestpoints?.uplots || {}).length") < 4:
@@ -68,17 +87,20 @@ def measure(browser, runs, seconds: float, *, plots: bool = True,
                 raise RuntimeError("the plots did not appear")
             page.wait_for_timeout(200)
         page.wait_for_timeout(3000)  # the first frames of a software renderer are slow
-        before = browser_cpu_seconds()
         player.play()
+        page.wait_for_timeout(1000)  # into the run: its trail and arrows are drawn
+        before = browser_cpu_seconds()
         result = page.evaluate(COUNT, seconds)
         busy = browser_cpu_seconds() - before
     finally:
         context.close()
         player.stop()
         app.stop_server(server)
-    return {"fps": result["frames"] / result["seconds"],
+    scene_frames = max(result["scene"], 1)
+    return {"scene_fps": result["scene"] / result["seconds"],
+            "raf_fps": result["frames"] / result["seconds"],
             "cursor": result["moves"] / result["seconds"],
-            "cpu_ms": 1000.0 * busy / max(result["frames"], 1)}
+            "cpu_ms": 1000.0 * busy / scene_frames}
 
 
 def browser_cpu_seconds() -> float:
@@ -108,33 +130,56 @@ def browser_cpu_seconds() -> float:
     return total
 
 
+# (run length s, step s, vehicles, plots): the rows of the table, for each viewport.
+CASES_MEASURED = (
+    (5.0, 0.01, 1, False),
+    (5.0, 0.01, 1, True),
+    (5.0, 0.001, 1, True),
+    (5.0, 0.01, 2, True),
+    (5.0, 0.01, 4, True),
+    (5.0, 0.01, 8, True),
+    (30.0, 0.01, 1, True),
+    (120.0, 0.01, 1, True),
+)
+
+
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=4.0, help="measured play, s")
-    parser.add_argument("--viewport", default="1280x800", metavar="WxH",
-                        help="the page's size in pixels (default 1280x800)")
+    parser.add_argument("--viewport", action="append", metavar="WxH",
+                        help="the page's size in pixels, repeatable "
+                             "(default 1280x800 and 640x400)")
+    parser.add_argument("--pixel-ratio", type=float, default=1.0,
+                        help="the 3D view's pixel ratio (viser's fixedDpr; default 1)")
+    parser.add_argument("--rows", default=None, metavar="I,J,...",
+                        help="only these rows of CASES_MEASURED (0-based)")
     args = parser.parse_args()
-    viewport = tuple(int(x) for x in args.viewport.lower().split("x"))
-    cases = [(5.0, 1, False), (5.0, 1, True), (5.0, 2, True), (5.0, 4, True), (5.0, 8, True),
-             (30.0, 1, True), (120.0, 1, True), (120.0, 4, True)]
+    viewports = [tuple(int(x) for x in v.lower().split("x"))
+                 for v in (args.viewport or ["1280x800", "640x400"])]
+    rows = (CASES_MEASURED if args.rows is None
+            else [CASES_MEASURED[int(i)] for i in args.rows.split(",")])
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, "
-          f"viewport {viewport[0]}x{viewport[1]}")
-    print(f"{'run s':>6} {'samples':>8} {'vehicles':>8} {'plots':>6} {'paint fps':>10} "
-          f"{'cursor/s':>9} {'ms/frame':>9} {'fps/core':>9}")
+          f"pixel ratio {args.pixel_ratio:g}, chromium {CHROMIUM}")
+    print(f"{'viewport':>9} {'samples':>8} {'vehicles':>8} {'plots':>6} {'scene fps':>10} "
+          f"{'cursor/s':>9} {'rAF/s':>6} {'ms/frame':>9} {'load':>5}")
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path="/usr/bin/chromium", headless=True,
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                      args=["--no-sandbox", "--disable-gpu"])
         try:
-            for seconds, vehicles, plots in cases:
-                runs = runs_of(seconds, vehicles)
-                m = measure(browser, runs, args.seconds, plots=plots, viewport=viewport)
-                cursor = f"{m['cursor']:9.1f}" if plots else f"{'-':>9}"
-                shown = "on" if plots else "off"
-                print(f"{seconds:6g} {len(runs[0]):8d} {vehicles:8d} {shown:>6} "
-                      f"{m['fps']:10.1f} {cursor} {m['cpu_ms']:9.1f} "
-                      f"{1000.0 / m['cpu_ms']:9.1f}", flush=True)
+            for viewport in viewports:
+                for seconds, step, vehicles, plots in rows:
+                    runs = runs_of(seconds, vehicles, step)
+                    load = os.getloadavg()[0]
+                    m = measure(browser, runs, args.seconds, plots=plots, viewport=viewport,
+                                pixel_ratio=args.pixel_ratio)
+                    cursor = f"{m['cursor']:9.1f}" if plots else f"{'-':>9}"
+                    shown = "on" if plots else "off"
+                    size = f"{viewport[0]}x{viewport[1]}"
+                    print(f"{size:>9} {len(runs[0]):8d} {vehicles:8d} {shown:>6} "
+                          f"{m['scene_fps']:10.1f} {cursor} {m['raf_fps']:6.1f} "
+                          f"{m['cpu_ms']:9.1f} {load:5.2f}", flush=True)
         finally:
             browser.close()
     print(f"load average {os.getloadavg()[0]:.2f} at the end")

@@ -292,9 +292,13 @@ def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
 CHARTS = """() => Object.values(window.__viserTestpoints?.uplots || {}).map(u => ({
     title: u.chart.root.querySelector('.u-title')?.textContent,
     labels: u.chart.series.slice(1).map(s => s.label),
-    cursor: (() => { const y = u.chart.data[u.chart.data.length - 1];
-                     for (let i = 0; i < y.length; i++) if (y[i] === 0) return u.chart.data[0][i];
-                     return null; })(),
+    // The page's cursor line: the time it shows, and where it is drawn, read back as a
+    // time through the chart's own scale, with the time one pixel spans.
+    cursor: (() => { const l = u.chart.over?.querySelector('.quadfmu-cursor');
+                     return l && l.style.display !== 'none' ? parseFloat(l.dataset.t) : null; })(),
+    drawn_at: (() => { const l = u.chart.over?.querySelector('.quadfmu-cursor');
+                       return l ? u.chart.posToVal(parseFloat(l.style.left), 'x') : null; })(),
+    pixel: (u.chart.scales.x.max - u.chart.scales.x.min) / u.chart.over.clientWidth,
 }))"""
 
 
@@ -337,14 +341,19 @@ def test_plots_show_each_group_with_the_papers_fit_and_a_cursor_that_follows_pla
     found = charts(page, 4)
     assert set(found) == {"attitude φ θ ψ", "position X Y Z", "rotor speeds n1..n4",
                           "controls U1..U4"}
-    # One series per output, the paper's fits of case 2 (Figs. 8 and 9), and the cursor.
-    assert found["attitude φ θ ψ"]["labels"] == ["φ [°]", "Fig. 8 fit", "θ [°]", "ψ [°]", "now"]
-    assert found["position X Y Z"]["labels"] == ["X [m]", "Y [m]", "Fig. 9 fit", "Z [m]", "now"]
-    assert len(found["rotor speeds n1..n4"]["labels"]) == 4 + 1
+    # One series per output and the paper's fits of case 2 (Figs. 8 and 9); the cursor is
+    # a line the page draws, not a series.
+    assert found["attitude φ θ ψ"]["labels"] == ["φ [°]", "Fig. 8 fit", "θ [°]", "ψ [°]"]
+    assert found["position X Y Z"]["labels"] == ["X [m]", "Y [m]", "Fig. 9 fit", "Z [m]"]
+    assert len(found["rotor speeds n1..n4"]["labels"]) == 4
     assert found["controls U1..U4"]["labels"][1] == "U2 [N·m]"
     assert cursor_at(page, "attitude φ θ ψ", 3.0) == pytest.approx(3.0, abs=1e-9)
     player.seek(1.25)  # a scrub
     assert cursor_at(page, "position X Y Z", 1.25) == pytest.approx(1.25, abs=1e-9)
+    # Every chart's line is drawn where its own scale puts 1.25 s, to a pixel.
+    for chart in charts(page, 4).values():
+        assert chart["cursor"] == pytest.approx(1.25, abs=1e-9)
+        assert abs(chart["drawn_at"] - 1.25) <= chart["pixel"], chart
     player.play()
     page.wait_for_timeout(800)
     moved = charts(page, 4)["rotor speeds n1..n4"]["cursor"]
@@ -392,10 +401,10 @@ def test_two_runs_show_two_vehicles_in_their_colours_with_a_legend(case2, fmu_pa
         # The browser writes the colours back as rgb(...).
         assert styles == [f"color: rgb({', '.join(map(str, c))});" for c in (first, second)]
         found = charts(page, 4)
-        # Each run's φ θ ψ, each run's fit (Fig. 8 of case 2, Fig. 11 of case 3), the cursor.
+        # Each run's φ θ ψ and each run's fit (Fig. 8 of case 2, Fig. 11 of case 3).
         assert found["attitude φ θ ψ"]["labels"] == [
             "case 2 φ [°]", "Fig. 8 fit", "case 2 θ [°]", "case 2 ψ [°]",
-            "case 3 φ [°]", "case 3 θ [°]", "Fig. 11 fit", "case 3 ψ [°]", "now"]
+            "case 3 φ [°]", "case 3 θ [°]", "Fig. 11 fit", "case 3 ψ [°]"]
     finally:
         page.context.close()
         player.stop()

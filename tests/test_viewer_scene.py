@@ -28,7 +28,16 @@ from viewer.cli import add_view_arguments, run_view  # noqa: E402
 from viewer.frames import CCW, CW, SPIN_COLOURS, quaternion_from_euler, rotate  # noqa: E402
 from viewer.live import LiveFlight  # noqa: E402
 from viewer.playback import Player  # noqa: E402
-from viewer.scene import QuadScene, rotor_thrusts  # noqa: E402
+from viewer.scene import (  # noqa: E402
+    ARM_COLOUR,
+    NODES_PER_VEHICLE,
+    GrowingTrail,
+    QuadScene,
+    Trail,
+    body_mesh,
+    rotor_thrusts,
+    spin_arcs,
+)
 from viewer.trajectory import (  # noqa: E402
     Trajectory,
     TrajectoryError,
@@ -134,20 +143,99 @@ def test_read_csv_names_the_bad_line_and_column(tmp_path):
 def test_scene_has_the_paper_frames_and_rotors(server):
     scene = QuadScene(server, parameters=PARAMS)
     get = server.scene.get_handle_by_name
-    for name in ("/earth", "/earth/ground", "/trail", "/path", "/vehicle", "/vehicle/arm_x",
-                 "/vehicle/arm_y", "/vehicle/hub"):
+    for name in ("/earth", "/earth/ground", "/trail", "/path", "/vehicle", "/vehicle/body",
+                 "/vehicle/spin", "/vehicle/thrust"):
         assert get(name) is not None, name
     l = PARAMS["l"]  # noqa: E741
     expected = {1: ((l, 0, 0), CCW), 2: ((0, -l, 0), CW), 3: ((-l, 0, 0), CCW), 4: ((0, l, 0), CW)}
+    vertices, faces, colours = body_mesh(l, ARM_COLOUR)
     for number, (centre, spin) in expected.items():
-        rotor = get(f"/vehicle/rotor_{number}")
-        np.testing.assert_allclose(rotor.position[:2], centre[:2], atol=1e-6)
-        assert tuple(rotor.color) == SPIN_COLOURS[spin]
-        for child in ("spin", "thrust", "label"):
-            assert get(f"/vehicle/rotor_{number}/{child}") is not None
-        assert get(f"/vehicle/rotor_{number}/label").text == str(number)
+        # The disc's vertices around the rotor's centre carry its spin colour, and only those.
+        near = np.linalg.norm(vertices[:, :2] - centre[:2], axis=1) <= 0.45 * l + 1e-6
+        disc = near & (np.linalg.norm(vertices[:, :2], axis=1) > 0.5 * l)
+        assert disc.sum() >= 3 * 4 * 16
+        assert {tuple(c) for c in colours[disc]} <= {SPIN_COLOURS[spin], ARM_COLOUR}
+        assert SPIN_COLOURS[spin] in {tuple(c) for c in colours[disc]}
+        label = get(f"/vehicle/rotor_{number}")
+        assert label.text == str(number)
+        np.testing.assert_allclose(label.position[:2], centre[:2], atol=1e-6)
+    # The arcs turn the way each rotor spins: counter-clockwise seen from above for CCW.
+    arcs, arc_colours = spin_arcs(l)
+    for centre, spin in expected.values():
+        mine = np.all(arc_colours[:, 0] == SPIN_COLOURS[spin], axis=1) & (
+            np.linalg.norm(arcs[:, 0, :2] - centre[:2], axis=1) < 0.45 * l)
+        a, b = arcs[mine][0, 0, :2] - centre[:2], arcs[mine][0, 1, :2] - centre[:2]
+        assert np.sign(a[0] * b[1] - a[1] * b[0]) == spin
     assert SPIN_COLOURS[CCW] != SPIN_COLOURS[CW]
     assert scene.vehicle is get("/vehicle")
+
+
+def test_each_vehicle_is_a_few_nodes_and_one_pose_moves_it(server, case2):
+    """A software-rendered browser pays per node and per draw call: a vehicle is its
+    B-frame, one body mesh, one line object of spin arcs, one of thrust arrows, four rotor
+    labels, trail and path; a frame of playback changes the B-frame's pose, the arrows and
+    the trail, nothing else."""
+    runs = [case2, case2]
+    scene = QuadScene(server, parameters=PARAMS, labels=["a", "b"])
+    names = list(server.scene._handle_from_node_name)
+    for suffix in ("", "_2"):
+        mine = [n for n in names if n == f"/vehicle{suffix}" or n.startswith(f"/vehicle{suffix}/")
+                or n in (f"/trail{suffix}", f"/path{suffix}")]
+        # + the name label of a compared run
+        assert len(mine) == NODES_PER_VEHICLE + 1, mine
+    player = Player(server, scene, runs, playing=False, plots=False)
+    sent = []
+    original = server._websock_server.queue_message
+    server._websock_server.queue_message = lambda m: (sent.append(m), original(m))[1]
+    try:
+        player.seek(2.0)
+    finally:
+        server._websock_server.queue_message = original
+    changed = {getattr(m, "name", None) for m in sent} - {None}
+    assert changed <= {"/vehicle", "/vehicle_2", "/vehicle/thrust", "/vehicle_2/thrust",
+                       "/trail", "/trail_2"}, changed
+    assert {"/vehicle", "/vehicle_2", "/trail"} <= changed
+
+
+def _distance_to_polyline(points, line):
+    """Each point's distance to the nearest segment of the polyline `line`."""
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    length_sq = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    u = np.clip(np.einsum("pij,ij->pi", points[:, None, :] - a[None], ab) / length_sq, 0, 1)
+    nearest = a[None] + u[..., None] * ab[None]
+    return np.min(np.linalg.norm(points[:, None, :] - nearest, axis=2), axis=1)
+
+
+def test_trails_are_decimated_to_half_a_pixel_and_keep_their_ends(server, case2):
+    scene = QuadScene(server, parameters=PARAMS)
+    # Half a pixel of a view 800 px high at the follow camera's distance (fov 50°).
+    distance = np.linalg.norm(scene.camera_offset)
+    assert scene.trail_tolerance == pytest.approx(distance * math.tan(math.radians(25)) / 800)
+    positions = case2.positions()
+    trail = Trail(positions, scene.trail_tolerance)
+    assert len(trail.kept) < len(positions) / 10  # a smooth 5 s run: a few dozen points
+    for i in (0, 1, 57, 250, len(positions) - 1):
+        points = trail.points(i)
+        np.testing.assert_array_equal(points[0], positions[0])
+        np.testing.assert_array_equal(points[-1], positions[i])
+        if i > 0:
+            # Every sample so far lies within the tolerance of the trail drawn.
+            assert _distance_to_polyline(positions[: i + 1], points).max() \
+                <= scene.trail_tolerance * (1 + 1e-9)
+    # A live flight's trail, grown a few samples at a time, keeps the same promise.
+    growing = GrowingTrail(scene.trail_tolerance)
+    for end in range(1, len(positions) + 1, 7):
+        points = growing.update(positions[max(0, end - 7):end], end)
+        np.testing.assert_array_equal(points[-1], positions[end - 1])
+    assert _distance_to_polyline(positions[:end], points).max() <= scene.trail_tolerance * 1.0001
+    assert len(points) < len(positions) / 10
+    # Played back, the trail node carries the decimated trail to the sample shown.
+    player = Player(server, scene, case2, playing=False, plots=False)
+    player.seek(3.0)
+    drawn = server.scene.get_handle_by_name("/trail").points
+    np.testing.assert_allclose(drawn[-1, 1], positions[case2.index_at(3.0)], atol=1e-6)
+    assert len(drawn) < case2.index_at(3.0) / 10
 
 
 def test_playback_puts_the_vehicle_at_each_sample(server, case2):
@@ -165,8 +253,8 @@ def test_playback_puts_the_vehicle_at_each_sample(server, case2):
         trail = server.scene.get_handle_by_name("/trail").points
         np.testing.assert_allclose(trail[-1, 1], case2.positions()[i], atol=1e-5)
         # Thrust arrows are b·ω² long, times the scene's scale; rotor 4 > rotor 2 in case 2.
-        lengths = [server.scene.get_handle_by_name(f"/vehicle/rotor_{k}/thrust").points[0, 1, 2]
-                   for k in (1, 2, 3, 4)]
+        arrows = server.scene.get_handle_by_name("/vehicle/thrust").points
+        lengths = arrows[:, 1, 2] - arrows[:, 0, 2]
         f = rotor_thrusts([case2[n][i] for n in ("n1", "n2", "n3", "n4")], PARAMS["b"])
         np.testing.assert_allclose(lengths, f * scene.thrust_scale, rtol=1e-6)
         assert lengths[3] > lengths[1]

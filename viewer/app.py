@@ -242,8 +242,7 @@ def export_runs(
         n_frames = int(np.floor((t_end - t0) * frame_rate + 1e-9)) + 1
         for k in range(n_frames):
             index = [r.index_at(t0 + k / frame_rate) for r in runs]
-            scene.show_all([r.sample(i) for r, i in zip(runs, index, strict=True)],
-                           [p[: i + 1] for p, i in zip(positions, index, strict=True)])
+            scene.show_all([r.sample(i) for r, i in zip(runs, index, strict=True)], index)
             if follow:
                 follow = _record_camera(serializer, positions[0][index[0]],
                                         scene.camera_offset)

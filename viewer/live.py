@@ -43,7 +43,7 @@ from quadfmu.stepper import Stepper
 
 from .closed_loop import CONTROLLERS, SETPOINT_SPEED, YAW_RATE, ClosedLoop, vehicle_parameters
 from .plots import Plots
-from .scene import QuadScene, Readouts, add_view_controls
+from .scene import GrowingTrail, QuadScene, Readouts, add_view_controls
 from .series import SETPOINTS
 from .trajectory import CONTROLS, RPM, Trajectory
 
@@ -107,8 +107,14 @@ class History:
         rows = self._ordered(n)
         return {name: rows[:, j].copy() for j, name in enumerate(self.names)}
 
-    def positions(self) -> np.ndarray:
-        return self._ordered()[:, self._xyz]
+    def positions(self, n: int | None = None) -> np.ndarray:
+        """The last n positions (all kept if None), oldest first."""
+        return self._ordered(n)[:, self._xyz]
+
+    @property
+    def count(self) -> int:
+        """Samples appended since the last clear (more than are kept, once it wraps)."""
+        return self._count
 
 
 class LiveFlight:
@@ -154,6 +160,7 @@ class LiveFlight:
         self._thread: threading.Thread | None = None
         self._anchor: tuple[float, int] | None = None  # (wall time, step) the pace counts from
         self._history = History(int(HISTORY_SECONDS / step) + 1)
+        self._trail = GrowingTrail(scene.trail_tolerance)
         self._outputs = self.stepper.outputs()  # at t_k, what a controller sees
         self._record(self._outputs)
         self._build_gui()
@@ -445,7 +452,10 @@ class LiveFlight:
     def draw(self) -> None:
         with self._lock:
             sample = self._history.last()
-            trail = self._history.positions()
+            count = self._history.count
+            # The samples since the trail's last update (all of them after a reset).
+            new = count - self._trail.seen if count >= self._trail.seen else count
+            trail = self._trail.update(self._history.positions(new), count)
             paused = self._paused
             closed = self._mode == CLOSED_LOOP
             if closed:

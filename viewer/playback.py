@@ -21,6 +21,7 @@ from .scene import QuadScene, Readouts, add_view_controls
 from .trajectory import Trajectory
 
 FRAME_RATE = 30.0  # frames per second sent to the browsers
+READOUT_RATE = 10.0  # readout updates per second while playing
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 
 
@@ -51,6 +52,7 @@ class Player:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._index: tuple[int, ...] = ()
+        self._readout_wall = -float("inf")
         t0 = min(float(r.time[0]) for r in runs)
         self.t_end = max(float(r.time[-1]) for r in runs)
         self.t0 = t0
@@ -161,12 +163,16 @@ class Player:
             return
         self._index = index
         samples = [r.sample(i) for r, i in zip(self.runs, index, strict=True)]
-        trails = [p[: i + 1] for p, i in zip(self._positions, index, strict=True)]
-        self.scene.show_all(samples, trails)
-        if len(samples) == 1:
-            self.readouts.show(samples[0])
-        else:
-            self.readouts.show(samples=samples)
+        self.scene.show_all(samples, list(index))  # trails by index: see QuadScene.set_path
+        # The readouts' table, re-laid out by the page at every change, at READOUT_RATE
+        # while playing (no one reads numbers changing faster); at once otherwise.
+        wall = time.monotonic()
+        if force or not self._playing or wall - self._readout_wall >= 1.0 / READOUT_RATE:
+            self._readout_wall = wall
+            if len(samples) == 1:
+                self.readouts.show(samples[0])
+            else:
+                self.readouts.show(samples=samples)
         # One run shows its sample's time; compared runs, each at its own last sample, the
         # timeline's.
         shown = samples[0]["time"] if len(samples) == 1 else min(max(t, self.t0), self.t_end)

@@ -8,12 +8,18 @@ that builds SVG per update through the plotly Python package (not a dependency h
 re-lays-out the whole figure on every change: at 30 cursor moves a second it would be the
 slowest part of the page.
 
-uPlot takes aligned data (one x array, one y array per series) and viser offers no call
-to move its cursor, so the playback cursor is a series of its own: a vertical segment at
-t, drawn by inserting t twice into the x array and giving the cursor series 0 and 1 there
-on a scale of its own fixed to [0, 1] (every other series gets its value at t, so their
-lines pass through unchanged), NaN everywhere else. A frame re-sends the chart's data; a
-chart holds at most MAX_POINTS samples so that this stays cheap for any run length.
+The playback cursor is a vertical line the page draws itself over each chart: viser
+offers no call to move uPlot's cursor, and re-sending a chart's data to move a line
+redraws the whole chart (all its curves, axes and grid) 30 times a second, the panel's
+largest cost per frame in a software-rendered browser. So the charts' data go to the
+browser once, and per frame only the time does: a tiny HTML element of the panel carries
+it (`data-quadfmu-time`), and CURSOR_JS, sent once with viser's RunJavascriptMessage,
+places a 1.5 px line at that time on every chart (uPlot's valToPos, so a zoomed chart
+keeps its line right) once per painted frame, and nothing when the time has not changed.
+The exported page runs the same script against its static plots (viewer.export_page),
+its time set by the recording itself (`window.__quadfmuTime`). Where this viser cannot
+run the script, the cursor falls back to a series of its own on a [0, 1] scale, drawn by
+inserting t twice into the x data and re-sent every frame.
 """
 
 from __future__ import annotations
@@ -33,6 +39,86 @@ from .trajectory import Trajectory, paper_case
 # several per pixel column and a thinned run looks the same as the whole one.
 MAX_POINTS = 1500
 CURSOR_COLOUR = "#222222"
+
+# The page's cursor: a line at the time shown on every uPlot chart of the panel
+# (window.__viserTestpoints.uplots: viser registers each chart there) and on every static
+# plot of an exported page (.quadfmu-plot[data-t0]: its axes' time range t0..t1 spans the
+# fractions x0..x1 of its width). The time is window.__quadfmuTime where a recording sets
+# it, else the panel's [data-quadfmu-time] element. Each line keeps the time it shows in
+# data-t. Checked once per animation frame; the lines move only when the time changes.
+CURSOR_JS = """(() => {
+  if (window.__quadfmuCursor) return;
+  const state = window.__quadfmuCursor = {key: null};
+  const style = "position:absolute;top:0;bottom:0;width:0;pointer-events:none;z-index:5;" +
+                "border-left:1.5px solid CURSOR";
+  const lineIn = (parent) => {
+    let line = parent.querySelector(":scope > .quadfmu-cursor");
+    if (!line) {
+      line = document.createElement("div");
+      line.className = "quadfmu-cursor";
+      line.style.cssText = style;
+      parent.appendChild(line);
+    }
+    return line;
+  };
+  const place = (line, x, width, t) => {
+    const shown = Number.isFinite(x) && x >= -0.5 && x <= width + 0.5;
+    line.style.display = shown ? "" : "none";
+    if (shown) line.style.left = x.toFixed(1) + "px";
+    line.dataset.t = String(t);
+  };
+  const now = () => {
+    if (typeof window.__quadfmuTime === "number") return window.__quadfmuTime;
+    const el = document.querySelector("[data-quadfmu-time]");
+    return el ? parseFloat(el.getAttribute("data-quadfmu-time")) : NaN;
+  };
+  const frame = () => {
+    const t = now();
+    const charts = Object.values(window.__viserTestpoints?.uplots || {});
+    const plots = document.querySelectorAll(".quadfmu-plot[data-t0]");
+    const key = t + "|" + charts.map(c => c.chart.over?.clientWidth + ":" +
+      c.chart.scales.x?.min + ":" + c.chart.scales.x?.max).join(",") + "|" + plots.length;
+    if (key !== state.key) {
+      state.key = key;
+      for (const {chart} of charts) {
+        if (!chart.over) continue;
+        place(lineIn(chart.over), chart.valToPos(t, "x"), chart.over.clientWidth, t);
+      }
+      for (const plot of plots) {
+        const d = plot.dataset, width = plot.clientWidth;
+        const f = (t - +d.t0) / (+d.t1 - +d.t0);
+        const x = (+d.x0 + f * (+d.x1 - +d.x0)) * width;
+        const line = lineIn(plot);
+        line.style.top = (+d.y0 * plot.clientHeight).toFixed(1) + "px";
+        line.style.bottom = ((1 - +d.y1) * plot.clientHeight).toFixed(1) + "px";
+        place(line, f >= 0 && f <= 1 ? x : NaN, width, t);
+      }
+    }
+    requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+})();""".replace("CURSOR", CURSOR_COLOUR)
+
+
+def run_cursor_script(server: viser.ViserServer) -> bool:
+    """Sends CURSOR_JS to every browser, now and on connecting (viser keeps the message
+    for new clients); False where this viser has no RunJavascriptMessage (a private part
+    of viser 1.x, also what its Plotly panels are set up with)."""
+    try:
+        from viser import _messages
+
+        server._websock_server.queue_message(_messages.RunJavascriptMessage(source=CURSOR_JS))
+    except (ImportError, AttributeError, TypeError):
+        return False
+    return True
+
+
+def time_html(t: float | None) -> str:
+    """The panel's element that tells CURSOR_JS the time shown, s."""
+    value = "NaN" if t is None else repr(float(t))
+    return f'<span data-quadfmu-time="{value}"></span>'
+
+
 FIT_COLOUR = "#000000"
 # Dash patterns (px on, px off) of a compared run's components, the first solid.
 DASHES = ((), (6, 3), (2, 2), (8, 3, 2, 3))
@@ -79,11 +165,15 @@ class Plots:
         self.server = server
         self.cursor = cursor
         self.setpoints = setpoints
+        # The page draws the cursor (CURSOR_JS) where viser can run it; else the charts
+        # carry it as a series (the fallback in the module docstring).
+        self.page_cursor = cursor and run_cursor_script(server)
         self.labels = [r.label or f"run {k + 1}" for k, r in enumerate(runs)]
         names = set().union(*(r.values for r in runs))
         self.charts: dict[str, _Chart] = {}
         x = thinned_grid(runs)
         with server.gui.add_folder("Plots"):
+            self.time = server.gui.add_html(time_html(None)) if self.page_cursor else None
             for group in GROUPS:
                 if not group.present(names):
                     continue
@@ -102,9 +192,14 @@ class Plots:
                 self.charts[group.key] = _Chart(group, handle, x, ys)
         self._time: float | None = None
 
+    @property
+    def series_cursor(self) -> bool:
+        """The cursor is a series of the charts' data (the fallback), re-sent per move."""
+        return self.cursor and not self.page_cursor
+
     # -- building ---------------------------------------------------------------------------
     def _series(self, group: Group, runs: Sequence[Trajectory], x: np.ndarray):
-        """uPlot series (time first, cursor last) and the y arrays between them."""
+        """uPlot series (time first, the fallback's cursor last) and the y arrays between."""
         series: list[dict] = [{"label": "t [s]"}]
         ys: list[np.ndarray] = []
         many = len(runs) > 1
@@ -136,14 +231,15 @@ class Plots:
                                    "stroke": FIT_COLOUR, "width": 1.5, "dash": [1, 3],
                                    "scale": "y", "points": {"show": False}})
                     ys.append(paper.evaluate(fit, x))
-        if self.cursor:
+        if self.series_cursor:
             series.append({"label": "now", "stroke": CURSOR_COLOUR, "width": 1.5,
                            "scale": "cursor", "points": {"show": False}, "show": True})
         return series, ys
 
-    @staticmethod
-    def _scales(group: Group) -> dict:
-        scales = {"x": {"time": False}, "y": {}, "cursor": {"range": [0.0, 1.0]}}
+    def _scales(self, group: Group) -> dict:
+        scales = {"x": {"time": False}, "y": {}}
+        if self.series_cursor:
+            scales["cursor"] = {"range": [0.0, 1.0]}
         if group.right:
             scales["right"] = {}
         return scales
@@ -157,8 +253,8 @@ class Plots:
         return tuple(axes)
 
     def _data(self, x: np.ndarray, ys: list[np.ndarray], t: float | None) -> tuple:
-        """The chart's arrays with the cursor at t (None: off the chart)."""
-        if not self.cursor:
+        """The chart's arrays, with the fallback's cursor at t (None: off the chart)."""
+        if not self.series_cursor:
             return (x, *ys)
         if t is None or not x[0] <= t <= x[-1]:
             return (x, *ys, np.full(len(x), np.nan))
@@ -175,12 +271,16 @@ class Plots:
 
     # -- updates ----------------------------------------------------------------------------
     def set_time(self, t: float) -> None:
-        """Moves the cursor of every chart to t, s."""
+        """Moves the cursor of every chart to t, s: one small message (the page draws the
+        lines), or, in the fallback, every chart's data again."""
         if t == self._time:
             return
         self._time = t
-        for chart in self.charts.values():
-            chart.handle.data = self._data(chart.x, chart.ys, t)
+        if self.time is not None:
+            self.time.content = time_html(t)
+        elif self.series_cursor:
+            for chart in self.charts.values():
+                chart.handle.data = self._data(chart.x, chart.ys, t)
 
     def set_runs(self, runs: Sequence[Trajectory]) -> None:
         """New curves of the same runs and groups (the live window as it scrolls)."""

@@ -7,14 +7,13 @@ Scene tree (names are stable; tests look them up):
     /path                   the whole run, faint (playback only)
     /trail                  where the vehicle has been, up to now
     /vehicle                B-frame: position (X, Y, Z), attitude (qw, qx, qy, qz); body axes
-    /vehicle/arm_x          arm through rotors 1 and 3 (along X_B)
-    /vehicle/arm_y          arm through rotors 2 and 4 (along Y_B)
-    /vehicle/hub            centre body
-    /vehicle/rotor_i        rotor disc i = 1..4 at l·(direction in frames.ROTORS), coloured
-                            by spin direction (frames.SPIN_COLOURS)
-    /vehicle/rotor_i/spin   arc with an arrowhead showing the sense of rotation
-    /vehicle/rotor_i/thrust arrow along Z_B, length proportional to f_i = b·ω_i²
-    /vehicle/rotor_i/label  the rotor's number
+    /vehicle/body           arms along X_B and Y_B, the hub and the rotor discs at
+                            l·(direction in frames.ROTORS), the discs coloured by spin
+                            direction (frames.SPIN_COLOURS): one mesh, vertex-coloured
+    /vehicle/spin           the rotors' arcs with an arrowhead showing the sense of rotation
+    /vehicle/thrust         four arrows along Z_B from the discs, lengths proportional to
+                            f_i = b·ω_i²
+    /vehicle/rotor_i        the number of rotor i = 1..4, above its disc
     /hud                    time and attitude beside the vehicle (exports only)
     /lights/ambient         plain lighting (see _build)
     /vehicle_k, /trail_k, /path_k   the k-th run of a comparison (k = 2, 3, ...), the same
@@ -22,13 +21,20 @@ Scene tree (names are stable; tests look them up):
                             its label
     /sweep/run_r            one thin trail per kept trajectory of a sweep (viewer.sweep_view)
 
+Each part is one node and one draw call however many pieces it has: a software-rendered
+browser pays per call and per node (docs/viewer.md, "Playback smoothness"). Per frame only
+the B-frames' poses, the thrust arrows and the trail's tip change.
+
 Poses go straight from the run to viser: viser takes scalar-first quaternions (wxyz),
 the FMU's order, so no conversion happens here.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import numbers
+import struct
 import threading
 import time
 from collections.abc import Mapping
@@ -77,6 +83,100 @@ def disc_mesh(radius: float, thickness: float, segments: int = 40):
     return vertices.astype(np.float32), np.asarray(faces, dtype=np.uint32)
 
 
+def box_mesh(size, centre=(0.0, 0.0, 0.0)):
+    """Vertices and faces (outward, counter-clockwise) of an axis-aligned box."""
+    half = np.asarray(size, dtype=float) / 2.0
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    vertices = corners * half + np.asarray(centre, dtype=float)
+    # corner index = 4·(x > 0) + 2·(y > 0) + (z > 0)
+    quads = ((0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3))
+    faces = [f for a, b, c, d in quads for f in ((a, b, c), (a, c, d))]
+    return vertices.astype(np.float32), np.asarray(faces, dtype=np.uint32)
+
+
+# Segments of a rotor disc: 16 keep it round at any size it is drawn at in the viewer
+# (a disc of 0.1 m seen from 2 m is ~40 px across; 16 sides differ from a circle by 2 %).
+DISC_SEGMENTS = 16
+
+
+def body_mesh(arm_length: float, arm_colour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vehicle's solid parts in its B-frame as one triangle soup with a colour per
+    vertex, so that a browser draws them in one call: the arms along X_B and Y_B, the
+    hub, and the four rotor discs in their spin colours. Vertices are not shared between
+    triangles (flat normals). Returns (vertices (N, 3), faces (M, 3), colours (N, 3))."""
+    l = arm_length  # noqa: E741
+    parts = [
+        (box_mesh((2 * l, 0.025, 0.015)), arm_colour),
+        (box_mesh((0.025, 2 * l, 0.015)), arm_colour),
+        (box_mesh((0.3 * l, 0.3 * l, 0.12 * l)), arm_colour),
+    ]
+    disc = disc_mesh(0.45 * l, 0.02 * l + 0.004, DISC_SEGMENTS)
+    for rotor, centre in zip(ROTORS, rotor_positions_B(l), strict=True):
+        vertices, faces = disc
+        parts.append(((vertices + centre + (0.0, 0.0, 0.04 * l), faces),
+                      SPIN_COLOURS[rotor.spin]))
+    triangles, colours = [], []
+    for (vertices, faces), colour in parts:
+        triangles.append(np.asarray(vertices, dtype=float)[faces].reshape(-1, 3))
+        colours.append(np.tile(np.asarray(colour, dtype=np.uint8), (3 * len(faces), 1)))
+    vertices = np.vstack(triangles).astype(np.float32)
+    faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
+    return vertices, faces, np.vstack(colours)
+
+
+def srgb_to_linear(rgb) -> np.ndarray:
+    """sRGB colours 0..255 as linear 0..1, as glTF's vertex colours are (three.js turns
+    viser's own mesh colours from sRGB the same way, so the parts keep their colours)."""
+    c = np.asarray(rgb, dtype=float) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray) -> bytes:
+    """A binary glTF 2.0 of one triangle mesh with a colour per vertex (sRGB 0..255) and a
+    plain material (no metal, fully rough: what viser gives its own meshes)."""
+    vertices = np.ascontiguousarray(vertices, dtype="<f4")
+    indices = np.ascontiguousarray(np.asarray(faces).reshape(-1), dtype="<u4")
+    linear = np.ascontiguousarray(srgb_to_linear(colours), dtype="<f4")
+    views, chunks, offset = [], [], 0
+    for array, target in ((indices, 34963), (vertices, 34962), (linear, 34962)):
+        data = array.tobytes()
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data),
+                      "target": target})
+        chunks.append(data + b"\0" * (-len(data) % 4))
+        offset += len(chunks[-1])
+    document = {
+        "asset": {"version": "2.0", "generator": "quadfmu viewer"},
+        "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 1, "COLOR_0": 2},
+                                    "indices": 0, "material": 0, "mode": 4}]}],
+        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1],
+                                                "metallicFactor": 0.0,
+                                                "roughnessFactor": 1.0}}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5125, "count": int(indices.size),
+             "type": "SCALAR"},
+            {"bufferView": 1, "componentType": 5126, "count": len(vertices), "type": "VEC3",
+             "min": vertices.min(axis=0).tolist(), "max": vertices.max(axis=0).tolist()},
+            {"bufferView": 2, "componentType": 5126, "count": len(linear), "type": "VEC3"},
+        ],
+        "bufferViews": views,
+        "buffers": [{"byteLength": offset}],
+    }
+    text = json.dumps(document, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    binary = b"".join(chunks)
+    total = 12 + 8 + len(text) + 8 + len(binary)
+    return (struct.pack("<4sII", b"glTF", 2, total)
+            + struct.pack("<I4s", len(text), b"JSON") + text
+            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+
+
+def body_glb(arm_length: float, arm_colour) -> bytes:
+    """`body_mesh` as a binary glTF with vertex colours (viser's meshes otherwise carry one
+    colour each, and the parts would be seven meshes and seven draw calls)."""
+    return glb(*body_mesh(arm_length, arm_colour))
+
+
 def spin_arc(radius: float, spin: int, height: float, segments: int = 24) -> np.ndarray:
     """Line segments (N, 2, 3) of a 270° arc about Z with an arrowhead at its end, running
     counter-clockwise (seen from above) for spin = +1 and clockwise for spin = -1."""
@@ -95,16 +195,173 @@ def spin_arc(radius: float, spin: int, height: float, segments: int = 24) -> np.
     return np.asarray(segs, dtype=np.float32)
 
 
-def trail_segments(points: np.ndarray) -> np.ndarray:
+def spin_arcs(arm_length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The four rotors' spin arcs in the B-frame as one set of segments (N, 2, 3) with
+    their colours (N, 2, 3): one line object, one draw call."""
+    l = arm_length  # noqa: E741
+    points, colours = [], []
+    for rotor, centre in zip(ROTORS, rotor_positions_B(l), strict=True):
+        arc = spin_arc(0.75 * 0.45 * l, rotor.spin, 0.03 * l, segments=16)
+        arc = arc + np.asarray(centre + (0.0, 0.0, 0.04 * l), dtype=np.float32)
+        points.append(arc)
+        colours.append(np.broadcast_to(np.asarray(SPIN_COLOURS[rotor.spin], np.uint8),
+                                       arc.shape))
+    return np.vstack(points).astype(np.float32), np.vstack(colours)
+
+
+def decimate(points: np.ndarray, tolerance: float) -> np.ndarray:
+    """Indices of the points of a polyline to keep so that every point lies within
+    `tolerance` of the polyline through the kept ones (Ramer-Douglas-Peucker); the first
+    and last are always kept, and a point is dropped only if its distance to the chord
+    between its kept neighbours is at most `tolerance`."""
+    points = np.asarray(points, dtype=float)
+    n = len(points)
+    if n <= 2:
+        return np.arange(n)
+    keep = np.zeros(n, dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        a, b = points[i], points[j]
+        inner = points[i + 1:j]
+        chord = b - a
+        length_sq = float(chord @ chord)
+        if length_sq == 0.0:
+            distance = np.linalg.norm(inner - a, axis=1)
+        else:
+            # distance to the segment a-b (not the infinite line: a trail may turn back)
+            u = np.clip((inner - a) @ chord / length_sq, 0.0, 1.0)
+            distance = np.linalg.norm(inner - (a + u[:, None] * chord), axis=1)
+        k = int(np.argmax(distance))
+        if distance[k] > tolerance:
+            m = i + 1 + k
+            keep[m] = True
+            stack.append((i, m))
+            stack.append((m, j))
+    return np.flatnonzero(keep)
+
+
+def polyline_segments(points: np.ndarray) -> np.ndarray:
     """(N-1, 2, 3) segments joining consecutive points; one degenerate segment for N < 2."""
     points = np.asarray(points, dtype=np.float32)
-    if len(points) > MAX_TRAIL_POINTS:
-        keep = np.unique(np.linspace(0, len(points) - 1, MAX_TRAIL_POINTS).astype(int))
-        points = points[keep]
     if len(points) < 2:
         p = points[0] if len(points) else np.zeros(3, dtype=np.float32)
         return np.stack([p, p])[None]
     return np.stack([points[:-1], points[1:]], axis=1)
+
+
+def trail_segments(points: np.ndarray, tolerance: float | None = None) -> np.ndarray:
+    """The segments of a polyline, decimated to `tolerance` (m) when given, else thinned
+    evenly to MAX_TRAIL_POINTS."""
+    points = np.asarray(points, dtype=np.float32)
+    if tolerance is not None:
+        points = points[decimate(points, tolerance)]
+    elif len(points) > MAX_TRAIL_POINTS:
+        keep = np.unique(np.linspace(0, len(points) - 1, MAX_TRAIL_POINTS).astype(int))
+        points = points[keep]
+    return polyline_segments(points)
+
+
+class GrowingTrail:
+    """A trail that grows a few samples at a time (a live flight), decimated to
+    `tolerance` without decimating it all again every frame: points that decimation has
+    settled are kept, and only the stretch after the last of them is decimated anew."""
+
+    def __init__(self, tolerance: float, limit: int = MAX_TRAIL_POINTS) -> None:
+        self.tolerance = float(tolerance)
+        self.limit = limit
+        self.reset()
+
+    def reset(self) -> None:
+        self.head = np.empty((0, 3))  # settled vertices
+        self.pending = np.empty((0, 3))  # samples from the last settled one on
+        self.seen = 0
+
+    def update(self, positions: np.ndarray, count: int) -> np.ndarray:
+        """The trail's vertices, given the newest `positions` (oldest first) and `count`,
+        the samples recorded since the flight (re)started."""
+        if count < self.seen:
+            self.reset()
+        new = min(count - self.seen, len(positions))
+        if new > 0:
+            self.pending = np.vstack([self.pending, np.asarray(positions, float)[-new:]])
+        self.seen = count
+        kept = decimate(self.pending, self.tolerance)
+        if len(kept) > 2:
+            # Settle all but the last two kept points; the stretch from the second-last
+            # on may still change as samples come.
+            self.head = np.vstack([self.head, self.pending[kept[:-2]]])[-self.limit:]
+            self.pending = self.pending[kept[-2]:]
+            kept = decimate(self.pending, self.tolerance)
+        return np.vstack([self.head, self.pending[kept]])
+
+
+GRID_HALF_WIDTH = 20.0  # m: the ground grid spans ±20 m about the origin
+GRID_CELL = 1.0  # m between lines; every fifth line (5 m) a section line
+GRID_COLOURS = ((200, 200, 200), (150, 150, 150))  # cell and section lines
+GRID_WIDTHS = (0.006, 0.01)  # m: cell and section lines
+BACKGROUND = (255, 255, 255)  # viser's light theme, which the grid fades into
+
+
+def ground_grid_mesh(half_width: float = GRID_HALF_WIDTH, cell: float = GRID_CELL,
+                     pieces: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ground grid in the X_E-Y_E plane as one mesh of thin flat strips with vertex
+    colours, (vertices, faces, colours): lines every `cell` along X_E and Y_E, each cut
+    into `pieces` whose colour fades into the background towards the grid's edge, so that
+    it ends softly as viser's own grid does. (viser's grid is a shader run on every pixel
+    of the ground plane, and line objects a shader per segment: in a software renderer
+    either cost more than the rest of the scene; strips of two triangles cost little.)"""
+    ticks = np.arange(-half_width, half_width + 1e-9, cell)
+    cuts = np.linspace(-half_width, half_width, pieces + 1)
+    vertices, colours = [], []
+    for a in ticks:
+        section = int(round(a / cell)) % 5 == 0
+        base = np.asarray(GRID_COLOURS[section], dtype=float)
+        half = GRID_WIDTHS[section] / 2
+        for u, v in zip(cuts[:-1], cuts[1:], strict=True):
+            for axis in (0, 1):  # a line along X_E at Y_E = a, and one along Y_E at X_E = a
+                ends = np.array([[u, a, 0.0], [v, a, 0.0]])
+                side = np.array([0.0, half, 0.0])
+                if axis:  # mirrored: the side turns over so the strip still faces +Z
+                    ends, side = ends[:, [1, 0, 2]], -side[[1, 0, 2]]
+                r = np.linalg.norm(ends[:, :2], axis=1) / half_width
+                fade = np.clip((r - 0.3) / 0.7, 0.0, 1.0) ** 2
+                ca, cb = base + (np.asarray(BACKGROUND) - base) * fade[:, None]
+                p, q = ends
+                vertices.extend([p - side, q - side, q + side, p - side, q + side, p + side])
+                colours.extend([ca, cb, cb, ca, cb, ca])
+    vertices = np.asarray(vertices, dtype=np.float32)
+    faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
+    return vertices, faces, np.rint(colours).astype(np.uint8)
+
+
+def pixel_size(distance: float, height_px: int = 800, fov: float = math.radians(50.0)) -> float:
+    """The size (m) one pixel covers at `distance` (m) from a camera of vertical field of
+    view `fov` in a view `height_px` pixels high."""
+    return 2.0 * distance * math.tan(fov / 2.0) / height_px
+
+
+class Trail:
+    """A run's trail up to each sample, decimated to `tolerance` without decimating the
+    whole prefix every frame: the whole path is decimated once, and the trail to sample i
+    is the kept points before i and the decimated stretch from the last of them to i."""
+
+    def __init__(self, positions: np.ndarray, tolerance: float) -> None:
+        self.positions = np.asarray(positions, dtype=float)
+        self.tolerance = float(tolerance)
+        self.kept = decimate(self.positions, self.tolerance)
+
+    def points(self, i: int) -> np.ndarray:
+        """The trail's vertices from the start to sample i."""
+        i = int(np.clip(i, 0, len(self.positions) - 1))
+        j = int(np.searchsorted(self.kept, i, side="right"))  # kept[:j] <= i
+        start = int(self.kept[j - 1])
+        tail = self.positions[start:i + 1]
+        head = self.positions[self.kept[:j - 1]]
+        return np.vstack([head, tail[decimate(tail, self.tolerance)]])
 
 
 def rotor_thrusts(rpm, b: float) -> np.ndarray:
@@ -217,10 +474,17 @@ class VehicleNodes:
     frame: object
     trail: object
     path: object
-    rotor_nodes: dict = field(default_factory=dict)
-    thrust_arrows: dict = field(default_factory=dict)
+    body: object = None  # arms, hub and rotor discs: one mesh (body_glb)
+    spin: object = None  # the four spin arcs: one line object
+    thrust: object = None  # the four thrust arrows: one arrows object
     rotor_labels: dict = field(default_factory=dict)
     name_label: object = None
+    trail_of: Trail | None = None  # the run's trail by sample (playback), see set_path
+
+
+# Scene nodes per vehicle: B-frame, body, spin arcs, thrust arrows, four rotor labels,
+# trail and path (and a name label when runs are compared).
+NODES_PER_VEHICLE = 10
 
 
 class QuadScene:
@@ -259,6 +523,9 @@ class QuadScene:
         self._lock = threading.Lock()
         self.follow = True
         self.camera_offset = np.array([-1.0, -1.8, 0.8]) * max(self.arm_length / 0.25, 0.4)
+        # Trails and paths are decimated to half a pixel at the camera's default distance
+        # from the vehicle in a view 800 px high (fov 50°): what the screen can show.
+        self.trail_tolerance = 0.5 * pixel_size(float(np.linalg.norm(self.camera_offset)))
         self._last_position: np.ndarray | None = None
         self._placed: set[int] = set()  # browsers whose camera has been aimed once
         # browser -> {"since": connected (monotonic s), "aimed": last aim, "far": its last
@@ -284,35 +551,32 @@ class QuadScene:
         scene.configure_default_lights(enabled=True, cast_shadow=False)
         scene.add_light_ambient("/lights/ambient", intensity=1.6)
         self.earth = scene.add_frame("/earth", axes_length=1.0, axes_radius=0.012)
-        self.ground = scene.add_grid(
-            "/earth/ground",
-            width=40.0,
-            height=40.0,
-            plane="xy",
-            cell_size=1.0,
-            section_size=5.0,
-            cell_color=(200, 200, 200),
-            section_color=(150, 150, 150),
-        )
+        # The ground grid as thin lines, not viser's grid, whose shader runs on every pixel
+        # of the ground plane: in a software renderer that plane cost more than all the
+        # rest of the scene (docs/viewer.md, "Playback smoothness").
+        self.ground = scene.add_glb("/earth/ground", glb(*ground_grid_mesh()),
+                                    cast_shadow=False, receive_shadow=False)
         self.vehicles: list[VehicleNodes] = []
         for k in range(self.runs):
             self.vehicles.append(self._add_vehicle(k))
         first = self.vehicles[0]
         self.vehicle, self.trail, self.path = first.frame, first.trail, first.path
-        self.rotor_nodes = first.rotor_nodes
-        self.thrust_arrows = first.thrust_arrows
+        self.thrust = first.thrust
         self.rotor_labels = first.rotor_labels
 
     def _add_vehicle(self, k: int) -> VehicleNodes:
         """The k-th vehicle (0: /vehicle, /trail, /path; then /vehicle_2, ...). One run
-        keeps the grey arms and magenta trail; compared runs each get their colour on both."""
+        keeps the grey arms and magenta trail; compared runs each get their colour on both.
+        Each part that does not move on its own is one node drawn in one call: the solid
+        parts one mesh with vertex colours, the spin arcs one line object, the thrust
+        arrows one arrows object; per frame only the B-frame's pose and the arrows change."""
         scene, l = self.server.scene, self.arm_length  # noqa: E741
         suffix = "" if k == 0 else f"_{k + 1}"
         colour = self.colours[k]
         arms = ARM_COLOUR if self.runs == 1 else colour
         path = scene.add_line_segments(
             f"/path{suffix}",
-            trail_segments(np.zeros((1, 3))),
+            polyline_segments(np.zeros((1, 3))),
             PATH_COLOUR if self.runs == 1 else _faded(colour),
             thickness=2.0,
             thickness_units="screen",
@@ -320,44 +584,32 @@ class QuadScene:
         )
         trail = scene.add_line_segments(
             f"/trail{suffix}",
-            trail_segments(np.zeros((1, 3))),
+            polyline_segments(np.zeros((1, 3))),
             colour,
             thickness=4.0,
             thickness_units="screen",
         )
         root = f"/vehicle{suffix}"
         frame = scene.add_frame(root, axes_length=1.6 * l, axes_radius=0.012)
-        scene.add_box(f"{root}/arm_x", arms, (2 * l, 0.025, 0.015))
-        scene.add_box(f"{root}/arm_y", arms, (0.025, 2 * l, 0.015))
-        scene.add_box(f"{root}/hub", arms, (0.3 * l, 0.3 * l, 0.12 * l))
-        rotor_radius = 0.45 * l
-        vertices, faces = disc_mesh(rotor_radius, 0.02 * l + 0.004)
         nodes = VehicleNodes(frame, trail, path)
+        nodes.body = scene.add_glb(f"{root}/body", body_glb(l, arms), cast_shadow=False,
+                                   receive_shadow=False)
+        arcs, arc_colours = spin_arcs(l)
+        nodes.spin = scene.add_line_segments(f"{root}/spin", arcs, arc_colours, thickness=0.006)
+        nodes.thrust = scene.add_arrows(
+            f"{root}/thrust",
+            self._thrust_points(np.zeros(4)),
+            THRUST_COLOUR,
+            shaft_radius=0.012,
+            head_radius=0.03,
+            head_length=0.06,
+            visible=False,
+        )
         for rotor, centre in zip(ROTORS, rotor_positions_B(l), strict=True):
-            spin = SPIN_COLOURS[rotor.spin]
-            name = f"{root}/rotor_{rotor.number}"
-            nodes.rotor_nodes[rotor.number] = scene.add_mesh_simple(
-                name, vertices, faces, color=spin, position=centre + (0.0, 0.0, 0.04 * l)
-            )
-            scene.add_line_segments(
-                f"{name}/spin",
-                spin_arc(0.75 * rotor_radius, rotor.spin, 0.03 * l),
-                spin,
-                thickness=0.006,
-            )
-            nodes.thrust_arrows[rotor.number] = scene.add_arrows(
-                f"{name}/thrust",
-                np.array([[[0, 0, 0], [0, 0, l]]], dtype=np.float32),
-                THRUST_COLOUR,
-                shaft_radius=0.012,
-                head_radius=0.03,
-                head_length=0.06,
-                visible=False,
-            )
             nodes.rotor_labels[rotor.number] = scene.add_label(
-                f"{name}/label",
+                f"{root}/rotor_{rotor.number}",
                 str(rotor.number),
-                position=(0.0, 0.0, 0.05 * l),
+                position=centre + (0.0, 0.0, 0.09 * l),
                 anchor="bottom-center",
             )
         if self.runs > 1:
@@ -367,15 +619,25 @@ class QuadScene:
             )
         return nodes
 
+    def _thrust_points(self, lengths) -> np.ndarray:
+        """The four thrust arrows (4, 2, 3) in the B-frame: from each rotor's disc along
+        Z_B, `lengths` (m) long."""
+        base = rotor_positions_B(self.arm_length) + (0.0, 0.0, 0.04 * self.arm_length)
+        tips = base + np.column_stack([np.zeros((4, 2)), np.maximum(lengths, 1e-4)])
+        return np.stack([base, tips], axis=1).astype(np.float32)
+
     # -- updates ----------------------------------------------------------------------------
     def set_path(self, positions: np.ndarray | None, vehicle: int = 0) -> None:
-        """Shows a run's whole path faintly (None hides it)."""
-        path = self.vehicles[vehicle].path
+        """Shows a run's whole path faintly (None hides it), decimated to what the screen
+        shows (trail_tolerance), and keeps it for the trail of each sample (`show_all`)."""
+        nodes = self.vehicles[vehicle]
         if positions is None or len(positions) == 0:
-            path.visible = False
+            nodes.path.visible = False
+            nodes.trail_of = None
             return
-        path.points = trail_segments(positions)
-        path.visible = True
+        nodes.trail_of = Trail(positions, self.trail_tolerance)
+        nodes.path.points = polyline_segments(nodes.trail_of.positions[nodes.trail_of.kept])
+        nodes.path.visible = True
 
     @property
     def position(self) -> np.ndarray | None:
@@ -477,8 +739,10 @@ class QuadScene:
         self.show_all([sample], [trail])
 
     def show_all(self, samples, trails) -> None:
-        """Moves vehicle k to samples[k] with trail trails[k] (None: trail unchanged), all
-        in one message to the browsers; the cameras follow the first."""
+        """Moves vehicle k to samples[k] with trail trails[k], all in one message to the
+        browsers; the cameras follow the first. A trail is the index of the sample in the
+        path given to `set_path` (its decimated trail to there), or the points so far (as
+        given: see GrowingTrail; thinned to MAX_TRAIL_POINTS), or None (unchanged)."""
         with self._lock, self.server.atomic():
             for nodes, sample, trail in zip(self.vehicles, samples, trails, strict=False):
                 self._place(nodes, sample, trail)
@@ -492,16 +756,16 @@ class QuadScene:
         nodes.frame.wxyz = wxyz
         rpm = shown_rpm(sample)
         if self.b is not None and rpm is not None:
-            for number, f in zip((1, 2, 3, 4), rotor_thrusts(rpm, self.b), strict=True):
-                arrow = nodes.thrust_arrows[number]
-                length = max(float(f) * self.thrust_scale, 1e-4)
-                arrow.points = np.array([[[0, 0, 0], [0, 0, length]]], dtype=np.float32)
-                arrow.visible = True
+            nodes.thrust.points = self._thrust_points(
+                rotor_thrusts(rpm, self.b) * self.thrust_scale)
+            nodes.thrust.visible = True
         else:
-            for arrow in nodes.thrust_arrows.values():
-                arrow.visible = False
+            nodes.thrust.visible = False
         if trail is not None:
-            nodes.trail.points = trail_segments(trail)
+            if isinstance(trail, numbers.Integral):
+                nodes.trail.points = polyline_segments(nodes.trail_of.points(int(trail)))
+            else:
+                nodes.trail.points = trail_segments(trail)
         if self.hud is not None and nodes is self.vehicles[0]:
             self.hud.position = position + (0.0, 0.0, 2.0 * self.arm_length)
             self.hud.text = hud_text(sample)
