@@ -273,11 +273,22 @@ def test_mode_control_renders_and_closes_the_loop_from_the_browser(live, tmp_pat
     sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5", timeout=10_000)
 
 
+EXPORT_CURSORS = """() => ({time: window.__quadfmuTime,
+    played: parseFloat(document.querySelector('input')?.value),
+    plots: [...document.querySelectorAll('.quadfmu-plot')].map(p => {
+        const l = p.querySelector('.quadfmu-cursor'), d = p.dataset;
+        if (!l || l.style.display === 'none') return null;
+        const box = p.getBoundingClientRect(), at = l.getBoundingClientRect().left - box.left;
+        return {t: parseFloat(l.dataset.t), x: at / box.width,
+                x0: +d.x0, x1: +d.x1, t0: +d.t0, t1: +d.t1}; })})"""
+
+
 def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
     path = app.export_run(case2, PARAMS, tmp_path / "case2.html")
     page.goto(path.as_uri())
     first = wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
     assert min(colour_counts(first)["ccw"], colour_counts(first)["cw"]) >= MIN_PIXELS
+    before = page.evaluate(EXPORT_CURSORS)
     page.wait_for_timeout(1500)
     later = page.screenshot()
     (tmp_path / "first.png").write_bytes(first)
@@ -285,6 +296,25 @@ def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
     change = np.mean(np.abs(scene_pixels(later) - scene_pixels(first)))
     assert change > 1.0, f"the exported run did not play (mean |Δ| = {change:.2f})"
     assert hosts(page.requested) == set(), f"the page asked other hosts: {hosts(page.requested)}"
+    # Each of the four plots has a cursor, and it moved as the page played.
+    after = page.evaluate(EXPORT_CURSORS)
+    assert len(after["plots"]) == 4 and all(after["plots"]), after
+    assert after["plots"][0]["t"] != before["plots"][0]["t"]
+    # Paused (space, as viser's player takes it), every cursor shows the time played, at
+    # that time on its plot's time axis.
+    page.keyboard.press("Space")
+    page.wait_for_timeout(1000)
+    paused = page.evaluate(EXPORT_CURSORS)
+    page.wait_for_timeout(500)
+    assert page.evaluate(EXPORT_CURSORS) == paused  # paused: nothing moves
+    for plot in paused["plots"]:
+        assert plot["t"] == paused["time"]
+        # The player shows its time to 0.1 s; the run starts at 0.
+        assert abs(plot["t"] - paused["played"]) <= 0.05 + 1.0 / app.EXPORT_FRAME_RATE
+        on_axis = plot["x0"] + (plot["t"] - plot["t0"]) / (plot["t1"] - plot["t0"]) * (
+            plot["x1"] - plot["x0"])
+        assert plot["x0"] < plot["x"] < plot["x1"]
+        assert abs(plot["x"] - on_axis) < 1.5 / 324  # a pixel and a half of the 324 px plot
 
 
 # ---- plots, comparisons, sweeps ---------------------------------------------------------------
@@ -297,7 +327,10 @@ CHARTS = """() => Object.values(window.__viserTestpoints?.uplots || {}).map(u =>
     cursor: (() => { const l = u.chart.over?.querySelector('.quadfmu-cursor');
                      return l && l.style.display !== 'none' ? parseFloat(l.dataset.t) : null; })(),
     drawn_at: (() => { const l = u.chart.over?.querySelector('.quadfmu-cursor');
-                       return l ? u.chart.posToVal(parseFloat(l.style.left), 'x') : null; })(),
+                       if (!l) return null;
+                       const x = l.getBoundingClientRect().left
+                                 - u.chart.over.getBoundingClientRect().left;
+                       return u.chart.posToVal(x, 'x'); })(),
     pixel: (u.chart.scales.x.max - u.chart.scales.x.min) / u.chart.over.clientWidth,
 }))"""
 

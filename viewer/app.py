@@ -187,6 +187,19 @@ def _record_camera(serializer, look_at, offset) -> bool:
     return True
 
 
+def _record_time(serializer, t: float) -> None:
+    """Records the frame's time for the exported page's plot cursor (viewer.export_page):
+    a RunJavascriptMessage, which viser's file player runs as it plays (where this viser
+    lacks it, the page's plots have no cursor)."""
+    try:
+        from viser import _messages
+
+        serializer._insert_message(
+            _messages.RunJavascriptMessage(source=f"window.__quadfmuTime = {float(t)!r};"))
+    except (ImportError, AttributeError, TypeError):
+        pass
+
+
 def export_run(
     trajectory: Trajectory,
     parameters: Mapping[str, float],
@@ -210,7 +223,7 @@ def export_runs(
     - `.html` a standalone page that plays them (viser's client and the scene recording in
       one file) with an overlay of what viser does not record (its GUI panel is not
       serialized): the legend of the runs and static plots of every group (viewer.series)
-      with the paper's fits, no cursor;
+      with the paper's fits and a cursor at the time played;
     - `.rrd` a rerun recording (viewer.rerun_export, its blueprint included);
     - anything else viser's `.viser` scene recording.
 
@@ -241,8 +254,12 @@ def export_runs(
         t_end = max(float(r.time[-1]) for r in runs)
         n_frames = int(np.floor((t_end - t0) * frame_rate + 1e-9)) + 1
         for k in range(n_frames):
-            index = [r.index_at(t0 + k / frame_rate) for r in runs]
-            scene.show_all([r.sample(i) for r, i in zip(runs, index, strict=True)], index)
+            t = t0 + k / frame_rate
+            index = [r.index_at(t) for r in runs]
+            samples = [r.sample(i) for r, i in zip(runs, index, strict=True)]
+            scene.show_all(samples, index)
+            # The plots' cursor: the time shown, as the live viewer's (viewer.playback).
+            _record_time(serializer, samples[0]["time"] if len(runs) == 1 else min(t, t_end))
             if follow:
                 follow = _record_camera(serializer, positions[0][index[0]],
                                         scene.camera_offset)

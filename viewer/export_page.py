@@ -1,8 +1,12 @@
 """What an exported page shows beside viser's scene recording, which holds the 3D scene
 only (viser serializes no GUI panel): a fixed overlay with the legend of compared runs,
 the colour bar of a sweep, and static plots of every group (viewer.series) drawn by
-matplotlib as inline SVG, the paper's fits dotted. The plots have no cursor: viser's file
-player does not tell the page its playback time.
+matplotlib as inline SVG, the paper's fits dotted. The plots have a playback cursor, the
+live viewer's script (viewer.plots.CURSOR_JS) drawing a line on each: every plot carries
+where its axes are in the picture and the time they span (data-x0/x1, data-y0/y1 as
+fractions of its width and height, data-t0/t1), and the recording sets the time of each
+frame it plays (`window.__quadfmuTime`, app.export_runs), so the line follows the file
+player's own clock, its pauses and its scrubbing.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import numpy as np
 from quadfmu import paper
 from quadfmu.plots import new_figure
 
-from .plots import fits_of
+from .plots import CURSOR_JS, fits_of
 from .series import COMPONENT_COLOURS, GROUPS, hex_colour, run_colour
 from .trajectory import Trajectory
 
@@ -42,8 +46,10 @@ def _legend(labels: list[str], colours) -> str:
     return '<div class="quadfmu-legend">' + "".join(rows) + "</div>"
 
 
-def group_svg(group, runs: list[Trajectory], labels: list[str]) -> str:
-    """One group's curves of every run as an SVG element."""
+def group_svg(group, runs: list[Trajectory], labels: list[str]) -> tuple[str, dict]:
+    """One group's curves of every run as an SVG element, and where its axes are: x0, x1
+    (left, right) and y0, y1 (top, bottom) as fractions of the picture's width and height
+    from its top left, and the time t0..t1 they span."""
     figure = new_figure(3.3, 1.9)
     ax = figure.add_subplot()
     right = ax.twinx() if group.right and any(n in r for r in runs for n in group.right) \
@@ -77,9 +83,13 @@ def group_svg(group, runs: list[Trajectory], labels: list[str]) -> str:
         handles, names = handles + more[0], names + more[1]
     ax.legend(handles, names, fontsize=5, ncols=2, loc="best")
     out = io.StringIO()
-    figure.savefig(out, format="svg")
+    figure.savefig(out, format="svg")  # lays the figure out: the axes' place is final
     svg = out.getvalue()
-    return svg[svg.index("<svg"):]
+    box = ax.get_position()  # figure fractions from the bottom left
+    t0, t1 = ax.get_xlim()
+    extent = {"x0": box.x0, "x1": box.x1, "y0": 1.0 - box.y1, "y1": 1.0 - box.y0,
+              "t0": t0, "t1": t1}
+    return svg[svg.index("<svg"):], extent
 
 
 def runs_overlay(runs: list[Trajectory], scene) -> str:
@@ -90,8 +100,14 @@ def runs_overlay(runs: list[Trajectory], scene) -> str:
     names = set().union(*(r.values for r in runs))
     for group in GROUPS:
         if group.present(names):
-            parts.append(f'<div class="quadfmu-plot" data-group="{group.key}">'
-                         f"{group_svg(group, runs, scene.labels)}</div>")
+            svg, extent = group_svg(group, runs, scene.labels)
+            # The SVG fills the box's width and sets its height: the fractions of the box
+            # are those of the picture.
+            svg = svg.replace("<svg ", '<svg style="display:block;width:100%;height:auto" ', 1)
+            data = " ".join(f'data-{k}="{v:.6g}"' for k, v in extent.items())
+            parts.append(f'<div class="quadfmu-plot" data-group="{group.key}" {data} '
+                         f'style="position:relative">{svg}</div>')
+    parts.append(f"<script>{CURSOR_JS}</script>")
     return "".join(parts)
 
 

@@ -15,7 +15,9 @@ largest cost per frame in a software-rendered browser. So the charts' data go to
 browser once, and per frame only the time does: a tiny HTML element of the panel carries
 it (`data-quadfmu-time`), and CURSOR_JS, sent once with viser's RunJavascriptMessage,
 places a 1.5 px line at that time on every chart (uPlot's valToPos, so a zoomed chart
-keeps its line right) once per painted frame, and nothing when the time has not changed.
+keeps its line right) once per painted frame, and nothing when the time has not changed;
+the line is a layer of its own moved by a transform, so the chart under it is not
+painted again.
 The exported page runs the same script against its static plots (viewer.export_page),
 its time set by the recording itself (`window.__quadfmuTime`). Where this viser cannot
 run the script, the cursor falls back to a series of its own on a [0, 1] scale, drawn by
@@ -45,12 +47,14 @@ CURSOR_COLOUR = "#222222"
 # plot of an exported page (.quadfmu-plot[data-t0]: its axes' time range t0..t1 spans the
 # fractions x0..x1 of its width). The time is window.__quadfmuTime where a recording sets
 # it, else the panel's [data-quadfmu-time] element. Each line keeps the time it shows in
-# data-t. Checked once per animation frame; the lines move only when the time changes.
+# data-t and its position (px from the plot's left) in data-x. Checked once per animation
+# frame; the lines move only when the time changes.
 CURSOR_JS = """(() => {
   if (window.__quadfmuCursor) return;
   const state = window.__quadfmuCursor = {key: null};
-  const style = "position:absolute;top:0;bottom:0;width:0;pointer-events:none;z-index:5;" +
-                "border-left:1.5px solid CURSOR";
+  // A layer of its own, moved by a transform: the chart under it is not painted again.
+  const style = "position:absolute;top:0;bottom:0;left:0;width:0;pointer-events:none;" +
+                "z-index:5;will-change:transform;border-left:1.5px solid CURSOR";
   const lineIn = (parent) => {
     let line = parent.querySelector(":scope > .quadfmu-cursor");
     if (!line) {
@@ -64,7 +68,10 @@ CURSOR_JS = """(() => {
   const place = (line, x, width, t) => {
     const shown = Number.isFinite(x) && x >= -0.5 && x <= width + 0.5;
     line.style.display = shown ? "" : "none";
-    if (shown) line.style.left = x.toFixed(1) + "px";
+    if (shown) {
+      line.style.transform = "translateX(" + x.toFixed(1) + "px)";
+      line.dataset.x = x.toFixed(1);
+    }
     line.dataset.t = String(t);
   };
   const now = () => {
