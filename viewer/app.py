@@ -28,9 +28,18 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 def start_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
     """A viser server on host:port (the next free port if that one is taken; 0 for any).
 
-    viser's own banner is swallowed: `serve` prints the one URL a user needs."""
+    viser's own banner is swallowed: `serve` prints the one URL a user needs. The panel is
+    docked at the right edge beside the 3D view, not floating over it: the view a software
+    renderer draws every frame is then only as wide as it is seen, and the plots cover
+    none of it."""
     with contextlib.redirect_stdout(io.StringIO()):
-        return viser.ViserServer(host=host, port=port, verbose=False, label="quadfmu")
+        server = viser.ViserServer(host=host, port=port, verbose=False, label="quadfmu")
+    panel = getattr(server.gui, "main_panel", None)
+    if panel is not None:
+        panel.dock_right()
+    else:  # viser before main_panel: the same docked panel
+        server.gui.configure_theme(control_layout="collapsible")
+    return server
 
 
 def url_of(server: viser.ViserServer) -> str:
