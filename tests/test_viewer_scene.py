@@ -435,6 +435,28 @@ def test_run_view_without_a_source_fails_with_one_line(capsys):
     assert err.count("\n") == 1 and "--case" in err and "--live" in err
 
 
+def test_pixel_ratio_goes_into_the_url_printed_and_a_bad_one_fails_in_one_line(capsys):
+    import contextlib
+    import io
+    import threading
+
+    stop = threading.Event()
+    printed = io.StringIO()
+    args = _args("--case", "2", "--stop-time", "0.2", "--port", "0", "--pixel-ratio", "0.5")
+    with contextlib.redirect_stdout(printed):
+        thread = threading.Thread(target=run_view, args=(args,), kwargs={"stop": stop})
+        thread.start()
+        deadline = time.monotonic() + 30
+        while "http://" not in printed.getvalue() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        stop.set()
+        thread.join(timeout=10)
+    assert "/?fixedDpr=0.5 " in printed.getvalue(), printed.getvalue()
+    assert run_view(_args("--case", "2", "--pixel-ratio", "0")) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--pixel-ratio must lie in [0.1, 4], got 0" in err
+
+
 def test_run_view_uses_the_result_loader_and_exports(tmp_path, case2):
     calls = []
 

@@ -42,10 +42,19 @@ def start_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer
     return server
 
 
-def url_of(server: viser.ViserServer) -> str:
+def url_of(server: viser.ViserServer, pixel_ratio: float | None = None) -> str:
+    """The page's address; with `pixel_ratio`, the 3D view drawn at that many pixels per
+    screen pixel (viser's fixedDpr: below 1 a software renderer draws fewer pixels)."""
     host = server.get_host()
     shown = f"[{host}]" if ":" in host else host
-    return f"http://{shown}:{server.get_port()}/"
+    query = "" if pixel_ratio is None else f"?fixedDpr={pixel_ratio:g}"
+    return f"http://{shown}:{server.get_port()}/{query}"
+
+
+def check_pixel_ratio(pixel_ratio: float | None) -> float | None:
+    if pixel_ratio is not None and not 0.1 <= pixel_ratio <= 4.0:
+        raise ValueError(f"--pixel-ratio must lie in [0.1, 4], got {pixel_ratio:g}")
+    return pixel_ratio
 
 
 def stop_server(server: viser.ViserServer) -> None:
@@ -71,9 +80,10 @@ def wait_for_stop(stop: threading.Event, ready=None) -> None:
             signal.signal(sig, handler)
 
 
-def announce(server: viser.ViserServer, what: str) -> None:
+def announce(server: viser.ViserServer, what: str, pixel_ratio: float | None = None) -> None:
     host = server.get_host()
-    print(f"quadfmu view: {what} at {url_of(server)} (Ctrl-C to stop)", flush=True)
+    print(f"quadfmu view: {what} at {url_of(server, pixel_ratio)} (Ctrl-C to stop)",
+          flush=True)
     if host not in LOOPBACK_HOSTS:
         print(
             f"quadfmu view: warning: listening on {host}, reachable from other machines",
@@ -93,8 +103,10 @@ def serve_run(
     playing: bool = True,
     stop: threading.Event | None = None,
     rerun_url: str | None = None,
+    pixel_ratio: float | None = None,
 ) -> int:
-    """Plays finished runs in the browser until stopped (several: compared in one scene)."""
+    """Plays finished runs in the browser until stopped (several: compared in one scene);
+    `pixel_ratio` goes into the URL printed (url_of)."""
     from .playback import Player
 
     runs = _as_runs(trajectory)
@@ -109,7 +121,7 @@ def serve_run(
         player = Player(server, scene, runs, speed=speed, loop=loop, playing=playing)
         player.start()
         what = f"playing {', '.join(r.label or 'the run' for r in runs)}"
-        wait_for_stop(stop or threading.Event(), lambda: announce(server, what))
+        wait_for_stop(stop or threading.Event(), lambda: announce(server, what, pixel_ratio))
     finally:
         if player is not None:
             player.stop()
@@ -145,6 +157,7 @@ def serve_live(
     speed: float = 1.0,
     stop: threading.Event | None = None,
     rerun_url: str | None = None,
+    pixel_ratio: float | None = None,
 ) -> int:
     """Flies the FMU live in the browser until stopped."""
     from .live import LiveFlight
@@ -168,7 +181,8 @@ def serve_live(
             rerun_stream=stream,
         )
         flight.start()
-        wait_for_stop(stop or threading.Event(), lambda: announce(server, "live flight"))
+        wait_for_stop(stop or threading.Event(),
+                      lambda: announce(server, "live flight", pixel_ratio))
     finally:
         if flight is not None:
             flight.close()
@@ -313,6 +327,7 @@ def serve_fan(
     port: int = 8080,
     stop: threading.Event | None = None,
     rerun_url: str | None = None,
+    pixel_ratio: float | None = None,
 ) -> int:
     """Shows a sweep's fan of trails with its colour bar until stopped."""
     if rerun_url:
@@ -326,7 +341,8 @@ def serve_fan(
             server.gui.add_markdown(f"**{fan.label}**")
             server.gui.add_markdown(fan.colour_bar_html())
         add_view_controls(server, scene, np.vstack(fan.positions))
-        wait_for_stop(stop or threading.Event(), lambda: announce(server, "showing " + fan.label))
+        wait_for_stop(stop or threading.Event(),
+                      lambda: announce(server, "showing " + fan.label, pixel_ratio))
     finally:
         stop_server(server)
     print("quadfmu view: stopped", flush=True)

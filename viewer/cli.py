@@ -144,6 +144,14 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     )
     serve.add_argument("--paused", action="store_true", help="start paused (playback)")
     serve.add_argument(
+        "--pixel-ratio",
+        type=float,
+        default=None,
+        metavar="R",
+        help="draw the 3D view at R pixels per screen pixel (the URL printed carries it): "
+        "0.5 or 0.75 play smoother in a browser without a GPU (docs/viewer.md)",
+    )
+    serve.add_argument(
         "--export",
         type=Path,
         metavar="PATH",
@@ -250,6 +258,7 @@ def run_view(
         if not args.step > 0 or not args.stop_time > 0:
             raise TrajectoryError("--step and --stop-time must be positive")
         parameters = load_parameter_set(args.param_set)
+        pixel_ratio = app.check_pixel_ratio(getattr(args, "pixel_ratio", None))
         if kind == "live":
             if args.export:
                 raise TrajectoryError("--export writes a finished run; it cannot take --live")
@@ -265,6 +274,7 @@ def run_view(
                 speed=args.speed,
                 stop=stop,
                 rerun_url=args.rerun_url,
+                pixel_ratio=pixel_ratio,
             )
         if kind == "sweep":
             from .sweep_view import load_fan
@@ -275,7 +285,7 @@ def run_view(
                 print(f"{PROG}: wrote {path}", flush=True)
                 return 0
             return app.serve_fan(fan, parameters, host=args.host, port=args.port, stop=stop,
-                                 rerun_url=args.rerun_url)
+                                 rerun_url=args.rerun_url, pixel_ratio=pixel_ratio)
         runs = load_trajectories(args, result_loader, parameters)
         parameters = {**parameters, **runs[0].parameters}
         if args.export:
@@ -292,6 +302,7 @@ def run_view(
             playing=not args.paused,
             stop=stop,
             rerun_url=args.rerun_url,
+            pixel_ratio=pixel_ratio,
         )
     except (TrajectoryError, QuadFMUError, ValueError, FileNotFoundError) as exc:
         return _fail(str(exc))
