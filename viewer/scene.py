@@ -131,9 +131,12 @@ def srgb_to_linear(rgb) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
-def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray) -> bytes:
+def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray, *,
+        lit: bool = True) -> bytes:
     """A binary glTF 2.0 of one triangle mesh with a colour per vertex (sRGB 0..255) and a
-    plain material (no metal, fully rough: what viser gives its own meshes)."""
+    plain material (no metal, fully rough: what viser gives its own meshes), or, not
+    `lit`, an unlit one (KHR_materials_unlit: the colours as they are, no lighting to
+    compute per pixel)."""
     vertices = np.ascontiguousarray(vertices, dtype="<f4")
     indices = np.ascontiguousarray(np.asarray(faces).reshape(-1), dtype="<u4")
     linear = np.ascontiguousarray(srgb_to_linear(colours), dtype="<f4")
@@ -146,12 +149,14 @@ def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray) -> bytes:
         offset += len(chunks[-1])
     document = {
         "asset": {"version": "2.0", "generator": "quadfmu viewer"},
+        **({} if lit else {"extensionsUsed": ["KHR_materials_unlit"]}),
         "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 1, "COLOR_0": 2},
                                     "indices": 0, "material": 0, "mode": 4}]}],
         "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1],
                                                 "metallicFactor": 0.0,
-                                                "roughnessFactor": 1.0}}],
+                                                "roughnessFactor": 1.0},
+                       **({} if lit else {"extensions": {"KHR_materials_unlit": {}}})}],
         "accessors": [
             {"bufferView": 0, "componentType": 5125, "count": int(indices.size),
              "type": "SCALAR"},
@@ -554,7 +559,7 @@ class QuadScene:
         # The ground grid as thin lines, not viser's grid, whose shader runs on every pixel
         # of the ground plane: in a software renderer that plane cost more than all the
         # rest of the scene (docs/viewer.md, "Playback smoothness").
-        self.ground = scene.add_glb("/earth/ground", glb(*ground_grid_mesh()),
+        self.ground = scene.add_glb("/earth/ground", glb(*ground_grid_mesh(), lit=False),
                                     cast_shadow=False, receive_shadow=False)
         self.vehicles: list[VehicleNodes] = []
         for k in range(self.runs):
