@@ -302,9 +302,16 @@ def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
     assert after["plots"][0]["t"] != before["plots"][0]["t"]
     # Paused (space, as viser's player takes it), every cursor shows the time played, at
     # that time on its plot's time axis.
-    page.keyboard.press("Space")
-    page.wait_for_timeout(1000)
-    paused = page.evaluate(EXPORT_CURSORS)
+    for _ in range(4):
+        page.keyboard.press("Space")
+        page.wait_for_timeout(1000)
+        paused = page.evaluate(EXPORT_CURSORS)
+        if 0.2 < paused["played"] < case2.time[-1] - 0.2:
+            break
+        # Paused as the player turned round to the start (it resets the scene at its next
+        # step only): play on a little and pause again.
+        page.keyboard.press("Space")
+        page.wait_for_timeout(700)
     page.wait_for_timeout(500)
     assert page.evaluate(EXPORT_CURSORS) == paused  # paused: nothing moves
     for plot in paused["plots"]:

@@ -30,7 +30,9 @@ from viewer.live import LiveFlight  # noqa: E402
 from viewer.playback import Player  # noqa: E402
 from viewer.scene import (  # noqa: E402
     ARM_COLOUR,
+    MAX_PATH_POINTS,
     NODES_PER_VEHICLE,
+    TRAIL_CHUNK,
     GrowingTrail,
     QuadScene,
     Trail,
@@ -180,7 +182,7 @@ def test_each_vehicle_is_a_few_nodes_and_one_pose_moves_it(server, case2):
     names = list(server.scene._handle_from_node_name)
     for suffix in ("", "_2"):
         mine = [n for n in names if n == f"/vehicle{suffix}" or n.startswith(f"/vehicle{suffix}/")
-                or n in (f"/trail{suffix}", f"/path{suffix}")]
+                or n in (f"/trail{suffix}", f"/trail{suffix}/tip", f"/path{suffix}")]
         # + the name label of a compared run
         assert len(mine) == NODES_PER_VEHICLE + 1, mine
     player = Player(server, scene, runs, playing=False, plots=False)
@@ -192,9 +194,10 @@ def test_each_vehicle_is_a_few_nodes_and_one_pose_moves_it(server, case2):
     finally:
         server._websock_server.queue_message = original
     changed = {getattr(m, "name", None) for m in sent} - {None}
+    # The trail's head, whole chunks of it, is not sent again until a chunk fills.
     assert changed <= {"/vehicle", "/vehicle_2", "/vehicle/thrust", "/vehicle_2/thrust",
-                       "/trail", "/trail_2"}, changed
-    assert {"/vehicle", "/vehicle_2", "/trail"} <= changed
+                       "/trail/tip", "/trail_2/tip"}, changed
+    assert {"/vehicle", "/vehicle_2", "/trail/tip"} <= changed
 
 
 def _distance_to_polyline(points, line):
@@ -233,9 +236,29 @@ def test_trails_are_decimated_to_half_a_pixel_and_keep_their_ends(server, case2)
     # Played back, the trail node carries the decimated trail to the sample shown.
     player = Player(server, scene, case2, playing=False, plots=False)
     player.seek(3.0)
-    drawn = server.scene.get_handle_by_name("/trail").points
+    drawn = server.scene.get_handle_by_name("/trail/tip").points
     np.testing.assert_allclose(drawn[-1, 1], positions[case2.index_at(3.0)], atol=1e-6)
     assert len(drawn) < case2.index_at(3.0) / 10
+    # A long trail comes in chunks: the head changes only every TRAIL_CHUNK kept points,
+    # the tip, fewer than that, every frame; together they are the trail.
+    long = Trail(np.column_stack([np.cos(np.linspace(0, 60, 20001)),
+                                  np.sin(np.linspace(0, 60, 20001)), np.zeros(20001)]),
+                 scene.trail_tolerance)
+    assert len(long.kept) > 3 * TRAIL_CHUNK
+    heads = set()
+    for i in range(0, 20001, 97):
+        head, tip = long.split(i)
+        np.testing.assert_array_equal(np.vstack([head[:-1], tip]), long.points(i))
+        np.testing.assert_array_equal(head[-1], tip[0])
+        assert (len(head) - 1) % TRAIL_CHUNK == 0 and len(tip) <= TRAIL_CHUNK + 2
+        heads.add(len(head))
+    assert len(heads) == len(long.kept) // TRAIL_CHUNK + (len(long.kept) % TRAIL_CHUNK > 0)
+    # Its faint whole path is coarser, MAX_PATH_POINTS at most, from its start to its end.
+    scene.set_path(long.positions)
+    path = server.scene.get_handle_by_name("/path").points
+    assert len(path) < MAX_PATH_POINTS
+    np.testing.assert_allclose(path[0, 0], long.positions[0], atol=1e-6)
+    np.testing.assert_allclose(path[-1, 1], long.positions[-1], atol=1e-6)
 
 
 def test_playback_puts_the_vehicle_at_each_sample(server, case2):
@@ -250,7 +273,7 @@ def test_playback_puts_the_vehicle_at_each_sample(server, case2):
         np.testing.assert_allclose(vehicle.wxyz, case2.quaternions()[i], rtol=POSE_RTOL,
                                    atol=POSE_ATOL)
         # The trail runs from the start to the vehicle.
-        trail = server.scene.get_handle_by_name("/trail").points
+        trail = server.scene.get_handle_by_name("/trail/tip").points
         np.testing.assert_allclose(trail[-1, 1], case2.positions()[i], atol=1e-5)
         # Thrust arrows are b·ω² long, times the scene's scale; rotor 4 > rotor 2 in case 2.
         arrows = server.scene.get_handle_by_name("/vehicle/thrust").points

@@ -6,6 +6,7 @@ Scene tree (names are stable; tests look them up):
     /earth/ground           ground grid in the X_E-Y_E plane
     /path                   the whole run, faint (playback only)
     /trail                  where the vehicle has been, up to now
+    /trail/tip              its newest part, the only part re-sent every frame
     /vehicle                B-frame: position (X, Y, Z), attitude (qw, qx, qy, qz); body axes
     /vehicle/body           arms along X_B and Y_B, the hub and the rotor discs at
                             l·(direction in frames.ROTORS), the discs coloured by spin
@@ -63,6 +64,12 @@ SETTLE_SECONDS = 20.0
 
 # Most trail vertices sent per update: a long live flight is thinned to this many.
 MAX_TRAIL_POINTS = 2000
+# Most vertices of a run's faint whole path: a run longer than that at half a pixel (a
+# tumbling flight of minutes, kilometres long) is decimated to a coarser tolerance, the
+# smallest power of two times the trail's that keeps this many at most. Thousands of
+# segments, most of them far off and overdrawing each other, cost a software renderer
+# more than the rest of the scene.
+MAX_PATH_POINTS = 200
 
 
 def disc_mesh(radius: float, thickness: float, segments: int = 40):
@@ -349,6 +356,10 @@ def pixel_size(distance: float, height_px: int = 800, fov: float = math.radians(
     return 2.0 * distance * math.tan(fov / 2.0) / height_px
 
 
+# Kept points per chunk of a played trail's head (Trail.split).
+TRAIL_CHUNK = 128
+
+
 class Trail:
     """A run's trail up to each sample, decimated to `tolerance` without decimating the
     whole prefix every frame: the whole path is decimated once, and the trail to sample i
@@ -361,12 +372,23 @@ class Trail:
 
     def points(self, i: int) -> np.ndarray:
         """The trail's vertices from the start to sample i."""
+        head, tip = self.split(i)
+        return np.vstack([head[:-1], tip])
+
+    def split(self, i: int, chunk: int = TRAIL_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+        """The trail to sample i in two parts that meet at a vertex: the head, whole
+        chunks of `chunk` kept points, which changes only every `chunk` kept points, and
+        the tip from there to sample i, which changes every frame (so a frame re-sends
+        fewer than `chunk` vertices however long the trail)."""
         i = int(np.clip(i, 0, len(self.positions) - 1))
         j = int(np.searchsorted(self.kept, i, side="right"))  # kept[:j] <= i
         start = int(self.kept[j - 1])
         tail = self.positions[start:i + 1]
-        head = self.positions[self.kept[:j - 1]]
-        return np.vstack([head, tail[decimate(tail, self.tolerance)]])
+        cut = (j - 1) // chunk * chunk  # kept[cut] ends the head, starts the tip
+        head = self.positions[self.kept[:cut + 1]]
+        tip = np.vstack([self.positions[self.kept[cut:j - 1]],
+                         tail[decimate(tail, self.tolerance)]])
+        return head, tip
 
 
 def rotor_thrusts(rpm, b: float) -> np.ndarray:
@@ -485,11 +507,13 @@ class VehicleNodes:
     rotor_labels: dict = field(default_factory=dict)
     name_label: object = None
     trail_of: Trail | None = None  # the run's trail by sample (playback), see set_path
+    tip: object = None  # the trail's newest part (Trail.split); `trail` holds the rest
+    head_length: int | None = None  # vertices in `trail` while it holds a Trail's head
 
 
 # Scene nodes per vehicle: B-frame, body, spin arcs, thrust arrows, four rotor labels,
-# trail and path (and a name label when runs are compared).
-NODES_PER_VEHICLE = 10
+# trail (and its tip) and path (and a name label when runs are compared).
+NODES_PER_VEHICLE = 11
 
 
 class QuadScene:
@@ -594,9 +618,16 @@ class QuadScene:
             thickness=4.0,
             thickness_units="screen",
         )
+        tip = scene.add_line_segments(
+            f"/trail{suffix}/tip",
+            polyline_segments(np.zeros((1, 3))),
+            colour,
+            thickness=4.0,
+            thickness_units="screen",
+        )
         root = f"/vehicle{suffix}"
         frame = scene.add_frame(root, axes_length=1.6 * l, axes_radius=0.012)
-        nodes = VehicleNodes(frame, trail, path)
+        nodes = VehicleNodes(frame, trail, path, tip=tip)
         nodes.body = scene.add_glb(f"{root}/body", body_glb(l, arms), cast_shadow=False,
                                    receive_shadow=False)
         arcs, arc_colours = spin_arcs(l)
@@ -634,14 +665,21 @@ class QuadScene:
     # -- updates ----------------------------------------------------------------------------
     def set_path(self, positions: np.ndarray | None, vehicle: int = 0) -> None:
         """Shows a run's whole path faintly (None hides it), decimated to what the screen
-        shows (trail_tolerance), and keeps it for the trail of each sample (`show_all`)."""
+        shows (trail_tolerance; coarser past MAX_PATH_POINTS), and keeps it for the trail
+        of each sample (`show_all`)."""
         nodes = self.vehicles[vehicle]
         if positions is None or len(positions) == 0:
             nodes.path.visible = False
             nodes.trail_of = None
             return
         nodes.trail_of = Trail(positions, self.trail_tolerance)
-        nodes.path.points = polyline_segments(nodes.trail_of.positions[nodes.trail_of.kept])
+        nodes.head_length = None
+        kept = nodes.trail_of.kept
+        tolerance = self.trail_tolerance
+        while len(kept) > MAX_PATH_POINTS:  # a long run: coarser, as it is seen whole
+            tolerance *= 2.0
+            kept = decimate(positions, tolerance)
+        nodes.path.points = polyline_segments(np.asarray(positions)[kept])
         nodes.path.visible = True
 
     @property
@@ -768,9 +806,15 @@ class QuadScene:
             nodes.thrust.visible = False
         if trail is not None:
             if isinstance(trail, numbers.Integral):
-                nodes.trail.points = polyline_segments(nodes.trail_of.points(int(trail)))
+                head, tip = nodes.trail_of.split(int(trail))
+                if nodes.head_length != len(head):  # a chunk more or less: re-sent
+                    nodes.head_length = len(head)
+                    nodes.trail.points = polyline_segments(head)
+                nodes.tip.points = polyline_segments(tip)
             else:
+                nodes.head_length = None
                 nodes.trail.points = trail_segments(trail)
+                nodes.tip.points = polyline_segments(np.asarray(trail, np.float32)[-1:])
         if self.hud is not None and nodes is self.vehicles[0]:
             self.hud.position = position + (0.0, 0.0, 2.0 * self.arm_length)
             self.hud.text = hud_text(sample)
