@@ -146,7 +146,7 @@ def test_scene_has_the_paper_frames_and_rotors(server):
     scene = QuadScene(server, parameters=PARAMS)
     get = server.scene.get_handle_by_name
     for name in ("/earth", "/earth/ground", "/trail", "/path", "/vehicle", "/vehicle/body",
-                 "/vehicle/spin", "/vehicle/thrust"):
+                 "/vehicle/thrust"):
         assert get(name) is not None, name
     l = PARAMS["l"]  # noqa: E741
     expected = {1: ((l, 0, 0), CCW), 2: ((0, -l, 0), CW), 3: ((-l, 0, 0), CCW), 4: ((0, l, 0), CW)}
@@ -156,7 +156,8 @@ def test_scene_has_the_paper_frames_and_rotors(server):
         near = np.linalg.norm(vertices[:, :2] - centre[:2], axis=1) <= 0.45 * l + 1e-6
         disc = near & (np.linalg.norm(vertices[:, :2], axis=1) > 0.5 * l)
         assert disc.sum() >= 3 * 4 * 16
-        assert {tuple(c) for c in colours[disc]} <= {SPIN_COLOURS[spin], ARM_COLOUR}
+        tint = tuple(round(0.45 * c + 0.55 * 255) for c in SPIN_COLOURS[spin])  # its arc
+        assert {tuple(c) for c in colours[disc]} <= {SPIN_COLOURS[spin], ARM_COLOUR, tint}
         assert SPIN_COLOURS[spin] in {tuple(c) for c in colours[disc]}
         label = get(f"/vehicle/rotor_{number}")
         assert label.text == str(number)
@@ -174,9 +175,9 @@ def test_scene_has_the_paper_frames_and_rotors(server):
 
 def test_each_vehicle_is_a_few_nodes_and_one_pose_moves_it(server, case2):
     """A software-rendered browser pays per node and per draw call: a vehicle is its
-    B-frame, one body mesh, one line object of spin arcs, one of thrust arrows, four rotor
-    labels, trail and path; a frame of playback changes the B-frame's pose, the arrows and
-    the trail, nothing else."""
+    B-frame, one body mesh (spin arcs included), one arrows object of thrust arrows, four
+    rotor labels, trail, trail tip and path; a frame of playback changes the B-frame's
+    pose, the arrows and the trail's tip, nothing else."""
     runs = [case2, case2]
     scene = QuadScene(server, parameters=PARAMS, labels=["a", "b"])
     names = list(server.scene._handle_from_node_name)

@@ -10,8 +10,8 @@ Scene tree (names are stable; tests look them up):
     /vehicle                B-frame: position (X, Y, Z), attitude (qw, qx, qy, qz); body axes
     /vehicle/body           arms along X_B and Y_B, the hub and the rotor discs at
                             l·(direction in frames.ROTORS), the discs coloured by spin
-                            direction (frames.SPIN_COLOURS): one mesh, vertex-coloured
-    /vehicle/spin           the rotors' arcs with an arrowhead showing the sense of rotation
+                            direction (frames.SPIN_COLOURS), on each an arc with an
+                            arrowhead showing the sense of rotation: one mesh, vertex-coloured
     /vehicle/thrust         four arrows along Z_B from the discs, lengths proportional to
                             f_i = b·ω_i²
     /vehicle/rotor_i        the number of rotor i = 1..4, above its disc
@@ -106,11 +106,26 @@ def box_mesh(size, centre=(0.0, 0.0, 0.0)):
 DISC_SEGMENTS = 16
 
 
+SPIN_STRIP_WIDTH = 0.006  # m: the spin arcs' width
+
+
+def strip_triangles(segments: np.ndarray, width: float) -> np.ndarray:
+    """Flat strips `width` wide in the X-Y plane along segments (N, 2, 3), two triangles
+    each facing +Z, as (6·N, 3) vertices."""
+    p, q = segments[:, 0], segments[:, 1]
+    d = q - p
+    n = np.column_stack([-d[:, 1], d[:, 0], np.zeros(len(d))])
+    n *= (width / 2) / np.maximum(np.linalg.norm(n, axis=1), 1e-12)[:, None]
+    return np.stack([p - n, q - n, q + n, p - n, q + n, p + n], axis=1).reshape(-1, 3)
+
+
 def body_mesh(arm_length: float, arm_colour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The vehicle's solid parts in its B-frame as one triangle soup with a colour per
     vertex, so that a browser draws them in one call: the arms along X_B and Y_B, the
-    hub, and the four rotor discs in their spin colours. Vertices are not shared between
-    triangles (flat normals). Returns (vertices (N, 3), faces (M, 3), colours (N, 3))."""
+    hub, the four rotor discs in their spin colours and on them their spin arcs (strips,
+    not line objects, whose shader a software renderer pays per segment). Vertices are
+    not shared between triangles (flat normals). Returns (vertices (N, 3), faces (M, 3),
+    colours (N, 3))."""
     l = arm_length  # noqa: E741
     parts = [
         (box_mesh((2 * l, 0.025, 0.015)), arm_colour),
@@ -126,6 +141,15 @@ def body_mesh(arm_length: float, arm_colour) -> tuple[np.ndarray, np.ndarray, np
     for (vertices, faces), colour in parts:
         triangles.append(np.asarray(vertices, dtype=float)[faces].reshape(-1, 3))
         colours.append(np.tile(np.asarray(colour, dtype=np.uint8), (3 * len(faces), 1)))
+    # The spin arcs as flat strips just above the discs, a lighter shade of their colour.
+    arcs, arc_colours = spin_arcs(l)
+    top = 0.04 * l + (0.02 * l + 0.004) / 2 + 0.001
+    arcs = np.asarray(arcs, dtype=float)
+    arcs[..., 2] = top
+    strips = strip_triangles(arcs, SPIN_STRIP_WIDTH)
+    triangles.append(strips)
+    tint = np.rint(0.45 * arc_colours[:, 0].astype(float) + 0.55 * 255).astype(np.uint8)
+    colours.append(np.repeat(tint, 6, axis=0))
     vertices = np.vstack(triangles).astype(np.float32)
     faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
     return vertices, faces, np.vstack(colours)
@@ -501,8 +525,7 @@ class VehicleNodes:
     frame: object
     trail: object
     path: object
-    body: object = None  # arms, hub and rotor discs: one mesh (body_glb)
-    spin: object = None  # the four spin arcs: one line object
+    body: object = None  # arms, hub, rotor discs and spin arcs: one mesh (body_glb)
     thrust: object = None  # the four thrust arrows: one arrows object
     rotor_labels: dict = field(default_factory=dict)
     name_label: object = None
@@ -511,9 +534,9 @@ class VehicleNodes:
     head_length: int | None = None  # vertices in `trail` while it holds a Trail's head
 
 
-# Scene nodes per vehicle: B-frame, body, spin arcs, thrust arrows, four rotor labels,
+# Scene nodes per vehicle: B-frame, body (with the spin arcs), thrust arrows, four rotor labels,
 # trail (and its tip) and path (and a name label when runs are compared).
-NODES_PER_VEHICLE = 11
+NODES_PER_VEHICLE = 10
 
 
 class QuadScene:
@@ -597,8 +620,8 @@ class QuadScene:
         """The k-th vehicle (0: /vehicle, /trail, /path; then /vehicle_2, ...). One run
         keeps the grey arms and magenta trail; compared runs each get their colour on both.
         Each part that does not move on its own is one node drawn in one call: the solid
-        parts one mesh with vertex colours, the spin arcs one line object, the thrust
-        arrows one arrows object; per frame only the B-frame's pose and the arrows change."""
+        parts and spin arcs one mesh with vertex colours, the thrust arrows one arrows
+        object; per frame only the B-frame's pose, the arrows and the trail's tip change."""
         scene, l = self.server.scene, self.arm_length  # noqa: E741
         suffix = "" if k == 0 else f"_{k + 1}"
         colour = self.colours[k]
@@ -630,8 +653,6 @@ class QuadScene:
         nodes = VehicleNodes(frame, trail, path, tip=tip)
         nodes.body = scene.add_glb(f"{root}/body", body_glb(l, arms), cast_shadow=False,
                                    receive_shadow=False)
-        arcs, arc_colours = spin_arcs(l)
-        nodes.spin = scene.add_line_segments(f"{root}/spin", arcs, arc_colours, thickness=0.006)
         nodes.thrust = scene.add_arrows(
             f"{root}/thrust",
             self._thrust_points(np.zeros(4)),
