@@ -18,6 +18,7 @@
 #ifndef QUAD_PHYSICS_H
 #define QUAD_PHYSICS_H
 
+#include <float.h>
 #include <math.h>
 
 #include "quad_math.h"
@@ -87,13 +88,22 @@ typedef struct {
     double tau_rotor;        /* 1/tau_rotor [1/s]; 0 without a lag */
 } QuadInverses;
 
+/* 1/v of a v > 0, at most DBL_MAX: the reciprocal of a subnormal overflows, and zero times
+ * infinity would make a NaN where zero divided by v is zero (a vehicle at rest with a mass
+ * of 1e-310 kg, which the parameter ranges allow). */
+PHYS_INLINE double phys_reciprocal(double v)
+{
+    const double r = 1.0 / v;
+    return r > DBL_MAX ? DBL_MAX : r;
+}
+
 PHYS_INLINE void phys_inverses(const QuadParams *par, QuadInverses *inv)
 {
-    inv->m = 1.0 / par->m;
-    inv->Ixx = 1.0 / par->Ixx;
-    inv->Iyy = 1.0 / par->Iyy;
-    inv->Izz = 1.0 / par->Izz;
-    inv->tau_rotor = par->tau_rotor > 0.0 ? 1.0 / par->tau_rotor : 0.0;
+    inv->m = phys_reciprocal(par->m);
+    inv->Ixx = phys_reciprocal(par->Ixx);
+    inv->Iyy = phys_reciprocal(par->Iyy);
+    inv->Izz = phys_reciprocal(par->Izz);
+    inv->tau_rotor = par->tau_rotor > 0.0 ? phys_reciprocal(par->tau_rotor) : 0.0;
 }
 
 PHYS_INLINE double phys_rad_per_s(double n_rpm)

@@ -169,3 +169,12 @@ def test_a_checkout_reads_its_tables_once_until_one_changes(tmp_path, monkeypatc
     (tmp_path / "other.toml").write_text("")
     assert len(fmu_module._table_stamps()) == len(before) + 1
     fmu_module._checkout_artefacts.cache_clear()
+
+
+def test_a_subnormal_mass_with_its_rotors_stopped_falls_freely():
+    # The derivative multiplies by 1/m, which overflows for a subnormal mass (the range allows
+    # any m > 0): zero thrust times infinity would be NaN where zero over m is zero.
+    r = run_batch(rpm=[0.0] * 4, stop_time=0.1, step=0.01, params={"m": [1.0, 1e-310]},
+                  initial={"Z": 10.0})
+    assert np.all(r.failed_step == -1)
+    np.testing.assert_array_equal(r["Z"][1], r["Z"][0])
