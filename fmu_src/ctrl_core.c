@@ -42,8 +42,9 @@ void ctrl_hover_model(const CtrlParams *p, double psi, double A[CTRL_NX][CTRL_NX
     /* The hover controls from the hover rotor speeds, as eqs. (16), (18)-(20) give them. */
     const double w = ctrl_hover_rpm(p) * CTRL_PI / 30.0, w2 = w * w;
     const double gU = p->b * (w2 + w2 + w2 + w2) / p->m; /* U1/m at hover: g to rounding */
-    const double c = qm_cos(psi), s = qm_sin(psi);
+    double c, s;
     int i;
+    qm_sincos(psi, &s, &c);
     memset(A, 0, sizeof(double) * CTRL_NX * CTRL_NX);
     memset(B, 0, sizeof(double) * CTRL_NX * CTRL_NU);
     u0[0] = p->b * (w2 + w2 + w2 + w2);
@@ -307,8 +308,7 @@ static void pid_law(const CtrlParams *p, const CtrlMemory *memory, double t,
     }
     /* Thrust direction in the yaw frame, then the attitude that points e3 along it (eq. 7). */
     fz = fmax(p->g + a[2], 0.1 * p->g); /* never ask to point the thrust downwards */
-    cp = qm_cos(psi);
-    sp = qm_sin(psi);
+    qm_sincos(psi, &sp, &cp);
     fx = cp * a[0] + sp * a[1];
     fy = -sp * a[0] + cp * a[1];
     theta_s = clip(qm_atan2(fx, fz), -p->max_tilt, p->max_tilt);

@@ -84,6 +84,14 @@ static inline QmDD qm_add(QmDD a, QmDD b)
     return qm_fast_two_sum(s.hi, s.lo + t.lo);
 }
 
+/* a + b when |a.hi| >= |b.hi| (or a = 0) and the sum is not much smaller than a: the
+ * quadrant corrections, the table's point plus the rest, the sums of products below. */
+static inline QmDD qm_add_fast(QmDD a, QmDD b)
+{
+    const QmDD s = qm_fast_two_sum(a.hi, b.hi);
+    return qm_fast_two_sum(s.hi, s.lo + (a.lo + b.lo));
+}
+
 static inline QmDD qm_mul(QmDD a, QmDD b)
 {
     const QmDD p = qm_two_prod(a.hi, b.hi);
@@ -93,8 +101,9 @@ static inline QmDD qm_mul(QmDD a, QmDD b)
 static inline QmDD qm_div(QmDD a, QmDD b)
 {
     const double q = a.hi / b.hi;
-    const QmDD rest = qm_add(a, qm_neg(qm_mul(b, qm_dd(q, 0.0))));
-    return qm_fast_two_sum(q, rest.hi / b.hi);
+    const QmDD p = qm_two_prod(q, b.hi);
+    /* a - q b, of which a.hi - p.hi is exact (Sterbenz: p.hi is within an ulp of a.hi). */
+    return qm_fast_two_sum(q, (((a.hi - p.hi) - p.lo) + (a.lo - q * b.lo)) / b.hi);
 }
 
 /* ---- atan2 -------------------------------------------------------------------------------- */
@@ -171,47 +180,37 @@ static const double QM_ATAN[65][2] = {
 static const QmDD QM_PI = {0x1.921fb54442d18p+1, 0x1.1a62633145c07p-53};
 static const QmDD QM_PI_2 = {0x1.921fb54442d18p+0, 0x1.1a62633145c07p-54};
 
-/* atan(q) for q = q.hi + q.lo in [0, 1]: atan(q) = atan(c) + atan(r), c = k/64 the nearest
- * table point, r = (q - c)/(1 + q c), |r| <= 1/128. The series of atan(r) after r is below
- * 2^-16 of r, so its rounding error in double is ~2^-68 of the result; its first dropped
- * term (r^11/11) ~2^-73. */
-static inline QmDD qm_atan_dd(QmDD q)
-{
-    /* k = round(64 q) from the exact floor(128 q): q * 64 + 0.5 would round up to 1 just
-     * below 1/128, leaving q under c/2 and q.hi - c inexact. */
-    const int k = ((int)(q.hi * 128.0) + 1) / 2;
-    const double c = k * (1.0 / 64.0);
-    QmDD r = q, num, den;
-    double r2, p;
-    if (k > 0) {
-        num = qm_two_sum(q.hi - c, q.lo); /* q.hi - c is exact: q.hi is within [c/2, 2c] */
-        den = qm_two_prod(c, q.hi);
-        den = qm_add(qm_dd(1.0, 0.0), qm_fast_two_sum(den.hi, den.lo + c * q.lo));
-        r = qm_div(num, den);
-    }
-    r2 = r.hi * r.hi;
-    p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
-    r = qm_fast_two_sum(r.hi, r.lo + r.hi * p);
-    return k > 0 ? qm_add(qm_dd(QM_ATAN[k][0], QM_ATAN[k][1]), r) : r;
-}
-
-/* atan(n/d) for 0 <= n <= d, d > 0 or both 0. */
+/* atan(n/d) for 0 <= n <= d, d > 0 or both 0: atan(n/d) = atan(c) + atan(r), c = k/64 the
+ * table point nearest n/d and r = (n - c d)/(d + c n), |r| <= 1/128, in double-double. The
+ * series of atan(r) after r is below 2^-16 of r, so its rounding in double is ~2^-68 of the
+ * result; its first dropped term (r^11/11) ~2^-73. */
 static inline QmDD qm_atan_ratio(double n, double d)
 {
-    double q = d > 0.0 ? n / d : 0.0, s;
-    QmDD prod;
-    /* atan q = q (1 - q^2/3 ...): below 2^-600 the q^2 term is 2^-1200 of q, and q.lo
-     * would only add below q's last bit. q may be subnormal here: n / d rounds it. */
+    const double q = d > 0.0 ? n / d : 0.0;
+    double s, c, r2, p;
+    QmDD num, den, r;
+    int k;
+    /* atan q = q (1 - q^2/3 ...): below 2^-600 the q^2 term is 2^-1200 of q. q may be
+     * subnormal here: n / d rounds it. */
     if (q < 0x1p-600) return qm_dd(q, 0.0);
     /* Scaled by a power of 2 (exactly) so that Dekker's partial products stay normal. */
     s = d > 0x1p500 ? 0x1p-600 : d < 0x1p-300 ? 0x1p800 : 1.0;
     n *= s;
     d *= s;
-    q = n / d;
-    /* n - q d is exact (the remainder of a rounded quotient is a double), so q.lo = that / d
-     * to a rounding. */
-    prod = qm_two_prod(q, d);
-    return qm_atan_dd(qm_dd(q, ((n - prod.hi) - prod.lo) / d));
+    /* k = round(64 q) from the exact floor(128 q): q * 64 + 0.5 would round up to 1 just
+     * below 1/128, where c d is then more than twice n and n - c d not exact. */
+    k = ((int)(q * 128.0) + 1) / 2;
+    c = k * (1.0 / 64.0);
+    /* n - c d exactly: c d as two doubles, n - its hi exact by Sterbenz (q/c is in [1/2, 2]). */
+    num = qm_two_prod(c, d);
+    num = qm_two_sum(n - num.hi, -num.lo);
+    den = qm_two_prod(c, n); /* c n <= d */
+    den = qm_add_fast(qm_dd(d, 0.0), den);
+    r = qm_div(num, den);
+    r2 = r.hi * r.hi;
+    p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
+    r = qm_fast_two_sum(r.hi, r.lo + r.hi * p);
+    return qm_add_fast(qm_dd(QM_ATAN[k][0], QM_ATAN[k][1]), r); /* exact for k = 0 */
 }
 
 /* atan2(y, x) as C99 Annex F defines it, signed zeros, infinities and NaN included:
@@ -229,16 +228,20 @@ static inline double qm_atan2(double y, double x)
         ay = y_inf ? 1.0 : 0.0;
         if (x_inf && y_inf) ax = ay = 1.0;
     }
-    /* The ratio below 1 keeps the series short: atan(y/x) = pi/2 - atan(x/y). */
-    if (ay > ax) {
-        a = qm_atan_ratio(ax, ay);
-        a = qm_add(QM_PI_2, x_negative ? a : qm_neg(a));
-    } else {
-        a = qm_atan_ratio(ay, ax);
-        if (x_negative) a = qm_add(QM_PI, qm_neg(a));
+    {
+        /* The ratio below 1 keeps the series short: atan(y/x) = pi/2 - atan(x/y); x < 0
+         * turns the angle a into pi - a. So the result is base +- a: 0 + a, pi/2 - a,
+         * pi/2 + a (x < 0) or pi - a (x < 0), chosen by selects rather than branches, which
+         * random quadrants would mispredict. */
+        const int swap = ay > ax;
+        const double sign_a = swap != x_negative ? -1.0 : 1.0;
+        const QmDD base = qm_dd(swap ? QM_PI_2.hi : x_negative ? QM_PI.hi : 0.0,
+                                swap ? QM_PI_2.lo : x_negative ? QM_PI.lo : 0.0);
+        a = qm_atan_ratio(swap ? ax : ay, swap ? ay : ax);
+        a = qm_add_fast(base, qm_dd(sign_a * a.hi, sign_a * a.lo));
     }
     r = a.hi + a.lo; /* the one rounding */
-    return y_negative ? -r : r;
+    return (y_negative ? -1.0 : 1.0) * r;
 }
 
 /* ---- sin, cos -------------------------------------------------------------------------- */
@@ -355,29 +358,56 @@ static inline void qm_sincos_reduced(QmDD r, QmDD *s, QmDD *c)
     } else {
         const QmDD sa = qm_dd(QM_SINCOS[j][0], QM_SINCOS[j][1]);
         const QmDD ca = qm_dd(QM_SINCOS[j][2], QM_SINCOS[j][3]);
-        *s = qm_add(qm_mul(sa, cb), qm_mul(ca, sb));
-        *c = qm_add(qm_mul(ca, cb), qm_neg(qm_mul(sa, sb)));
+        *s = qm_add_fast(qm_mul(sa, cb), qm_mul(ca, sb));
+        *c = qm_add_fast(qm_mul(ca, cb), qm_neg(qm_mul(sa, sb)));
     }
     if (negative) *s = qm_neg(*s);
 }
 
-/* sin x (cos x if want_cos) for any double x. Below 2^-27, sin x rounds to x and cos x to 1
- * (x^3/6 and x^2/2 are under half an ulp), which also keeps sin(-0) = -0. */
-static inline double qm_sin_cos(double x, int want_cos)
+/* sin x and cos x for any double x, from one reduction. Below 2^-27, sin x rounds to x and
+ * cos x to 1 (x^3/6 and x^2/2 are under half an ulp), which also keeps sin(-0) = -0. */
+static inline void qm_sincos(double x, double *sin_x, double *cos_x)
 {
-    QmDD r, s, c, v;
+    QmDD r, s, c;
     int quadrant;
-    if (x != x || fabs(x) == HUGE_VAL) return x - x; /* NaN */
-    if (fabs(x) < 0x1p-27) return want_cos ? 1.0 : x;
-    quadrant = (qm_reduce(x, &r) + want_cos) & 3; /* cos x = sin(x + pi/2) */
+    if (x != x || fabs(x) == HUGE_VAL) {
+        *sin_x = *cos_x = x - x; /* NaN */
+        return;
+    }
+    if (fabs(x) < 0x1p-27) {
+        *sin_x = x;
+        *cos_x = 1.0;
+        return;
+    }
+    quadrant = qm_reduce(x, &r);
     qm_sincos_reduced(r, &s, &c);
-    v = quadrant & 1 ? c : s;
-    if (quadrant & 2) v = qm_neg(v);
-    return v.hi + v.lo;
+    /* (sin, cos) of k pi/2 + r for k = 0..3: (s, c), (c, -s), (-s, -c), (-c, s). */
+    if (quadrant & 1) {
+        const QmDD t = s;
+        s = c;
+        c = qm_neg(t);
+    }
+    if (quadrant & 2) {
+        s = qm_neg(s);
+        c = qm_neg(c);
+    }
+    *sin_x = s.hi + s.lo; /* the one rounding */
+    *cos_x = c.hi + c.lo;
 }
 
-static inline double qm_sin(double x) { return qm_sin_cos(x, 0); }
-static inline double qm_cos(double x) { return qm_sin_cos(x, 1); }
+static inline double qm_sin(double x)
+{
+    double s, c;
+    qm_sincos(x, &s, &c);
+    return s;
+}
+
+static inline double qm_cos(double x)
+{
+    double s, c;
+    qm_sincos(x, &s, &c);
+    return c;
+}
 
 /* ---- hypot ------------------------------------------------------------------------------ */
 
@@ -400,7 +430,7 @@ static inline double qm_hypot(double x, double y)
     s = ax > 0x1p500 ? 0x1p-600 : ax < 0x1p-500 ? 0x1p600 : 1.0; /* exact scaling */
     ax *= s;
     ay *= s;
-    sum = qm_add(qm_two_prod(ax, ax), qm_two_prod(ay, ay));
+    sum = qm_add_fast(qm_two_prod(ax, ax), qm_two_prod(ay, ay));
     h = sqrt(sum.hi);
     hh = qm_two_prod(h, h);
     /* sqrt(S) = h + (S - h^2) / (2 h) to ~2^-106; S - h^2 is small and exact enough. */

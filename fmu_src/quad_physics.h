@@ -662,9 +662,10 @@ PHYS_INLINE void phys_integrate(const QuadParams *par, QuadFormulation form,
 PHYS_INLINE void phys_quat_from_euler(const QuadEuler *eta, double quat[4])
 {
     /* quad_math.h's sin and cos, not the C runtime's: the same bits on every platform. */
-    const double cf = qm_cos(0.5 * eta->phi), sf = qm_sin(0.5 * eta->phi);
-    const double ct = qm_cos(0.5 * eta->theta), st = qm_sin(0.5 * eta->theta);
-    const double cp = qm_cos(0.5 * eta->psi), sp = qm_sin(0.5 * eta->psi);
+    double cf, sf, ct, st, cp, sp;
+    qm_sincos(0.5 * eta->phi, &sf, &cf);
+    qm_sincos(0.5 * eta->theta, &st, &ct);
+    qm_sincos(0.5 * eta->psi, &sp, &cp);
     /* q = q_z(psi) * q_y(theta) * q_x(phi), the order of eq. (7). */
     quat[0] = cf * ct * cp + sf * st * sp;
     quat[1] = sf * ct * cp - cf * st * sp;
