@@ -844,7 +844,8 @@ def render_build_description(spec: dict, c_files: list[str]) -> str:
         ElementTree.SubElement(files, "SourceFile", {"name": name})
     ElementTree.SubElement(files, "IncludeDirectory", {"name": "."})
     ElementTree.SubElement(config, "Library", {
-        "name": "m", "description": "the C maths library (sqrt, sin, cos, atan2)"})
+        "name": "m",
+        "description": "the C maths library (sqrt; sin, cos and atan2 are quad_math.h's)"})
     return _xml_text(root)
 
 

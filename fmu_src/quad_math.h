@@ -3,7 +3,8 @@
  * correctly rounded by IEEE 754, plus fabs and signbit, which only move bits), so that every
  * platform, compiler and C runtime gives the same bits. The C runtimes do not: glibc's and
  * the UCRT's (wine's) differ in the last bit for some 3% of sines and cosines, 18% of atan2
- * and 14% of hypot, and the FMU's and the batch library's outputs would differ with them.
+ * and 14% of hypot (python tests/test_quad_math.py --libm), and the FMU's and the batch
+ * library's outputs would differ with them.
  *
  * Each function carries its argument reduction and its leading terms in double-double (an
  * unevaluated sum hi + lo of two doubles, ~106 bits: Knuth's TwoSum, Dekker's exact product

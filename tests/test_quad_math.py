@@ -3,11 +3,13 @@ library use instead of the C runtime's so that Windows (wine's UCRT) and Linux (
 same bits. Checked against mpmath at 200 bits on seeded random and adversarial arguments, and
 built for Windows and run under wine against the Linux build.
 
-    python tests/test_quad_math.py [N]   # the accuracy table, N arguments per set"""
+    python tests/test_quad_math.py [N]          # the accuracy table, N arguments per set
+    python tests/test_quad_math.py --libm [N]   # how often glibc's and wine's functions differ"""
 from __future__ import annotations
 
 import ctypes
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -314,10 +316,42 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     assert on_windows == on_linux
 
 
+LIBM_BITS_SOURCE = ROOT / "tests" / "c" / "libm_bits.c"
+LIBM_NAMES = ("sin(angle/2)", "cos(angle/2)", "sin(angle)", "cos(angle)", "atan2(R entries)",
+              "hypot(forces)", "exp", "log", "sqrt")
+
+
+def libm_differences(n: int) -> None:
+    """How often glibc's and wine's UCRT's own functions differ (tests/c/libm_bits.c)."""
+    import tempfile
+
+    build = fmu_module._build_module()
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:  # wine's prefix
+        tmp = Path(tmp)
+        flags = ["-std=c99", "-O2", "-ffp-contract=off", str(LIBM_BITS_SOURCE)]
+        subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *flags, "-o",
+                        str(tmp / "libm_bits.exe")], check=True, env=build.zig_environment(),
+                       cwd=tmp)
+        subprocess.run(["cc", *flags, "-o", str(tmp / "libm_bits"), "-lm"], check=True)
+        subprocess.run([*wine_command(), str(tmp / "libm_bits.exe"), str(n), str(tmp / "w")],
+                       check=True, env={**os.environ, "WINEDEBUG": "-all",
+                                        "WINEPREFIX": str(tmp / "prefix")})
+        subprocess.run([str(tmp / "libm_bits"), str(n), str(tmp / "l")], check=True)
+        on_windows, on_linux = (np.fromfile(tmp / f, "<i8").reshape(n, -1) for f in "wl")
+    print(f"{'function':18s} {'differ':>8s} of {n}   max ulps apart")
+    for j, name in enumerate(LIBM_NAMES):
+        apart = np.abs(on_windows[:, j] - on_linux[:, j])  # same sign: bit patterns order
+        print(f"{name:18s} {np.count_nonzero(apart):8d} ({np.count_nonzero(apart) / n:6.2%})"
+              f"   {apart.max()}")
+
+
 def main() -> None:
     """The accuracy table: per set, the largest error in ulp and the share correctly rounded."""
     import tempfile
 
+    if sys.argv[1:2] == ["--libm"]:
+        libm_differences(int(sys.argv[2]) if len(sys.argv) > 2 else 1_000_000)
+        return
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 20000
     with tempfile.TemporaryDirectory() as tmp:
         lib = build_library(Path(tmp) / "libquadmath_test.so")
