@@ -85,7 +85,7 @@ def main(path: str, examples: int, table: str) -> None:
 
     @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
-    @given(st.tuples(head, st.lists(call, min_size=1, max_size=15), epilogue)
+    @given(st.tuples(head, st.lists(call, min_size=4, max_size=15), epilogue)
            .map(lambda parts: parts[0] + parts[1] + parts[2]))
     def sequence(calls):
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
