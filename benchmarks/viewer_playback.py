@@ -1,17 +1,27 @@
 """How smoothly the viewer plays back in a software-rendered browser.
 
-    python benchmarks/viewer_playback.py [--seconds 4]
+    python benchmarks/viewer_playback.py [--viewport 640x400 ...] [--pixel-ratio 0.5]
+                                         [--rows 1,2] [--seconds 4]
 
-For runs of 5 s to 120 s (501 to 12 001 samples at 0.01 s) and 1 to 8 vehicles compared,
-it serves the playback on 127.0.0.1, opens it in Debian's headless chromium (SwiftShader,
-no GPU) and counts, over a few seconds of play: the frames the browser paints
-(requestAnimationFrame) and how many of them show a new playback time in the plots (the
-cursor's position in the uPlot data, read at each frame); the first row plays without
-plots, so that the scene's share and the plots' share can be told apart. The server sends
-30 updates a second (viewer.playback.FRAME_RATE); "cursor/s" near 30 means the page keeps up.
-"ms/frame" is the browser's CPU time (all its processes, from /proc) per painted frame,
-and "fps/core" the frames one free core would paint at that cost: on a machine shared with
-other work the frame rate says how busy the machine was, the CPU time what the page needs.
+For each viewport (default 1280x800 and 640x400) and each row of CASES_MEASURED (runs of
+5 s at 10 ms and at 1 ms, 30 s and 120 s: 501 to 12 001 samples; 1 to 8 vehicles
+compared; plots on or off), it serves the playback on 127.0.0.1, opens it in Debian's
+headless chromium (--disable-gpu: WebGL in SwiftShader, software compositing) at a fixed
+pixel ratio, plays a second and then counts over `--seconds` of play:
+
+- scene fps: the 3D frames the page renders (three.js's frame counter), what the eye sees;
+- cursor/s: how often the plots' cursor shows a new time (the server sends 30 frames a
+  second, viewer.playback.FRAME_RATE): near 30, the page keeps up with every frame;
+- rAF/s: the page's animation frames;
+- ms/frame: the browser's CPU time (all its processes, from /proc) per 3D frame: on a
+  machine shared with other work the frame rate says how busy the machine was too, the
+  CPU time far less so; gpu ms and page ms its two busy processes' shares (SwiftShader
+  and the compositor; the page's scripts, layout and paint), and "fps 2 free" the frame
+  rate two free cores would give, 1000 / the larger of the two (at most 60);
+- load: the machine's 1-minute load average as the row starts.
+
+The cases fly case 2 first (the vehicle rolls and drifts: every frame differs), then 3,
+4 and 1. Measure changes side by side, in one run, on a quiet machine if there is one.
 """
 
 from __future__ import annotations
@@ -91,7 +101,8 @@ def measure(browser, runs, seconds: float, *, plots: bool = True,
         page.wait_for_timeout(1000)  # into the run: its trail and arrows are drawn
         before = browser_cpu_seconds()
         result = page.evaluate(COUNT, seconds)
-        busy = browser_cpu_seconds() - before
+        after = browser_cpu_seconds()
+        busy = {k: after[k] - before[k] for k in after}
     finally:
         context.close()
         player.stop()
@@ -100,16 +111,20 @@ def measure(browser, runs, seconds: float, *, plots: bool = True,
     return {"scene_fps": result["scene"] / result["seconds"],
             "raf_fps": result["frames"] / result["seconds"],
             "cursor": result["moves"] / result["seconds"],
-            "cpu_ms": 1000.0 * busy / scene_frames}
+            "cpu_ms": 1000.0 * busy["all"] / scene_frames,
+            "gpu_ms": 1000.0 * busy["gpu"] / scene_frames,
+            "page_ms": 1000.0 * busy["page"] / scene_frames}
 
 
-def browser_cpu_seconds() -> float:
+def browser_cpu_seconds() -> dict[str, float]:
     """CPU seconds (user + system) used so far by every process this one started (the
-    Playwright driver, chromium and its renderer and GPU processes), from /proc: CPU time,
-    not wall time, so a machine busy with other work changes it far less than it changes
-    the frame rate."""
+    Playwright driver, chromium and its renderer and GPU processes), from /proc, in all
+    ("all") and by chromium's two busy processes: "gpu" (WebGL in SwiftShader and the
+    compositor) and "page" (the renderer: scripts, layout, paint). CPU time, not wall
+    time, so a machine busy with other work changes it far less than the frame rate; on
+    two free cores the two run side by side, so the slower one sets the frame rate."""
     children: dict[int, list[int]] = {}
-    times: dict[int, float] = {}
+    times: dict[int, tuple[str, float]] = {}
     tick = os.sysconf("SC_CLK_TCK")
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -117,15 +132,22 @@ def browser_cpu_seconds() -> float:
         try:
             with open(f"/proc/{entry}/stat") as f:
                 fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                command = f.read()
         except OSError:
             continue
+        kind = ("gpu" if b"--type=gpu-process" in command
+                else "page" if b"--type=renderer" in command else "other")
         pid, ppid = int(entry), int(fields[1])
         children.setdefault(ppid, []).append(pid)
-        times[pid] = (int(fields[11]) + int(fields[12])) / tick
-    total, todo = 0.0, list(children.get(os.getpid(), []))
+        times[pid] = (kind, (int(fields[11]) + int(fields[12])) / tick)
+    total = {"all": 0.0, "gpu": 0.0, "page": 0.0, "other": 0.0}
+    todo = list(children.get(os.getpid(), []))
     while todo:
         pid = todo.pop()
-        total += times.get(pid, 0.0)
+        kind, seconds = times.get(pid, ("other", 0.0))
+        total["all"] += seconds
+        total[kind] += seconds
         todo.extend(children.get(pid, []))
     return total
 
@@ -163,7 +185,8 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores, "
           f"pixel ratio {args.pixel_ratio:g}, chromium {CHROMIUM}")
     print(f"{'viewport':>9} {'samples':>8} {'vehicles':>8} {'plots':>6} {'scene fps':>10} "
-          f"{'cursor/s':>9} {'rAF/s':>6} {'ms/frame':>9} {'load':>5}")
+          f"{'cursor/s':>9} {'rAF/s':>6} {'ms/frame':>9} {'gpu ms':>7} {'page ms':>8} "
+          f"{'fps 2 free':>10} {'load':>5}")
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True,
                                      args=["--no-sandbox", "--disable-gpu"])
@@ -177,9 +200,11 @@ def main() -> None:
                     cursor = f"{m['cursor']:9.1f}" if plots else f"{'-':>9}"
                     shown = "on" if plots else "off"
                     size = f"{viewport[0]}x{viewport[1]}"
+                    free = min(1000.0 / max(m["gpu_ms"], m["page_ms"], 1e-9), 60.0)
                     print(f"{size:>9} {len(runs[0]):8d} {vehicles:8d} {shown:>6} "
                           f"{m['scene_fps']:10.1f} {cursor} {m['raf_fps']:6.1f} "
-                          f"{m['cpu_ms']:9.1f} {load:5.2f}", flush=True)
+                          f"{m['cpu_ms']:9.1f} {m['gpu_ms']:7.1f} {m['page_ms']:8.1f} "
+                          f"{free:10.1f} {load:5.2f}", flush=True)
         finally:
             browser.close()
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
