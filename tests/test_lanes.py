@@ -193,7 +193,7 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
 
     build = fmu_module._build_module()
     cc = build.find_compiler()
-    if not build._compiler_is_gcc([cc]) or not build.platform.machine().lower() in (
+    if not build._compiler_is_gcc([cc]) or build.platform.machine().lower() not in (
             "x86_64", "amd64"):
         pytest.skip("the report read here is GCC's, for x86-64")
     source = (build.FMU_SRC / "quad_lanes.c").read_text(encoding="utf-8")
