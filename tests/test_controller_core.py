@@ -36,8 +36,8 @@ def test_lqr_gain_matches_scipy_riccati(core, vehicle_set, psi):
     gain = cc.design(core, cc.params(vehicle_set), psi)
     ref = LQR(vehicle_set, setpoint=Setpoint(psi=psi))
     K = np.array([list(row) for row in gain.K])
-    # The sign-function solve and scipy's Schur-vector solve agree to rounding: 1e-14 of
-    # the largest gain was seen; a wrong weight or sign moves entries by percent.
+    # The sign-function solve and scipy's Schur-vector solve agree to rounding: up to 7e-14 of
+    # the largest gain was seen (crazyflie2); a wrong weight or sign moves entries by percent.
     assert np.max(np.abs(K - ref.K)) <= 1e-10 * np.max(np.abs(ref.K))
     assert np.allclose(gain.u0[:], ref.model.u0, rtol=1e-15, atol=0.0)  # the same arithmetic
 
