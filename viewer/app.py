@@ -19,6 +19,7 @@ import numpy as np
 import viser
 
 from .scene import QuadScene, add_view_controls
+from .series import unique_names
 from .trajectory import Trajectory
 
 EXPORT_FRAME_RATE = 30.0  # frames per second of the exported recording
@@ -136,15 +137,8 @@ def _as_runs(trajectory) -> list[Trajectory]:
 
 def run_labels(runs: list[Trajectory]) -> list[str]:
     """A label per run, unique (a second "case 2" becomes "case 2 (2)")."""
-    labels: list[str] = []
-    for k, run in enumerate(runs):
-        label = run.label or f"run {k + 1}"
-        base, n = label, 1
-        while label in labels:
-            n += 1
-            label = f"{base} ({n})"
-        labels.append(label)
-    return labels
+    return unique_names([run.label or f"run {k + 1}" for k, run in enumerate(runs)],
+                        lambda base, n: f"{base} ({n})")
 
 
 def serve_live(

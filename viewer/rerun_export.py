@@ -50,7 +50,7 @@ import rerun.blueprint as rrb
 
 from .frames import ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
 from .scene import ACTUAL_RPM, rotor_thrusts
-from .series import COMPONENT_COLOURS, GROUPS, Group, run_colour
+from .series import COMPONENT_COLOURS, GROUPS, Group, run_colour, unique_names
 from .trajectory import POSITION, QUATERNION, RPM, Trajectory, from_result, load_parameter_set
 
 APPLICATION_ID = "quadfmu"
@@ -150,15 +150,8 @@ def slug(label: str) -> str:
 
 
 def run_slugs(runs: list[Trajectory]) -> list[str]:
-    out: list[str] = []
-    for k, run in enumerate(runs):
-        base = slug(run.label or f"run {k + 1}")
-        name, n = base, 1
-        while name in out:
-            n += 1
-            name = f"{base}_{n}"
-        out.append(name)
-    return out
+    return unique_names([slug(run.label or f"run {k + 1}") for k, run in enumerate(runs)],
+                        lambda base, n: f"{base}_{n}")
 
 
 def log_run(rec: rr.RecordingStream, trajectory: Trajectory, params: Mapping[str, float],

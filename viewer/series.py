@@ -84,3 +84,16 @@ def run_colour(k: int) -> tuple[int, int, int]:
 
 def hex_colour(rgb) -> str:
     return "#{:02x}{:02x}{:02x}".format(*(int(c) for c in rgb))
+
+
+def unique_names(bases: list[str], suffix: Callable[[str, int], str]) -> list[str]:
+    """The names in order, a repeat made unique as suffix(name, n) with n = 2, 3, ...: a
+    second "case 2" in a comparison gets a legend entry and a stream of its own."""
+    out: list[str] = []
+    for base in bases:
+        name, n = base, 1
+        while name in out:
+            n += 1
+            name = suffix(base, n)
+        out.append(name)
+    return out
