@@ -19,8 +19,8 @@ import numpy as np
 from quadfmu import paper
 from quadfmu.plots import new_figure
 
-from .plots import CURSOR_JS, fits_of
-from .series import COMPONENT_COLOURS, GROUPS, hex_colour, run_colour
+from .plots import CURSOR_JS, group_curves
+from .series import GROUPS, hex_colour
 from .trajectory import Trajectory
 
 # Top right, above viser's playback bar (the bottom 72 px), scrolling when it is taller.
@@ -55,21 +55,14 @@ def group_svg(group, runs: list[Trajectory], labels: list[str]) -> tuple[str, di
     right = ax.twinx() if group.right and any(n in r for r in runs for n in group.right) \
         else None
     many = len(runs) > 1
-    for k, run in enumerate(runs):
-        fits = fits_of(run)
-        for j, name in enumerate(group.names):
-            if name not in run:
-                continue
-            axis = right if name in group.right and right is not None else ax
-            colour = np.array(run_colour(k) if many else COMPONENT_COLOURS[j]) / 255
-            style = ("-", "--", ":", "-.")[j % 4] if many else "-"
-            label = f"{labels[k]} {group.labels[j]}" if many else group.labels[j]
-            axis.plot(run.time, group.to_unit(run[name]), style, color=colour, lw=1.0,
-                      label=label)
-            if name in fits:
-                fit = fits[name]
-                ax.plot(run.time, paper.evaluate(fit, run.time), ":", color="k", lw=1.2,
-                        label=f"Fig. {fit.figure} fit")
+    for c in group_curves(group, runs, labels):
+        axis = right if c.name in group.right and right is not None else ax
+        style = ("-", "--", ":", "-.")[c.j % 4] if many else "-"
+        axis.plot(c.run.time, group.to_unit(c.run[c.name]), style,
+                  color=np.array(c.colour) / 255, lw=1.0, label=c.label)
+        if c.fit is not None:
+            ax.plot(c.run.time, paper.evaluate(c.fit, c.run.time), ":", color="k", lw=1.2,
+                    label=f"Fig. {c.fit.figure} fit")
     ax.set_title(group.title, fontsize=8)
     ax.set_xlabel("t [s]", fontsize=7)
     ax.set_ylabel(group.unit, fontsize=7)

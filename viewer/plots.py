@@ -161,6 +161,30 @@ def fits_of(run: Trajectory) -> dict[str, paper.Fit]:
     return {f.variable: f for f in paper.FITS.values() if f.case == case}
 
 
+@dataclass(frozen=True)
+class Curve:
+    """One run's curve of one group's output, as every chart draws it."""
+    run: Trajectory
+    j: int                       # the output's place in its group (its dash when compared)
+    name: str
+    colour: tuple[int, int, int]  # the run's when runs are compared, else the output's
+    label: str
+    fit: paper.Fit | None        # the paper's fit of that output, where it has one
+
+
+def group_curves(group: Group, runs: Sequence[Trajectory], labels: Sequence[str]):
+    """The curves of a group over the runs, in legend order (the live charts and the
+    exported page draw the same curves)."""
+    many = len(runs) > 1
+    for k, run in enumerate(runs):
+        fits = fits_of(run)
+        for j, name in enumerate(group.names):
+            if name in run:
+                yield Curve(run, j, name, run_colour(k) if many else COMPONENT_COLOURS[j],
+                            f"{labels[k]} {group.labels[j]}" if many else group.labels[j],
+                            fits.get(name))
+
+
 class Plots:
     """The charts of runs (played back) or of a live flight (scrolling), in a GUI folder.
 
@@ -210,34 +234,28 @@ class Plots:
         series: list[dict] = [{"label": "t [s]"}]
         ys: list[np.ndarray] = []
         many = len(runs) > 1
-        for k, run in enumerate(runs):
-            fits = fits_of(run)
-            for j, name in enumerate(group.names):
-                if name not in run:
-                    continue
-                colour = run_colour(k) if many else COMPONENT_COLOURS[j]
-                label = group.labels[j] if not many else f"{self.labels[k]} {group.labels[j]}"
-                entry = {"label": f"{label} [{group.unit_of(name)}]",
-                         "stroke": hex_colour(colour), "width": 1.5,
-                         "scale": "right" if name in group.right else "y",
-                         "points": {"show": False}}
-                if many and DASHES[j % len(DASHES)]:
-                    entry["dash"] = list(DASHES[j % len(DASHES)])
-                series.append(entry)
-                ys.append(group.to_unit(on_grid(run, name, x)))
-                if self.setpoints and name in SETPOINTS:
-                    series.append({"label": f"{label} setpoint", "stroke": hex_colour(colour),
-                                   "width": 1.0, "dash": [4, 4], "scale": "y",
-                                   "points": {"show": False}})
-                    sp = SETPOINTS[name]
-                    ys.append(group.to_unit(on_grid(run, sp, x)) if sp in run
-                              else np.full(len(x), np.nan))
-                if name in fits:
-                    fit = fits[name]
-                    series.append({"label": f"Fig. {fit.figure} fit",
-                                   "stroke": FIT_COLOUR, "width": 1.5, "dash": [1, 3],
-                                   "scale": "y", "points": {"show": False}})
-                    ys.append(paper.evaluate(fit, x))
+        for c in group_curves(group, runs, self.labels):
+            run, j, name, colour, label = c.run, c.j, c.name, c.colour, c.label
+            entry = {"label": f"{label} [{group.unit_of(name)}]",
+                     "stroke": hex_colour(colour), "width": 1.5,
+                     "scale": "right" if name in group.right else "y",
+                     "points": {"show": False}}
+            if many and DASHES[j % len(DASHES)]:
+                entry["dash"] = list(DASHES[j % len(DASHES)])
+            series.append(entry)
+            ys.append(group.to_unit(on_grid(run, name, x)))
+            if self.setpoints and name in SETPOINTS:
+                series.append({"label": f"{label} setpoint", "stroke": hex_colour(colour),
+                               "width": 1.0, "dash": [4, 4], "scale": "y",
+                               "points": {"show": False}})
+                sp = SETPOINTS[name]
+                ys.append(group.to_unit(on_grid(run, sp, x)) if sp in run
+                          else np.full(len(x), np.nan))
+            if c.fit is not None:
+                series.append({"label": f"Fig. {c.fit.figure} fit",
+                               "stroke": FIT_COLOUR, "width": 1.5, "dash": [1, 3],
+                               "scale": "y", "points": {"show": False}})
+                ys.append(paper.evaluate(c.fit, x))
         if self.series_cursor:
             series.append({"label": "now", "stroke": CURSOR_COLOUR, "width": 1.5,
                            "scale": "cursor", "points": {"show": False}, "show": True})
