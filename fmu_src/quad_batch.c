@@ -49,11 +49,11 @@ QUAD_BATCH_EXPORT int quad_batch_layout(int *n_params, int *n_initial, int *n_ou
 /* One vehicle at a time, each through the FMU's own sub-step loop: no lanes. The yardstick
  * the lane steppers are measured against (benchmarks/run.py), and what they fly the kinds of
  * vehicle with that they have no vectorised loop for (quad_lanes.c's kind_of). */
-void quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
-                           long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
-                           QuadLaneState trial, long stop[QUAD_LANES])
+int quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
+                          long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
+                          QuadLaneState trial, long stop[QUAD_LANES])
 {
-    int l;
+    int l, stopped = 0;
     (void)trial;
     for (l = 0; l < QUAD_LANES; ++l) {
         QuadLane v;
@@ -64,7 +64,9 @@ void quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadF
         why = quad_lane_stop_reason(limits, v.x);
         if (why != QUAD_STOP_NOT_FINITE) quad_lane_put(x, l, v.x);
         stop[l] = why;
+        stopped += why != QUAD_STOP_NONE;
     }
+    return stopped;
 }
 
 /* The steppers of this build, the scalar one first, then the lane steppers narrowest first;
@@ -249,7 +251,9 @@ static int report_stops(const Batch *B, const Block *b, const long before[QUAD_L
 static void fly_block(const Batch *B, Block *b)
 {
     const long rec_stride = (long)QUAD_NOUT * B->n_records;
-    long k, row = 0;
+    /* Counters, not k / hold and k % record_every: a division a step costs as much as a
+     * tenth of the step of a block. */
+    long k, row = 0, next_row = B->hold > 0 ? B->hold : B->n_steps, to_record = B->record_every;
     int l, flying = b->used;
 
     for (l = 0; l < QUAD_LANES; ++l) {
@@ -276,18 +280,23 @@ static void fly_block(const Batch *B, Block *b)
     if (B->records != NULL) record(b, B->records, rec_stride, 0);
 
     for (k = 0; k < B->n_steps; ++k) {
-        const long want = row_of(k, B->hold, B->n_rows);
-        if (want != row) set_row(B, b, row = want);
+        if (k == next_row) { /* row_of(k): the next row, until the last */
+            next_row += B->hold;
+            if (row + 1 < B->n_rows) set_row(B, b, ++row);
+        }
         if (flying > 0) {
             long before[QUAD_LANES];
             memcpy(before, b->stop, sizeof before);
-            B->step(&b->in, b->form, b->f, B->substeps, B->h, &B->lim, b->x, b->trial, b->stop);
-            flying = report_stops(B, b, before, k);
+            if (B->step(&b->in, b->form, b->f, B->substeps, B->h, &B->lim, b->x, b->trial,
+                        b->stop) > 0)
+                flying = report_stops(B, b, before, k);
         }
         /* A record at t_k+1 shows the controls of the step that ended there, as fmpy's
          * results (and so quadfmu.simulate's) do. */
-        if (B->records != NULL && (k + 1) % B->record_every == 0)
+        if (B->records != NULL && --to_record == 0) {
+            to_record = B->record_every;
             record(b, B->records, rec_stride, (long)QUAD_NOUT * ((k + 1) / B->record_every));
+        }
     }
     {
         const long last = row_of(B->n_steps > 0 ? B->n_steps - 1 : 0, B->hold, B->n_rows);

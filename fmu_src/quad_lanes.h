@@ -183,11 +183,11 @@ PHYS_INLINE long quad_lane_stop_reason(const QuadLaneLimits *lim, const double x
  * x, exactly as phys_integrate steps one vehicle whose features are f; a lane that ended beyond
  * the limits (or not finite) gets its reason in stop[l], and a lane that had stopped before or
  * whose result is not finite gets its state back from `trial`, where the stepper keeps the
- * state it started from. One function per instruction set the build compiled
- * (quad_lanes.c). */
-typedef void QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
-                             long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
-                             QuadLaneState trial, long stop[QUAD_LANES]);
+ * state it started from. Returns the number of lanes that stopped in this step. One function
+ * per instruction set the build compiled (quad_lanes.c). */
+typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
+                            long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
+                            QuadLaneState trial, long stop[QUAD_LANES]);
 
 /* The stepper that flies one lane at a time through the scalar core (quad_batch.c, its
  * "scalar" integrator): what the lane steppers fly the kinds of vehicle with that they have no

@@ -155,6 +155,27 @@ def test_a_vehicle_stops_at_its_tilt_or_box_and_its_block_flies_on():
     assert np.all(held.stop_step[others] == -1)
 
 
+@pytest.mark.parametrize("isa", [i for i in lane_isas() if i != "scalar"])
+def test_a_lane_far_out_but_finite_flies_on_beside_one_that_overflows(isa):
+    """The lane steppers tell a lane finite by the sum of its state; that sum overflows for
+    states that are all finite (X = Y = 1.5e308 m), and such a lane must fly on, as one vehicle
+    at a time does, while a lane whose step overflows stops (the mass of 1e-306 kg)."""
+    n = 8
+    far = np.zeros(n)
+    far[[1, 2]] = 1.5e308
+    m = np.ones(n)
+    m[5] = 1e-306
+    kwargs = dict(rpm=[1e5] * 4, stop_time=3.0, step=1.0, internal_step=1.0,
+                  params={"m": m}, initial={"X": far, "Y": far}, stop_box=None)
+    lanes = run_batch(**kwargs, isa=isa)
+    scalar = run_batch(**kwargs, isa="scalar")
+    np.testing.assert_array_equal(lanes.records, scalar.records)
+    np.testing.assert_array_equal(lanes.stop_reason, scalar.stop_reason)
+    assert [STOP_REASONS[r] for r in lanes.stop_reason] == \
+        ["none"] * 5 + ["not finite"] + ["none"] * 2
+    assert np.all(lanes["X"][1:3, -1] == 1.5e308)  # flown on: Zdot grows, X stays put
+
+
 def test_the_widest_instruction_set_runs_unless_told_and_is_named():
     supported = [name for name, runs in available_isas() if runs]
     assert supported[0].startswith("scalar") and len(supported) >= 2
