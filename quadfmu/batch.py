@@ -23,8 +23,8 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import threading
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -66,6 +66,21 @@ def ensure_library(path: Path | str | None = None) -> Path:
     return fmu_module.batch_library()
 
 
+def loaded_library(path: Path | str | None = None):
+    """The batch library of ensure_library(path), loaded. The default one is looked up (and
+    built if stale) once per process: once loaded, the dynamic loader hands back the same
+    code for its path, whatever a rebuild writes there, and the look-up stats every source
+    file, a millisecond per run_batch."""
+    if path is not None:
+        return _load(str(Path(path)))
+    return _default_library()
+
+
+@lru_cache(maxsize=1)
+def _default_library():
+    return _load(str(ensure_library()))
+
+
 # Per input row of quad_batch_run: the rotor speeds, then the disturbances (quad_batch.c's
 # QUAD_NIN); each disturbance is a 3-vector.
 DISTURBANCE_NAMES = ("wind_E", "F_E", "M_B")
@@ -103,7 +118,7 @@ def _load(path: str):
 
 def available_isas(library: Path | str | None = None) -> list[tuple[str, bool]]:
     """The lane integrators of the batch library, narrowest first: (name, this CPU runs it)."""
-    lib = _load(str(ensure_library(library)))
+    lib = loaded_library(library)
     return [(lib.quad_batch_isa_name(i).decode(), bool(lib.quad_batch_isa_supported(i)))
             for i in range(lib.quad_batch_isa_count())]
 
@@ -307,13 +322,15 @@ def _parameter_rows(params, param_set: str, n: int) -> tuple[np.ndarray, dict]:
     unknown = set(params or {}) - set(PARAMETER_NAMES)
     if unknown:
         raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)
+    # The set's values (checked when it was read) in every row, then the columns given.
     par = np.empty((n, len(PARAMETER_NAMES)))
-    used = {}
+    par[:] = [base[name] for name in PARAMETER_NAMES]
     for j, name in enumerate(PARAMETER_NAMES):
-        column = _per_vehicle(name, (params or {}).get(name, base[name]), n)
-        _check_range("parameter", name, column, rows[name])
-        par[:, j] = used[name] = column
-    return par, used
+        if name in (params or {}):
+            column = _per_vehicle(name, params[name], n)
+            _check_range("parameter", name, column, rows[name])
+            par[:, j] = column
+    return par, {name: par[:, j] for j, name in enumerate(PARAMETER_NAMES)}
 
 
 def _initial_rows(initial, n: int) -> np.ndarray:
@@ -372,14 +389,27 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
                            timing.record_every, rec_ptr, final, stop_step, stop_reason, isa)
 
     workers = (os.cpu_count() or 1) if threads == 0 else max(1, int(threads or 1))
-    workers = min(workers, n)
-    if workers == 1:
-        work(order)
-    else:
-        with ThreadPoolExecutor(workers) as pool:
-            for f in [pool.submit(work, np.ascontiguousarray(part))
-                      for part in np.array_split(order, workers)]:
-                f.result()
+    parts = [np.ascontiguousarray(part) for part in np.array_split(order, min(workers, n))]
+    # The first part on this thread, which would otherwise only wait: one thread fewer to
+    # start, and no hand-over at the end.
+    failures: list[BaseException] = []
+
+    def guarded(part: np.ndarray) -> None:
+        try:
+            work(part)
+        except BaseException as exc:  # re-raised on this thread below
+            failures.append(exc)
+
+    others = [threading.Thread(target=guarded, args=(part,)) for part in parts[1:]]
+    for thread in others:
+        thread.start()
+    try:
+        work(parts[0])
+    finally:
+        for thread in others:
+            thread.join()
+    if failures:
+        raise failures[0]
     return records, final, stop_step, stop_reason
 
 
@@ -460,7 +490,7 @@ def run_batch(
     init = _initial_rows(initial, n)
     form = _formulations(formulation, n)
     limits = _limits(stop_tilt, stop_box)
-    lib = _load(str(ensure_library(library)))
+    lib = loaded_library(library)
     chosen = _isa_index(lib, isa)
 
     records, final, stop_step, stop_reason = _fly(lib, chosen, timing, par, form, init,

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -129,7 +129,25 @@ def load(name_or_path: str | Path) -> ParameterSet:
     return _load_file(path)
 
 
+# path -> ((mtime_ns, size), its set): a set is read again only once its file changes. Each
+# caller gets its own mappings, so none can change what the next one gets.
+_LOADED: dict[Path, tuple[tuple[int, int], ParameterSet]] = {}
+
+
 def _load_file(path: Path) -> ParameterSet:
+    try:
+        stat = path.stat()
+    except OSError as exc:
+        raise ParameterSetError(f"cannot read {path}: {exc.strerror}") from None
+    stamp = (stat.st_mtime_ns, stat.st_size)
+    cached = _LOADED.get(path)
+    if cached is None or cached[0] != stamp:
+        cached = _LOADED[path] = (stamp, _read_file(path))
+    return replace(cached[1], parameters=dict(cached[1].parameters),
+                   derived=dict(cached[1].derived))
+
+
+def _read_file(path: Path) -> ParameterSet:
     try:
         with path.open("rb") as f:
             data = tomllib.load(f)
