@@ -214,7 +214,7 @@ static void set_row(const Batch *B, Block *b, long row)
     for (l = 0; l < QUAD_LANES; ++l) {
         const double *rv = B->inputs + (long)QUAD_NIN * (B->n_rows * b->vehicle[l] + row);
         controls_of_row(&b->par[l], rv, &b->c[l]);
-        quad_lane_set_controls(&b->in, l, &b->c[l]);
+        quad_lane_command(&b->in, b->x, l, b->f, &b->c[l]);
     }
 }
 

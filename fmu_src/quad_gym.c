@@ -120,7 +120,7 @@ static void set_controls(GymEnv *e, GymBlock *b, int l, const double input[4], l
     for (i = 0; i < 3; ++i) F[i] = c[CFG_FORCE + i] + (gust ? c[CFG_GUST + i] : 0.0);
     phys_controls(&e->par, input, &u);
     phys_set_disturbances(&u, &c[CFG_WIND], F, no_torque);
-    quad_lane_set_controls(&b->in, l, &u);
+    quad_lane_command(&b->in, b->x, l, phys_features(&e->par, &u), &u);
 }
 
 static void observe(const GymEnv *e, GymBlock *b, int l, float *obs)

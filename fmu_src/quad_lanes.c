@@ -168,20 +168,15 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
                                double (*restrict trial)[QUAD_LANES], long *restrict stop)
 {
     LaneKind *fly = kind_of(f);
+    const int nx = phys_integrated_states(f);
     double code[QUAD_LANES] = {0.0};
     int k, l, held = 0, stopped = 0;
     if (fly == NULL) return quad_lanes_one_by_one(in, form, f, n, h, limits, x, trial, stop);
-    for (k = 0; k < QUAD_NX; ++k) /* a loop, not memcpy: vector moves, not rep movs */
+    /* The rows the step changes: those RK4 integrates (the rotors are set by
+     * quad_lane_command). A loop, not memcpy: vector moves, not rep movs. */
+    for (k = 0; k < nx; ++k)
         for (l = 0; l < QUAD_LANES; ++l) trial[k][l] = x[k][l];
-    for (l = 0; l < QUAD_LANES; ++l) {
-        QuadControls c;
-        double xl[QUAD_NX];
-        quad_lane_controls(in, l, f, &c);
-        quad_lane_get(x, l, xl);
-        phys_set_rotors(f, &c, xl);
-        quad_lane_put(x, l, xl);
-        held |= stop[l] != QUAD_STOP_NONE;
-    }
+    for (l = 0; l < QUAD_LANES; ++l) held |= stop[l] != QUAD_STOP_NONE;
     fly(in, form, n, h, x);
     if (!lanes_check(limits, x, code) && !held) return 0; /* the common case */
     /* Lanes that stopped before, or whose step is not finite, keep the state they had: the
@@ -195,7 +190,7 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
             why = QUAD_STOP_NOT_FINITE; /* not to be advanced */
         }
         if (why == QUAD_STOP_NOT_FINITE)
-            for (k = 0; k < QUAD_NX; ++k) x[k][l] = trial[k][l];
+            for (k = 0; k < nx; ++k) x[k][l] = trial[k][l];
     }
     return stopped;
 }

@@ -45,7 +45,8 @@ typedef char quad_control_fields_complete[
     sizeof(QuadControls) <= QUAD_NCTL * sizeof(double) + sizeof(double) ? 1 : -1];
 
 /* The fields of QuadInverses. */
-#define QUAD_INVERSE_FIELDS(X) X(m) X(Ixx) X(Iyy) X(Izz) X(tau_rotor)
+#define QUAD_INVERSE_FIELDS(X) \
+    X(m) X(Ixx) X(Iyy) X(Izz) X(tau_rotor) X(ratio_p) X(ratio_q) X(ratio_r)
 
 enum {
 #define QI_ENUM(name) QI_##name,
@@ -109,6 +110,19 @@ PHYS_INLINE void quad_lane_set_controls(QuadLaneInputs *in, int l, const QuadCon
 #define TO_CTL(name, field) in->ctl[QC_##name][l] = c->field;
     QUAD_CONTROL_FIELDS(TO_CTL)
 #undef TO_CTL
+}
+
+/* Lane l's controls c, and its rotor rows where the rotors follow the command at once
+ * (phys_set_rotors, which phys_integrate calls every step): the lane steppers leave those rows
+ * as they find them, so whatever sets a lane's controls sets them too, once, and not every
+ * step. f: the lane's features. */
+PHYS_INLINE void quad_lane_command(QuadLaneInputs *in, double (*x)[QUAD_LANES], int l,
+                                   QuadFeatures f, const QuadControls *c)
+{
+    int i;
+    quad_lane_set_controls(in, l, c);
+    if (!(f.lagging || f.motors))
+        for (i = 0; i < 4; ++i) x[QUAD_N1 + i][l] = c->n_cmd[i];
 }
 
 /* One lane of a state block (not const: C99 has no implicit conversion to a pointer to const
@@ -180,11 +194,12 @@ PHYS_INLINE long quad_lane_stop_reason(const QuadLaneLimits *lim, const double x
 }
 
 /* One communication step of every lane still flying (stop[l] == 0): n RK4 sub-steps of h of
- * x, exactly as phys_integrate steps one vehicle whose features are f; a lane that ended beyond
- * the limits (or not finite) gets its reason in stop[l], and a lane that had stopped before or
- * whose result is not finite gets its state back from `trial`, where the stepper keeps the
- * state it started from. Returns the number of lanes that stopped in this step. One function
- * per instruction set the build compiled (quad_lanes.c). */
+ * x, exactly as phys_integrate steps one vehicle whose features are f, for lanes whose
+ * controls quad_lane_command set (with the rotor rows phys_integrate would set); a lane that
+ * ended beyond the limits (or not finite) gets its reason in stop[l], and a lane that had
+ * stopped before or whose result is not finite gets its state back from `trial`, where the
+ * stepper keeps the rows it changes. Returns the number of lanes that stopped in this step.
+ * One function per instruction set the build compiled (quad_lanes.c). */
 typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
                             long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                             QuadLaneState trial, long stop[QUAD_LANES]);

@@ -79,13 +79,15 @@ PHYS_INLINE QuadFeatures phys_features(const QuadParams *par, const QuadControls
     return f;
 }
 
-/* The reciprocals the derivative multiplies by, computed once per vehicle (a division costs
- * several multiplications, and the derivative is evaluated four times a sub-step). The one
- * vehicle's functions (quad_model.c) and the lane blocks (quad_lanes.h) both take them from
- * phys_inverses, so both multiply by the same values. */
+/* The reciprocals the derivative multiplies by, and the inertia ratios of its angular rows,
+ * computed once per vehicle (a division costs several multiplications, and the derivative is
+ * evaluated four times a sub-step). The one vehicle's functions (quad_model.c) and the lane
+ * blocks (quad_lanes.h) both take them from phys_inverses, so both multiply by the same
+ * values. */
 typedef struct {
     double m, Ixx, Iyy, Izz; /* 1/m [1/kg], 1/Ixx ... [1/(kg m^2)] */
     double tau_rotor;        /* 1/tau_rotor [1/s]; 0 without a lag */
+    double ratio_p, ratio_q, ratio_r; /* (Iyy - Izz)/Ixx, (Izz - Ixx)/Iyy, (Ixx - Iyy)/Izz */
 } QuadInverses;
 
 /* 1/v of a v > 0, at most DBL_MAX: the reciprocal of a subnormal overflows, and zero times
@@ -97,6 +99,13 @@ PHYS_INLINE double phys_reciprocal(double v)
     return r > DBL_MAX ? DBL_MAX : r;
 }
 
+/* v within +-DBL_MAX: a ratio over a subnormal inertia may overflow, and a rate of zero
+ * times it must stay zero. */
+PHYS_INLINE double phys_capped(double v)
+{
+    return v > DBL_MAX ? DBL_MAX : v < -DBL_MAX ? -DBL_MAX : v;
+}
+
 PHYS_INLINE void phys_inverses(const QuadParams *par, QuadInverses *inv)
 {
     inv->m = phys_reciprocal(par->m);
@@ -104,6 +113,9 @@ PHYS_INLINE void phys_inverses(const QuadParams *par, QuadInverses *inv)
     inv->Iyy = phys_reciprocal(par->Iyy);
     inv->Izz = phys_reciprocal(par->Izz);
     inv->tau_rotor = par->tau_rotor > 0.0 ? phys_reciprocal(par->tau_rotor) : 0.0;
+    inv->ratio_p = phys_capped((par->Iyy - par->Izz) * inv->Ixx);
+    inv->ratio_q = phys_capped((par->Izz - par->Ixx) * inv->Iyy);
+    inv->ratio_r = phys_capped((par->Ixx - par->Iyy) * inv->Izz);
 }
 
 PHYS_INLINE double phys_rad_per_s(double n_rpm)
@@ -382,10 +394,19 @@ PHYS_INLINE void phys_rotation(const double *quat, double R[9])
     R[8] = 1.0 - (xx + yy);
 }
 
-/* The time derivative of the state vector, see quad_derivatives in quad_model.h. */
-PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv,
-                                  QuadFormulation form, QuadFeatures f, const QuadControls *u,
-                                  const double x[QUAD_NX], double dx[QUAD_NX])
+/* The rows of the quaternion, whose derivative phys_rates gives doubled. */
+PHYS_INLINE int phys_is_quaternion_row(int i)
+{
+    return i >= QUAD_QW && i <= QUAD_QZ;
+}
+
+/* The time derivative of the state vector but for the quaternion rows, which hold twice the
+ * quaternion's derivative: q * [0, omega_B]. RK4 halves its step sizes for those rows
+ * instead (phys_rk4_step), four multiplications a derivative fewer; halving is exact, so
+ * the steps are those of the true derivative bit for bit. */
+PHYS_INLINE void phys_rates(const QuadParams *par, const QuadInverses *inv,
+                            QuadFormulation form, QuadFeatures f, const QuadControls *u,
+                            const double x[QUAD_NX], double dx[QUAD_NX])
 {
     const double p = x[QUAD_P], q = x[QUAD_Q], r = x[QUAD_R];
     const double qw = x[QUAD_QW], qx = x[QUAD_QX], qy = x[QUAD_QY], qz = x[QUAD_QZ];
@@ -453,11 +474,13 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv
 
     /* eq. (24)/(27), angular rows: I omega_dot = -omega x (I omega) + the gyroscopic torque
      * of eq. (14), -omega_B x h e_z = [-q h, p h, 0] with h of phys_rotor_momentum,
-     * + [U2 U3 U4]. */
+     * + [U2 U3 U4]; each row divided through by its inertia, p_dot = q ((Iyy - Izz)/Ixx r -
+     * h/Ixx) + U2/Ixx, whose h/Ixx and U2/Ixx hold over the step (one product a step, not
+     * four). */
     h = phys_rotor_momentum(par, f, u->Omega);
-    dx[QUAD_P] = ((par->Iyy - par->Izz) * q * r - q * h + u->U2) * inv->Ixx;
-    dx[QUAD_Q] = ((par->Izz - par->Ixx) * p * r + p * h + u->U3) * inv->Iyy;
-    dx[QUAD_R] = ((par->Ixx - par->Iyy) * p * q + u->U4) * inv->Izz;
+    dx[QUAD_P] = q * (inv->ratio_p * r - h * inv->Ixx) + u->U2 * inv->Ixx;
+    dx[QUAD_Q] = p * (inv->ratio_q * r + h * inv->Iyy) + u->U3 * inv->Iyy;
+    dx[QUAD_R] = inv->ratio_r * (p * q) + u->U4 * inv->Izz;
     if (f.motors) {
         /* The motors' reaction to spinning their rotors up, -J_tp sum s_k w_dot_k about Z_B
          * with eq. (20)'s spins s = (+1, -1, +1, -1): with it the yaw torque is the sum of
@@ -472,11 +495,11 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv
     }
 
     /* Attitude kinematics, the quaternion form of eta_dot = T omega_B (eq. 8):
-     * q_dot = q * [0, omega_B] / 2. */
-    dx[QUAD_QW] = 0.5 * (-qx * p - qy * q - qz * r);
-    dx[QUAD_QX] = 0.5 * (qw * p + qy * r - qz * q);
-    dx[QUAD_QY] = 0.5 * (qw * q + qz * p - qx * r);
-    dx[QUAD_QZ] = 0.5 * (qw * r + qx * q - qy * p);
+     * q_dot = q * [0, omega_B] / 2, here doubled. */
+    dx[QUAD_QW] = -qx * p - qy * q - qz * r;
+    dx[QUAD_QX] = qw * p + qy * r - qz * q;
+    dx[QUAD_QY] = qw * q + qz * p - qx * r;
+    dx[QUAD_QZ] = qw * r + qx * q - qy * p;
 
     /* Rotor lag: tau n_dot = n_cmd - n; motors: n_dot = w_dot 30/pi; otherwise the rotors
      * are set, not integrated. */
@@ -486,6 +509,16 @@ PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv
         else
             dx[QUAD_N1 + i] = f.lagging ? (u->n_cmd[i] - x[QUAD_N1 + i]) * inv->tau_rotor : 0.0;
     }
+}
+
+/* The time derivative of the state vector, see quad_derivatives in quad_model.h. */
+PHYS_INLINE void phys_derivatives(const QuadParams *par, const QuadInverses *inv,
+                                  QuadFormulation form, QuadFeatures f, const QuadControls *u,
+                                  const double x[QUAD_NX], double dx[QUAD_NX])
+{
+    int i;
+    phys_rates(par, inv, form, f, u, x, dx);
+    for (i = QUAD_QW; i <= QUAD_QZ; ++i) dx[i] *= 0.5;
 }
 
 PHYS_INLINE void phys_normalise_quaternion(double x[QUAD_NX])
@@ -533,19 +566,21 @@ PHYS_INLINE void phys_rk4_step(const QuadParams *par, const QuadInverses *inv,
                                double x[QUAD_NX], double h)
 {
     double k1[QUAD_NX], k2[QUAD_NX], k3[QUAD_NX], k4[QUAD_NX], xs[QUAD_NX];
-    const double h2 = 0.5 * h, h6 = h / 6.0;
+    /* The step sizes, and their halves for the quaternion rows of phys_rates. */
+    const double h2 = 0.5 * h, h6 = h / 6.0, hq = 0.5 * h, hq2 = 0.5 * h2, hq6 = 0.5 * h6;
     const int nx = phys_integrated_states(f);
     int i;
 
     for (i = nx; i < QUAD_NX; ++i) xs[i] = x[i];
-    phys_derivatives(par, inv, form, f, u, x, k1);
-    for (i = 0; i < nx; ++i) xs[i] = x[i] + h2 * k1[i];
-    phys_derivatives(par, inv, form, f, u, xs, k2);
-    for (i = 0; i < nx; ++i) xs[i] = x[i] + h2 * k2[i];
-    phys_derivatives(par, inv, form, f, u, xs, k3);
-    for (i = 0; i < nx; ++i) xs[i] = x[i] + h * k3[i];
-    phys_derivatives(par, inv, form, f, u, xs, k4);
-    for (i = 0; i < nx; ++i) x[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+    phys_rates(par, inv, form, f, u, x, k1);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + (phys_is_quaternion_row(i) ? hq2 : h2) * k1[i];
+    phys_rates(par, inv, form, f, u, xs, k2);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + (phys_is_quaternion_row(i) ? hq2 : h2) * k2[i];
+    phys_rates(par, inv, form, f, u, xs, k3);
+    for (i = 0; i < nx; ++i) xs[i] = x[i] + (phys_is_quaternion_row(i) ? hq : h) * k3[i];
+    phys_rates(par, inv, form, f, u, xs, k4);
+    for (i = 0; i < nx; ++i)
+        x[i] += (phys_is_quaternion_row(i) ? hq6 : h6) * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
 
     /* RK4 does not keep |q| = 1; the drift per step is O(h^5), removed at once. */
     phys_normalise_quaternion(x);

@@ -50,12 +50,18 @@ class Mutant:
 
 MUTANTS = [
     Mutant("gyroscopic term's sign flipped", "quad_physics.h", (
-        ("- q * h + u->U2) * inv->Ixx;", "+ q * h + u->U2) * inv->Ixx;"),
-        ("+ p * h + u->U3) * inv->Iyy;", "- p * h + u->U3) * inv->Iyy;"),
+        ("r - h * inv->Ixx) + u->U2 * inv->Ixx;", "r + h * inv->Ixx) + u->U2 * inv->Ixx;"),
+        ("r + h * inv->Iyy) + u->U3 * inv->Iyy;", "r - h * inv->Iyy) + u->U3 * inv->Iyy;"),
+    )),
+    Mutant("Euler's inertia ratio of the roll row reversed", "quad_physics.h", (
+        ("inv->ratio_p = phys_capped((par->Iyy - par->Izz)",
+         "inv->ratio_p = phys_capped((par->Izz - par->Iyy)"),
     )),
     Mutant("RK4 weights 1, 3, 3, 1", "quad_physics.h", (
-        ("h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])",
-         "h6 * (k1[i] + 3.0 * (k2[i] + k3[i]) + k4[i])"),
+        ("* (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])", "* (k1[i] + 3.0 * (k2[i] + k3[i]) + k4[i])"),
+    )),
+    Mutant("the quaternion's half steps not halved", "quad_physics.h", (
+        ("hq2 = 0.5 * h2,", "hq2 = h2,"),
     )),
     Mutant("U2 and U3 swapped", "quad_physics.h", (
         ("out->U2 = par->b * par->l * (w2[3] - w2[1]);",
