@@ -373,9 +373,6 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
     """Runs the C core over every vehicle: (records, final, stop_step, stop_reason)."""
     n, n_rows = inputs.shape[0], inputs.shape[1]
     keys = np.empty(n, dtype=_C_LONG)
-    lib.quad_batch_keys(n, par, form, inputs, n_rows, keys)
-    # Vehicles of one key fly in the same blocks; stable, so that equal keys keep their order.
-    order = np.ascontiguousarray(np.argsort(keys, kind="stable"), dtype=_C_LONG)
     records = (np.empty((n, timing.n_records, len(OUTPUT_NAMES)))
                if timing.record_every else None)
     final = np.empty((n, len(OUTPUT_NAMES)))
@@ -383,18 +380,28 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
     stop_reason = np.empty(n, dtype=np.intc)
     rec_ptr = records.ctypes.data if records is not None else None
 
-    def work(part: np.ndarray) -> None:
-        lib.quad_batch_run(part, keys, len(part), timing.n_steps, timing.step,
+    def work(part: range) -> None:
+        """Flies vehicles part.start .. part.stop - 1: each thread its own range, keys and
+        order, so that nothing but the arguments' checks is left to one thread."""
+        lo, hi = part.start, part.stop
+        lib.quad_batch_keys(hi - lo, par[lo:hi], form[lo:hi], inputs[lo:hi], n_rows,
+                            keys[lo:hi])
+        # Vehicles of one key fly in the same blocks; stable, so that equal keys keep their
+        # order.
+        order = np.ascontiguousarray(lo + np.argsort(keys[lo:hi], kind="stable"),
+                                     dtype=_C_LONG)
+        lib.quad_batch_run(order, keys, len(order), timing.n_steps, timing.step,
                            timing.internal_step, par, form, init, inputs, n_rows, hold, limits,
                            timing.record_every, rec_ptr, final, stop_step, stop_reason, isa)
 
     workers = (os.cpu_count() or 1) if threads == 0 else max(1, int(threads or 1))
-    parts = [np.ascontiguousarray(part) for part in np.array_split(order, min(workers, n))]
+    bounds = np.linspace(0, n, min(workers, n) + 1).round().astype(int)
+    parts = [range(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
     # The first part on this thread, which would otherwise only wait: one thread fewer to
     # start, and no hand-over at the end.
     failures: list[BaseException] = []
 
-    def guarded(part: np.ndarray) -> None:
+    def guarded(part: range) -> None:
         try:
             work(part)
         except BaseException as exc:  # re-raised on this thread below
