@@ -85,19 +85,31 @@ def batch_throughput(n_vehicles: int, seconds: float, threads: int, repeats: int
     return n_vehicles * round(seconds / 1e-3) / dt
 
 
-def side_by_side(runs: dict[str, object], repeats: int) -> dict[str, float]:
-    """Shortest wall time of each run, the runs taking turns within every repeat, so that a
-    change in the machine's load falls on all of them alike. A run that returns a number
-    returns its own time (ProcessPair: the time inside its processes)."""
-    best = dict.fromkeys(runs, math.inf)
+def side_by_side(runs: dict[str, object], repeats: int) -> dict[str, list[float]]:
+    """Wall times of each run, the runs taking turns within every repeat, so that a change in
+    the machine's load falls on all of them alike: name -> one time per repeat. A run that
+    returns a number returns its own time (ProcessPair: the time inside its processes)."""
+    times: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(repeats):
         for name, fn in runs.items():
             t = time.perf_counter()
             took = fn()
             if not isinstance(took, float):
                 took = time.perf_counter() - t
-            best[name] = min(best[name], took)
-    return best
+            times[name].append(took)
+    return times
+
+
+def shortest(times: dict[str, list[float]]) -> dict[str, float]:
+    """The least disturbed (shortest) time of each run."""
+    return {name: min(ts) for name, ts in times.items()}
+
+
+def ratio(times: dict[str, list[float]], slow: str, fast: str) -> float:
+    """How many times faster `fast` ran than `slow`: the median over the repeats of the ratio
+    within each repeat, where the two ran a fraction of a second apart. A ratio of the shortest
+    times would take them from different moments of a shared machine's load."""
+    return float(np.median(np.array(times[slow]) / np.array(times[fast])))
 
 
 def _pair_worker(conn, barrier, kwargs) -> None:
@@ -157,7 +169,7 @@ def lane_rows(row, quick: bool) -> None:
 
     isas = [name for name, runs in available_isas() if runs]
     widest = isas[-1].split()[0]
-    n_veh, seconds, repeats = (1024, 0.25, 3) if quick else (4096, 0.5, 5)
+    n_veh, seconds, repeats = (1024, 0.25, 3) if quick else (4096, 0.5, 9)
     rng = np.random.default_rng(0)
     rpm = 3760 + rng.uniform(-5, 5, size=(n_veh, 4))
 
@@ -175,11 +187,11 @@ def lane_rows(row, quick: bool) -> None:
                         kwargs(widest, part=slice(n_veh // 2, None))])
     try:
         runs["processes"] = pair
-        best = side_by_side(runs, repeats)
+        times = side_by_side(runs, repeats)
     finally:
         pair.close()
     steps = n_veh * round(seconds / 1e-3)
-    rate = {k: steps / v for k, v in best.items()}
+    rate = {k: steps / v for k, v in shortest(times).items()}
     row(f"batch paths ran: widest here {isas[-1]}", "", f"compiled: {', '.join(isas)}")
     row(f"batch scalar path: {n_veh} vehicles x {seconds:g} s at 1 ms, 1 thread",
         f"{rate['scalar'] / 1e6:.1f} M veh-steps/s", "one vehicle at a time (before lanes)")
@@ -192,15 +204,15 @@ def lane_rows(row, quick: bool) -> None:
         ok = "met" if wide >= TARGETS["lanes_widest"] else "NOT MET"
         row(f"batch lanes, {widest}, 1 thread, {frame}", f"{wide / 1e6:.1f} M veh-steps/s",
             f"{wide / rate['scalar']:.1f}x scalar; target >= 45 M quiet: {ok}")
-    ceiling = rate["processes"] / rate[widest]
+    ceiling = ratio(times, widest, "processes")
     row(f"two processes of 1 thread, {widest}, started together, each half the vehicles",
         f"{rate['processes'] / 1e6:.1f} M veh-steps/s",
         f"{ceiling:.2f}x one thread: what two threads could give here")
-    ratio = rate["two"] / rate[widest]
-    ok = "met" if ratio >= TARGETS["lanes_two_threads_ratio"] else "NOT MET"
+    two = ratio(times, widest, "two")
+    ok = "met" if two >= TARGETS["lanes_two_threads_ratio"] else "NOT MET"
     row(f"batch lanes, {widest}, 2 threads, body frame", f"{rate['two'] / 1e6:.1f} M veh-steps/s",
-        f"{ratio:.2f}x one thread, {ratio / ceiling:.2f} of two processes'; "
-        f"target >= 1.8x quiet: {ok}")
+        f"{two:.2f}x one thread (median of {repeats} side-by-side ratios), {two / ceiling:.2f} "
+        f"of two processes'; target >= 1.8x quiet: {ok}")
     vector_env_row(row, quick, widest)
 
 
@@ -228,13 +240,14 @@ def vector_env_row(row, quick: bool, widest: str) -> None:
     def core_run():
         run_batch(rpm=rpm, stop_time=actions * 0.01, step=0.01, record_every=0, isa=widest)
 
-    best = side_by_side({"env": env_run, "core": core_run}, 3 if quick else 5)
+    times = side_by_side({"env": env_run, "core": core_run}, 3 if quick else 5)
+    best = shortest(times)
     steps = n * actions * 10
-    ratio = best["env"] / best["core"]
+    slower = ratio(times, "env", "core")
     row(f"vector env: {n} vehicles x {actions} actions x 10 physics steps",
         f"{steps / best['env'] / 1e6:.1f} M phys-steps/s",
-        f"raw core {steps / best['core'] / 1e6:.1f} M; env takes {ratio:.2f}x the core's time, "
-        f"target <= 2x: {'met' if ratio <= 2.0 else 'NOT MET'}")
+        f"raw core {steps / best['core'] / 1e6:.1f} M; env takes {slower:.2f}x the core's time, "
+        f"target <= 2x: {'met' if slower <= 2.0 else 'NOT MET'}")
 
 
 def simulate_10s(repeats: int) -> float:

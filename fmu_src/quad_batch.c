@@ -198,7 +198,7 @@ typedef struct {
     QuadParams par[QUAD_LANES];
     QuadControls c[QUAD_LANES];
     QuadLaneInputs in;
-    QuadLaneState x, trial;
+    QuadLaneState x;
     long stop[QUAD_LANES]; /* QUAD_STOP_*: 0 while the lane flies */
 } Block;
 
@@ -248,6 +248,43 @@ static int report_stops(const Batch *B, const Block *b, const long before[QUAD_L
     return flying;
 }
 
+/* Vehicle v at its start: its parameters, the controls of its first input row, and its
+ * state. */
+static void start_vehicle(const Batch *B, long v, QuadFormulation form, QuadParams *par,
+                          QuadControls *c, double xl[QUAD_NX])
+{
+    const double *iv = B->initial + (long)QUAD_NUM_POSE * v;
+    const double xi[3] = {iv[QPOSE_X], iv[QPOSE_Y], iv[QPOSE_Z]};
+    const double xi_dot[3] = {iv[QPOSE_Xdot], iv[QPOSE_Ydot], iv[QPOSE_Zdot]};
+    const double omega_B[3] = {iv[QPOSE_p], iv[QPOSE_q], iv[QPOSE_r]};
+    QuadEuler eta;
+    params_from_row(B->params + (long)QUAD_NUM_PARAMS * v, par);
+    eta.phi = iv[QPOSE_phi]; eta.theta = iv[QPOSE_theta]; eta.psi = iv[QPOSE_psi];
+    controls_of_row(par, B->inputs + (long)QUAD_NIN * B->n_rows * v, c);
+    phys_state_from_pose(par, form, xi, &eta, xi_dot, omega_B, c, xl);
+}
+
+/* Lane l's vehicle after steps 0 .. k-1, flown again from its start one vehicle at a time
+ * (which the lanes equal bit for bit): the state a lane whose step k was not finite goes back
+ * to. Rare, so the steppers keep no copy of every block before every step for it. */
+static void refly(const Batch *B, const Block *b, int l, long k, double xl[QUAD_NX])
+{
+    const long v = b->vehicle[l];
+    QuadParams par;
+    QuadInverses inv;
+    QuadControls c;
+    long j, row = 0;
+    start_vehicle(B, v, b->form, &par, &c, xl);
+    phys_inverses(&par, &inv);
+    for (j = 0; j < k; ++j) {
+        const long want = row_of(j, B->hold, B->n_rows);
+        if (want != row)
+            controls_of_row(&par, B->inputs + (long)QUAD_NIN * (B->n_rows * v + (row = want)),
+                            &c);
+        phys_substeps(&par, &inv, b->form, b->f, &c, xl, B->substeps, B->h);
+    }
+}
+
 static void fly_block(const Batch *B, Block *b)
 {
     const long rec_stride = (long)QUAD_NOUT * B->n_records;
@@ -258,18 +295,10 @@ static void fly_block(const Batch *B, Block *b)
 
     for (l = 0; l < QUAD_LANES; ++l) {
         const long v = b->vehicle[l];
-        const double *iv = B->initial + (long)QUAD_NUM_POSE * v;
-        const double xi[3] = {iv[QPOSE_X], iv[QPOSE_Y], iv[QPOSE_Z]};
-        const double xi_dot[3] = {iv[QPOSE_Xdot], iv[QPOSE_Ydot], iv[QPOSE_Zdot]};
-        const double omega_B[3] = {iv[QPOSE_p], iv[QPOSE_q], iv[QPOSE_r]};
-        QuadEuler eta;
         double xl[QUAD_NX];
-        params_from_row(B->params + (long)QUAD_NUM_PARAMS * v, &b->par[l]);
+        start_vehicle(B, v, b->form, &b->par[l], &b->c[l], xl);
         quad_lane_set_params(&b->in, l, B->params + (long)QUAD_NUM_PARAMS * v, &b->par[l]);
-        eta.phi = iv[QPOSE_phi]; eta.theta = iv[QPOSE_theta]; eta.psi = iv[QPOSE_psi];
-        controls_of_row(&b->par[l], B->inputs + (long)QUAD_NIN * B->n_rows * v, &b->c[l]);
         quad_lane_set_controls(&b->in, l, &b->c[l]);
-        phys_state_from_pose(&b->par[l], b->form, xi, &eta, xi_dot, omega_B, &b->c[l], xl);
         quad_lane_put(b->x, l, xl);
         b->stop[l] = l < b->used ? QUAD_STOP_NONE : QUAD_STOP_UNUSED;
         if (l < b->used) {
@@ -287,9 +316,16 @@ static void fly_block(const Batch *B, Block *b)
         if (flying > 0) {
             long before[QUAD_LANES];
             memcpy(before, b->stop, sizeof before);
-            if (B->step(&b->in, b->form, b->f, B->substeps, B->h, &B->lim, b->x, b->trial,
-                        b->stop) > 0)
+            if (B->step(&b->in, b->form, b->f, B->substeps, B->h, &B->lim, b->x, NULL,
+                        b->stop) > 0) {
                 flying = report_stops(B, b, before, k);
+                for (l = 0; l < b->used; ++l)
+                    if (b->stop[l] == QUAD_STOP_NOT_FINITE && before[l] == QUAD_STOP_NONE) {
+                        double xl[QUAD_NX];
+                        refly(B, b, l, k, xl);
+                        quad_lane_put(b->x, l, xl);
+                    }
+            }
         }
         /* A record at t_k+1 shows the controls of the step that ended there, as fmpy's
          * results (and so quadfmu.simulate's) do. */

@@ -170,17 +170,21 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
     LaneKind *fly = kind_of(f);
     const int nx = phys_integrated_states(f);
     double code[QUAD_LANES] = {0.0};
-    int k, l, held = 0, stopped = 0;
+    QuadLaneState kept; /* the held lanes' state, without a trial */
+    double (*keep)[QUAD_LANES] = trial != NULL ? trial : kept;
+    int k, l, held = 0, kept_all, stopped = 0;
     if (fly == NULL) return quad_lanes_one_by_one(in, form, f, n, h, limits, x, trial, stop);
+    for (l = 0; l < QUAD_LANES; ++l) held |= stop[l] != QUAD_STOP_NONE;
     /* The rows the step changes: those RK4 integrates (the rotors are set by
      * quad_lane_command). A loop, not memcpy: vector moves, not rep movs. */
-    for (k = 0; k < nx; ++k)
-        for (l = 0; l < QUAD_LANES; ++l) trial[k][l] = x[k][l];
-    for (l = 0; l < QUAD_LANES; ++l) held |= stop[l] != QUAD_STOP_NONE;
+    kept_all = trial != NULL || held;
+    if (kept_all)
+        for (k = 0; k < nx; ++k)
+            for (l = 0; l < QUAD_LANES; ++l) keep[k][l] = x[k][l];
     fly(in, form, n, h, x);
     if (!lanes_check(limits, x, code) && !held) return 0; /* the common case */
-    /* Lanes that stopped before, or whose step is not finite, keep the state they had: the
-     * rare case, lane by lane. */
+    /* Lanes that stopped before, or whose step is not finite, keep the state they had (when
+     * it was kept): the rare case, lane by lane. */
     for (l = 0; l < QUAD_LANES; ++l) {
         long why = (long)code[l];
         if (stop[l] == QUAD_STOP_NONE) {
@@ -189,8 +193,8 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
         } else {
             why = QUAD_STOP_NOT_FINITE; /* not to be advanced */
         }
-        if (why == QUAD_STOP_NOT_FINITE)
-            for (k = 0; k < nx; ++k) x[k][l] = trial[k][l];
+        if (why == QUAD_STOP_NOT_FINITE && kept_all)
+            for (k = 0; k < nx; ++k) x[k][l] = keep[k][l];
     }
     return stopped;
 }

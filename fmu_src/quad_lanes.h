@@ -196,10 +196,13 @@ PHYS_INLINE long quad_lane_stop_reason(const QuadLaneLimits *lim, const double x
 /* One communication step of every lane still flying (stop[l] == 0): n RK4 sub-steps of h of
  * x, exactly as phys_integrate steps one vehicle whose features are f, for lanes whose
  * controls quad_lane_command set (with the rotor rows phys_integrate would set); a lane that
- * ended beyond the limits (or not finite) gets its reason in stop[l], and a lane that had
- * stopped before or whose result is not finite gets its state back from `trial`, where the
- * stepper keeps the rows it changes. Returns the number of lanes that stopped in this step.
- * One function per instruction set the build compiled (quad_lanes.c). */
+ * ended beyond the limits (or not finite) gets its reason in stop[l]. A lane that had stopped
+ * before keeps its state. So does a lane whose step is not finite, when `trial` is given
+ * (where the stepper keeps the rows it changes before the step); with trial NULL such a
+ * lane's state is left as the step made it, for the caller to restore, and no copy is made
+ * of blocks whose lanes all fly (a tenth of a step's time with SSE2). Returns the number of
+ * lanes that stopped in this step. One function per instruction set the build compiled
+ * (quad_lanes.c). */
 typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
                             long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                             QuadLaneState trial, long stop[QUAD_LANES]);

@@ -176,6 +176,32 @@ def test_a_lane_far_out_but_finite_flies_on_beside_one_that_overflows(isa):
     assert np.all(lanes["X"][1:3, -1] == 1.5e308)  # flown on: Zdot grows, X stays put
 
 
+@pytest.mark.parametrize("isa", [i for i in lane_isas() if i != "scalar"])
+def test_a_lane_that_overflows_late_goes_back_to_its_last_finite_state(isa):
+    """A full block keeps no copy of its state before a step: a lane whose step is not finite
+    is flown again from its start, through the input rows it had, to the state before that
+    step. Vehicle 3 (1e-306 kg) has rotor speeds of 1e-150 rpm or so in rows 0-2, a thrust
+    of a tenth of g or so that differs from row to row (a replay that missed a row would end
+    elsewhere), until row 3 spins them up and its thrust overflows."""
+    n, rows = 8, 5
+    m = np.ones(n)
+    m[3] = 1e-306
+    rpm = np.tile(3760.0 + np.arange(rows)[:, None] * np.ones(4), (n, 1, 1))
+    rpm[3, :3] = np.array([0.0, 1.0, 2.0])[:, None] * 1e-150 * np.ones(4)
+    rpm[3, 3:] = 1e5
+    kwargs = dict(rpm=rpm, rpm_interval=0.1, stop_time=0.5, step=0.01, params={"m": m})
+    lanes = run_batch(**kwargs, isa=isa)
+    scalar = run_batch(**kwargs, isa="scalar")
+    assert [STOP_REASONS[r] for r in lanes.stop_reason] == \
+        ["none"] * 3 + ["not finite"] + ["none"] * 4
+    assert lanes.stop_step[3] == 30  # the first step of row 3
+    np.testing.assert_array_equal(lanes.records, scalar.records)
+    assert np.all(np.isfinite(lanes.records))
+    # Held from the stop on, where the rows' thrusts left it (not in free fall).
+    assert np.all(lanes["Z"][3, 31:] == lanes["Z"][3, 30])
+    assert lanes["Z"][3, 30] != pytest.approx(-0.5 * 9.81 * 0.3 ** 2, rel=1e-3)
+
+
 def test_the_widest_instruction_set_runs_unless_told_and_is_named():
     supported = [name for name, runs in available_isas() if runs]
     assert supported[0].startswith("scalar") and len(supported) >= 2
