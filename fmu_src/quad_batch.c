@@ -28,6 +28,10 @@
  * throttles [1]), wind_E [m/s], F_E [N], M_B [N m]. */
 enum { IN_N1 = 0, IN_WIND = 4, IN_F = 7, IN_M = 10, QUAD_NIN = 13 };
 
+/* quad_batch_keys' and quad_batch_run's `shared`: which of params, initial and inputs hold one
+ * row (one schedule of rows) for every vehicle rather than one per vehicle. */
+enum { QUAD_SHARED_PARAMS = 1, QUAD_SHARED_INITIAL = 2, QUAD_SHARED_INPUTS = 4 };
+
 /* The limits array: the tilt (angle of Z_B from Z_E) [rad] and the box [m] a vehicle must
  * stay within; a vehicle stops at the first step that ends outside. */
 enum { LIM_TILT = 0, LIM_LOW = 1, LIM_HIGH = 4, QUAD_NLIM = 7 };
@@ -156,20 +160,25 @@ static QuadFeatures vehicle_features(const QuadParams *par, const double *rows, 
 /* A key per vehicle: vehicles of equal keys may share a block. The formulation and every
  * QuadFeatures flag (all ints 0 or 1), one bit each. */
 QUAD_BATCH_EXPORT void quad_batch_keys(long n, const double *params, const int *formulation,
-                                       const double *inputs, long n_rows, long *keys)
+                                       const double *inputs, long n_rows, int shared, long *keys)
 {
     enum { N_FLAGS = (int)(sizeof(QuadFeatures) / sizeof(int)) };
-    long i;
+    const int same = (shared & QUAD_SHARED_PARAMS) && (shared & QUAD_SHARED_INPUTS);
+    const long par_stride = shared & QUAD_SHARED_PARAMS ? 0 : QUAD_NUM_PARAMS;
+    const long in_stride = shared & QUAD_SHARED_INPUTS ? 0 : (long)QUAD_NIN * n_rows;
+    long i, flags_key = 0;
     for (i = 0; i < n; ++i) {
-        QuadParams par;
-        QuadFeatures f;
-        int flags[N_FLAGS], j;
-        long key = formulation[i] == QUAD_HYBRID_FRAME;
-        params_from_row(params + (long)QUAD_NUM_PARAMS * i, &par);
-        f = vehicle_features(&par, inputs + (long)QUAD_NIN * n_rows * i, n_rows);
-        memcpy(flags, &f, sizeof f);
-        for (j = 0; j < N_FLAGS; ++j) key |= (long)(flags[j] != 0) << (j + 1);
-        keys[i] = key;
+        if (i == 0 || !same) { /* the same features for every vehicle when both are shared */
+            QuadParams par;
+            QuadFeatures f;
+            int flags[N_FLAGS], j;
+            params_from_row(params + par_stride * i, &par);
+            f = vehicle_features(&par, inputs + in_stride * i, n_rows);
+            memcpy(flags, &f, sizeof f);
+            flags_key = 0;
+            for (j = 0; j < N_FLAGS; ++j) flags_key |= (long)(flags[j] != 0) << (j + 1);
+        }
+        keys[i] = flags_key | (formulation[i] == QUAD_HYBRID_FRAME);
     }
 }
 
@@ -180,6 +189,7 @@ typedef struct {
     long n_steps, n_rows, hold, record_every, n_records, substeps;
     double h; /* sub-step [s] */
     const double *params, *initial, *inputs;
+    long par_stride, init_stride, in_stride; /* doubles from one vehicle's rows to the next's */
     const int *formulation;
     double *records, *final;
     long *stop_step;
@@ -187,6 +197,22 @@ typedef struct {
     QuadLaneLimits lim;
     QuadLaneStepper *step;
 } Batch;
+
+/* Vehicle v's parameter row, pose and first input row. */
+static const double *params_of(const Batch *B, long v)
+{
+    return B->params + B->par_stride * v;
+}
+
+static const double *pose_of(const Batch *B, long v)
+{
+    return B->initial + B->init_stride * v;
+}
+
+static const double *inputs_of(const Batch *B, long v)
+{
+    return B->inputs + B->in_stride * v;
+}
 
 /* One block: up to QUAD_LANES vehicles of one key; lanes past `used` repeat the first
  * vehicle, are flown, and are never written out. */
@@ -212,7 +238,7 @@ static void set_row(const Batch *B, Block *b, long row)
 {
     int l;
     for (l = 0; l < QUAD_LANES; ++l) {
-        const double *rv = B->inputs + (long)QUAD_NIN * (B->n_rows * b->vehicle[l] + row);
+        const double *rv = inputs_of(B, b->vehicle[l]) + (long)QUAD_NIN * row;
         controls_of_row(&b->par[l], rv, &b->c[l]);
         quad_lane_command(&b->in, b->x, l, b->f, &b->c[l]);
     }
@@ -253,14 +279,14 @@ static int report_stops(const Batch *B, const Block *b, const long before[QUAD_L
 static void start_vehicle(const Batch *B, long v, QuadFormulation form, QuadParams *par,
                           QuadControls *c, double xl[QUAD_NX])
 {
-    const double *iv = B->initial + (long)QUAD_NUM_POSE * v;
+    const double *iv = pose_of(B, v);
     const double xi[3] = {iv[QPOSE_X], iv[QPOSE_Y], iv[QPOSE_Z]};
     const double xi_dot[3] = {iv[QPOSE_Xdot], iv[QPOSE_Ydot], iv[QPOSE_Zdot]};
     const double omega_B[3] = {iv[QPOSE_p], iv[QPOSE_q], iv[QPOSE_r]};
     QuadEuler eta;
-    params_from_row(B->params + (long)QUAD_NUM_PARAMS * v, par);
+    params_from_row(params_of(B, v), par);
     eta.phi = iv[QPOSE_phi]; eta.theta = iv[QPOSE_theta]; eta.psi = iv[QPOSE_psi];
-    controls_of_row(par, B->inputs + (long)QUAD_NIN * B->n_rows * v, c);
+    controls_of_row(par, inputs_of(B, v), c);
     phys_state_from_pose(par, form, xi, &eta, xi_dot, omega_B, c, xl);
 }
 
@@ -279,8 +305,7 @@ static void refly(const Batch *B, const Block *b, int l, long k, double xl[QUAD_
     for (j = 0; j < k; ++j) {
         const long want = row_of(j, B->hold, B->n_rows);
         if (want != row)
-            controls_of_row(&par, B->inputs + (long)QUAD_NIN * (B->n_rows * v + (row = want)),
-                            &c);
+            controls_of_row(&par, inputs_of(B, v) + (long)QUAD_NIN * (row = want), &c);
         phys_substeps(&par, &inv, b->form, b->f, &c, xl, B->substeps, B->h);
     }
 }
@@ -297,7 +322,7 @@ static void fly_block(const Batch *B, Block *b)
         const long v = b->vehicle[l];
         double xl[QUAD_NX];
         start_vehicle(B, v, b->form, &b->par[l], &b->c[l], xl);
-        quad_lane_set_params(&b->in, l, B->params + (long)QUAD_NUM_PARAMS * v, &b->par[l]);
+        quad_lane_set_params(&b->in, l, params_of(B, v), &b->par[l]);
         quad_lane_set_controls(&b->in, l, &b->c[l]);
         quad_lane_put(b->x, l, xl);
         b->stop[l] = l < b->used ? QUAD_STOP_NONE : QUAD_STOP_UNUSED;
@@ -346,9 +371,9 @@ static void block_features(const Batch *B, Block *b)
 {
     const long v = b->vehicle[0];
     QuadParams par;
-    params_from_row(B->params + (long)QUAD_NUM_PARAMS * v, &par);
+    params_from_row(params_of(B, v), &par);
     b->form = (QuadFormulation)B->formulation[v];
-    b->f = vehicle_features(&par, B->inputs + (long)QUAD_NIN * B->n_rows * v, B->n_rows);
+    b->f = vehicle_features(&par, inputs_of(B, v), B->n_rows);
 }
 
 /*
@@ -363,6 +388,7 @@ static void block_features(const Batch *B, Block *b)
  *                                       p q r (quad_parameters.h)
  *   inputs       [n_vehicles][n_rows][QUAD_NIN]  rpm, wind_E, F_E, M_B; row k holds on steps
  *                                       k*hold .. (k+1)*hold - 1, the last to the end
+ *   shared       QUAD_SHARED_*: params, initial or inputs of one vehicle's size, for all
  *   limits       [QUAD_NLIM]            tilt [rad] (>= pi: none), box low XYZ, high XYZ [m]
  *   records      [n_vehicles][n_records][QUAD_NOUT] or NULL; n_records =
  *                n_steps / record_every + 1 (step 0 and every record_every-th step)
@@ -378,7 +404,8 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
                                       long n_steps, double step, double internal_step,
                                       const double *params, const int *formulation,
                                       const double *initial, const double *inputs, long n_rows,
-                                      long hold, const double *limits, long record_every,
+                                      int shared, long hold, const double *limits,
+                                      long record_every,
                                       double *records, double *final, long *stop_step,
                                       int *stop_reason, int isa)
 {
@@ -396,6 +423,9 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.params = params;
     B.initial = initial;
     B.inputs = inputs;
+    B.par_stride = shared & QUAD_SHARED_PARAMS ? 0 : QUAD_NUM_PARAMS;
+    B.init_stride = shared & QUAD_SHARED_INITIAL ? 0 : QUAD_NUM_POSE;
+    B.in_stride = shared & QUAD_SHARED_INPUTS ? 0 : (long)QUAD_NIN * n_rows;
     B.formulation = formulation;
     B.records = record_every > 0 ? records : NULL;
     B.final = final;

@@ -106,11 +106,12 @@ def _load(path: str):
     lib.quad_batch_isa_supported.argtypes = [ctypes.c_int]
     lib.quad_batch_keys.restype = None
     lib.quad_batch_keys.argtypes = [ctypes.c_long, _double_p, _int_p, _double_p, ctypes.c_long,
-                                    _long_p]
+                                    ctypes.c_int, _long_p]
     lib.quad_batch_run.restype = None
     lib.quad_batch_run.argtypes = [
         _long_p, _long_p, ctypes.c_long, ctypes.c_long, ctypes.c_double, ctypes.c_double,
-        _double_p, _int_p, _double_p, _double_p, ctypes.c_long, ctypes.c_long, _double_p,
+        _double_p, _int_p, _double_p, _double_p, ctypes.c_long, ctypes.c_int, ctypes.c_long,
+        _double_p,
         ctypes.c_long, ctypes.c_void_p, _double_p, _long_p, _int_p, ctypes.c_int,
     ]
     return lib
@@ -284,18 +285,21 @@ def _vehicle_count(arrays, params, initial, formulation) -> int:
 
 
 def _input_rows(rpm: np.ndarray, disturbances: dict[str, np.ndarray], n: int) -> np.ndarray:
-    """(n, K, N_INPUTS): every input broadcast to n vehicles and the K rows of the longest."""
+    """(n or 1, K, N_INPUTS): every input broadcast to the vehicles and the K rows of the
+    longest; one vehicle's rows when every input is the same for all (quad_batch_run's
+    `shared`)."""
     parts = [rpm, *(disturbances.get(name) for name in DISTURBANCE_NAMES)]
     counts = {a.shape[1] for a in parts if a is not None} - {1}
     if len(counts) > 1:
         raise OptionError(f"rpm and disturbance schedules disagree on their rows: "
                           f"{sorted(counts)}")
     k = counts.pop() if counts else 1
-    rows = np.zeros((n, k, N_INPUTS))  # absent disturbances: zero
+    m = n if any(a is not None and a.shape[0] > 1 for a in parts) else 1
+    rows = np.zeros((m, k, N_INPUTS))  # absent disturbances: zero
     at = 0
     for a, width in zip(parts, (4, 3, 3, 3), strict=True):
         if a is not None:
-            rows[:, :, at:at + width] = np.broadcast_to(a, (n, k, width))
+            rows[:, :, at:at + width] = np.broadcast_to(a, (m, k, width))
         at += width
     return rows
 
@@ -317,30 +321,37 @@ def _hold(n_rows: int, timing: _Timing, rpm_interval) -> int:
 
 
 def _parameter_rows(params, param_set: str, n: int) -> tuple[np.ndarray, dict]:
+    """(n or 1, parameters): one row when no parameter differs between vehicles
+    (quad_batch_run's `shared`), and name -> the n vehicles' values."""
     rows = _table_rows()
     base = parameter_defaults(param_set)
-    unknown = set(params or {}) - set(PARAMETER_NAMES)
+    params = params or {}
+    unknown = set(params) - set(PARAMETER_NAMES)
     if unknown:
         raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)
+    m = n if any(np.ndim(v) > 0 for v in params.values()) else 1
     # The set's values (checked when it was read) in every row, then the columns given.
-    par = np.empty((n, len(PARAMETER_NAMES)))
+    par = np.empty((m, len(PARAMETER_NAMES)))
     par[:] = [base[name] for name in PARAMETER_NAMES]
     for j, name in enumerate(PARAMETER_NAMES):
-        if name in (params or {}):
-            column = _per_vehicle(name, params[name], n)
+        if name in params:
+            column = _per_vehicle(name, params[name], m)
             _check_range("parameter", name, column, rows[name])
             par[:, j] = column
-    return par, {name: par[:, j] for j, name in enumerate(PARAMETER_NAMES)}
+    return par, {name: np.broadcast_to(par[:, j], (n,)) for j, name in enumerate(PARAMETER_NAMES)}
 
 
 def _initial_rows(initial, n: int) -> np.ndarray:
-    unknown = set(initial or {}) - set(INITIAL_NAMES)
+    """(n or 1, initial values): one row when no value differs between vehicles."""
+    initial = initial or {}
+    unknown = set(initial) - set(INITIAL_NAMES)
     if unknown:
         raise UnknownNameError("initial value", sorted(unknown)[0], INITIAL_NAMES)
-    init = np.zeros((n, len(INITIAL_NAMES)))
+    m = n if any(np.ndim(v) > 0 for v in initial.values()) else 1
+    init = np.zeros((m, len(INITIAL_NAMES)))
     for j, name in enumerate(INITIAL_NAMES):
-        if name in (initial or {}):
-            column = _per_vehicle(name, initial[name], n)
+        if name in initial:
+            column = _per_vehicle(name, initial[name], m)
             _check_range("initial value", name, column, {})
             init[:, j] = column
     return init
@@ -371,7 +382,10 @@ def _limits(stop_tilt, stop_box) -> np.ndarray:
 def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
          threads) -> tuple:
     """Runs the C core over every vehicle: (records, final, stop_step, stop_reason)."""
-    n, n_rows = inputs.shape[0], inputs.shape[1]
+    n, n_rows = form.shape[0], inputs.shape[1]
+    # Arrays of one row hold what every vehicle shares (quad_batch.c's QUAD_SHARED_*).
+    shared = sum(flag for flag, rows in ((1, par), (2, init), (4, inputs))
+                 if rows.shape[0] == 1 < n)
     keys = np.empty(n, dtype=_C_LONG)
     records = (np.empty((n, timing.n_records, len(OUTPUT_NAMES)))
                if timing.record_every else None)
@@ -384,15 +398,17 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
         """Flies vehicles part.start .. part.stop - 1: each thread its own range, keys and
         order, so that nothing but the arguments' checks is left to one thread."""
         lo, hi = part.start, part.stop
-        lib.quad_batch_keys(hi - lo, par[lo:hi], form[lo:hi], inputs[lo:hi], n_rows,
+        lib.quad_batch_keys(hi - lo, par if shared & 1 else par[lo:hi], form[lo:hi],
+                            inputs if shared & 4 else inputs[lo:hi], n_rows, shared,
                             keys[lo:hi])
         # Vehicles of one key fly in the same blocks; stable, so that equal keys keep their
         # order.
         order = np.ascontiguousarray(lo + np.argsort(keys[lo:hi], kind="stable"),
                                      dtype=_C_LONG)
         lib.quad_batch_run(order, keys, len(order), timing.n_steps, timing.step,
-                           timing.internal_step, par, form, init, inputs, n_rows, hold, limits,
-                           timing.record_every, rec_ptr, final, stop_step, stop_reason, isa)
+                           timing.internal_step, par, form, init, inputs, n_rows, shared, hold,
+                           limits, timing.record_every, rec_ptr, final, stop_step, stop_reason,
+                           isa)
 
     workers = (os.cpu_count() or 1) if threads == 0 else max(1, int(threads or 1))
     bounds = np.linspace(0, n, min(workers, n) + 1).round().astype(int)

@@ -68,6 +68,31 @@ def test_threads_give_the_same_results_as_one_thread():
     np.testing.assert_array_equal(one.records, every.records)
 
 
+@pytest.mark.parametrize("per_vehicle", ["none", "params", "initial", "inputs", "all"])
+def test_inputs_shared_by_every_vehicle_fly_as_the_same_given_per_vehicle(per_vehicle):
+    """What every vehicle shares is passed to the C core as one row (a stride of zero); given
+    instead as one row per vehicle, it must fly the same, bit for bit, whichever part is
+    shared. The vehicles differ by their formulation and the wind only where `inputs` are
+    per vehicle."""
+    n = 19  # blocks of 8: full and partial
+    form = np.array([1, 2] * 9 + [1])
+    shared = dict(rpm=[3770.0, 3750.0, 3761.0, 3758.0], params={"m": 0.7, "Jtp": 2e-5},
+                  initial={"Z": 1.0, "p": 0.2}, wind_E=[1.0, -0.5, 0.0])
+    given = dict(shared)
+    if per_vehicle in ("params", "all"):
+        given["params"] = {k: np.full(n, v) for k, v in shared["params"].items()}
+    if per_vehicle in ("initial", "all"):
+        given["initial"] = {k: np.full(n, v) for k, v in shared["initial"].items()}
+    if per_vehicle in ("inputs", "all"):
+        given["rpm"] = np.tile(shared["rpm"], (n, 1))
+        given["wind_E"] = np.tile(shared["wind_E"], (n, 1))
+    a = run_batch(**shared, formulation=form, stop_time=0.5, threads=2)
+    b = run_batch(**given, formulation=form, stop_time=0.5, threads=2)
+    np.testing.assert_array_equal(a.records, b.records)
+    assert a.parameters["m"].shape == (n,) and np.all(a.parameters["m"] == 0.7)
+    assert np.ptp(a.records[:, -1, OUTPUT_NAMES.index("Y")]) > 0  # the frames differ
+
+
 def test_record_every_and_final_only_agree():
     rpm, params, initial = random_batch(3, seed=4)
     full = run_batch(rpm=rpm, stop_time=0.6, params=params, initial=initial)

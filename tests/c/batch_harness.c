@@ -34,10 +34,10 @@ static void *symbol(Library lib, const char *name) { return dlsym(lib, name); }
 typedef int (*LayoutFn)(int *, int *, int *, int *);
 typedef int (*IsaCountFn)(void);
 typedef int (*IsaSupportedFn)(int);
-typedef void (*KeysFn)(long, const double *, const int *, const double *, long, long *);
+typedef void (*KeysFn)(long, const double *, const int *, const double *, long, int, long *);
 typedef void (*RunFn)(const long *, const long *, long, long, double, double, const double *,
-                      const int *, const double *, const double *, long, long, const double *,
-                      long, double *, double *, long *, int *, int);
+                      const int *, const double *, const double *, long, int, long,
+                      const double *, long, double *, double *, long *, int *, int);
 
 static void *read_exactly(FILE *f, size_t size)
 {
@@ -119,7 +119,7 @@ int main(int argc, char **argv)
     final = malloc(sizeof(double) * (size_t)(n * n_outputs));
     if (!formulation || !keys || !order || !stop_step || !stop_reason || !final) return 2;
     for (i = 0; i < n; ++i) formulation[i] = (int)form32[i];
-    keys_fn(n, params, formulation, inputs, n_rows, keys);
+    keys_fn(n, params, formulation, inputs, n_rows, 0, keys); /* 0: rows per vehicle */
     /* A stable insertion sort by key: numpy's argsort(kind="stable"). */
     for (i = 0; i < n; ++i) {
         const long v = i;
@@ -136,7 +136,7 @@ int main(int argc, char **argv)
         int32_t isa32 = isa;
         if (!isa_supported(isa)) continue;
         run(order, keys, n, (long)header[2], steps[0], steps[1], params, formulation, initial,
-            inputs, n_rows, (long)header[3], limits, 0, NULL, final, stop_step, stop_reason,
+            inputs, n_rows, 0, (long)header[3], limits, 0, NULL, final, stop_step, stop_reason,
             isa);
         fwrite(&isa32, sizeof isa32, 1, out);
         fwrite(final, sizeof(double), (size_t)(n * n_outputs), out);
