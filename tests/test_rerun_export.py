@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import signal
 import socket
@@ -91,6 +92,22 @@ def test_geometry_is_static_and_series_are_on_sim_time(tmp_path, case4):
     thrust = read_entity(path, "/world/vehicle/thrust")
     assert len(thrust["Arrows3D:vectors"]) == len(case4)
     assert all(len(row) == 4 for row in thrust["Arrows3D:vectors"])
+
+
+def test_an_x_vehicle_is_recorded_with_its_rotors_and_arms_on_the_diagonals(tmp_path, case4):
+    x_run = dataclasses.replace(case4, parameters={**case4.parameters, "configuration": 2.0})
+    path = rerun_export.write_rrd(x_run, tmp_path / "x.rrd")
+    l = PARAMS["l"]  # noqa: E741
+    expected = l / np.sqrt(2) * np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]])
+    rotors = read_entity(path, "/world/vehicle/rotors", static=True)
+    np.testing.assert_allclose(_rows(rotors["Cylinders3D:centers"][0])[:, :2], expected,
+                               atol=1e-6)
+    arms = read_entity(path, "/world/vehicle/body", static=True)["LineStrips3D:strips"][0]
+    ends = np.array([np.asarray(strip, dtype=float).reshape(-1, 3)[:, :2] for strip in arms])
+    np.testing.assert_allclose(ends, expected[[[0, 2], [1, 3]]], atol=1e-6)  # 1-3 and 2-4
+    thrust = read_entity(path, "/world/vehicle/thrust")
+    np.testing.assert_allclose(_rows(thrust["Arrows3D:origins"][0])[:, :2], expected,
+                               atol=1e-6)
 
 
 def test_recording_matches_the_csv_of_the_same_run(tmp_path, case4):

@@ -22,10 +22,20 @@ import pytest
 viser = pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 
 from quadfmu import reference  # noqa: E402
+from quadfmu.control import controls_from_omega_squared  # noqa: E402
+from quadfmu.errors import OptionError  # noqa: E402
 from quadfmu.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer.cli import add_view_arguments, run_view  # noqa: E402
-from viewer.frames import CCW, CW, SPIN_COLOURS, quaternion_from_euler, rotate  # noqa: E402
+from viewer.frames import (  # noqa: E402
+    CCW,
+    CW,
+    ROTORS,
+    SPIN_COLOURS,
+    quaternion_from_euler,
+    rotate,
+    rotor_positions_B,
+)
 from viewer.live import LiveFlight  # noqa: E402
 from viewer.playback import Player  # noqa: E402
 from viewer.scene import (  # noqa: E402
@@ -171,6 +181,32 @@ def test_scene_has_the_paper_frames_and_rotors(server):
         assert np.sign(a[0] * b[1] - a[1] * b[0]) == spin
     assert SPIN_COLOURS[CCW] != SPIN_COLOURS[CW]
     assert scene.vehicle is get("/vehicle")
+
+
+def test_an_x_vehicle_is_drawn_with_its_rotors_where_the_x_mixer_puts_them(server):
+    """The 'X' configuration's rotors at (l/sqrt 2)(+-1, +-1): their thrusts' moments about
+    X_B and Y_B must be the FMU's X mixer's U2 and U3 (quadfmu.control, the mixer of
+    phys_mix), for rotor speeds that differ; the body mesh, the labels and the thrust arrows
+    of a scene for such a vehicle sit there, and a configuration the FMU lacks is refused."""
+    l, b = PARAMS["l"], 3e-5  # noqa: E741
+    rotors = rotor_positions_B(l, 2)
+    omega_sq = np.array([380.0, 395.0, 410.0, 388.0]) ** 2
+    U = controls_from_omega_squared(omega_sq, {**PARAMS, "b": b}, layout="X")
+    thrust = b * omega_sq
+    np.testing.assert_allclose(thrust @ rotors[:, 1], U[1], rtol=1e-12)  # roll: sum y_i f_i
+    np.testing.assert_allclose(-thrust @ rotors[:, 0], U[2], rtol=1e-12)  # pitch: -sum x_i f_i
+    np.testing.assert_allclose(np.linalg.norm(rotors[:, :2], axis=1), l)
+    scene = QuadScene(server, parameters={**PARAMS, "configuration": 2})
+    vertices, _, colours = body_mesh(l, ARM_COLOUR, 2)
+    for rotor, centre in zip(ROTORS, rotors, strict=True):
+        near = np.linalg.norm(vertices[:, :2] - centre[:2], axis=1) <= 0.45 * l + 1e-6
+        assert SPIN_COLOURS[rotor.spin] in {tuple(c) for c in colours[near]}
+        label = server.scene.get_handle_by_name(f"/vehicle/rotor_{rotor.number}")
+        np.testing.assert_allclose(label.position[:2], centre[:2], atol=1e-6)
+    np.testing.assert_allclose(scene._thrust_points(np.ones(4))[:, 0, :2], rotors[:, :2],
+                               atol=1e-6)
+    with pytest.raises(OptionError, match="configuration must be 1 .* not 3"):
+        QuadScene(server, parameters={**PARAMS, "configuration": 3})
 
 
 def test_each_vehicle_is_a_few_nodes_and_one_pose_moves_it(server, case2):

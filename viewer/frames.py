@@ -8,7 +8,10 @@ rotor 1 (front) and Y_B through rotor 4 (left), Z_B along the thrust. The '+' fr
     rotor 3 on -X_B (back),  counter-clockwise
     rotor 4 on +Y_B (left),  clockwise
 
-each at distance l from the centre of gravity.
+each at distance l from the centre of gravity. The 'X' frame (the FMU's configuration 2)
+turns every arm by 45 degrees counter-clockwise seen from above: rotor 1 front-left, 2
+front-right, 3 back-right, 4 back-left, at (l/sqrt 2)(+-1, +-1), the geometry of the FMU's
+X mixer (phys_mix in fmu_src/quad_physics.h).
 
 Quaternions are scalar first, (qw, qx, qy, qz), as the FMU writes them and as viser takes
 them. rerun wants (x, y, z, w): `wxyz_to_xyzw` is the only place that order changes.
@@ -16,9 +19,12 @@ them. rerun wants (x, y, z, w): `wxyz_to_xyzw` is the only place that order chan
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from quadfmu.errors import OptionError
 
 CCW = +1  # counter-clockwise seen from above: the rotor's angular velocity is along +Z_B
 CW = -1  # clockwise seen from above
@@ -49,9 +55,36 @@ SPIN_COLOURS: dict[int, tuple[int, int, int]] = {
 SPIN_NAMES = {CCW: "counter-clockwise", CW: "clockwise"}
 
 
-def rotor_positions_B(arm_length: float) -> np.ndarray:
-    """Rotor centres in the B-frame, shape (4, 3), rows in rotor order 1..4, m."""
-    return arm_length * np.array([r.direction for r in ROTORS], dtype=float)
+# The FMU's `configuration` values and how far each turns the arms from the '+' frame's.
+PLUS, CROSS = 1, 2
+ARM_TURN = {PLUS: 0.0, CROSS: math.pi / 4}
+
+
+def arm_turn(configuration) -> float:
+    """The angle (rad, about Z_B) of a configuration's arms from the '+' frame's; a value the
+    FMU does not know is refused by name."""
+    try:
+        return ARM_TURN[int(configuration)]
+    except (KeyError, TypeError, ValueError):
+        raise OptionError(f"parameter configuration must be 1 ('+') or 2 ('X'), not "
+                          f"{configuration!r}") from None
+
+
+def turn_about_z(points, angle: float) -> np.ndarray:
+    """Points (..., 3) turned by `angle` (rad) about Z_B."""
+    c, s = math.cos(angle), math.sin(angle)
+    points = np.asarray(points, dtype=float)
+    out = points.copy()
+    out[..., 0] = c * points[..., 0] - s * points[..., 1]
+    out[..., 1] = s * points[..., 0] + c * points[..., 1]
+    return out
+
+
+def rotor_positions_B(arm_length: float, configuration=PLUS) -> np.ndarray:
+    """Rotor centres in the B-frame, shape (4, 3), rows in rotor order 1..4, m, for the
+    FMU's configuration 1 ('+') or 2 ('X')."""
+    plus = arm_length * np.array([r.direction for r in ROTORS], dtype=float)
+    return turn_about_z(plus, arm_turn(configuration))
 
 
 def wxyz_to_xyzw(q_wxyz) -> np.ndarray:

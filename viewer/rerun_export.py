@@ -7,7 +7,7 @@ Entities (E-frame Z up, as docs/conventions.md):
     world/ground                ground grid in the X_E-Y_E plane (static)
     world/trajectory            the whole path of the CoG (static)
     world/vehicle               Transform3D per sample: translation (X, Y, Z) and attitude
-    world/vehicle/body          the '+' frame's arms and body axes (static, B-frame)
+    world/vehicle/body          the frame's arms ('+' or 'X') and body axes (static, B-frame)
     world/vehicle/rotors        the four rotor discs, coloured by spin direction (static)
     world/vehicle/thrust        arrows f_i = b·ω_i² per sample, where rotor speeds are known
     timeseries/rpm/n1..n4       rotor speeds, rpm
@@ -48,7 +48,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .frames import ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
+from .frames import PLUS, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
 from .scene import ACTUAL_RPM, rotor_thrusts
 from .series import COMPONENT_COLOURS, GROUPS, Group, run_colour, unique_names
 from .trajectory import POSITION, QUATERNION, RPM, Trajectory, from_result, load_parameter_set
@@ -92,17 +92,18 @@ def log_vehicle(rec: rr.RecordingStream, params: Mapping[str, float],
     rotors' labels are hidden in the view (they pile up at a distance) and kept for the
     selection panel."""
     l = float(params["l"])  # noqa: E741
+    rotors = rotor_positions_B(l, params.get("configuration", PLUS))
     rec.log(entity, rr.TransformAxes3D(axis_length=1.6 * l), static=True)
     rec.log(
         f"{entity}/body",
-        rr.LineStrips3D(
-            [[(l, 0, 0), (-l, 0, 0)], [(0, l, 0), (0, -l, 0)]],
+        rr.LineStrips3D(  # the arms: rotor 1 to 3 and 2 to 4
+            [[rotors[0], rotors[2]], [rotors[1], rotors[3]]],
             colors=(60, 60, 70),
             radii=0.01,
         ),
         static=True,
     )
-    centres = rotor_positions_B(l) + (0.0, 0.0, 0.01)
+    centres = rotors + (0.0, 0.0, 0.01)
     rec.log(
         f"{entity}/rotors",
         rr.Cylinders3D(
@@ -184,7 +185,8 @@ def log_run(rec: rr.RecordingStream, trajectory: Trajectory, params: Mapping[str
         scale = float(params["l"]) / (params["m"] * params["g"] / 4.0)
         vectors = np.zeros((len(trajectory), 4, 3))
         vectors[:, :, 2] = thrust * scale
-        origins = np.broadcast_to(rotor_positions_B(params["l"]), vectors.shape)
+        origins = np.broadcast_to(
+            rotor_positions_B(params["l"], params.get("configuration", PLUS)), vectors.shape)
         rec.send_columns(
             f"{world}/vehicle/thrust",
             indexes=index,

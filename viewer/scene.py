@@ -8,8 +8,9 @@ Scene tree (names are stable; tests look them up):
     /trail                  where the vehicle has been, up to now
     /trail/tip              its newest part, the only part re-sent every frame
     /vehicle                B-frame: position (X, Y, Z), attitude (qw, qx, qy, qz); body axes
-    /vehicle/body           arms along X_B and Y_B, the hub and the rotor discs at
-                            l·(direction in frames.ROTORS), the discs coloured by spin
+    /vehicle/body           arms along X_B and Y_B ('+'; the diagonals for the 'X'
+                            configuration), the hub and the rotor discs at
+                            frames.rotor_positions_B, the discs coloured by spin
                             direction (frames.SPIN_COLOURS), on each an arc with an
                             arrowhead showing the sense of rotation: one mesh, vertex-coloured
     /vehicle/thrust         four arrows along Z_B from the discs, lengths proportional to
@@ -46,7 +47,17 @@ import viser
 
 from quadfmu.linearization import RPM_PER_RAD_S
 
-from .frames import CCW, CW, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B
+from .frames import (
+    CCW,
+    CW,
+    PLUS,
+    ROTORS,
+    SPIN_COLOURS,
+    SPIN_NAMES,
+    arm_turn,
+    rotor_positions_B,
+    turn_about_z,
+)
 from .series import hex_colour, run_colour
 from .trajectory import CONTROLS, RPM, THROTTLE
 
@@ -119,9 +130,11 @@ def strip_triangles(segments: np.ndarray, width: float) -> np.ndarray:
     return np.stack([p - n, q - n, q + n, p - n, q + n, p + n], axis=1).reshape(-1, 3)
 
 
-def body_mesh(arm_length: float, arm_colour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def body_mesh(arm_length: float, arm_colour,
+              configuration=PLUS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The vehicle's solid parts in its B-frame as one triangle soup with a colour per
-    vertex, so that a browser draws them in one call: the arms along X_B and Y_B, the
+    vertex, so that a browser draws them in one call: the arms along X_B and Y_B (turned by
+    45 degrees for the 'X' configuration, frames.arm_turn), the
     hub, the four rotor discs in their spin colours and on them their spin arcs (strips,
     not line objects, whose shader a software renderer pays per segment). Vertices are
     not shared between triangles (flat normals). Returns (vertices (N, 3), faces (M, 3),
@@ -150,7 +163,7 @@ def body_mesh(arm_length: float, arm_colour) -> tuple[np.ndarray, np.ndarray, np
     triangles.append(strips)
     tint = np.rint(0.45 * arc_colours[:, 0].astype(float) + 0.55 * 255).astype(np.uint8)
     colours.append(np.repeat(tint, 6, axis=0))
-    vertices = np.vstack(triangles).astype(np.float32)
+    vertices = turn_about_z(np.vstack(triangles), arm_turn(configuration)).astype(np.float32)
     faces = np.arange(len(vertices), dtype=np.uint32).reshape(-1, 3)
     return vertices, faces, np.vstack(colours)
 
@@ -207,10 +220,10 @@ def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray, *,
             + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
 
 
-def body_glb(arm_length: float, arm_colour) -> bytes:
+def body_glb(arm_length: float, arm_colour, configuration=PLUS) -> bytes:
     """`body_mesh` as a binary glTF with vertex colours (viser's meshes otherwise carry one
     colour each, and the parts would be seven meshes and seven draw calls)."""
-    return glb(*body_mesh(arm_length, arm_colour))
+    return glb(*body_mesh(arm_length, arm_colour, configuration))
 
 
 def spin_arc(radius: float, spin: int, height: float, segments: int = 24) -> np.ndarray:
@@ -564,6 +577,8 @@ class QuadScene:
         self.colours = [TRAIL_COLOUR if self.runs == 1 else run_colour(k)
                         for k in range(self.runs)]
         self.arm_length = float(parameters["l"])
+        self.configuration = int(parameters.get("configuration", PLUS))
+        arm_turn(self.configuration)  # a configuration the FMU does not know: refused here
         self.b = parameters.get("b")
         if thrust_scale is None:
             if "m" in parameters and "g" in parameters:
@@ -651,7 +666,8 @@ class QuadScene:
         root = f"/vehicle{suffix}"
         frame = scene.add_frame(root, axes_length=1.6 * l, axes_radius=0.012)
         nodes = VehicleNodes(frame, trail, path, tip=tip)
-        nodes.body = scene.add_glb(f"{root}/body", body_glb(l, arms), cast_shadow=False,
+        nodes.body = scene.add_glb(f"{root}/body", body_glb(l, arms, self.configuration),
+                                   cast_shadow=False,
                                    receive_shadow=False)
         nodes.thrust = scene.add_arrows(
             f"{root}/thrust",
@@ -662,7 +678,8 @@ class QuadScene:
             head_length=0.06,
             visible=False,
         )
-        for rotor, centre in zip(ROTORS, rotor_positions_B(l), strict=True):
+        for rotor, centre in zip(ROTORS, rotor_positions_B(l, self.configuration),
+                                 strict=True):
             nodes.rotor_labels[rotor.number] = scene.add_label(
                 f"{root}/rotor_{rotor.number}",
                 str(rotor.number),
@@ -679,7 +696,8 @@ class QuadScene:
     def _thrust_points(self, lengths) -> np.ndarray:
         """The four thrust arrows (4, 2, 3) in the B-frame: from each rotor's disc along
         Z_B, `lengths` (m) long."""
-        base = rotor_positions_B(self.arm_length) + (0.0, 0.0, 0.04 * self.arm_length)
+        base = (rotor_positions_B(self.arm_length, self.configuration)
+                + (0.0, 0.0, 0.04 * self.arm_length))
         tips = base + np.column_stack([np.zeros((4, 2)), np.maximum(lengths, 1e-4)])
         return np.stack([base, tips], axis=1).astype(np.float32)
 
