@@ -1239,7 +1239,9 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
             run([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", LANE_SOURCE,
                  "-o", objects[-1]])
         staged = Path(tmp) / output.name
-        run([*common, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
+        # The batch runner and the gym env at -O3 as well: their loops over the lanes of a
+        # block (controls, observations, records) are the gym env's cost beside the physics.
+        run([*common, *LANE_CFLAGS, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
         atomic_write(output, lambda tmp: shutil.copyfile(staged, tmp), executable=True)
     if not quiet:
         print(f"wrote {output}")
