@@ -81,7 +81,8 @@ CLOSED_LOOP_OUTPUT = ROOT / "dist" / "QuadClosedLoop.fmu"
 DEFAULT_OUTPUT_FMI3 = ROOT / "dist" / "fmi3" / "Quadcopter.fmu"
 FMI_VERSIONS = ("2.0", "3.0")
 # The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
-BATCH_SOURCES = ["quad_batch.c", "quad_gym.c"]
+BATCH_SOURCES = ["quad_batch.c"]
+GYM_SOURCE = "quad_gym.c"  # the gym env over the batch core, in the same library
 BATCH_HEADERS = ["quad_model.h", "quad_physics.h", "quad_math.h", "quad_lanes.h"]
 # The lane loops (quad_lanes.c), compiled once per instruction set; quad_batch.c's dispatcher
 # picks the widest the CPU runs. For x86-64: any x86-64 (SSE2), x86-64-v3 (AVX2), x86-64-v4
@@ -1221,7 +1222,7 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
     output.parent.mkdir(parents=True, exist_ok=True)
     spec = load_spec()
     with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
-        for name in [*BATCH_SOURCES, LANE_SOURCE, *BATCH_HEADERS]:
+        for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, *BATCH_HEADERS]:
             shutil.copyfile(FMU_SRC / name, Path(tmp) / name)
         (Path(tmp) / "quad_parameters.h").write_text(render_parameters_header(spec),
                                                      encoding="utf-8")
@@ -1239,9 +1240,12 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
             run([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", LANE_SOURCE,
                  "-o", objects[-1]])
         staged = Path(tmp) / output.name
-        # The batch runner and the gym env at -O3 as well: their loops over the lanes of a
-        # block (controls, observations, records) are the gym env's cost beside the physics.
-        run([*common, *LANE_CFLAGS, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
+        # The gym env at -O3 as well: its loops over the lanes of a block (controls,
+        # observations, rewards) are its cost beside the physics. Not the batch runner,
+        # whose scalar path (the benchmarks' yardstick) -O3 makes slower.
+        objects.append("gym.o")
+        run([*common, *LANE_CFLAGS, "-c", GYM_SOURCE, "-o", objects[-1]])
+        run([*common, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
         atomic_write(output, lambda tmp: shutil.copyfile(staged, tmp), executable=True)
     if not quiet:
         print(f"wrote {output}")
