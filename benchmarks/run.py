@@ -207,12 +207,14 @@ def lane_rows(row, quick: bool) -> None:
     ceiling = ratio(times, widest, "processes")
     row(f"two processes of 1 thread, {widest}, started together, each half the vehicles",
         f"{rate['processes'] / 1e6:.1f} M veh-steps/s",
-        f"{ceiling:.2f}x one thread: what two threads could give here")
+        f"{ceiling:.2f}x one thread (of the best times {rate['processes'] / rate[widest]:.2f}x): "
+        "what two threads could give here")
     two = ratio(times, widest, "two")
     ok = "met" if two >= TARGETS["lanes_two_threads_ratio"] else "NOT MET"
     row(f"batch lanes, {widest}, 2 threads, body frame", f"{rate['two'] / 1e6:.1f} M veh-steps/s",
-        f"{two:.2f}x one thread (median of {repeats} side-by-side ratios), {two / ceiling:.2f} "
-        f"of two processes'; target >= 1.8x quiet: {ok}")
+        f"{two:.2f}x one thread (median of {repeats} side-by-side ratios; of the best times "
+        f"{rate['two'] / rate[widest]:.2f}x), {two / ceiling:.2f} of two processes'; "
+        f"target >= 1.8x quiet: {ok}")
     vector_env_row(row, quick, widest)
 
 
