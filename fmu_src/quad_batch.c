@@ -224,7 +224,7 @@ typedef struct {
     QuadParams par[QUAD_LANES];
     QuadControls c[QUAD_LANES];
     QuadLaneInputs in;
-    QuadLaneState x;
+    QuadLaneState x QUAD_LANE_ALIGNED;
     long stop[QUAD_LANES]; /* QUAD_STOP_*: 0 while the lane flies */
 } Block;
 

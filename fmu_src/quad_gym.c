@@ -55,7 +55,7 @@ enum { OBS = 18 }; /* e_p (3), xi_dot (3), R row-major (9), omega_B (3) */
 
 typedef struct {
     QuadLaneInputs in;
-    QuadLaneState x, trial;
+    QuadLaneState x QUAD_LANE_ALIGNED, trial QUAD_LANE_ALIGNED;
     long stop[QUAD_LANES];
     long t[QUAD_LANES];        /* actions taken in this episode */
     int done[QUAD_LANES];      /* the episode ended on the last step */
@@ -82,10 +82,41 @@ QUAD_GYM_EXPORT int quad_gym_layout(int *n_config, int *n_obs)
     return QUAD_LANES;
 }
 
-QUAD_GYM_EXPORT long quad_gym_size(long n)
+/* The environment's bytes for n vehicles. */
+static size_t env_bytes(long n)
 {
     const long blocks = (n + QUAD_LANES - 1) / QUAD_LANES;
-    return (long)sizeof(GymEnv) + (blocks - 1) * (long)sizeof(GymBlock);
+    return sizeof(GymEnv) + (size_t)(blocks - 1) * sizeof(GymBlock);
+}
+
+/* A caller's buffer: this header, then the environment at the first 64-byte boundary after
+ * it (its blocks are QUAD_LANE_ALIGNED). A copy of the buffer elsewhere may put that boundary
+ * at another offset: the next call moves the environment there. */
+typedef struct {
+    size_t offset; /* where the environment is, from the buffer's start */
+    size_t bytes;  /* its size */
+} GymHeader;
+
+static size_t aligned_offset(const void *buffer)
+{
+    const uintptr_t start = (uintptr_t)buffer + sizeof(GymHeader);
+    return (size_t)(((start + 63u) & ~(uintptr_t)63u) - (uintptr_t)buffer);
+}
+
+static GymEnv *env_in(void *buffer)
+{
+    GymHeader *h = (GymHeader *)buffer;
+    const size_t at = aligned_offset(buffer);
+    if (h->offset != at) {
+        memmove((char *)buffer + at, (char *)buffer + h->offset, h->bytes);
+        h->offset = at;
+    }
+    return (GymEnv *)((char *)buffer + at);
+}
+
+QUAD_GYM_EXPORT long quad_gym_size(long n)
+{
+    return (long)(sizeof(GymHeader) + 63u + env_bytes(n));
 }
 
 /* ---- seeded random starts: splitmix64, one stream per vehicle ----------------------- */
@@ -187,7 +218,11 @@ static void reset_lane(GymEnv *e, GymBlock *b, int l)
 QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, int formulation,
                                   const double *config, int isa)
 {
-    GymEnv *e = (GymEnv *)buffer;
+    GymHeader *h = (GymHeader *)buffer;
+    GymEnv *e;
+    h->offset = aligned_offset(buffer);
+    h->bytes = env_bytes(n);
+    e = env_in(buffer);
     long j;
     int i, l;
     e->step = quad_batch_stepper(isa);
@@ -228,7 +263,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
 QUAD_GYM_EXPORT void quad_gym_reset(void *buffer, const unsigned char *mask,
                                     const uint64_t *seeds, float *obs)
 {
-    GymEnv *e = (GymEnv *)buffer;
+    GymEnv *e = env_in(buffer);
     long i;
     for (i = 0; i < e->n; ++i) {
         GymBlock *b = &e->block[i / QUAD_LANES];
@@ -248,7 +283,7 @@ QUAD_GYM_EXPORT void quad_gym_step(void *buffer, const float *actions, float *ob
                                    double *rewards, unsigned char *terminated,
                                    unsigned char *truncated)
 {
-    GymEnv *e = (GymEnv *)buffer;
+    GymEnv *e = env_in(buffer);
     const double *c = e->cfg;
     long j;
     int l, k;

@@ -170,7 +170,7 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
     LaneKind *fly = kind_of(f);
     const int nx = phys_integrated_states(f);
     double code[QUAD_LANES] = {0.0};
-    QuadLaneState kept; /* the held lanes' state, without a trial */
+    QuadLaneState kept QUAD_LANE_ALIGNED; /* the held lanes' state, without a trial */
     double (*keep)[QUAD_LANES] = trial != NULL ? trial : kept;
     int k, l, held = 0, kept_all, stopped = 0;
     if (fly == NULL) return quad_lanes_one_by_one(in, form, f, n, h, limits, x, trial, stop);

@@ -75,6 +75,30 @@ def test_vector_env_flies_the_batch_cores_physics_bit_for_bit():
     assert np.ptp(expected[..., 0]) > 1e-3  # the gust moved them, by more than a millimetre
 
 
+def test_an_env_whose_buffer_is_copied_elsewhere_flies_on_unchanged():
+    """The C environment sits at a 64-byte boundary of its buffer (its blocks are aligned
+    for the vector loads); a copy of the buffer at another alignment (deepcopy, pickling)
+    must fly on exactly as the original does."""
+    envs = [make_vec(11) for _ in range(2)]
+    rng = np.random.default_rng(3)
+    for env in envs:
+        env.reset(seed=5)
+    for k in range(12):
+        if k == 4:  # move the second env's buffer to an address 8 bytes past a 64-byte one
+            core = envs[1].unwrapped.core
+            raw = np.zeros(core.buffer.size + 128, dtype=np.uint8)
+            start = (-raw.ctypes.data) % 64 + 8
+            moved = raw[start:start + core.buffer.size]
+            moved[:] = core.buffer
+            assert (moved.ctypes.data - core.buffer.ctypes.data) % 64 != 0
+            core.buffer = moved
+        actions = rng.uniform(-0.3, 0.3, size=(11, 4)).astype(np.float32)
+        a, b = (env.step(actions) for env in envs)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+    assert np.ptp(a[0][:, 2]) > 0  # the vehicles moved apart
+
+
 def test_a_tumbling_vehicle_terminates_and_resets_on_its_next_step():
     envs = make_vec(2, episode_seconds=0.5)
     envs.reset(seed=1)
