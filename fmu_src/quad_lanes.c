@@ -113,51 +113,33 @@ static LaneKind *kind_of(QuadFeatures f)
     return NULL;
 }
 
-/* Each lane's QUAD_STOP_* code after a step, as quad_lane_stop_code gives it, into code[]
- * (zero beforehand); returns whether any lane has a code. A sum of finite values is finite
- * unless it overflows, and a sum with a NaN or an infinity is not: the sum's adds tell a lane
- * finite, and quad_lane_stop_code decides for the rest. The tilt and the box are compared
- * only when the limits have them, a test made once for all the lanes, outside the loops. */
+/* Each lane's QUAD_STOP_* code after a step, quad_lane_stop_code's, into code[] (zero
+ * beforehand); returns whether any lane has a code. A sum of finite values is finite unless
+ * it overflows, and a sum with a NaN or an infinity is not: without a tilt or box to compare,
+ * the sum's adds tell every lane of a block finite in the common case, and
+ * quad_lane_stop_code decides otherwise. */
 static int lanes_check(const QuadLaneLimits *restrict lim, double (*restrict x)[QUAD_LANES],
                        double *restrict code)
 {
-    const int tilt = lim->cos_tilt > -HUGE_VAL;
-    const int box = lim->low[0] > -HUGE_VAL || lim->low[1] > -HUGE_VAL ||
-                    lim->low[2] > -HUGE_VAL || lim->high[0] < HUGE_VAL ||
-                    lim->high[1] < HUGE_VAL || lim->high[2] < HUGE_VAL;
+    const int limited = lim->cos_tilt > -HUGE_VAL || lim->low[0] > -HUGE_VAL ||
+                        lim->low[1] > -HUGE_VAL || lim->low[2] > -HUGE_VAL ||
+                        lim->high[0] < HUGE_VAL || lim->high[1] < HUGE_VAL ||
+                        lim->high[2] < HUGE_VAL;
     double sum[QUAD_LANES], zero = 0.0, any = 0.0;
     int k, l;
-    for (l = 0; l < QUAD_LANES; ++l) sum[l] = x[0][l];
-    for (k = 1; k < QUAD_NX; ++k)
-        for (l = 0; l < QUAD_LANES; ++l) sum[l] += x[k][l];
-    for (l = 0; l < QUAD_LANES; ++l) zero += sum[l] - sum[l]; /* NaN if any lane's is */
-    if (!tilt && !box && zero == 0.0) return 0; /* the common case */
-    for (l = 0; l < QUAD_LANES; ++l) /* -1: not known to be finite */
-        code[l] = sum[l] - sum[l] == 0.0 ? 0.0 : -1.0;
-    if (tilt)
-        for (l = 0; l < QUAD_LANES; ++l) {
-            const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l], x[QUAD_QZ][l]};
-            double R[9];
-            phys_rotation(quat, R);
-            code[l] = code[l] == 0.0 && R[8] < lim->cos_tilt ? (double)QUAD_STOP_TILT : code[l];
-        }
-    if (box)
-        for (l = 0; l < QUAD_LANES; ++l) {
-            double outside = 0.0;
-            for (k = 0; k < 3; ++k) {
-                outside = x[QUAD_X + k][l] < lim->low[k] ? 1.0 : outside;
-                outside = x[QUAD_X + k][l] > lim->high[k] ? 1.0 : outside;
-            }
-            code[l] = code[l] == 0.0 && outside > 0.0 ? (double)QUAD_STOP_BOX : code[l];
-        }
-    for (l = 0; l < QUAD_LANES; ++l) {
-        if (code[l] < 0.0) {
-            double xl[QUAD_NX];
-            quad_lane_get(x, l, xl);
-            code[l] = quad_lane_stop_code(lim, xl);
-        }
-        any += code[l];
+    if (!limited) {
+        for (l = 0; l < QUAD_LANES; ++l) sum[l] = x[0][l];
+        for (k = 1; k < QUAD_NX; ++k)
+            for (l = 0; l < QUAD_LANES; ++l) sum[l] += x[k][l];
+        for (l = 0; l < QUAD_LANES; ++l) zero += sum[l] - sum[l]; /* NaN if any lane's is */
+        if (zero == 0.0) return 0; /* the common case */
     }
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double xl[QUAD_NX];
+        quad_lane_get(x, l, xl);
+        code[l] = quad_lane_stop_code(lim, xl);
+    }
+    for (l = 0; l < QUAD_LANES; ++l) any += code[l];
     return any != 0.0;
 }
 

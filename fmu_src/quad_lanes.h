@@ -122,19 +122,6 @@ PHYS_INLINE void quad_lane_set_controls(QuadLaneInputs *in, int l, const QuadCon
 #undef TO_CTL
 }
 
-/* Lane l's controls c, and its rotor rows where the rotors follow the command at once
- * (phys_set_rotors, which phys_integrate calls every step): the lane steppers leave those rows
- * as they find them, so whatever sets a lane's controls sets them too, once, and not every
- * step. f: the lane's features. */
-PHYS_INLINE void quad_lane_command(QuadLaneInputs *in, double (*x)[QUAD_LANES], int l,
-                                   QuadFeatures f, const QuadControls *c)
-{
-    int i;
-    quad_lane_set_controls(in, l, c);
-    if (!(f.lagging || f.motors))
-        for (i = 0; i < 4; ++i) x[QUAD_N1 + i][l] = c->n_cmd[i];
-}
-
 /* One lane of a state block (not const: C99 has no implicit conversion to a pointer to const
  * arrays). */
 PHYS_INLINE void quad_lane_get(QuadLaneState x, int l, double xl[QUAD_NX])
@@ -147,6 +134,20 @@ PHYS_INLINE void quad_lane_put(QuadLaneState x, int l, const double xl[QUAD_NX])
 {
     int k;
     for (k = 0; k < QUAD_NX; ++k) x[k][l] = xl[k];
+}
+
+/* Lane l's controls c, and its rotor rows where the rotors follow the command at once
+ * (phys_set_rotors, which phys_integrate calls every step): the lane steppers leave those rows
+ * as they find them, so whatever sets a lane's controls sets them too, once, and not every
+ * step. f: the lane's features. */
+PHYS_INLINE void quad_lane_command(QuadLaneInputs *in, double (*x)[QUAD_LANES], int l,
+                                   QuadFeatures f, const QuadControls *c)
+{
+    double xl[QUAD_NX];
+    quad_lane_set_controls(in, l, c);
+    quad_lane_get(x, l, xl);
+    phys_set_rotors(f, c, xl);
+    quad_lane_put(x, l, xl);
 }
 
 /* One lane as the scalar core takes it: its parameters, controls and state. */
