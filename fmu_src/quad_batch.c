@@ -32,6 +32,13 @@ enum { IN_N1 = 0, IN_WIND = 4, IN_F = 7, IN_M = 10, QUAD_NIN = 13 };
  * row (one schedule of rows) for every vehicle rather than one per vehicle. */
 enum { QUAD_SHARED_PARAMS = 1, QUAD_SHARED_INITIAL = 2, QUAD_SHARED_INPUTS = 4 };
 
+/* Doubles from one vehicle's rows to the next's: `size`, or 0 when `flag` says they are
+ * shared. */
+static long stride_of(int shared, int flag, long size)
+{
+    return shared & flag ? 0 : size;
+}
+
 /* The limits array: the tilt (angle of Z_B from Z_E) [rad] and the box [m] a vehicle must
  * stay within; a vehicle stops at the first step that ends outside. */
 enum { LIM_TILT = 0, LIM_LOW = 1, LIM_HIGH = 4, QUAD_NLIM = 7 };
@@ -164,8 +171,8 @@ QUAD_BATCH_EXPORT void quad_batch_keys(long n, const double *params, const int *
 {
     enum { N_FLAGS = (int)(sizeof(QuadFeatures) / sizeof(int)) };
     const int same = (shared & QUAD_SHARED_PARAMS) && (shared & QUAD_SHARED_INPUTS);
-    const long par_stride = shared & QUAD_SHARED_PARAMS ? 0 : QUAD_NUM_PARAMS;
-    const long in_stride = shared & QUAD_SHARED_INPUTS ? 0 : (long)QUAD_NIN * n_rows;
+    const long par_stride = stride_of(shared, QUAD_SHARED_PARAMS, QUAD_NUM_PARAMS);
+    const long in_stride = stride_of(shared, QUAD_SHARED_INPUTS, (long)QUAD_NIN * n_rows);
     long i, flags_key = 0;
     for (i = 0; i < n; ++i) {
         if (i == 0 || !same) { /* the same features for every vehicle when both are shared */
@@ -423,9 +430,9 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.params = params;
     B.initial = initial;
     B.inputs = inputs;
-    B.par_stride = shared & QUAD_SHARED_PARAMS ? 0 : QUAD_NUM_PARAMS;
-    B.init_stride = shared & QUAD_SHARED_INITIAL ? 0 : QUAD_NUM_POSE;
-    B.in_stride = shared & QUAD_SHARED_INPUTS ? 0 : (long)QUAD_NIN * n_rows;
+    B.par_stride = stride_of(shared, QUAD_SHARED_PARAMS, QUAD_NUM_PARAMS);
+    B.init_stride = stride_of(shared, QUAD_SHARED_INITIAL, QUAD_NUM_POSE);
+    B.in_stride = stride_of(shared, QUAD_SHARED_INPUTS, (long)QUAD_NIN * n_rows);
     B.formulation = formulation;
     B.records = record_every > 0 ? records : NULL;
     B.final = final;

@@ -85,6 +85,8 @@ def _default_library():
 # QUAD_NIN); each disturbance is a 3-vector.
 DISTURBANCE_NAMES = ("wind_E", "F_E", "M_B")
 N_INPUTS = 4 + 3 * len(DISTURBANCE_NAMES)
+# quad_batch_run's `shared` flags (quad_batch.c's QUAD_SHARED_*): one row for every vehicle.
+SHARED_PARAMS, SHARED_INITIAL, SHARED_INPUTS = 1, 2, 4
 # stop_reason codes (quad_batch.c).
 STOP_REASONS = ("none", "not finite", "tilt", "box")
 
@@ -383,8 +385,9 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
          threads) -> tuple:
     """Runs the C core over every vehicle: (records, final, stop_step, stop_reason)."""
     n, n_rows = form.shape[0], inputs.shape[1]
-    # Arrays of one row hold what every vehicle shares (quad_batch.c's QUAD_SHARED_*).
-    shared = sum(flag for flag, rows in ((1, par), (2, init), (4, inputs))
+    # Arrays of one row hold what every vehicle shares.
+    shared = sum(flag for flag, rows in ((SHARED_PARAMS, par), (SHARED_INITIAL, init),
+                                         (SHARED_INPUTS, inputs))
                  if rows.shape[0] == 1 < n)
     keys = np.empty(n, dtype=_C_LONG)
     records = (np.empty((n, timing.n_records, len(OUTPUT_NAMES)))
@@ -398,9 +401,9 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
         """Flies vehicles part.start .. part.stop - 1: each thread its own range, keys and
         order, so that nothing but the arguments' checks is left to one thread."""
         lo, hi = part.start, part.stop
-        lib.quad_batch_keys(hi - lo, par if shared & 1 else par[lo:hi], form[lo:hi],
-                            inputs if shared & 4 else inputs[lo:hi], n_rows, shared,
-                            keys[lo:hi])
+        lib.quad_batch_keys(hi - lo, par if shared & SHARED_PARAMS else par[lo:hi],
+                            form[lo:hi], inputs if shared & SHARED_INPUTS else inputs[lo:hi],
+                            n_rows, shared, keys[lo:hi])
         # Vehicles of one key fly in the same blocks; stable, so that equal keys keep their
         # order.
         order = np.ascontiguousarray(lo + np.argsort(keys[lo:hi], kind="stable"),
