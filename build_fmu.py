@@ -274,6 +274,8 @@ def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
         if v["name"] in ctrl_states or v["name"] in rpm or v["name"] in quad_names:
             continue  # wired inside, or the quadcopter's own (the vehicle parameters)
         rows.append({**v, "vr": v["vr"] + offset})
+    # The closed loop's own rows (its controller's sample clock), after both tables'.
+    rows += [dict(v) for v in spec.get("variable", [])]
     kept |= {v["name"] for v in rows}
     inputs = {v["name"] for v in rows if v["causality"] == "input"}
     for v in rows:

@@ -4,11 +4,15 @@
  * ctrl_core.h, with the bindings each FMU of its own uses (quad_binding.h, ctrl_binding.h).
  * No FMI header.
  *
- * The coupling is libcosim's with the two FMUs of QuadHover.ssp, step for step: over the
- * step from t_k the quadcopter flies the rotor speeds held from before; the controller
- * commits its memory at t_k from the state at t_k, and its answer to that state, evaluated
- * at t_k+1, is held over the next step. At the start the held rotor speeds are the
- * controller's answer to the start.
+ * The controller keeps its own sample clock, whatever communication step the importer takes:
+ * it samples the quadcopter's state at t0 + k*controller_period (k counted, never
+ * accumulated; t0 the start time) and its answer is held at once, with no further delay,
+ * until the next sample. Between two samples the quadcopter flies in m equal RK4 sub-steps
+ * of h = controller_period / m (m from internal_step), on a grid anchored at the samples;
+ * a communication point that falls inside a sub-step splits it there. At communication
+ * points on that grid the trajectory is therefore bit for bit the same whatever the step,
+ * and the samples stay on their clock at any step. The FMU state holds the sample index k
+ * beside the held rotor speeds, the quadcopter's state and the controller's memory.
  */
 #include <math.h>
 #include <stdio.h>
@@ -73,6 +77,71 @@ static void control(const GlueInstance *inst, const double x[], double t,
     ctrl_evaluate(&inst->model.ctrl, &inst->model.gain, &memory, t, y, ref, n, NULL, next);
 }
 
+/* The controller's sample clock and the sub-step grid between its samples. */
+typedef struct {
+    double t0, period;
+    long m;   /* RK4 sub-steps per sample interval */
+    double h; /* their length, period / m */
+} SampleClock;
+
+static SampleClock sample_clock(const GlueInstance *inst)
+{
+    SampleClock c;
+    c.t0 = inst->s.start_time;
+    c.period = inst->s.real[QR_controller_period];
+    c.m = quad_substep_count(c.period, inst->s.real[QR_internal_step]);
+    c.h = c.period / (double)c.m;
+    return c;
+}
+
+/* Sample k's time, from the count: no sum of periods to drift. */
+static double sample_time(const SampleClock *c, double k) { return c->t0 + k * c->period; }
+
+/* The end of sub-step i of the interval from sample k (i = m: the next sample). */
+static double grid_time(const SampleClock *c, double k, long i)
+{
+    return i == c->m ? sample_time(c, k + 1) : sample_time(c, k) + (double)i * c->h;
+}
+
+/* How far apart two times may be and still be the same point of the grid: the rounding of a
+ * master's t0 + k*H, never a noticeable part of a sub-step. */
+static double grid_tolerance(const SampleClock *c, double t)
+{
+    return fmin(1e-9 * fmax(1.0, fabs(t)), 1e-3 * c->h);
+}
+
+/* Where t lies after sample *k: *i sub-steps of its interval done; returns 1 if t is at the
+ * end of the i-th (on the grid), 0 if inside the next. A saved index that contradicts the
+ * time (a state from elsewhere) gives way to the time's, so that no step can run away. */
+static int grid_position(const SampleClock *c, double t, double tol, double *k, long *i)
+{
+    double steps;
+    long n;
+    if (!(t >= sample_time(c, *k) - tol && t <= sample_time(c, *k + 1) + tol))
+        *k = fmax(floor((t - c->t0) / c->period), 0.0);
+    steps = floor((t - sample_time(c, *k)) / c->h);
+    n = steps < 0.0 ? 0 : (steps > (double)c->m ? c->m : (long)steps);
+    if (n < c->m && t >= grid_time(c, *k, n + 1) - tol) {
+        *i = n + 1;
+        return 1;
+    }
+    *i = n;
+    return t <= grid_time(c, *k, n) + tol;
+}
+
+/* The controller's sample k: it reads the state, commits its memory at the sample's time
+ * and its rotor speeds are held from now on. */
+static void take_sample(const GlueInstance *inst, const SampleClock *c, double x[], double k)
+{
+    double y[CTRL_NX];
+    CtrlMemory next;
+    measured(inst, x, y);
+    control(inst, x, sample_time(c, k), y, &x[CL_RPM], &next);
+    ctrl_memory_to_state(&next, &x[CL_MEMORY]);
+    x[CL_CLOCK] = k;
+    if (inst->model.design_failed) x[CL_MEMORY + 3] = NAN;
+}
+
 void fmu_model_refresh(GlueInstance *inst)
 {
     FmuModelData *md = &inst->model;
@@ -83,9 +152,9 @@ void fmu_model_refresh(GlueInstance *inst)
                      &md->designed, &md->design_failed);
     if (inst->s.phase & PH_PRE_INIT) {
         /* A fresh start: the state from the pose's start values, the memory empty at the
-         * start time, and the held rotor speeds the controller's answer to the start. */
-        double y[CTRL_NX];
-        CtrlMemory next;
+         * start time, and the held rotor speeds the controller's answer to the start (its
+         * sample 0). */
+        const SampleClock c = sample_clock(inst);
         QuadControls u;
         int i;
         for (i = 0; i < 4; ++i) x[CL_RPM + i] = 0.0;
@@ -94,8 +163,7 @@ void fmu_model_refresh(GlueInstance *inst)
                                      &x[CL_QUAD]);
         x[CL_MEMORY] = x[CL_MEMORY + 1] = x[CL_MEMORY + 2] = 0.0;
         x[CL_MEMORY + 3] = inst->s.time;
-        measured(inst, x, y);
-        control(inst, x, inst->s.time, y, &x[CL_RPM], &next);
+        take_sample(inst, &c, x, 0.0);
         controls(inst, x, &u);
         /* With the rotor speeds known, the rotor states (lag, motors) start at them. */
         quad_state_from_start_values(inst->s.real, &md->par, formulation(inst), &u,
@@ -156,34 +224,57 @@ int fmu_model_states_are_valid(const double x[])
     int i;
     for (i = 0; i < CL_NX; ++i)
         if (!isfinite(x[i])) return 0;
+    /* The clock's index is a count, exact in a double below 2^53. */
+    if (!(x[CL_CLOCK] >= 0.0 && x[CL_CLOCK] < 9007199254740992.0 &&
+          x[CL_CLOCK] == floor(x[CL_CLOCK])))
+        return 0;
     return !(x[CL_QUAD + QUAD_QW] == 0.0 && x[CL_QUAD + QUAD_QX] == 0.0 &&
              x[CL_QUAD + QUAD_QY] == 0.0 && x[CL_QUAD + QUAD_QZ] == 0.0);
 }
 
 long fmu_model_substep_count(const GlueInstance *inst, double H, double *h_max)
 {
-    *h_max = inst->s.real[QR_internal_step];
-    return quad_substep_count(H, *h_max);
+    const SampleClock c = sample_clock(inst);
+    *h_max = c.h;
+    /* The grid's sub-steps, and a piece of one at each end of an off-grid step. */
+    return quad_substep_count(H, c.h) + 2;
 }
 
 void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
 {
-    double y[CTRL_NX];
-    CtrlMemory committed, next;
+    const SampleClock c = sample_clock(inst);
+    const double t_end = inst->s.time + H, tol = grid_tolerance(&c, t_end);
+    double t = inst->s.time, k = x[CL_CLOCK];
+    long i;
+    int on_grid = grid_position(&c, t, tol, &k, &i);
     QuadControls u;
-    double unused[4];
-    const double t = inst->s.time;
-    measured(inst, x, y);
-    /* The controller's step from t: its memory committed from the state at t. */
-    control(inst, x, t, y, unused, &committed);
-    ctrl_memory_to_state(&committed, &x[CL_MEMORY]);
-    /* The quadcopter's step, on the rotor speeds held from before. */
     controls(inst, x, &u);
-    quad_integrate(&inst->model.par, formulation(inst), &u, &x[CL_QUAD], H,
-                   inst->s.real[QR_internal_step]);
-    /* What the controller outputs at t + H, before it sees the new state. */
-    control(inst, x, t + H, y, &x[CL_RPM], &next);
-    if (inst->model.design_failed) x[CL_MEMORY + 3] = NAN;
+    quad_begin_integration(&inst->model.par, &u, &x[CL_QUAD]);
+    for (;;) {
+        double t_next;
+        if (i == c.m) { /* the next sample is due */
+            k += 1.0;
+            take_sample(inst, &c, x, k);
+            t = sample_time(&c, k);
+            i = 0;
+            on_grid = 1;
+            controls(inst, x, &u);
+            quad_begin_integration(&inst->model.par, &u, &x[CL_QUAD]);
+        }
+        t_next = grid_time(&c, k, i + 1);
+        if (t_next > t_end + tol) {
+            /* The step ends inside this sub-step: fly the piece up to it. */
+            if (t_end - t > tol)
+                quad_substep(&inst->model.par, formulation(inst), &u, &x[CL_QUAD], t_end - t);
+            return;
+        }
+        /* A whole sub-step of the grid, or what is left of one the last step split. */
+        quad_substep(&inst->model.par, formulation(inst), &u, &x[CL_QUAD],
+                     on_grid ? c.h : t_next - t);
+        t = t_next;
+        ++i;
+        on_grid = 1;
+    }
 }
 
 void fmu_model_begin_step(const GlueInstance *inst, double x[])

@@ -15,15 +15,17 @@
 #include "quad_variables.h"
 
 /* Co-simulation only. What an FMU state saves beside the variables, the glue's state
- * vector: the rotor speeds held over the next step, the quadcopter's state and the
- * controller's memory, in the table's order of their rows. */
+ * vector: the rotor speeds held until the controller's next sample, the quadcopter's state,
+ * the controller's memory and its clock's phase, in the table's order of their rows. */
 #define FMU_MODEL_EXCHANGE 0
 
-/* The layout of the saved state: held rpm, the quadcopter's state, the controller's memory. */
-enum { CL_RPM = 0, CL_QUAD = 4, CL_MEMORY = CL_QUAD + QUAD_NX, CL_NX = CL_MEMORY + 4 };
+/* The layout of the saved state: held rpm, the quadcopter's state, the controller's memory,
+ * the index of the controller's last sample. */
+enum { CL_RPM = 0, CL_QUAD = 4, CL_MEMORY = CL_QUAD + QUAD_NX, CL_CLOCK = CL_MEMORY + 4,
+       CL_NX = CL_CLOCK + 1 };
 typedef char closed_loop_state_size[QUAD_NUM_STATES == CL_NX ? 1 : -1];
 typedef char closed_loop_rows_in_order[QR_n4 < QR_state_X && QR_state_SoC < QR_memory_integral_X
-                                       ? 1 : -1];
+                                       && QR_memory_t_last < QR_clock_sample_index ? 1 : -1];
 
 /* Derived from the variables' values by fmu_model_refresh, never saved in an FMU state. */
 typedef struct {
