@@ -260,8 +260,8 @@ def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
             v.update(causality="output", variability="discrete", initial="calculated",
                      discrete_state=True, run_depends=[],
                      depends=[*setpoint, *sorted(ctrl_states)],
-                     description=f"Rotor speed {v['name']} the controller commands, held over "
-                                 "the next communication step")
+                     description=f"Rotor speed {v['name']} the controller commands at its "
+                                 "last sample, held until its next (controller_period)")
         elif v["name"].startswith("throttle") or "derivative_of" in v:
             continue  # rpm input only; no continuous states (co-simulation only)
         elif v["name"] == "input_mode":

@@ -56,6 +56,7 @@ def simulate(
     output_interval: float | None = None,
     step_size: float | None = None,
     start_values: Mapping[str, float] | None = None,
+    controller_period: float | None = None,
 ) -> Result:
     """Simulates the quadcopter from t = 0 to `stop_time` and returns the Result.
 
@@ -78,6 +79,10 @@ def simulate(
     outputs        output names to record (default: all); n1..n4 are always recorded
     interpolation  for tables and files: "linear" (fmpy's reading) or "hold"
     fmu            path of the FMU; default dist/Quadcopter.fmu, rebuilt when stale
+    controller_period
+                   with a callable: call it only at t = k*controller_period (k counted)
+                   and hold its answer in between, as QuadClosedLoop.fmu's controller
+                   samples; a whole multiple of step, s. Default: every step
 
     fmpy's names for the same things are accepted too, so that a call written for
     fmpy.simulate_fmu reads here: output_interval and step_size are step, start_values
@@ -88,7 +93,7 @@ def simulate(
                  parameters=parameters, formulation=formulation, initial=initial,
                  outputs=outputs, interpolation=interpolation,
                  output_interval=output_interval, step_size=step_size,
-                 start_values=start_values)
+                 start_values=start_values, controller_period=controller_period)
     start_values, recorded, schedule = plan.start_values, plan.recorded, plan.schedule
     stop_time, step, grid, names = plan.stop_time, plan.step, plan.grid, plan.input_names
 
@@ -96,7 +101,7 @@ def simulate(
     with _Instance(model) as instance:
         if isinstance(schedule, inputs.Controller):
             time, table = _run_controller(instance, start_values, schedule.function, grid,
-                                          step, recorded, names)
+                                          step, recorded, names, plan.steps_per_sample)
         elif isinstance(schedule, inputs.Table) and schedule.interpolation == "linear":
             # Linear tables interpolate between communication points exactly as
             # `fmpy simulate --input-file` does: let fmpy's loop do it.
@@ -123,6 +128,8 @@ def simulate(
             "input": _describe(schedule, names),
             "interpolation": interpolation,
             "initial": {k: v for k, v in start_values.items() if k in _initial_names()},
+            **({"controller_period": controller_period} if controller_period is not None
+               else {}),
         },
     )
 
@@ -142,6 +149,7 @@ class Plan:
     schedule: inputs.Schedule
     grid: np.ndarray  # the communication points, s (inputs.time_grid)
     input_names: tuple[str, ...] = inputs.INPUT_NAMES  # what the schedule's columns set
+    steps_per_sample: int = 1  # a callable is called every this many steps
 
 
 # The inputs of input_mode 2 (motors and battery), in the order of n1..n4.
@@ -195,6 +203,7 @@ def check(
     output_interval: float | None = None,
     step_size: float | None = None,
     start_values: Mapping[str, float] | None = None,
+    controller_period: float | None = None,
 ) -> Plan:
     """Checks simulate()'s options against the FMU's variable table without building or
     loading the FMU, and raises the error simulate() would raise."""
@@ -227,7 +236,24 @@ def check(
     grid = inputs.time_grid(stop_time, step)
     if isinstance(schedule, inputs.PerStep):
         schedule.check_steps(len(grid) - 1)
-    return Plan(stop_time, step, start_values, set_name, recorded, schedule, grid, names)
+    every = _steps_per_sample(controller_period, step, schedule)
+    return Plan(stop_time, step, start_values, set_name, recorded, schedule, grid, names, every)
+
+
+def _steps_per_sample(controller_period, step: float, schedule) -> int:
+    """How many communication steps a controller's answer is held for: controller_period
+    over step, which must be a whole number."""
+    if controller_period is None:
+        return 1
+    period = _positive_time("controller_period", controller_period)
+    if not isinstance(schedule, inputs.Controller):
+        raise OptionError("controller_period is for a controller: pass a callable as rpm or "
+                          "throttle")
+    every = round(period / step)
+    if every < 1 or abs(period / step - every) > inputs.TIME_RTOL * every:
+        raise OptionError(f"controller_period = {period:g} s must be a whole multiple of the "
+                          f"communication step {step:g} s")
+    return every
 
 
 DEFAULT_STEP = 0.01  # s, the FMU's default experiment's step
@@ -651,11 +677,13 @@ def _run_steps(instance: _Instance, start_values: dict, schedule, grid, step,
 
 
 def _run_controller(instance: _Instance, start_values: dict, function: Callable, grid,
-                    step, recorded, names=inputs.INPUT_NAMES) -> tuple[np.ndarray, np.ndarray]:
+                    step, recorded, names=inputs.INPUT_NAMES,
+                    every: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Steps the FMU from communication point to communication point, asking `function`
-    for the rotor speeds at each. The rows follow fmpy's convention: the row at t_k holds
-    the outputs reached at t_k and the speeds applied over the step that ended there (at
-    t_0, the speeds applied over the first step)."""
+    for the rotor speeds at every `every`-th (its answer held in between). The rows follow
+    fmpy's convention: the row at t_k holds the outputs reached at t_k and the speeds
+    applied over the step that ended there (at t_0, the speeds applied over the first
+    step)."""
     import ctypes
 
     fmu = instance.fmu
@@ -703,7 +731,7 @@ def _run_controller(instance: _Instance, start_values: dict, function: Callable,
                    communicationStepSize=sizes[k - 1])
         row = read()
         rows[k] = [row[c] for c in columns]
-        if k < len(grid) - 1:
+        if k < len(grid) - 1 and k % every == 0:
             apply(float(grid[k]), row)
     fmu.terminate()
     return grid.copy(), rows

@@ -1,5 +1,6 @@
 """QuadClosedLoop.fmu: the quadcopter and its controller composed in C, one co-simulation
-FMU that fmpy simulates on its own, flying the trajectory libcosim flies with the SSP."""
+FMU that fmpy simulates on its own. Its controller's sample clock, and the trajectory it
+shares with quadfmu.simulate, are tests/test_closed_loop_clock.py's."""
 
 from __future__ import annotations
 
@@ -52,21 +53,6 @@ def test_fmpy_simulate_flies_there(closed_loop_fmu, tmp_path):
     rows = np.genfromtxt(out, delimiter=",", names=True)
     assert abs(rows["X"][-1] - 1.0) < 0.02 and abs(rows["Z"][-1] - 1.0) < 0.02
     assert rows["time"][-1] == pytest.approx(8.0)
-
-
-@pytest.mark.parametrize("mode", [1, 2])
-def test_closed_loop_flies_the_trajectory_of_the_ssp_in_libcosim(closed_loop_fmu,
-                                                                  hover_ssp_path, mode):
-    start = {"formulation": 2, "X_ref": 1.0, "Z_ref": 1.0, "mode": mode}
-    ours = fmpy.simulate_fmu(str(closed_loop_fmu), start_values=start, stop_time=6.0,
-                             step_size=0.01, output_interval=0.01,
-                             output=list(system.STATE_NAMES))
-    theirs = system.run_libcosim(hover_ssp_path, stop_time=6.0, step=0.01,
-                                 start_values={system.CONTROLLER: {"mode": mode}})
-    for name in system.STATE_NAMES:
-        # The same cores coupled the same way: equal to rounding (3e-15 m seen); coupling
-        # without libcosim's one-step delay differs by centimetres.
-        assert np.max(np.abs(ours[name] - theirs[name])) < 1e-9, name
 
 
 def test_closed_loop_rejects_a_nan_setpoint_and_a_massless_vehicle(closed_loop_fmu):
