@@ -14,6 +14,7 @@
  * and the samples stay on their clock at any step. The FMU state holds the sample index k
  * beside the held rotor speeds, the quadcopter's state and the controller's memory.
  */
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -84,12 +85,18 @@ typedef struct {
     double h; /* their length, period / m */
 } SampleClock;
 
+/* More sub-steps than any step may take (the glue refuses them), and still a long on every
+ * platform: a count past it is not converted from a double, which could overflow. */
+#define SUBSTEPS_PAST_ANY_STEP 1000000000L
+
 static SampleClock sample_clock(const GlueInstance *inst)
 {
     SampleClock c;
     c.t0 = inst->s.start_time;
     c.period = inst->s.real[QR_controller_period];
-    c.m = quad_substep_count(c.period, inst->s.real[QR_internal_step]);
+    c.m = c.period / inst->s.real[QR_internal_step] < (double)SUBSTEPS_PAST_ANY_STEP
+              ? quad_substep_count(c.period, inst->s.real[QR_internal_step])
+              : SUBSTEPS_PAST_ANY_STEP;
     c.h = c.period / (double)c.m;
     return c;
 }
@@ -197,6 +204,17 @@ int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
                   "%g rpm", fn, inst->s.real[QR_n_min], inst->s.real[QR_n_max]);
         return 0;
     }
+    {
+        /* The grid's times must resolve its sub-steps where the run starts. */
+        const SampleClock c = sample_clock(inst);
+        const double t0 = c.t0;
+        if (!(fabs(((t0 + c.h) - t0) - c.h) <= 1e-4 * c.h)) {
+            glue_fail(inst, "%s: controller_period = %g s (RK4 sub-steps of %g s) is finer "
+                      "than times near startTime = %.17g s can resolve", fn, c.period, c.h,
+                      t0);
+            return 0;
+        }
+    }
     char why[300];
     if (ctrl_design_refusal(&inst->model.ctrl, inst->model.design_failed, inst->s.real, why,
                             sizeof why)) {
@@ -236,21 +254,25 @@ long fmu_model_substep_count(const GlueInstance *inst, double H, double *h_max)
 {
     const SampleClock c = sample_clock(inst);
     *h_max = c.h;
-    /* The grid's sub-steps, and a piece of one at each end of an off-grid step. */
-    return quad_substep_count(H, c.h) + 2;
+    if (!(H / c.h < (double)SUBSTEPS_PAST_ANY_STEP)) return LONG_MAX;
+    /* The grid's sub-steps, a piece of one at each end of an off-grid step, and one for
+     * the count's rounding (quad_substep_count may round a ratio just past n down to n). */
+    return quad_substep_count(H, c.h) + 3;
 }
 
 void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
 {
     const SampleClock c = sample_clock(inst);
     const double t_end = inst->s.time + H, tol = grid_tolerance(&c, t_end);
-    double t = inst->s.time, k = x[CL_CLOCK];
-    long i;
+    double t = inst->s.time, k = x[CL_CLOCK], h_max;
+    /* What the glue allowed: a grid the clock's times cannot resolve (a period below their
+     * rounding) would otherwise never reach t_end. */
+    long left = fmu_model_substep_count(inst, H, &h_max), i;
     int on_grid = grid_position(&c, t, tol, &k, &i);
     QuadControls u;
     controls(inst, x, &u);
     quad_begin_integration(&inst->model.par, &u, &x[CL_QUAD]);
-    for (;;) {
+    for (; left > 0; --left) {
         double t_next;
         if (i == c.m) { /* the next sample is due */
             k += 1.0;
@@ -275,6 +297,8 @@ void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
         ++i;
         on_grid = 1;
     }
+    /* Not at t_end: a step the glue must refuse, not a state to report. */
+    x[CL_QUAD + QUAD_X] = NAN;
 }
 
 void fmu_model_begin_step(const GlueInstance *inst, double x[])

@@ -157,6 +157,17 @@ def test_a_period_the_loop_cannot_be_stable_with_is_refused(closed_loop_fmu_path
     assert any(f"controller_period = {period:g}" in line for line in logs), logs
 
 
+def test_a_period_finer_than_the_start_time_resolves_is_refused(closed_loop_fmu_path):
+    # Near 1e12 s a double resolves 1.2e-4 s: a 1 ms grid there is rounding, not a clock.
+    logs = []
+    with pytest.raises(FMICallException):
+        fmpy.simulate_fmu(str(closed_loop_fmu_path), start_time=1e12, stop_time=1e12 + 1.0,
+                          output_interval=0.5, start_values={"controller_period": 0.001},
+                          logger=lambda *args: logs.append(args[-1].decode()))
+    assert any("controller_period = 0.001" in line and "startTime = 1000000000000" in line
+               for line in logs), logs
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_both_controllers_still_fly_at_the_longest_period_allowed(closed_loop_fmu_path, mode):
     limit = _limit(closed_loop_fmu_path)
