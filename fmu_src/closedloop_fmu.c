@@ -146,7 +146,6 @@ static void take_sample(const GlueInstance *inst, const SampleClock *c, double x
     control(inst, x, sample_time(c, k), y, &x[CL_RPM], &next);
     ctrl_memory_to_state(&next, &x[CL_MEMORY]);
     x[CL_CLOCK] = k;
-    if (inst->model.design_failed) x[CL_MEMORY + 3] = NAN;
 }
 
 void fmu_model_refresh(GlueInstance *inst)
@@ -270,6 +269,10 @@ void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
     long left = fmu_model_substep_count(inst, H, &h_max), i;
     int on_grid = grid_position(&c, t, tol, &k, &i);
     QuadControls u;
+    if (inst->model.design_failed) { /* no gain for the new psi_ref: the glue refuses */
+        x[CL_MEMORY + 3] = NAN;
+        return;
+    }
     controls(inst, x, &u);
     quad_begin_integration(&inst->model.par, &u, &x[CL_QUAD]);
     for (; left > 0; --left) {
