@@ -218,7 +218,7 @@ def test_simulate_checks_the_controller_period():
     assert quadfmu.simulation.check(ctrl, step=0.002, controller_period=0.01).steps_per_sample == 5
 
 
-@pytest.mark.parametrize("step", [0.01, 0.5])
+@pytest.mark.parametrize("step", STEPS)
 def test_libcosim_flies_it_as_fmpy_does(closed_loop_fmu_path, flights, step):
     cosim = pytest.importorskip("libcosimpy.CosimExecution")
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
