@@ -761,6 +761,7 @@ def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
     _add_endurance(sub)
     _add_sweep(sub)
     _add_view(sub, load=load_viewer)
+    importlib.import_module("quadfmu.sitl.command").add_parser(sub, _Formatter)
     return parser
 
 
@@ -772,7 +773,7 @@ def main(argv: list[str] | None = None) -> int:
         run = getattr(args, "run", None)
         if run is None:
             raise UsageError("no command given: use build, fmu-path, simulate, system, paper, "
-                             "info, sweep or view (see 'quadfmu --help')")
+                             "info, sweep, view or sitl (see 'quadfmu --help')")
         status = int(run(args) or 0)
         sys.stdout.flush()  # here, so that a closed pipe is seen below, not at exit
         return status

@@ -34,6 +34,7 @@ class Stepper:
         *,
         step: float = 0.01,
         rpm=(0.0, 0.0, 0.0, 0.0),
+        throttle=None,
         parameter_set: str | Path | parameter_sets.ParameterSet | None = None,
         parameters: Mapping[str, float] | None = None,
         formulation: str | int | None = None,
@@ -42,19 +43,22 @@ class Stepper:
     ) -> None:
         step = simulation._positive_time("step", step)
         plan = simulation.check(
-            rpm, stop_time=step, step=step, parameter_set=parameter_set,
-            parameters=parameters, formulation=formulation, initial=initial,
+            None if throttle is not None else rpm, throttle=throttle, stop_time=step,
+            step=step, parameter_set=parameter_set, parameters=parameters,
+            formulation=formulation, initial=initial,
         )
         if not isinstance(plan.schedule, inputs.Constant):
-            raise OptionError("a Stepper starts from four constant rotor speeds")
+            raise OptionError("a Stepper starts from four constant rotor speeds or throttles")
         self.step = plan.step
         self.k = 0
+        # n1..n4, or throttle1..4 with throttle= (input_mode 2, motors and battery).
+        self.input_names = plan.input_names
         self._start = {**plan.start_values,
-                       **dict(zip(inputs.INPUT_NAMES, plan.schedule.rpm, strict=True))}
+                       **dict(zip(self.input_names, plan.schedule.rpm, strict=True))}
         self.model = simulation._load_model(ensure_fmu(fmu))
         self.output_names = simulation.output_names()
         vr = self.model.value_references
-        self._input_refs = [vr[n] for n in inputs.INPUT_NAMES]
+        self._input_refs = [vr[n] for n in self.input_names]
         self._output_refs = [vr[n] for n in self.output_names]
         self._instance = simulation._Instance(self.model).__enter__()
         self._rpm = tuple(plan.schedule.rpm)
@@ -89,13 +93,18 @@ class Stepper:
         return dict(zip(self.output_names, values, strict=True))
 
     def do_step(self, rpm) -> dict[str, float]:
-        """Holds the rotor speeds rpm (four, rpm) from t_k to t_(k+1), steps, and returns
-        the outputs at t_(k+1)."""
+        """Holds the rotor speeds rpm (four, rpm; or the four throttles of a Stepper made
+        with throttle=) from t_k to t_(k+1), steps, and returns the outputs at t_(k+1)."""
         rpm = tuple(rpm)
         if len(rpm) != 4:
-            raise OptionError(f"do_step takes four rotor speeds n1..n4, got {len(rpm)}")
-        rpm = tuple(inputs.check_rpm(n, value, f"at t = {self.time:g} s")
-                    for n, value in zip(inputs.INPUT_NAMES, rpm, strict=True))
+            raise OptionError(f"do_step takes four inputs {', '.join(self.input_names)}, "
+                              f"got {len(rpm)}")
+        if self.input_names == inputs.INPUT_NAMES:
+            rpm = tuple(inputs.check_rpm(n, value, f"at t = {self.time:g} s")
+                        for n, value in zip(inputs.INPUT_NAMES, rpm, strict=True))
+        else:
+            simulation._check_throttles(rpm)
+            rpm = tuple(float(value) for value in rpm)
         fmu = self._instance.fmu
         with self._calls():
             (fmu.setFloat64 if simulation._is_fmi3(self._instance) else fmu.setReal)(
@@ -110,7 +119,7 @@ class Stepper:
         with self._calls():
             self._instance.fmu.reset()
             self._initialize()
-        self._rpm = tuple(self._start[n] for n in inputs.INPUT_NAMES)
+        self._rpm = tuple(self._start[n] for n in self.input_names)
 
     @contextlib.contextmanager
     def _calls(self):

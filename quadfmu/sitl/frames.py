@@ -1,0 +1,120 @@
+"""The model's frames and rotors against ArduPilot's: the one conversion between them.
+
+The model (docs/conventions.md) flies in the E-frame with `Z_E` up and the B-frame with `X_B`
+forward (rotor 1), `Y_B` left (rotor 4) and `Z_B` along the thrust. ArduPilot's JSON backend
+takes NED (north, east, down) and the body frame FRD (forward, right, down). The bridge reads
+the E-frame as north-west-up: `X_E` north, `Y_E` west, `Z_E` up, so that at `psi = 0` the nose
+points north, as ArduPilot's yaw 0 does. Both frame pairs are then one half turn about the
+first axis apart, the same matrix
+
+    C = diag(1, -1, -1),   v_NED = C v_E,   v_FRD = C v_B,   and back: v_E = C v_NED,
+
+and the attitude R_NED_FRD = C R C, the quaternion (qw, qx, -qy, -qz). Positive yaw in
+ArduPilot (clockwise seen from above) is negative `psi` in the model.
+
+Rotors: ArduPilot's quad (FRAME_CLASS 1) in FRAME_TYPE 6, '+' with reversed spins
+(AP_MotorsMatrix's MOTOR_FRAME_TYPE_PLUSREV), has motor 1 right (CW), 2 left (CW), 3 front
+(CCW), 4 back (CCW): exactly the paper's spins (rotors 1 and 3, front and back, CCW; 2 and
+4 CW). FRAME_TYPE 0, ArduPilot's usual '+', spins every rotor the other way and would turn
+the vehicle the wrong way on a yaw command. So rotor k of the model takes servo
+SERVO_OF_ROTOR[k] (0-based): rotor 1 (front) servo 3, rotor 2 (right) servo 1, rotor 3 (back)
+servo 4, rotor 4 (left) servo 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+# C of the module docstring, as a sign per axis.
+FLIP = (1.0, -1.0, -1.0)
+
+# 0-based servo channel of rotors 1..4 in FRAME_CLASS 1, FRAME_TYPE 6.
+SERVO_OF_ROTOR = (2, 0, 3, 1)
+# The other way: 0-based rotor of ArduPilot's motors 1..4.
+ROTOR_OF_MOTOR = tuple(SERVO_OF_ROTOR.index(c) for c in range(4))
+ARDUPILOT_FRAME = {"FRAME_CLASS": 1, "FRAME_TYPE": 6}
+
+# ArduPilot's motor output range (MOT_PWM_MIN, MOT_PWM_MAX in the shipped parameter file), us.
+PWM_MIN = 1000.0
+PWM_MAX = 2000.0
+
+# Plain floats, not numpy: the bridge converts every frame (1200 a second of simulated
+# time), where a numpy call on three numbers costs more than the arithmetic.
+
+
+def e_to_ned(v_E) -> tuple[float, float, float]:
+    """A vector of the E-frame (north, west, up) in NED; also B -> FRD (the same C)."""
+    return (float(v_E[0]), -float(v_E[1]), -float(v_E[2]))
+
+
+def ned_to_e(v_NED) -> tuple[float, float, float]:
+    """A vector in NED in the E-frame; also FRD -> B. C is its own inverse."""
+    return (float(v_NED[0]), -float(v_NED[1]), -float(v_NED[2]))
+
+
+def quaternion_to_ned(q_EB) -> tuple[float, float, float, float]:
+    """The attitude (qw, qx, qy, qz) of B in E as that of FRD in NED: C R C."""
+    return (float(q_EB[0]), float(q_EB[1]), -float(q_EB[2]), -float(q_EB[3]))
+
+
+def quaternion_from_ned(q_NED) -> tuple[float, float, float, float]:
+    """The attitude of FRD in NED as that of B in E (the same map: C R C)."""
+    return quaternion_to_ned(q_NED)
+
+
+def rotate_to_body(q, a_E) -> tuple[float, float, float]:
+    """R^T a_E for the unit quaternion q = (qw, qx, qy, qz) of R (eq. 7, B to E): the
+    transposed rows of quadfmu.reference.rotation_from_quaternion, applied to a_E."""
+    w, x, y, z = q
+    a0, a1, a2 = a_E
+    return (
+        (1 - 2 * (y * y + z * z)) * a0 + 2 * (x * y + w * z) * a1 + 2 * (x * z - w * y) * a2,
+        2 * (x * y - w * z) * a0 + (1 - 2 * (x * x + z * z)) * a1 + 2 * (y * z + w * x) * a2,
+        2 * (x * z + w * y) * a0 + 2 * (y * z - w * x) * a1 + (1 - 2 * (x * x + y * y)) * a2,
+    )
+
+
+def specific_force_B(q, xi_ddot_E, g: float) -> tuple[float, float, float]:
+    """What an accelerometer at the centre of gravity reads, in B: f_B = R^T (xi_ddot -
+    g_E) with g_E = (0, 0, -g). At rest or in hover it is +g along Z_B."""
+    return rotate_to_body(q, (xi_ddot_E[0], xi_ddot_E[1], xi_ddot_E[2] + g))
+
+
+def specific_force_from_derivative(q, formulation: int, der_V, v_B, omega_B,
+                                   g: float) -> tuple[float, float, float]:
+    """f_B from the derivative the FMU integrates, der(state.V1..V3). In the hybrid frame
+    (formulation 2, eq. 27) der_V is xi_ddot itself; in the body frame (formulation 1,
+    eq. 24) it is dv_B/dt, and xi_dot = R v_B gives R^T xi_ddot = dv_B/dt + omega_B x v_B."""
+    if formulation == 2:
+        return specific_force_B(q, der_V, g)
+    u, v, w = v_B
+    p, q_, r = omega_B
+    # R^T g e_z is the third row of R, transposed.
+    gx, gy, gz = rotate_to_body(q, (0.0, 0.0, g))
+    return (der_V[0] + q_ * w - r * v + gx,
+            der_V[1] + r * u - p * w + gy,
+            der_V[2] + p * v - q_ * u + gz)
+
+
+def throttle_of_pwm(pwm: float) -> float:
+    """ESC throttle in [0, 1] from one servo PWM (us), linear over [PWM_MIN, PWM_MAX]; a
+    channel at 0 (never set) or below the range is 0."""
+    return min(max((pwm - PWM_MIN) / (PWM_MAX - PWM_MIN), 0.0), 1.0)
+
+
+def rotor_commands(pwm, max_rpm: float | None = None) -> list[float]:
+    """The model's four inputs from ArduPilot's servo outputs (all channels, us): throttles
+    1..4 (input_mode 2) or, with max_rpm, rotor speeds n1..n4 = throttle * max_rpm (rpm)."""
+    throttle = [throttle_of_pwm(pwm[c]) for c in SERVO_OF_ROTOR]
+    return throttle if max_rpm is None else [t * max_rpm for t in throttle]
+
+
+def in_motor_order(rotor_values) -> tuple:
+    """Four values of rotors 1..4 in the order of ArduPilot's motors 1..4."""
+    return tuple(rotor_values[k] for k in ROTOR_OF_MOTOR)
+
+
+def yaw_of_quaternion_ned(q_NED) -> float:
+    """ArduPilot's yaw (rad, clockwise from north seen from above) of a NED attitude."""
+    w, x, y, z = q_NED
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

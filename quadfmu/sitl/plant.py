@@ -1,0 +1,156 @@
+"""The vehicle ArduPilot flies: the co-simulation FMU, one communication step per frame.
+
+A quadfmu.stepper.Stepper checks the options, loads and initialises the FMU and resets it;
+each frame then goes through the raw fmi2SetReal, fmi2DoStep and fmi2GetReal the loaded
+binary exports (quadfmu.simulation._raw_functions, the calls simulate's own loop makes), with
+no argument conversion: about 8 us a step where Stepper.do_step's checked fmpy calls take
+80 (docs/sitl.md, "Where the time goes"). The results are the FMU's, bit for bit.
+
+Time is t_base + k*h: h is 1 / frame_rate of the servo packets, and a new frame rate starts
+a new base at the time reached.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from quadfmu import simulation
+from quadfmu.errors import FMUError, OptionError
+from quadfmu.sitl import frames
+from quadfmu.stepper import Stepper
+
+# What the bridge sets unless told otherwise (--param overrides each), and why:
+SITL_DEFAULTS = {
+    # ArduPilot starts on the ground, disarmed, rotors stopped: the ground carries the
+    # vehicle until the thrust lifts it (the FMU's ground contact).
+    "ground": 1,
+    # Rotor drag (blade flapping and induced drag) of a 1 kg quadcopter on 10-inch
+    # propellers, guessed at 0.25 N per m/s of air speed; without a drag the wind of
+    # --wind would not act at all (the FMU's wind acts only through the drag).
+    "drag_lin": 0.25,
+}
+
+# What the reply is made of, read first every frame: the state and the derivative of the
+# integrated velocity (for the specific force).
+STATE = ("X", "Y", "Z", "Xdot", "Ydot", "Zdot", "u", "v", "w", "p", "q", "r",
+         "qw", "qx", "qy", "qz", "n1_actual", "n2_actual", "n3_actual", "n4_actual",
+         "der(state.V1)", "der(state.V2)", "der(state.V3)")
+WIND_NAMES = ("wind_x_E", "wind_y_E", "wind_z_E")
+
+
+class Plant:
+    """The FMU stepped by `step(inputs, h)`; `state` is the last State read."""
+
+    def __init__(self, *, parameter_set: str | Path | None = "f450",
+                 parameters: Mapping[str, float] | None = None,
+                 max_rpm: float | None = None, wind_E=(0.0, 0.0, 0.0),
+                 fmu: str | Path | None = None, step: float = 1.0 / 1200) -> None:
+        chosen = {**SITL_DEFAULTS, **dict(parameters or {})}
+        self.max_rpm = None if max_rpm is None else _positive("max_rpm", max_rpm, "rpm")
+        if self.max_rpm is None:
+            # Throttles drive the motors and battery (input_mode 2).
+            self.stepper = Stepper(step=step, throttle=(0.0,) * 4,
+                                   parameter_set=parameter_set, parameters=chosen, fmu=fmu)
+        else:
+            self.stepper = Stepper(step=step, rpm=(0.0,) * 4, parameter_set=parameter_set,
+                                   parameters=chosen, fmu=fmu)
+        self.wind_E = tuple(_finite(f"wind {n}", w) for n, w in zip("XYZ", wind_E, strict=True))
+        self.input_names = self.stepper.input_names
+        self.output_names = self.stepper.output_names
+        used = self.stepper.parameters
+        self.parameters = used
+        self.g = float(used["g"])
+        self.formulation = int(used["formulation"])
+        self.ground = bool(used["ground"])
+        model = self.stepper.model
+        vr = model.value_references
+        # The state first, in STATE's order (the reply unpacks it), then the other outputs.
+        read = (*STATE, *(n for n in self.output_names if n not in STATE))
+        self.read_names = read
+        self._refs = np.array([vr[n] for n in read], dtype=np.uint32)
+        self._values = np.zeros(len(read))
+        self._input_refs = np.array([vr[n] for n in self.input_names], dtype=np.uint32)
+        self._wind_refs = np.array([vr[n] for n in WIND_NAMES], dtype=np.uint32)
+        self._inputs = np.zeros(4)
+        # The arrays' addresses, taken once: numpy makes a new ctypes object at each look-up.
+        self._refs_at, self._values_at = self._refs.ctypes.data, self._values.ctypes.data
+        self._inputs_at = (self._input_refs.ctypes.data, self._inputs.ctypes.data)
+        instance = self.stepper._instance
+        self._do_step, self._get, self._set = simulation._raw_functions(
+            instance.fmu, simulation._is_fmi3(instance))
+        self._component = instance.fmu.component
+        self.reset()
+
+    def reset(self) -> None:
+        """The vehicle back at its start, at t = 0, with the wind set."""
+        self.stepper.reset()
+        wind = np.array(self.wind_E, dtype=float)
+        self._call(self._set, "SetReal", self._wind_refs.ctypes.data, 3, wind.ctypes.data)
+        self.time = 0.0
+        self._base, self._k, self._h = 0.0, 0, None
+        self.inputs = [0.0] * 4
+        self._read()
+
+    def step(self, commands, h: float) -> None:
+        """Holds the four inputs (throttles or rpm) for h seconds from the time reached."""
+        if h != self._h:  # a new frame rate: a new base at the time reached
+            self._base, self._k, self._h = self.time, 0, h
+        self._inputs[:] = commands
+        self._call(self._set, "SetReal", self._inputs_at[0], 4, self._inputs_at[1])
+        self._call(self._do_step, "DoStep", self.time, h, 1)
+        self._k += 1
+        self.time = self._base + self._k * h
+        self.inputs = list(commands)
+        self._read()
+
+    def _read(self) -> None:
+        self._call(self._get, "GetReal", self._refs_at, len(self._refs), self._values_at)
+        self.values = self._values.tolist()
+        if not all(map(math.isfinite, self.values)):
+            name, value = next((n, v) for n, v in zip(self.read_names, self.values,
+                                                      strict=True) if not math.isfinite(v))
+            raise FMUError("fmi2GetReal", [f"{name} is {value} at t = {self.time:g} s"])
+
+    def _call(self, function, name: str, *args) -> None:
+        if function(self._component, *args) > 1:  # fmi2Discard or worse
+            raise FMUError(f"fmi2{name}", self.stepper._instance.messages)
+
+    def state(self) -> dict[str, float]:
+        """Everything read at the time reached, in the model's frames (E, B), by name."""
+        return dict(zip(self.read_names, self.values, strict=True))
+
+    def specific_force_B(self) -> tuple[float, float, float]:
+        """The accelerometer's reading in B (frames.specific_force_from_derivative). Resting
+        on the ground (the FMU's contact holds it: Z = 0, every velocity 0), the ground
+        carries the weight and xi_ddot = 0, whatever the derivative of free flight says."""
+        (_, _, Z, Xdot, Ydot, Zdot, u, v, w, p, q, r, qw, qx, qy, qz,
+         _, _, _, _, dV1, dV2, dV3) = self.values[:len(STATE)]
+        attitude = (qw, qx, qy, qz)
+        if self.ground and Z <= 0.0 and Xdot == Ydot == Zdot == 0.0:
+            return frames.specific_force_B(attitude, (0.0, 0.0, 0.0), self.g)
+        return frames.specific_force_from_derivative(
+            attitude, self.formulation, (dV1, dV2, dV3), (u, v, w), (p, q, r), self.g)
+
+    def close(self) -> None:
+        self.stepper.close()
+
+
+def _finite(name: str, value) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be a number, not {value!r}") from None
+    if not math.isfinite(number):
+        raise OptionError(f"{name} must be finite, not {value!r}")
+    return number
+
+
+def _positive(name: str, value, unit: str) -> float:
+    number = _finite(name, value)
+    if number <= 0:
+        raise OptionError(f"{name} must be > 0 {unit}, not {value!r}")
+    return number

@@ -1,0 +1,88 @@
+"""ArduPilot's JSON SITL protocol (libraries/SITL/examples/JSON/readme.md and SIM_JSON.cpp
+in the ArduPilot repository), both directions.
+
+ArduPilot sends one binary servo packet per frame, little-endian::
+
+    uint16 magic        18458 (16 channels) or 29569 (32 channels, SERVO_32_ENABLE = 1)
+    uint16 frame_rate   frames per second of simulated time (SIM_RATE_HZ)
+    uint32 frame_count  +1 per frame; back to 0 when SITL restarts
+    uint16 pwm[16|32]   servo outputs, us
+
+and takes back one JSON object per frame. Its reader is not a JSON parser: it finds each
+key with strstr and reads a vector with sscanf("[%f, %f, %f]"), and it takes the text
+between the last two newlines of what it received. So every reply here is one line between
+two newlines, vectors without spaces, numbers in plain decimal.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+MAGIC_16 = 18458
+MAGIC_32 = 29569
+CHANNELS = {MAGIC_16: 16, MAGIC_32: 32}
+_HEADER = struct.Struct("<HHI")
+_PWM = {magic: struct.Struct(f"<{n}H") for magic, n in CHANNELS.items()}
+PACKET_SIZE = {magic: _HEADER.size + s.size for magic, s in _PWM.items()}
+
+
+class MalformedPacketError(ValueError):
+    """A datagram that is not one of ArduPilot's servo packets; says why."""
+
+
+@dataclass(frozen=True)
+class ServoPacket:
+    magic: int
+    frame_rate: int  # Hz
+    frame_count: int
+    pwm: tuple[int, ...]  # us, 16 or 32 channels
+
+
+def parse_servo_packet(data: bytes) -> ServoPacket:
+    """The servo packet in `data`, or MalformedPacketError naming what is wrong."""
+    if len(data) < _HEADER.size:
+        raise MalformedPacketError(f"{len(data)} bytes is shorter than the {_HEADER.size}-byte "
+                              "header")
+    magic, frame_rate, frame_count = _HEADER.unpack_from(data)
+    if magic not in CHANNELS:
+        raise MalformedPacketError(f"magic {magic} is neither {MAGIC_16} (16 channels) nor "
+                              f"{MAGIC_32} (32 channels)")
+    if len(data) != PACKET_SIZE[magic]:
+        raise MalformedPacketError(f"magic {magic} packets are {PACKET_SIZE[magic]} bytes, "
+                              f"got {len(data)}")
+    if frame_rate == 0:
+        raise MalformedPacketError("frame_rate 0")
+    return ServoPacket(magic, frame_rate, frame_count, _PWM[magic].unpack_from(data, 6))
+
+
+def servo_packet(frame_count: int, pwm, *, frame_rate: int = 1200,
+                 magic: int = MAGIC_16) -> bytes:
+    """A servo packet as ArduPilot sends it (for tests and replays); pwm is padded with 0."""
+    n = CHANNELS[magic]
+    values = list(pwm) + [0] * (n - len(pwm))
+    return _HEADER.pack(magic, frame_rate, frame_count) + _PWM[magic].pack(*values[:n])
+
+
+def _vector(values) -> str:
+    # repr: the shortest decimal that reads back to the same double; its exponent form
+    # (1e-05) is read by atof and by sscanf's %f alike.
+    return "[" + ",".join(map(repr, values)) + "]"
+
+
+def state_line(*, timestamp: float, gyro, accel_body, position, velocity, quaternion,
+               rpm=None, rangefinder: float | None = None) -> bytes:
+    """One reply: the state in ArduPilot's frames (NED, body FRD; frames.py converts),
+    between two newlines."""
+    parts = [
+        f'"timestamp":{timestamp!r}',
+        f'"imu":{{"gyro":{_vector(gyro)},"accel_body":{_vector(accel_body)}}}',
+        f'"position":{_vector(position)}',
+        f'"velocity":{_vector(velocity)}',
+        f'"quaternion":{_vector(quaternion)}',
+    ]
+    if rpm is not None:
+        parts.append(f'"motor":{{"rpm":{_vector(rpm)}}}')
+    if rangefinder is not None:
+        parts.append(f'"rng_1":{rangefinder!r}')
+    return ("\n{" + ",".join(parts) + "}\n").encode()
