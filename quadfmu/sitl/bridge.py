@@ -36,6 +36,8 @@ DEFAULT_PORT = 9002
 POLL = 0.1
 # A frame-log record: the lengths of the packet and of the reply, then both.
 _LOG_RECORD = struct.Struct("<HH")
+# Rows of the recording allocated at a time: 1.7 s of flight at 1200 frames a second.
+RECORD_BLOCK = 2048
 
 
 @dataclass
@@ -45,10 +47,10 @@ class Counters:
     resets: int = 0  # frame counts that went back
     dropped: int = 0  # malformed packets
     last_drop: str = ""  # why the last one was dropped
-    # Wall-clock seconds: waiting for ArduPilot (its own work and the kernel's), the FMU's
-    # steps, and the bridge's own work (parsing, converting, formatting, sending).
-    seconds: dict = field(default_factory=lambda: {"ardupilot": 0.0, "model": 0.0,
-                                                   "bridge": 0.0})
+    # CPU seconds of the FMU's steps and of the bridge's own work (parsing, converting,
+    # formatting, recording, sending), by time.thread_time: on a busy machine the wall
+    # clock would also count the other processes (ArduPilot among them: a send wakes it).
+    seconds: dict = field(default_factory=lambda: {"model": 0.0, "bridge": 0.0})
     first_packet: float | None = None  # perf_counter() of the first packet
     last_packet: float | None = None  # and of the last
 
@@ -75,8 +77,11 @@ class Bridge:
         self._last_reply = b""
         names = plant.output_names
         self.recorded = tuple(names if record is None else (n for n in names if n in record))
-        self._record_at = [plant.read_names.index(n) for n in self.recorded]
-        self._rows: list[list[float]] = []
+        self._record_at = np.array([plant.read_names.index(n) for n in self.recorded])
+        # Rows (time, the four inputs, the recorded outputs) in blocks of numpy arrays: no
+        # Python object per frame for the garbage collector to walk.
+        self._blocks: list[np.ndarray] = []
+        self._rows = 0
         self._log = open(frame_log, "wb") if frame_log is not None else None  # noqa: SIM115
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -106,20 +111,19 @@ class Bridge:
         if self._last_count is not None and packet.frame_count < self._last_count:
             c.resets += 1
             self.plant.reset()
-            self._rows.clear()
+            self._blocks, self._rows = [], 0
             self._record()
         self._last_count = packet.frame_count
         commands = frames.rotor_commands(packet.pwm, self.plant.max_rpm)
-        started = time.perf_counter()
+        started = time.thread_time()
         self.plant.step(commands, 1.0 / packet.frame_rate)
-        c.seconds["model"] += time.perf_counter() - started
+        c.seconds["model"] += time.thread_time() - started
         c.frames += 1
         self._record()
         self._last_reply = self.reply()
         if self._log is not None:
-            self._log.write(_LOG_RECORD.pack(len(data), len(self._last_reply)))
-            self._log.write(data)
-            self._log.write(self._last_reply)
+            self._log.write(b"".join((_LOG_RECORD.pack(len(data), len(self._last_reply)), data,
+                                      self._last_reply)))
         return self._last_reply
 
     def reply(self) -> bytes:
@@ -140,41 +144,42 @@ class Bridge:
 
     def _record(self) -> None:
         plant = self.plant
-        values = plant.values
-        self._rows.append([plant.time, *plant.inputs, *[values[i] for i in self._record_at]])
+        at = self._rows % RECORD_BLOCK
+        if at == 0:
+            self._blocks.append(np.empty((RECORD_BLOCK, 5 + len(self.recorded))))
+        row = self._blocks[-1][at]
+        row[0] = plant.time
+        row[1:5] = plant.input_array
+        row[5:] = plant.value_array[self._record_at]
+        self._rows += 1
         if self.view is not None:
-            self.view.push(plant.time, plant.read_names, values)
+            self.view.push(plant.time, plant.read_names, plant.values)
 
     # ---- the loop --------------------------------------------------------------------
 
     def serve(self) -> None:
         """Answers packets until stop() (or KeyboardInterrupt, which ends it cleanly)."""
         sock, counters = self.socket, self.counters
-        seconds = counters.seconds
-        done = time.perf_counter()
+        cpu = 0.0
         try:
             while not self._stop.is_set():
                 try:
                     data, source = sock.recvfrom(4096)
                 except TimeoutError:
-                    done = time.perf_counter()
                     continue
-                received = time.perf_counter()
+                counters.last_packet = time.perf_counter()
                 if counters.first_packet is None:
-                    counters.first_packet = received
-                else:
-                    seconds["ardupilot"] += received - done
-                counters.last_packet = received
+                    counters.first_packet = counters.last_packet
+                started = time.thread_time()
                 reply = self.handle(data)
                 if reply is not None:
                     sock.sendto(reply, source)
-                done = time.perf_counter()
-                seconds["bridge"] += done - received
+                cpu += time.thread_time() - started
         except KeyboardInterrupt:
             pass
         finally:
-            # The model's share was counted inside the bridge's: keep them apart.
-            seconds["bridge"] = max(seconds["bridge"] - seconds["model"], 0.0)
+            # The model's share was counted inside: keep them apart.
+            counters.seconds["bridge"] = max(cpu - counters.seconds["model"], 0.0)
             self.close()
 
     def stop(self) -> None:
@@ -192,7 +197,9 @@ class Bridge:
     def recording(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Time (s) and the inputs and recorded outputs by name, one row per frame since the
         last reset (the start included)."""
-        table = np.array(self._rows, dtype=float).reshape(-1, 5 + len(self.recorded))
+        width = 5 + len(self.recorded)
+        table = np.concatenate(self._blocks)[:self._rows] if self._blocks else \
+            np.empty((0, width))
         names = (*self.plant.input_names, *self.recorded)
         return table[:, 0], {n: table[:, 1 + j] for j, n in enumerate(names)}
 

@@ -153,7 +153,8 @@ def _summary(bridge, progress) -> None:
     ratio = simulated / c.wall if c.wall > 0 else float("nan")
     split = ", ".join(f"{name} {seconds:.2f} s" for name, seconds in c.seconds.items())
     progress(f"{c.frames} frames, {simulated:.2f} s simulated in {c.wall:.2f} s "
-             f"({ratio:.2f}x real time; {split}); {c.repeated} repeated, {c.resets} resets, "
+             f"({ratio:.2f}x real time; CPU: {split}); {c.repeated} repeated, "
+             f"{c.resets} resets, "
              f"{c.dropped} malformed packets dropped"
              + (f" (last: {c.last_drop})" if c.dropped else ""))
 

@@ -43,7 +43,8 @@ WIND_NAMES = ("wind_x_E", "wind_y_E", "wind_z_E")
 
 
 class Plant:
-    """The FMU stepped by `step(inputs, h)`; `state` is the last State read."""
+    """The FMU stepped by `step(commands, h)`; `values` (and `value_array`) hold what was
+    read at the time reached, in `read_names` order; `input_array` the inputs held."""
 
     def __init__(self, *, parameter_set: str | Path | None = "f450",
                  parameters: Mapping[str, float] | None = None,
@@ -72,13 +73,13 @@ class Plant:
         read = (*STATE, *(n for n in self.output_names if n not in STATE))
         self.read_names = read
         self._refs = np.array([vr[n] for n in read], dtype=np.uint32)
-        self._values = np.zeros(len(read))
+        self.value_array = np.zeros(len(read))
         self._input_refs = np.array([vr[n] for n in self.input_names], dtype=np.uint32)
         self._wind_refs = np.array([vr[n] for n in WIND_NAMES], dtype=np.uint32)
-        self._inputs = np.zeros(4)
+        self.input_array = np.zeros(4)
         # The arrays' addresses, taken once: numpy makes a new ctypes object at each look-up.
-        self._refs_at, self._values_at = self._refs.ctypes.data, self._values.ctypes.data
-        self._inputs_at = (self._input_refs.ctypes.data, self._inputs.ctypes.data)
+        self._refs_at, self._values_at = self._refs.ctypes.data, self.value_array.ctypes.data
+        self._inputs_at = (self._input_refs.ctypes.data, self.input_array.ctypes.data)
         instance = self.stepper._instance
         self._do_step, self._get, self._set = simulation._raw_functions(
             instance.fmu, simulation._is_fmi3(instance))
@@ -89,35 +90,41 @@ class Plant:
         """The vehicle back at its start, at t = 0, with the wind set."""
         self.stepper.reset()
         wind = np.array(self.wind_E, dtype=float)
-        self._call(self._set, "SetReal", self._wind_refs.ctypes.data, 3, wind.ctypes.data)
+        if self._set(self._component, self._wind_refs.ctypes.data, 3, wind.ctypes.data) > 1:
+            self._fail("SetReal")
         self.time = 0.0
         self._base, self._k, self._h = 0.0, 0, None
-        self.inputs = [0.0] * 4
+        self.input_array[:] = 0.0
         self._read()
 
     def step(self, commands, h: float) -> None:
         """Holds the four inputs (throttles or rpm) for h seconds from the time reached."""
         if h != self._h:  # a new frame rate: a new base at the time reached
             self._base, self._k, self._h = self.time, 0, h
-        self._inputs[:] = commands
-        self._call(self._set, "SetReal", self._inputs_at[0], 4, self._inputs_at[1])
-        self._call(self._do_step, "DoStep", self.time, h, 1)
+        self.input_array[:] = commands
+        c, (refs_at, inputs_at) = self._component, self._inputs_at
+        if self._set(c, refs_at, 4, inputs_at) > 1:  # fmi2Discard or worse
+            self._fail("SetReal")
+        if self._do_step(c, self.time, h, 1) > 1:
+            self._fail("DoStep")
         self._k += 1
         self.time = self._base + self._k * h
-        self.inputs = list(commands)
         self._read()
 
     def _read(self) -> None:
-        self._call(self._get, "GetReal", self._refs_at, len(self._refs), self._values_at)
-        self.values = self._values.tolist()
-        if not all(map(math.isfinite, self.values)):
+        if self._get(self._component, self._refs_at, len(self._refs), self._values_at) > 1:
+            self._fail("GetReal")
+        self.values = self.value_array.tolist()
+        # A NaN or an infinity anywhere makes the sum one (so do finite values of 1e308,
+        # which the look below then clears).
+        if not math.isfinite(sum(self.values)) and \
+                not all(map(math.isfinite, self.values)):
             name, value = next((n, v) for n, v in zip(self.read_names, self.values,
                                                       strict=True) if not math.isfinite(v))
             raise FMUError("fmi2GetReal", [f"{name} is {value} at t = {self.time:g} s"])
 
-    def _call(self, function, name: str, *args) -> None:
-        if function(self._component, *args) > 1:  # fmi2Discard or worse
-            raise FMUError(f"fmi2{name}", self.stepper._instance.messages)
+    def _fail(self, name: str) -> None:
+        raise FMUError(f"fmi2{name}", self.stepper._instance.messages)
 
     def state(self) -> dict[str, float]:
         """Everything read at the time reached, in the model's frames (E, B), by name."""

@@ -17,7 +17,7 @@ two newlines, vectors without spaces, numbers in plain decimal.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 MAGIC_16 = 18458
 MAGIC_32 = 29569
@@ -31,8 +31,7 @@ class MalformedPacketError(ValueError):
     """A datagram that is not one of ArduPilot's servo packets; says why."""
 
 
-@dataclass(frozen=True)
-class ServoPacket:
+class ServoPacket(NamedTuple):  # a tuple: made 1200 times a simulated second
     magic: int
     frame_rate: int  # Hz
     frame_count: int
@@ -53,7 +52,8 @@ def parse_servo_packet(data: bytes) -> ServoPacket:
                               f"got {len(data)}")
     if frame_rate == 0:
         raise MalformedPacketError("frame_rate 0")
-    return ServoPacket(magic, frame_rate, frame_count, _PWM[magic].unpack_from(data, 6))
+    pwm = _PWM[magic].unpack_from(data, _HEADER.size)
+    return ServoPacket(magic, frame_rate, frame_count, pwm)
 
 
 def servo_packet(frame_count: int, pwm, *, frame_rate: int = 1200,
@@ -64,25 +64,22 @@ def servo_packet(frame_count: int, pwm, *, frame_rate: int = 1200,
     return _HEADER.pack(magic, frame_rate, frame_count) + _PWM[magic].pack(*values[:n])
 
 
-def _vector(values) -> str:
-    # repr: the shortest decimal that reads back to the same double; its exponent form
-    # (1e-05) is read by atof and by sscanf's %f alike.
-    return "[" + ",".join(map(repr, values)) + "]"
+# One reply as one %-format (a frame's formatting is one call). %r of a float is repr: the
+# shortest decimal that reads back to the same double; its exponent form (1e-05) is read by
+# atof and by sscanf's %f alike.
+_STATE = ('\n{"timestamp":%r,"imu":{"gyro":[%r,%r,%r],"accel_body":[%r,%r,%r]},'
+          '"position":[%r,%r,%r],"velocity":[%r,%r,%r],"quaternion":[%r,%r,%r,%r]')
+_RPM = ',"motor":{"rpm":[%r,%r,%r,%r]}'
+_RANGEFINDER = ',"rng_1":%r'
 
 
 def state_line(*, timestamp: float, gyro, accel_body, position, velocity, quaternion,
                rpm=None, rangefinder: float | None = None) -> bytes:
-    """One reply: the state in ArduPilot's frames (NED, body FRD; frames.py converts),
-    between two newlines."""
-    parts = [
-        f'"timestamp":{timestamp!r}',
-        f'"imu":{{"gyro":{_vector(gyro)},"accel_body":{_vector(accel_body)}}}',
-        f'"position":{_vector(position)}',
-        f'"velocity":{_vector(velocity)}',
-        f'"quaternion":{_vector(quaternion)}',
-    ]
+    """One reply: the state in ArduPilot's frames (NED, body FRD; frames.py converts), as
+    Python floats, between two newlines."""
+    text = _STATE % (timestamp, *gyro, *accel_body, *position, *velocity, *quaternion)
     if rpm is not None:
-        parts.append(f'"motor":{{"rpm":{_vector(rpm)}}}')
+        text += _RPM % tuple(rpm)
     if rangefinder is not None:
-        parts.append(f'"rng_1":{rangefinder!r}')
-    return ("\n{" + ",".join(parts) + "}\n").encode()
+        text += _RANGEFINDER % rangefinder
+    return (text + "}\n").encode()
