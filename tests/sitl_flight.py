@@ -28,6 +28,7 @@ SKIP_REASON = (f"set {ENV} to ArduCopter's SITL binary or its folder (.ci/run se
 TAKEOFF_ALT = 10.0  # m
 HOLD_SECONDS = 30.0  # s of simulated time
 NORTH = 20.0  # m
+YAW_DEG = 90.0  # ArduPilot's yaw, clockwise from north: east
 # MAVLink's copter modes.
 GUIDED, LAND = 4, 9
 
@@ -76,6 +77,7 @@ class Mission:
         self.t = 0.0  # ArduPilot's time of the last message, s
         self.armed = False
         self.mode = None
+        self.yaw = math.nan  # ArduPilot's estimate, rad
 
     def mark(self, name: str) -> None:
         self.flight.marks[name] = self.t
@@ -88,8 +90,9 @@ class Mission:
             if kind == "LOCAL_POSITION_NED":
                 self.t = msg.time_boot_ms / 1000.0
                 self.flight.local.append((self.t, msg.x, msg.y, msg.z))
-            elif kind in ("SYSTEM_TIME", "ATTITUDE", "GLOBAL_POSITION_INT"):
+            elif kind == "ATTITUDE":
                 self.t = max(self.t, msg.time_boot_ms / 1000.0)
+                self.yaw = msg.yaw
             elif kind == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.type != 6:
                 self.armed = bool(msg.base_mode & 128)
                 self.mode = msg.custom_mode
@@ -112,6 +115,10 @@ class Mission:
         params = list(params) + [0.0] * (7 - len(params))
         self.link.mav.command_long_send(1, 1, command, 0, *params)
 
+    def streams(self) -> None:
+        for message in (32, 30):
+            self.command(self.mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message, 50_000)
+
     def position(self):
         return self.flight.local[-1][1:] if self.flight.local else (math.nan,) * 3
 
@@ -127,10 +134,9 @@ class Mission:
     def fly(self) -> Flight:
         m = self.mavutil.mavlink
         self.link.wait_heartbeat(timeout=60)
-        # LOCAL_POSITION_NED 20 times a simulated second, and the rest ArduPilot sends.
-        self.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000)
-        self.wait(lambda: bool(self.flight.local), 120, "send LOCAL_POSITION_NED",
-                  every=lambda: self.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000))
+        # LOCAL_POSITION_NED (32) and ATTITUDE (30) 20 times a simulated second.
+        self.wait(lambda: bool(self.flight.local) and not math.isnan(self.yaw), 120,
+                  "send LOCAL_POSITION_NED and ATTITUDE", every=self.streams)
         self.wait(lambda: self.mode == GUIDED, 30, "enter GUIDED",
                   every=lambda: self.link.mav.set_mode_send(
                       1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED))
@@ -152,6 +158,11 @@ class Mission:
         self.wait(lambda: self.near(0, 0, -TAKEOFF_ALT, 0.5), 60, "come back",
                   every=lambda: self.go_to(0, 0, -TAKEOFF_ALT))
         self.mark("back")
+        # Yaw to face east (90 degrees clockwise), absolute: the spins tested in the loop.
+        self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0)
+        self.wait(lambda: abs(math.degrees(self.yaw) - YAW_DEG) < 2.0, 30, "yaw to east",
+                  every=lambda: self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0))
+        self.mark("yawed")
         self.wait(lambda: self.mode == LAND, 30, "enter LAND",
                   every=lambda: self.link.mav.set_mode_send(
                       1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, LAND))
@@ -201,10 +212,8 @@ def fly(binary: Path, workdir: Path, *, speedup: float = 10, instance: int = 0,
                 flight.csv, flight.frame_log = csv, frame_log
         else:
             with _connected(link, ardupilot) as m:
-                m.command(m.mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000)
-                m.wait(lambda: m.t >= sim_seconds, sim_seconds + 60, "run",
-                       every=lambda: m.command(
-                           m.mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000))
+                m.link.wait_heartbeat(timeout=60)
+                m.wait(lambda: m.t >= sim_seconds, sim_seconds + 60, "run", every=m.streams)
                 flight = m.flight
                 flight.csv, flight.frame_log = csv, frame_log
     finally:

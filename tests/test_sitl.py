@@ -255,10 +255,11 @@ def test_a_command_turns_the_vehicle_the_way_ardupilot_means(bridge, command, ax
 
 
 def test_sitl_command_serves_udp_records_and_stops_on_ctrl_c(tmp_path):
-    csv = tmp_path / "flight.csv"
+    csv, rrd = tmp_path / "flight.csv", tmp_path / "flight.rrd"
+    rerun = __import__("importlib").util.find_spec("rerun") is not None
     process = subprocess.Popen(
         [sys.executable, "-m", "quadfmu", "sitl", "--port", "0", "--output", str(csv),
-         "--outputs", "X,Y,Z"],
+         "--outputs", "X,Y,Z,qw,qx,qy,qz,phi,theta,psi", *(["--rrd", str(rrd)] * rerun)],
         stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
         line = process.stderr.readline()
@@ -286,8 +287,10 @@ def test_sitl_command_serves_udp_records_and_stops_on_ctrl_c(tmp_path):
     result = read_csv(csv)
     assert len(result) == 8  # the start and seven frames
     assert set(result.names) == {"throttle1", "throttle2", "throttle3", "throttle4",
-                                 "X", "Y", "Z"}
+                                 "X", "Y", "Z", "qw", "qx", "qy", "qz", "phi", "theta", "psi"}
     assert Path(f"{csv}.json").exists()
+    if rerun:  # the viewer extra: the recording simulate --rrd writes
+        assert rrd.stat().st_size > 0
 
 
 def test_sitl_command_refuses_a_bad_port():
@@ -306,3 +309,22 @@ def test_parm_file_sets_the_frame_with_the_papers_spins():
             values[words[0]] = float(words[1])
     assert {k: int(values[k]) for k in frames.ARDUPILOT_FRAME} == frames.ARDUPILOT_FRAME
     assert (values["MOT_PWM_MIN"], values["MOT_PWM_MAX"]) == (frames.PWM_MIN, frames.PWM_MAX)
+
+
+def test_the_live_view_shows_the_vehicle_where_the_bridge_has_it(plant):
+    pytest.importorskip("viser")
+    from viewer.sitl_view import LiveView
+
+    view = LiveView(plant.parameters, port=0)
+    try:
+        b = Bridge(plant, port=0, view=view)
+        plant.reset()
+        fly(b, [1700] * 4, 600)  # 0.5 s of climb
+        b.close()
+        view.draw()
+        X, Y, Z = plant.values[:3]
+        # float32 on the way to the scene: 1e-6 relative
+        np.testing.assert_allclose(view.scene.vehicle.position, [X, Y, Z], rtol=1e-6)
+        assert Z > 0.1 and len(view._points) > 10  # it climbed, and the trail grew
+    finally:
+        view.close()

@@ -1,0 +1,182 @@
+"""The real ArduCopter flies `quadfmu sitl` (issue 26): GUIDED, arm, take off to 10 m, hold
+30 s, 20 m north and back, yaw to east, land, disarm; once calm and once in a 2 m/s wind
+from the east, both flown at --speedup 10 at the same time (ArduPilot instances 0 and 1),
+then a few seconds at --speedup 1. Every property below is read from those three runs.
+
+Needs ARDUPILOT_SITL (the arducopter binary or its folder; .ci/run sets it to
+../shared/ardupilot when that exists) and pymavlink (the dev extra); skips otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+import sitl_flight
+from sitl_flight import HOLD_SECONDS, NORTH, TAKEOFF_ALT, YAW_DEG
+
+BINARY = sitl_flight.arducopter()
+pytestmark = pytest.mark.skipif(BINARY is None, reason=sitl_flight.SKIP_REASON)
+
+RECORDED = ("--outputs", "X,Y,Z,qw,qx,qy,qz")
+WIND = ("--wind", "0", "-2", "0")  # NED, m/s: the air moves west, the wind is from the east
+SLOW_SECONDS = 4.0  # s of ArduPilot's time at --speedup 1
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    pytest.importorskip("pymavlink")
+    root = tmp_path_factory.mktemp("sitl")
+    with ThreadPoolExecutor(2) as pool:
+        calm = pool.submit(sitl_flight.fly, BINARY, root / "calm", speedup=10, instance=0,
+                           bridge_args=RECORDED)
+        windy = pool.submit(sitl_flight.fly, BINARY, root / "windy", speedup=10, instance=1,
+                            bridge_args=(*RECORDED, *WIND))
+        flown = {"calm": calm.result(), "windy": windy.result()}
+    flown["slow"] = sitl_flight.fly(BINARY, root / "slow", speedup=1, mission=False,
+                                    sim_seconds=SLOW_SECONDS, bridge_args=RECORDED)
+    return flown
+
+
+class Track:
+    """A flight's truth (the bridge's recording, NED) beside ArduPilot's estimate."""
+
+    def __init__(self, flight) -> None:
+        from quadfmu.result import read_csv
+
+        r = read_csv(flight.csv)
+        self.flight = flight
+        self.time = r.time
+        self.ned = np.column_stack([r["X"], -r["Y"], -r["Z"]])  # quadfmu.sitl.frames' C
+        w, x, y, z = (r[n] for n in ("qw", "qx", "qy", "qz"))
+        # ArduPilot's yaw of the NED attitude (frames.quaternion_to_ned: qy, qz change sign)
+        self.yaw = np.degrees(np.arctan2(2 * (w * -z + x * -y), 1 - 2 * (y * y + z * z)))
+        local = np.array(flight.local)
+        self.ekf_time, self.ekf = local[:, 0], local[:, 1:]
+
+    def between(self, start: str, end: str) -> np.ndarray:
+        marks = self.flight.marks
+        inside = (self.time >= marks[start]) & (self.time <= marks[end])
+        return self.ned[inside]
+
+    def at(self, mark: str) -> int:
+        return int(np.searchsorted(self.time, self.flight.marks[mark]))
+
+    def ekf_error(self) -> np.ndarray:
+        """|EKF - truth| at each LOCAL_POSITION_NED from arming to disarming, m. ArduPilot's
+        time_boot_ms is the bridge's timestamp (SITL's clock runs on it from 0)."""
+        marks = self.flight.marks
+        chosen = (self.ekf_time >= marks["armed"]) & (self.ekf_time <= marks["disarmed"])
+        truth = np.column_stack([np.interp(self.ekf_time[chosen], self.time, self.ned[:, k])
+                                 for k in range(3)])
+        return np.linalg.norm(truth - self.ekf[chosen], axis=1)
+
+
+@pytest.fixture(scope="module")
+def calm(flights):
+    return Track(flights["calm"])
+
+
+@pytest.fixture(scope="module")
+def windy(flights):
+    return Track(flights["windy"])
+
+
+HOVER = np.array([0.0, 0.0, -TAKEOFF_ALT])
+
+
+def test_takes_off_to_10_m_and_holds_within_half_a_metre_for_30_s(calm):
+    marks = calm.flight.marks
+    assert marks["hold_end"] - marks["at_altitude"] >= HOLD_SECONDS
+    held = calm.between("at_altitude", "hold_end")
+    error = np.linalg.norm(held - HOVER, axis=1)
+    assert error.max() < 0.5, f"worst {error.max():.3f} m off the hover point"
+
+
+def test_flies_20_m_north_and_back(calm):
+    north = calm.between("hold_end", "north")
+    closest = np.linalg.norm(north - [NORTH, 0.0, -TAKEOFF_ALT], axis=1).min()
+    assert closest < 0.5, f"closest approach to 20 m north: {closest:.3f} m"
+    back = calm.ned[calm.at("back")]
+    assert np.linalg.norm(back - HOVER) < 1.0  # ArduPilot said 0.5 m; + its EKF's 1 m
+
+
+def test_a_yaw_command_turns_the_model_the_way_ardupilot_means(calm):
+    # ArduPilot's 90 degrees clockwise (east) is the model's psi = -90 degrees.
+    yaw = calm.yaw[calm.at("yawed")]
+    assert abs(yaw - YAW_DEG) < 3.0, f"the model's heading is {yaw:.1f} degrees"
+
+
+def test_lands_and_disarms(calm):
+    final = calm.ned[-1]
+    assert final[2] == 0.0  # on the ground (the FMU's contact holds it at Z = 0)
+    assert np.linalg.norm(final[:2]) < 1.0  # where it took off
+
+
+def test_ekf_agrees_with_the_truth_within_a_metre_throughout(calm, windy):
+    for track in (calm, windy):
+        error = track.ekf_error()
+        assert len(error) > 100 * 20  # LOCAL_POSITION_NED at 20 Hz over 100 s or more
+        assert error.max() < 1.0, f"worst EKF error {error.max():.3f} m"
+
+
+def test_holds_within_a_metre_in_a_2_m_s_wind_from_the_east(windy):
+    held = windy.between("at_altitude", "hold_end")
+    error = np.linalg.norm(held - HOVER, axis=1)
+    assert error.max() < 1.0, f"worst {error.max():.3f} m off the hover point in the wind"
+    assert "north" in windy.flight.marks and "disarmed" in windy.flight.marks
+
+
+def _cpu(flight) -> tuple[float, float, float]:
+    """Simulated seconds, and the CPU seconds of the bridge (model included) and of
+    ArduPilot, from the bridge's summary and /proc."""
+    line = flight.bridge_log
+    simulated = float(re.search(r"([\d.]+) s simulated", line).group(1))
+    model = float(re.search(r"model ([\d.]+) s", line).group(1))
+    bridge = float(re.search(r"bridge ([\d.]+) s", line).group(1))
+    return simulated, model + bridge, flight.ardupilot_cpu
+
+
+def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
+    # In lock-step ArduPilot and the bridge take turns: a frame costs the sum of their CPU
+    # times, and that is what a machine with a core to spare runs at. Other processes on a
+    # busy machine stretch the wall clock, not the CPU times, so the ratio is taken of those.
+    for name in ("calm", "windy"):
+        simulated, bridge, ardupilot = _cpu(flights[name])
+        assert ardupilot > 0.0
+        ratio = simulated / (bridge + ardupilot)
+        assert ratio >= 5.0, (f"{name}: {simulated:.1f} s simulated for {bridge:.1f} s of "
+                              f"bridge and {ardupilot:.1f} s of ArduPilot CPU: {ratio:.2f}x")
+
+
+def test_same_frames_in_give_the_same_states_out(flights):
+    """The whole calm flight's frames, replayed into a fresh bridge with no ArduPilot and no
+    pacing, give its replies byte for byte; and at --speedup 1 ArduPilot sent the same
+    frames as at 10 and got the same states for as long as it ran."""
+    from quadfmu.sitl.bridge import Bridge, read_frame_log
+    from quadfmu.sitl.plant import Plant
+
+    flown = read_frame_log(flights["calm"].frame_log)
+    plant = Plant()
+    try:
+        bridge = Bridge(plant, port=0)
+        for k, (packet, reply) in enumerate(flown):
+            assert bridge.handle(packet) == reply, f"frame {k} answered differently"
+        bridge.close()
+    finally:
+        plant.close()
+    slow = read_frame_log(flights["slow"].frame_log)
+    assert len(slow) >= SLOW_SECONDS * 1200  # 1200 frames a simulated second
+    assert slow == flown[:len(slow)]
+
+
+def test_speedup_1_runs_at_real_time(flights):
+    slow = flights["slow"].bridge_log
+    ratio = float(re.search(r"\(([\d.]+)x real time", slow).group(1))
+    # ArduPilot paces itself to the wall clock at --speedup 1: never much faster (a
+    # machine can only make it slower). 1.5: the first frames come in a burst at start-up.
+    assert ratio <= 1.5
+    assert math.isfinite(ratio)
