@@ -46,11 +46,18 @@ def arducopter() -> Path | None:
     return path
 
 
-def defaults(binary: Path) -> list[Path]:
-    """ArduPilot's copter.parm next to the binary, then the f450 file quadfmu ships."""
+# For the tests only: no dataflash log (CPU and disk the checks do not need), and a faster
+# descent below 10 m (LAND_SPEED's 50 cm/s default would take 20 s of the flight).
+TEST_PARAMETERS = "LOG_BACKEND_TYPE 0\nLAND_SPEED 150\n"
+
+
+def defaults(binary: Path, workdir: Path) -> list[Path]:
+    """ArduPilot's copter.parm next to the binary, the f450 file quadfmu ships, the tests'."""
     from quadfmu.sitl.command import parm_path
 
-    return [binary.parent / "copter.parm", parm_path()]
+    mine = workdir / "tests.parm"
+    mine.write_text(TEST_PARAMETERS)
+    return [binary.parent / "copter.parm", parm_path(), mine]
 
 
 @dataclass
@@ -202,7 +209,7 @@ def fly(binary: Path, workdir: Path, *, speedup: float = 10, instance: int = 0,
         _wait_for_line(workdir / "bridge.err", "listening on UDP", bridge, 120)
         ardupilot = subprocess.Popen(
             [str(binary), "--model", "JSON:127.0.0.1", "--speedup", f"{speedup:g}",
-             "--defaults", ",".join(map(str, defaults(binary))), f"-I{instance}",
+             "--defaults", ",".join(map(str, defaults(binary, workdir))), f"-I{instance}",
              "--serial0", "tcp:0", "-w"],
             cwd=workdir, stdout=ardupilot_out, stderr=subprocess.STDOUT)
         link = f"tcp:127.0.0.1:{5760 + 10 * instance}"

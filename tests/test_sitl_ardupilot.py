@@ -65,11 +65,19 @@ class Track:
     def at(self, mark: str) -> int:
         return int(np.searchsorted(self.time, self.flight.marks[mark]))
 
+    def touchdown(self) -> float:
+        """When the vehicle is back on the ground (Z = 0) after the flight, s."""
+        after = self.time > self.flight.marks["yawed"]
+        return float(self.time[after][np.argmax(self.ned[after, 2] >= 0.0)])
+
     def ekf_error(self) -> np.ndarray:
-        """|EKF - truth| at each LOCAL_POSITION_NED from arming to disarming, m. ArduPilot's
-        time_boot_ms is the bridge's timestamp (SITL's clock runs on it from 0)."""
-        marks = self.flight.marks
-        chosen = (self.ekf_time >= marks["armed"]) & (self.ekf_time <= marks["disarmed"])
+        """|EKF - truth| at each LOCAL_POSITION_NED from arming to touchdown, m. ArduPilot's
+        time_boot_ms is the bridge's timestamp (SITL's clock runs on it from 0). Touchdown
+        ends it: the FMU's ground stops the vehicle within one sub-step, a deceleration no
+        accelerometer reading carries, and the EKF then runs on below the ground for a
+        while (docs/sitl.md)."""
+        chosen = (self.ekf_time >= self.flight.marks["armed"]) & \
+            (self.ekf_time <= self.touchdown())
         truth = np.column_stack([np.interp(self.ekf_time[chosen], self.time, self.ned[:, k])
                                  for k in range(3)])
         return np.linalg.norm(truth - self.ekf[chosen], axis=1)
@@ -119,7 +127,7 @@ def test_lands_and_disarms(calm):
 def test_ekf_agrees_with_the_truth_within_a_metre_throughout(calm, windy):
     for track in (calm, windy):
         error = track.ekf_error()
-        assert len(error) > 100 * 20  # LOCAL_POSITION_NED at 20 Hz over 100 s or more
+        assert len(error) > 50 * 20  # LOCAL_POSITION_NED at 20 Hz over 50 s or more
         assert error.max() < 1.0, f"worst EKF error {error.max():.3f} m"
 
 

@@ -36,6 +36,8 @@ DEFAULT_PORT = 9002
 POLL = 0.1
 # A frame-log record: the lengths of the packet and of the reply, then both.
 _LOG_RECORD = struct.Struct("<HH")
+# The model's CPU time is measured on one frame in this many (see Counters).
+SAMPLE_EVERY = 64
 # Rows of the recording allocated at a time: 1.7 s of flight at 1200 frames a second.
 RECORD_BLOCK = 2048
 
@@ -50,9 +52,13 @@ class Counters:
     # CPU seconds of the FMU's steps and of the bridge's own work (parsing, converting,
     # formatting, recording, sending), by time.thread_time: on a busy machine the wall
     # clock would also count the other processes (ArduPilot among them: a send wakes it).
+    # Reading a clock costs microseconds on some machines (25 us for thread_time on a
+    # virtual one here), so the loop's total is read once and the model's is sampled
+    # every SAMPLE_EVERY frames and scaled up.
     seconds: dict = field(default_factory=lambda: {"model": 0.0, "bridge": 0.0})
+    model_samples: int = 0
     first_packet: float | None = None  # perf_counter() of the first packet
-    last_packet: float | None = None  # and of the last
+    last_packet: float | None = None  # and of the last (to within SAMPLE_EVERY frames)
 
     @property
     def wall(self) -> float:
@@ -115,9 +121,13 @@ class Bridge:
             self._record()
         self._last_count = packet.frame_count
         commands = frames.rotor_commands(packet.pwm, self.plant.max_rpm)
-        started = time.thread_time()
-        self.plant.step(commands, 1.0 / packet.frame_rate)
-        c.seconds["model"] += time.thread_time() - started
+        if c.frames % SAMPLE_EVERY == 0:
+            started = time.thread_time()
+            self.plant.step(commands, 1.0 / packet.frame_rate)
+            c.seconds["model"] += time.thread_time() - started
+            c.model_samples += 1
+        else:
+            self.plant.step(commands, 1.0 / packet.frame_rate)
         c.frames += 1
         self._record()
         self._last_reply = self.reply()
@@ -160,26 +170,31 @@ class Bridge:
     def serve(self) -> None:
         """Answers packets until stop() (or KeyboardInterrupt, which ends it cleanly)."""
         sock, counters = self.socket, self.counters
-        cpu = 0.0
+        cpu_start = time.thread_time()
+        count = 0
         try:
             while not self._stop.is_set():
                 try:
                     data, source = sock.recvfrom(4096)
                 except TimeoutError:
                     continue
-                counters.last_packet = time.perf_counter()
-                if counters.first_packet is None:
-                    counters.first_packet = counters.last_packet
-                started = time.thread_time()
+                if count % SAMPLE_EVERY == 0:
+                    counters.last_packet = time.perf_counter()
+                    if counters.first_packet is None:
+                        counters.first_packet = counters.last_packet
+                count += 1
                 reply = self.handle(data)
                 if reply is not None:
                     sock.sendto(reply, source)
-                cpu += time.thread_time() - started
         except KeyboardInterrupt:
             pass
         finally:
-            # The model's share was counted inside: keep them apart.
-            counters.seconds["bridge"] = max(cpu - counters.seconds["model"], 0.0)
+            c = counters
+            if c.model_samples:
+                c.seconds["model"] *= c.frames / c.model_samples
+            # The loop's CPU time, the model's share apart (and the idle polls, a few us
+            # each tenth of a second, counted in).
+            c.seconds["bridge"] = max(time.thread_time() - cpu_start - c.seconds["model"], 0.0)
             self.close()
 
     def stop(self) -> None:
