@@ -88,7 +88,6 @@ class Bridge:
         # Python object per frame for the garbage collector to walk.
         self._blocks: list[np.ndarray] = []
         self._rows = 0
-        self._log = open(frame_log, "wb") if frame_log is not None else None  # noqa: SIM115
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.socket.bind((host, port))
@@ -98,6 +97,7 @@ class Bridge:
                 from None
         self.socket.settimeout(POLL)
         self.address = self.socket.getsockname()
+        self._log = open(frame_log, "wb") if frame_log is not None else None  # noqa: SIM115
         self._record()
 
     # ---- one packet ------------------------------------------------------------------

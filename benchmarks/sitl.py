@@ -1,0 +1,72 @@
+"""`quadfmu sitl` against ArduCopter: the speed reached and where the time goes.
+
+    ARDUPILOT_SITL=../shared/ardupilot python benchmarks/sitl.py              # --speedup 10
+    ARDUPILOT_SITL=../shared/ardupilot python benchmarks/sitl.py --speedup 20
+    python benchmarks/sitl.py --replay FRAMES.bin    # the bridge alone on a recorded flight
+
+The first flies the mission of tests/test_sitl_ardupilot.py once and prints the simulated
+time, the wall clock, and the CPU time of ArduPilot, of the bridge and of the FMU's steps
+inside it (lock-step: a frame costs their sum). The second replays a frame log (written by
+`quadfmu sitl --frame-log`) into a bridge with no ArduPilot and no socket, and times the
+bridge's own work per frame and the FMU's step beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+import sitl_flight  # noqa: E402
+
+
+def fly(speedup: float) -> None:
+    binary = sitl_flight.arducopter()
+    if binary is None:
+        sys.exit(sitl_flight.SKIP_REASON)
+    with tempfile.TemporaryDirectory() as scratch:
+        flight = sitl_flight.fly(binary, Path(scratch) / "flight", speedup=speedup,
+                                 bridge_args=("--outputs", "X,Y,Z"))
+    print(flight.bridge_log.strip().splitlines()[1])
+    print(f"ArduPilot CPU {flight.ardupilot_cpu:.2f} s; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+
+
+def replay(path: Path) -> None:
+    from quadfmu.sitl.bridge import Bridge, read_frame_log
+    from quadfmu.sitl.plant import Plant
+
+    pairs = read_frame_log(path)
+    plant = Plant()
+    bridge = Bridge(plant, port=0, record=("X", "Y", "Z"))
+    started = time.thread_time()
+    for packet, _ in pairs:
+        bridge.handle(packet)
+    cpu = time.thread_time() - started
+    c = bridge.counters
+    model = c.seconds["model"] * c.frames / max(c.model_samples, 1)
+    print(f"{c.frames} frames: {cpu / c.frames * 1e6:.1f} us of CPU a frame, of which the "
+          f"FMU's step {model / c.frames * 1e6:.1f} us; load average {os.getloadavg()[0]:.1f}")
+    bridge.close()
+    plant.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speedup", type=float, default=10.0)
+    parser.add_argument("--replay", type=Path, metavar="FRAMES")
+    args = parser.parse_args()
+    if args.replay is not None:
+        replay(args.replay)
+    else:
+        fly(args.speedup)
+
+
+if __name__ == "__main__":
+    main()
