@@ -29,6 +29,7 @@ TAKEOFF_ALT = 10.0  # m
 HOLD_SECONDS = 30.0  # s of simulated time
 NORTH = 20.0  # m
 YAW_DEG = 90.0  # ArduPilot's yaw, clockwise from north: east
+YAW_SETTLE = 2.0  # s of ArduPilot's time after its estimate reached YAW_DEG
 # MAVLink's copter modes.
 GUIDED, LAND = 4, 9
 
@@ -169,6 +170,8 @@ class Mission:
         self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0)
         self.wait(lambda: abs(math.degrees(self.yaw) - YAW_DEG) < 2.0, 30, "yaw to east",
                   every=lambda: self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0))
+        settled = self.t + YAW_SETTLE
+        self.wait(lambda: self.t >= settled, YAW_SETTLE + 5, "settle")
         self.mark("yawed")
         self.wait(lambda: self.mode == LAND, 30, "enter LAND",
                   every=lambda: self.link.mav.set_mode_send(
