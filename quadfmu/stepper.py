@@ -97,8 +97,9 @@ class Stepper:
         with throttle=) from t_k to t_(k+1), steps, and returns the outputs at t_(k+1)."""
         rpm = tuple(rpm)
         if len(rpm) != 4:
-            raise OptionError(f"do_step takes four inputs {', '.join(self.input_names)}, "
-                              f"got {len(rpm)}")
+            what = "rotor speeds n1..n4" if self.input_names == inputs.INPUT_NAMES else \
+                "throttles throttle1..throttle4"
+            raise OptionError(f"do_step takes four {what}, got {len(rpm)}")
         if self.input_names == inputs.INPUT_NAMES:
             rpm = tuple(inputs.check_rpm(n, value, f"at t = {self.time:g} s")
                         for n, value in zip(inputs.INPUT_NAMES, rpm, strict=True))

@@ -40,3 +40,16 @@ def test_stepper_resets_to_its_start_and_checks_its_rotor_speeds(fmu_path):
             s.do_step((3760, 3760))
     with pytest.raises(quadfmu.OptionError, match="^step must be a positive"):
         Stepper(step=0.0, fmu=fmu_path)
+
+
+def test_stepper_drives_throttles_of_the_motors_and_checks_them(fmu_path):
+    with Stepper(step=0.01, throttle=(0.4,) * 4, parameter_set="f450", fmu=fmu_path) as s:
+        assert s.input_names == ("throttle1", "throttle2", "throttle3", "throttle4")
+        assert s.parameters["input_mode"] == 2
+        n_before = s.outputs()["n1_actual"]
+        s.do_step((0.6, 0.6, 0.6, 0.6))
+        assert s.outputs()["n1_actual"] > n_before  # the motor sped up
+        with pytest.raises(quadfmu.OptionError, match="throttle3 = 2.0 must be a throttle"):
+            s.do_step((0.5, 0.5, 2.0, 0.5))
+        with pytest.raises(quadfmu.OptionError, match="four throttles"):
+            s.do_step((0.5,))
