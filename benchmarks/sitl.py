@@ -3,6 +3,7 @@
     ARDUPILOT_SITL=../shared/ardupilot python benchmarks/sitl.py              # --speedup 10
     ARDUPILOT_SITL=../shared/ardupilot python benchmarks/sitl.py --speedup 20
     python benchmarks/sitl.py --replay FRAMES.bin    # the bridge alone on a recorded flight
+    python benchmarks/sitl.py --stepping             # Plant.step against Stepper.do_step
 
 The first flies the mission of tests/test_sitl_ardupilot.py once and prints the simulated
 time, the wall clock, and the CPU time of ArduPilot, of the bridge and of the FMU's steps
@@ -57,12 +58,36 @@ def replay(path: Path) -> None:
     plant.close()
 
 
+def stepping(steps: int = 3000) -> None:
+    """The f450 at 1200 Hz, throttles held: the bridge's raw calls against Stepper's."""
+    from quadfmu.sitl.plant import Plant
+
+    plant = Plant(parameters={"ground": 0})
+    h = 1.0 / 1200
+    started = time.perf_counter()
+    for _ in range(steps):
+        plant.step((0.36, 0.36, 0.36, 0.36), h)
+    raw = (time.perf_counter() - started) / steps
+    plant.reset()  # the Stepper's own clock back at 0 with the FMU's
+    stepper = plant.stepper
+    started = time.perf_counter()
+    for _ in range(steps):
+        stepper.do_step((0.36, 0.36, 0.36, 0.36))
+    checked = (time.perf_counter() - started) / steps
+    print(f"a 1/1200 s step: Plant.step {raw * 1e6:.1f} us, Stepper.do_step {checked * 1e6:.1f}"
+          f" us ({checked / raw:.1f}x); load average {os.getloadavg()[0]:.1f}")
+    plant.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--replay", type=Path, metavar="FRAMES")
+    parser.add_argument("--stepping", action="store_true")
     args = parser.parse_args()
-    if args.replay is not None:
+    if args.stepping:
+        stepping()
+    elif args.replay is not None:
         replay(args.replay)
     else:
         fly(args.speedup)

@@ -3,8 +3,8 @@
 A quadfmu.stepper.Stepper checks the options, loads and initialises the FMU and resets it;
 each frame then goes through the raw fmi2SetReal, fmi2DoStep and fmi2GetReal the loaded
 binary exports (quadfmu.simulation._raw_functions, the calls simulate's own loop makes), with
-no argument conversion: about 8 us a step where Stepper.do_step's checked fmpy calls take
-80 (docs/sitl.md, "Where the time goes"). The results are the FMU's, bit for bit.
+no argument conversion: 7 times faster than Stepper.do_step's checked fmpy calls
+(docs/sitl.md, "Speed: where the time goes"). The results are the FMU's, bit for bit.
 
 Time is t_base + k*h: h is 1 / frame_rate of the servo packets, and a new frame rate starts
 a new base at the time reached.
