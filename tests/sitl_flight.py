@@ -28,7 +28,8 @@ SKIP_REASON = (f"set {ENV} to ArduCopter's SITL binary or its folder (.ci/run se
 TAKEOFF_ALT = 10.0  # m
 HOLD_SECONDS = 30.0  # s of simulated time
 NORTH = 20.0  # m
-YAW_DEG = 90.0  # ArduPilot's yaw, clockwise from north: east
+YAW_DEG = 0.0  # ArduPilot's yaw, clockwise from north: north, a quarter turn to the left
+# of the start (the model's psi = 0 faces east, ArduPilot's 90 degrees)
 YAW_SETTLE = 2.0  # s of ArduPilot's time after its estimate reached YAW_DEG
 # MAVLink's copter modes.
 GUIDED, LAND = 4, 9
@@ -166,9 +167,10 @@ class Mission:
         self.wait(lambda: self.near(0, 0, -TAKEOFF_ALT, 0.5), 60, "come back",
                   every=lambda: self.go_to(0, 0, -TAKEOFF_ALT))
         self.mark("back")
-        # Yaw to face east (90 degrees clockwise), absolute: the spins tested in the loop.
+        # Yaw to face north (a quarter turn counter-clockwise from east), absolute: the spins
+        # tested in the loop.
         self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0)
-        self.wait(lambda: abs(math.degrees(self.yaw) - YAW_DEG) < 2.0, 30, "yaw to east",
+        self.wait(lambda: abs(math.degrees(self.yaw) - YAW_DEG) < 2.0, 30, "yaw to north",
                   every=lambda: self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0))
         settled = self.t + YAW_SETTLE
         self.wait(lambda: self.t >= settled, YAW_SETTLE + 5, "settle")

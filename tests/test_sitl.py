@@ -140,39 +140,47 @@ def test_a_frame_count_going_back_resets_the_vehicle(bridge):
 
 
 def test_e_to_ned_and_back():
-    # E is north-west-up: north stays, west is -east, up is -down.
-    assert frames.e_to_ned((1.0, 0.0, 0.0)) == (1.0, 0.0, 0.0)
-    assert frames.e_to_ned((0.0, 1.0, 0.0)) == (0.0, -1.0, 0.0)
+    # E is east-north-up: east is NED's second axis, north its first, up is -down.
+    assert frames.e_to_ned((1.0, 0.0, 0.0)) == (0.0, 1.0, 0.0)
+    assert frames.e_to_ned((0.0, 1.0, 0.0)) == (1.0, 0.0, 0.0)
     assert frames.e_to_ned((0.0, 0.0, 1.0)) == (0.0, 0.0, -1.0)
-    assert frames.ned_to_e((0.0, 2.0, 0.0)) == (0.0, -2.0, 0.0)  # east is -west
+    assert frames.ned_to_e((0.0, -2.0, 0.0)) == (-2.0, 0.0, 0.0)  # west is -X_E
+    # B is forward-left-up: left is -right, up is -down.
+    assert frames.b_to_frd((1.0, 2.0, 3.0)) == (1.0, -2.0, -3.0)
     rng = np.random.default_rng(26)
     for v in rng.normal(size=(20, 3)):
         assert frames.ned_to_e(frames.e_to_ned(v)) == tuple(v)
+        assert frames.frd_to_b(frames.b_to_frd(v)) == tuple(v)
 
 
-def test_attitude_in_ned_is_c_r_c_both_ways():
+def test_attitude_in_ned_is_p_r_c_both_ways():
     from quadfmu.reference import (
         quaternion_from_rotation,
         rotation_from_quaternion,
         rotation_matrix,
     )
 
-    C = np.diag(frames.FLIP)
+    P = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # ENU -> NED
+    C = np.diag([1.0, -1.0, -1.0])  # FLU -> FRD
     rng = np.random.default_rng(7)
     for phi, theta, psi in rng.uniform(-1.2, 1.2, size=(20, 3)):
         R = rotation_matrix(phi, theta, psi)
         q = quaternion_from_rotation(R)
         q_ned = frames.quaternion_to_ned(q)
         # 1e-12: rounding of products of unit-size numbers
-        np.testing.assert_allclose(rotation_from_quaternion(q_ned), C @ R @ C, atol=1e-12)
-        np.testing.assert_allclose(frames.quaternion_from_ned(q_ned), q, atol=1e-15)
+        np.testing.assert_allclose(rotation_from_quaternion(q_ned), P @ R @ C, atol=1e-12)
+        back = np.array(frames.quaternion_from_ned(q_ned))
+        # 1e-15: two products by 1/sqrt(2); the sign of a quaternion is free
+        np.testing.assert_allclose(back * np.sign(back @ q), q, atol=1e-15)
         # R^T by the bridge's own product equals the matrix's transpose
         a = rng.normal(size=3)
         np.testing.assert_allclose(frames.rotate_to_body(q, a), R.T @ a, atol=1e-12)
-    # the model's psi > 0 turns the nose west (counter-clockwise seen from above):
-    # ArduPilot's yaw, clockwise, is then negative
-    q = quaternion_from_rotation(rotation_matrix(0.0, 0.0, 0.5))
-    assert frames.yaw_of_quaternion_ned(frames.quaternion_to_ned(q)) == pytest.approx(-0.5)
+    # Level and psi = 0 the nose faces east, ArduPilot's yaw 90 degrees; the model's psi > 0
+    # turns it to the left (counter-clockwise seen from above), so ArduPilot's yaw falls
+    for psi in (0.0, 0.5, -2.0):
+        q = quaternion_from_rotation(rotation_matrix(0.0, 0.0, psi))
+        yaw = frames.yaw_of_quaternion_ned(frames.quaternion_to_ned(q))
+        assert yaw == pytest.approx(math.remainder(np.pi / 2 - psi, 2 * np.pi))
 
 
 def test_resting_on_the_ground_reads_plus_g_along_z_b():

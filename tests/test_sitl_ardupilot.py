@@ -1,5 +1,5 @@
 """The real ArduCopter flies `quadfmu sitl` (issue 26): GUIDED, arm, take off to 10 m, hold
-30 s, 20 m north and back, yaw to east, land, disarm; once calm and once in a 2 m/s wind
+30 s, 20 m north and back, yaw to north, land, disarm; once calm and once in a 2 m/s wind
 from the east, both flown at --speedup 10 at the same time (ArduPilot instances 0 and 1),
 then a few seconds at --speedup 1. Every property below is read from those three runs.
 
@@ -52,10 +52,13 @@ class Track:
         r = read_csv(flight.csv)
         self.flight = flight
         self.time = r.time
-        self.ned = np.column_stack([r["X"], -r["Y"], -r["Z"]])  # quadfmu.sitl.frames' C
+        # E is east-north-up (docs/conventions.md): north is Y, east X, down -Z
+        self.ned = np.column_stack([r["Y"], r["X"], -r["Z"]])
+        # The model's heading psi (counter-clockwise from east) as ArduPilot's yaw
+        # (clockwise from north), by the paper's quaternion rather than the bridge's map
         w, x, y, z = (r[n] for n in ("qw", "qx", "qy", "qz"))
-        # ArduPilot's yaw of the NED attitude (frames.quaternion_to_ned: qy, qz change sign)
-        self.yaw = np.degrees(np.arctan2(2 * (w * -z + x * -y), 1 - 2 * (y * y + z * z)))
+        psi = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+        self.yaw = (90.0 - psi + 180.0) % 360.0 - 180.0
         local = np.array(flight.local)
         self.ekf_time, self.ekf = local[:, 0], local[:, 1:]
 
@@ -115,7 +118,7 @@ def test_flies_20_m_north_and_back(calm):
 
 
 def test_a_yaw_command_turns_the_model_the_way_ardupilot_means(calm):
-    # ArduPilot's 90 degrees clockwise (east) is the model's psi = -90 degrees.
+    # North, ArduPilot's 0 degrees, is the model's psi = +90 degrees: a turn to the left.
     yaw = calm.yaw[calm.at("yawed")]
     assert abs(yaw - YAW_DEG) < 3.0, f"the model's heading is {yaw:.1f} degrees"
 

@@ -143,8 +143,8 @@ class Bridge:
          n1, n2, n3, n4) = plant.values[:20]
         return protocol.state_line(
             timestamp=plant.time,
-            gyro=frames.e_to_ned((p, q, r)),
-            accel_body=frames.e_to_ned(plant.specific_force_B()),
+            gyro=frames.b_to_frd((p, q, r)),
+            accel_body=frames.b_to_frd(plant.specific_force_B()),
             position=frames.e_to_ned((X, Y, Z)),
             velocity=frames.e_to_ned((Xdot, Ydot, Zdot)),
             quaternion=frames.quaternion_to_ned((qw, qx, qy, qz)),

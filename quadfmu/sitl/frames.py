@@ -1,16 +1,18 @@
 """The model's frames and rotors against ArduPilot's: the one conversion between them.
 
-The model (docs/conventions.md) flies in the E-frame with `Z_E` up and the B-frame with `X_B`
-forward (rotor 1), `Y_B` left (rotor 4) and `Z_B` along the thrust. ArduPilot's JSON backend
-takes NED (north, east, down) and the body frame FRD (forward, right, down). The bridge reads
-the E-frame as north-west-up: `X_E` north, `Y_E` west, `Z_E` up, so that at `psi = 0` the nose
-points north, as ArduPilot's yaw 0 does. Both frame pairs are then one half turn about the
-first axis apart, the same matrix
+The model (docs/conventions.md) flies in the E-frame, east-north-up (`X_E` east, `Y_E` north,
+`Z_E` up), and the B-frame with `X_B` forward (rotor 1), `Y_B` left (rotor 4) and `Z_B` along
+the thrust. ArduPilot's JSON backend takes NED (north, east, down) and the body frame FRD
+(forward, right, down). The earth frames swap their first two axes and turn the third,
+the body frames are half a turn about the first axis apart:
 
-    C = diag(1, -1, -1),   v_NED = C v_E,   v_FRD = C v_B,   and back: v_E = C v_NED,
+    P = [[0, 1, 0], [1, 0, 0], [0, 0, -1]],   v_NED = P v_E,   v_E = P v_NED,
+    C = diag(1, -1, -1),                      v_FRD = C v_B,   v_B = C v_FRD,
 
-and the attitude R_NED_FRD = C R C, the quaternion (qw, qx, -qy, -qz). Positive yaw in
-ArduPilot (clockwise seen from above) is negative `psi` in the model.
+each its own inverse, and the attitude R_NED_FRD = P R C. As quaternions P is half a turn
+about (1, 1, 0)/sqrt(2) and C half a turn about x, so q_NED = (0, s, s, 0) q (0, 1, 0, 0)
+with s = 1/sqrt(2): s (qw + qz, qx + qy, qx - qy, qw - qz), a map that is its own inverse
+too. ArduPilot's yaw (clockwise from north seen from above) is 90 degrees - psi.
 
 Rotors: ArduPilot's quad (FRAME_CLASS 1) in FRAME_TYPE 6, '+' with reversed spins
 (AP_MotorsMatrix's MOTOR_FRAME_TYPE_PLUSREV), has motor 1 right (CW), 2 left (CW), 3 front
@@ -24,9 +26,6 @@ servo 4, rotor 4 (left) servo 2.
 from __future__ import annotations
 
 import math
-
-# C of the module docstring, as a sign per axis.
-FLIP = (1.0, -1.0, -1.0)
 
 # 0-based servo channel of rotors 1..4 in FRAME_CLASS 1, FRAME_TYPE 6.
 SERVO_OF_ROTOR = (2, 0, 3, 1)
@@ -43,22 +42,38 @@ PWM_MAX = 2000.0
 
 
 def e_to_ned(v_E) -> tuple[float, float, float]:
-    """A vector of the E-frame (north, west, up) in NED; also B -> FRD (the same C)."""
-    return (float(v_E[0]), -float(v_E[1]), -float(v_E[2]))
+    """A vector of the E-frame (east, north, up) in NED: P of the module docstring."""
+    return (float(v_E[1]), float(v_E[0]), -float(v_E[2]))
 
 
 def ned_to_e(v_NED) -> tuple[float, float, float]:
-    """A vector in NED in the E-frame; also FRD -> B. C is its own inverse."""
-    return (float(v_NED[0]), -float(v_NED[1]), -float(v_NED[2]))
+    """A vector in NED in the E-frame. P is its own inverse."""
+    return e_to_ned(v_NED)
+
+
+def b_to_frd(v_B) -> tuple[float, float, float]:
+    """A vector of the B-frame (forward, left, up) in FRD: C of the module docstring."""
+    return (float(v_B[0]), -float(v_B[1]), -float(v_B[2]))
+
+
+def frd_to_b(v_FRD) -> tuple[float, float, float]:
+    """A vector in FRD in the B-frame. C is its own inverse."""
+    return b_to_frd(v_FRD)
+
+
+_HALF_SQRT2 = math.sqrt(0.5)
 
 
 def quaternion_to_ned(q_EB) -> tuple[float, float, float, float]:
-    """The attitude (qw, qx, qy, qz) of B in E as that of FRD in NED: C R C."""
-    return (float(q_EB[0]), float(q_EB[1]), -float(q_EB[2]), -float(q_EB[3]))
+    """The attitude (qw, qx, qy, qz) of B in E as that of FRD in NED: P R C."""
+    w, x, y, z = (float(c) for c in q_EB)
+    s = _HALF_SQRT2
+    return (s * (w + z), s * (x + y), s * (x - y), s * (w - z))
 
 
 def quaternion_from_ned(q_NED) -> tuple[float, float, float, float]:
-    """The attitude of FRD in NED as that of B in E (the same map: C R C)."""
+    """The attitude of FRD in NED as that of B in E (the same map: P R C is its own
+    inverse up to the quaternion's sign)."""
     return quaternion_to_ned(q_NED)
 
 
