@@ -55,6 +55,8 @@ static void ctrl_params_from_variables(const double *v, const int *integer, Ctrl
     p->attitude = ctrl_loop_from_variables(v, QR_pid_att_kp, QR_pid_att_kd, -1, -1, -1);
     p->yaw = ctrl_loop_from_variables(v, QR_pid_yaw_kp, QR_pid_yaw_kd, -1, -1, -1);
     p->max_tilt = v[QR_max_tilt];
+    p->cruise_xy = v[QR_lqr_cruise_xy];
+    p->cruise_z = v[QR_lqr_cruise_z];
 }
 
 /* The LQR gain for p and the yaw psi_ref, designed again only when either changed

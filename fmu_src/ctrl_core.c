@@ -268,14 +268,54 @@ static void limit_yaw(const CtrlParams *p, double U[4], double top)
 
 /* ---- the control laws ------------------------------------------------------------------- */
 
-static void lqr_law(const CtrlGain *gain, const double x[CTRL_NX], const double ref[4],
-                    double U[4])
+/* (x, y) turned by the angle whose cosine and sine are c and s. */
+static void rotate(double *x, double *y, double c, double s)
 {
-    double e[CTRL_NX];
-    int i, k;
+    const double x0 = *x, y0 = *y;
+    *x = c * x0 - s * y0;
+    *y = s * x0 + c * y0;
+}
+
+/* The error x − x_s as the LQR sees it (docs/control.md, "Any setpoint"): the yaw error
+ * wrapped; the horizontal position and velocity errors turned by ψ_s − ψ, from the E-frame
+ * into the frame the gain was designed in at the setpoint's yaw, so that the gain tilts the
+ * vehicle about the axes it has now; and the position error cut back where the velocity it
+ * asks for, v_ref = −K_v⁻¹·K_p·e (K_p, K_v: the gain's position and velocity columns of the
+ * rows that act on them), would exceed the cruise speeds. Near the setpoint it is x − x_s. */
+static void lqr_error(const CtrlParams *p, const CtrlGain *gain, const double x[CTRL_NX],
+                      const double ref[4], double e[CTRL_NX])
+{
+    const double(*K)[CTRL_NX] = gain->K;
+    double c, s, a0, a1, det, v0, v1, speed, vz;
+    int i;
     for (i = 0; i < CTRL_NX; ++i) e[i] = x[i];
     for (i = 0; i < 3; ++i) e[i] = x[i] - ref[i];
     e[CX_PSI] = ctrl_wrap_angle(x[CX_PSI] - ref[3]);
+    qm_sincos(-e[CX_PSI], &s, &c);
+    rotate(&e[CX_X], &e[CX_Y], c, s);
+    rotate(&e[CX_XDOT], &e[CX_YDOT], c, s);
+    /* Horizontal: rows U2, U3; the velocity the position error asks for, and its size. */
+    a0 = K[1][CX_X] * e[CX_X] + K[1][CX_Y] * e[CX_Y];
+    a1 = K[2][CX_X] * e[CX_X] + K[2][CX_Y] * e[CX_Y];
+    det = K[1][CX_XDOT] * K[2][CX_YDOT] - K[1][CX_YDOT] * K[2][CX_XDOT];
+    v0 = -(K[2][CX_YDOT] * a0 - K[1][CX_YDOT] * a1) / det;
+    v1 = -(K[1][CX_XDOT] * a1 - K[2][CX_XDOT] * a0) / det;
+    speed = qm_hypot(v0, v1);
+    if (speed > p->cruise_xy) {
+        e[CX_X] *= p->cruise_xy / speed;
+        e[CX_Y] *= p->cruise_xy / speed;
+    }
+    /* Vertical: row U1. */
+    vz = fabs(K[0][CX_Z] * e[CX_Z] / K[0][CX_ZDOT]);
+    if (vz > p->cruise_z) e[CX_Z] *= p->cruise_z / vz;
+}
+
+static void lqr_law(const CtrlParams *p, const CtrlGain *gain, const double x[CTRL_NX],
+                    const double ref[4], double U[4])
+{
+    double e[CTRL_NX];
+    int i, k;
+    lqr_error(p, gain, x, ref, e);
     for (k = 0; k < CTRL_NU; ++k) {
         double v = 0.0;
         for (i = 0; i < CTRL_NX; ++i) v += gain->K[k][i] * e[i];
@@ -330,7 +370,7 @@ int ctrl_evaluate(const CtrlParams *p, const CtrlGain *gain, const CtrlMemory *m
         *next = *memory;
         next->t_last = t;
         next->has_t_last = 1;
-        lqr_law(gain, x, ref, U);
+        lqr_law(p, gain, x, ref, U);
     } else {
         pid_law(p, memory, t, x, ref, U, next);
     }

@@ -37,6 +37,9 @@ typedef struct {
     /* Cascaded PID. */
     CtrlLoop horizontal, vertical, attitude, yaw;
     double max_tilt; /* rad */
+    /* LQR reference shaping: the horizontal and vertical speeds (m/s) at which the law flies
+     * towards a far setpoint; the position error it sees is cut back to give no more. */
+    double cruise_xy, cruise_z;
 } CtrlParams;
 
 /* What the controller remembers between communication points (its discrete state). */

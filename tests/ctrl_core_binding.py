@@ -30,7 +30,8 @@ class Params(ctypes.Structure):
         ("mode", ctypes.c_int), ("thrust_to_weight", ctypes.c_double),
         ("dev_x", ctypes.c_double * 12), ("dev_u", ctypes.c_double * 4),
         ("horizontal", Loop), ("vertical", Loop), ("attitude", Loop), ("yaw", Loop),
-        ("max_tilt", ctypes.c_double),
+        ("max_tilt", ctypes.c_double), ("cruise_xy", ctypes.c_double),
+        ("cruise_z", ctypes.c_double),
     ]
 
 
@@ -67,7 +68,8 @@ def params(vehicle_set="paper", mode=1, **overrides) -> Params:
     P = vehicle(vehicle_set)
     v = {**fmu_parameter_defaults(), **overrides}
     p = Params(m=P.m, g=P.g, l=P.l, Ixx=P.Ixx, Iyy=P.Iyy, Izz=P.Izz, b=P.b, d=P.d, mode=mode,
-               thrust_to_weight=v["thrust_to_weight"], max_tilt=v["max_tilt"])
+               thrust_to_weight=v["thrust_to_weight"], max_tilt=v["max_tilt"],
+               cruise_xy=v["lqr_cruise_xy"], cruise_z=v["lqr_cruise_z"])
     p.dev_x[:] = [v[f"lqr_dev_{n}"] for n in STATES]
     p.dev_u[:] = [v[f"lqr_dev_U{k}"] for k in range(1, 5)]
     for field, loop in (("horizontal", "xy"), ("vertical", "z")):
