@@ -31,6 +31,11 @@ RPM_NAMES = ("n1", "n2", "n3", "n4")
 QUAD, CONTROLLER = "quadcopter", "controller"
 NS = 1_000_000_000  # libcosim counts time in nanoseconds
 REPRODUCIBLE_DATE = "1980-01-01T00:00:00Z"
+# OMSimulator's vendor annotations (ssc:Annotation type "org.openmodelica"): its command line
+# builds no system without a master on ssd:System, and warns about a DefaultExperiment
+# without its simulation information. Other tools skip annotations of types they do not know.
+OMS_ANNOTATION_TYPE = "org.openmodelica"
+OMS_NAMESPACE = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 
 # What the hover system starts with: the hybrid formulation (its outputs are what the
 # controller reads) and a take-off to 1 m above the start.
@@ -40,9 +45,11 @@ HOVER_PARAMETERS = {QUAD: {"formulation": 2}, CONTROLLER: {"Z_ref": 1.0}}
 def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLike,
                     controller_fmu: str | os.PathLike,
                     parameters: Mapping[str, Mapping[str, float]] | None = None,
-                    stop_time: float = 10.0) -> Path:
+                    stop_time: float = 10.0, step: float = 0.01) -> Path:
     """Writes the SSP (atomically) and returns its path. parameters: per component
-    ("quadcopter", "controller"), start values by variable name; default HOVER_PARAMETERS."""
+    ("quadcopter", "controller"), start values by variable name; default HOVER_PARAMETERS.
+    step: the communication step OMSimulator's fixed-step master takes (SSP 1.0 has no
+    field for it; the other tools take theirs from the command line)."""
     from pyssp_standard import SSP
     from pyssp_standard.common_content_ssc import TypeReal
     from pyssp_standard.parameter_types import ParameterType
@@ -110,9 +117,13 @@ def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLik
                     *[Connection(start_element=CONTROLLER, start_connector=n, end_element=QUAD,
                                  end_connector=n) for n in RPM_NAMES],
                 ]
+                system.annotations.add_annotation(_oms_annotation(
+                    "FixedStepMaster", description="oms-ma", stepSize=repr(float(step))))
                 ssd.system = system
                 experiment = DefaultExperiment()
                 experiment.start_time, experiment.stop_time = 0.0, float(stop_time)
+                experiment.annotations.add_annotation(_oms_annotation(
+                    None, resultFile="QuadHover_res.csv", loggingInterval="0"))
                 ssd.default_experiment = experiment
         _rezip_reproducibly(Path(part))
         os.chmod(part, 0o644)
@@ -121,6 +132,26 @@ def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLik
         Path(part).unlink(missing_ok=True)
         raise
     return path
+
+
+def _oms_annotation(solver: str | None, **attributes: str):
+    """An ssc:Annotation of OMSimulator's: oms:Annotations / oms:SimulationInformation with
+    the attributes, or with an oms:<solver> element holding them (a master on ssd:System)."""
+    from lxml import etree
+    from pyssp_standard.common_content_ssc import Annotation
+
+    def tag(name):
+        return etree.QName(OMS_NAMESPACE, name)
+
+    annotation = Annotation(OMS_ANNOTATION_TYPE)
+    oms = etree.Element(tag("Annotations"), nsmap={"oms": OMS_NAMESPACE})
+    information = etree.SubElement(oms, tag("SimulationInformation"))
+    if solver is None:
+        information.attrib.update(attributes)
+    else:
+        etree.SubElement(information, tag(solver), attrib=attributes)
+    annotation.add_element(oms)
+    return annotation
 
 
 def _rezip_reproducibly(archive: Path) -> None:

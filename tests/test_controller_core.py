@@ -10,7 +10,7 @@ import ctrl_core_binding as cc
 import numpy as np
 import pytest
 
-from quadfmu.control import LQR, CascadedPID, LQRWeights, Setpoint
+from quadfmu.control import LQR, CascadedPID, CruiseSpeeds, LQRWeights, Setpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -78,6 +78,29 @@ def test_lqr_rotor_speeds_match_quadfmu_control(core, spread):
         assert np.allclose(n, expected, rtol=0.0, atol=1e-9), (x, n, expected)
         assert np.allclose(U, py.last_controls, rtol=1e-12, atol=1e-12)
     assert (saturated > 50) == (spread > 0.5)  # the far states do exercise the limits
+
+
+@pytest.mark.parametrize("vehicle_set", ["paper", "crazyflie2"])
+def test_lqr_shapes_a_far_setpoint_as_quadfmu_control_does(core, vehicle_set):
+    """Setpoints 2 to 40 m away in any direction, yaw errors of any size, non-default cruise
+    speeds: the cut-back error and the turn to the measured yaw (ctrl_core.c lqr_error,
+    LQR.error) give the same rotor speeds in C and Python."""
+    rng = np.random.default_rng(29)
+    cruise = CruiseSpeeds(horizontal=1.7, vertical=0.3)
+    p = cc.params(vehicle_set, lqr_cruise_xy=cruise.horizontal, lqr_cruise_z=cruise.vertical)
+    for _ in range(60):
+        ref = (*rng.uniform(-20.0, 20.0, 3), rng.uniform(-3.0, 3.0))
+        gain = cc.design(core, p, ref[3])
+        py = LQR(vehicle_set, setpoint=Setpoint(*ref), cruise=cruise)
+        x = _states(rng, 1, 0.05)[0]
+        x[5] = rng.uniform(-3.0, 3.0)
+        n, U, _, _ = cc.evaluate(core, p, gain, cc.Memory(), 0.0, x, ref)
+        # The same arithmetic, up to the C and Python sin, cos and hypot (an ulp) and the two
+        # Riccati solves (up to 7e-14 of the largest gain, crazyflie2); the mixer's large
+        # 1/(4d) of crazyflie2 amplifies that to 5e-12 of a rotor speed (seen). A wrong turn
+        # or cut moves speeds by percent.
+        assert np.allclose(n, py(0.0, _outputs(x)), rtol=1e-10, atol=1e-9), (x, ref)
+        assert np.allclose(U, py.last_controls, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("vehicle_set", ["paper", "crazyflie2"])
