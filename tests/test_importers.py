@@ -25,7 +25,7 @@ from quadfmu.control import LQR, Setpoint
 H, STOP = 0.01, 3.0
 SETPOINT = {"X_ref": 1.0, "Z_ref": 1.0}
 # The same C cores either way: a master's order gives its trajectory to rounding (3e-15 m
-# seen); the other order is a centimetre away by 0.5 s (1.1 cm seen at 10 ms), so 1e-9 m
+# seen); the other order is up to 1.3 cm away (at 10 ms, on the way to X = Z = 1 m), so 1e-9 m
 # tells the two apart with room on both sides.
 SAME = 1e-9
 APART = 1e-3
