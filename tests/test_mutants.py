@@ -33,6 +33,10 @@ BUILD_INPUTS = ("build_fmu.py", "quadfmu", "docs/conventions.md")
 # mutant stops at its first failure, so the quickest files come first).
 KILL_SUITE = ("tests/test_fmu_state.py", "tests/test_fmu_model_exchange.py",
               "tests/test_fmu_simulation.py")
+# The extension terms' own tests (about 10 s on an idle machine), which the mutants of
+# EXTENSION_MUTANTS run instead: each of those breaks one term beyond the paper, which the
+# paper's tests above do not exercise.
+EXTENSION_SUITE = ("tests/test_extension_terms.py",)
 
 
 
@@ -41,6 +45,7 @@ class Mutant:
     name: str
     file: str  # under fmu_src/
     replacements: tuple[tuple[str, str], ...]  # (original, mutated), each original once
+    suite: tuple[str, ...] = KILL_SUITE  # the FMU tests that must kill it
 
     def apply(self, text: str) -> str:
         for original, mutated in self.replacements:
@@ -83,6 +88,69 @@ MUTANTS = [
         ("return n < 1 ? 1 : n;", "return n < 1 ? 1 : n + 1;"),
     )),
 ]
+
+
+
+def _extension(name: str, original: str, mutated: str) -> Mutant:
+    return Mutant(name, "quad_physics.h", ((original, mutated),), EXTENSION_SUITE)
+
+
+# One break of sign or axis of each extension term of quad_physics.h (issue 23).
+EXTENSION_MUTANTS = [
+    _extension("rotor lag runs away from the command",
+               "(u->n_cmd[i] - x[QUAD_N1 + i]) * inv->tau_rotor",
+               "(x[QUAD_N1 + i] - u->n_cmd[i]) * inv->tau_rotor"),
+    _extension("upper rotor limit clips to the lower",
+               "if (EXTENDED && n > par->n_max) n = par->n_max;",
+               "if (EXTENDED && n > par->n_max) n = par->n_min;"),
+    _extension("X frame's roll torque from the front rotors",
+               "out->U2 = arm * ((w2[0] + w2[3]) - (w2[1] + w2[2]));",
+               "out->U2 = arm * ((w2[0] + w2[1]) - (w2[3] + w2[2]));"),
+    _extension("drag's Y row fed the X air speed",
+               "F[i] = (u->F_E[i] - c * v_rel[i]) * inv->m;",
+               "F[i] = (u->F_E[i] - c * v_rel[i == 1 ? 0 : i]) * inv->m;"),
+    _extension("quadratic drag on the squared speed",
+               "const double c = par->drag_lin + par->drag_quad * speed;",
+               "const double c = par->drag_lin + par->drag_quad * speed * speed;"),
+    _extension("body-frame drag and force through R, not R^T",
+               "dx[QUAD_V1 + i] += R[i] * F[0] + R[3 + i] * F[1] + R[6 + i] * F[2];",
+               "dx[QUAD_V1 + i] += R[3 * i] * F[0] + R[3 * i + 1] * F[1] "
+               "+ R[3 * i + 2] * F[2];"),
+    _extension("wind's sign flipped on Y",
+               "v_E[1] - u->wind_E[1]", "v_E[1] + u->wind_E[1]"),
+    _extension("external force's sign flipped",
+               "F[i] = (u->F_E[i] - c * v_rel[i]) * inv->m;",
+               "F[i] = (-u->F_E[i] - c * v_rel[i]) * inv->m;"),
+    _extension("rotational drag of the pitch row fed the roll rate",
+               "dx[QUAD_Q] += (u->M_B[1] - par->drag_rot * q) * inv->Iyy;",
+               "dx[QUAD_Q] += (u->M_B[1] - par->drag_rot * p) * inv->Iyy;"),
+    _extension("external yaw torque over Ixx",
+               "dx[QUAD_R] += (u->M_B[2] - par->drag_rot * r) * inv->Izz;",
+               "dx[QUAD_R] += (u->M_B[2] - par->drag_rot * r) * inv->Ixx;"),
+    _extension("rotational drag's sign flipped on roll",
+               "dx[QUAD_P] += (u->M_B[0] - par->drag_rot * p) * inv->Ixx;",
+               "dx[QUAD_P] += (u->M_B[0] + par->drag_rot * p) * inv->Ixx;"),
+    _extension("ground effect's sign flipped",
+               "return 1.0 / (1.0 - k * k);", "return 1.0 / (1.0 + k * k);"),
+    _extension("ground effect held from r/4, not r/2",
+               "if (Z < 0.5 * r) Z = 0.5 * r;", "if (Z < 0.25 * r) Z = 0.25 * r;"),
+    _extension("ground effect at the height X, not Z",
+               "phys_ground_effect_of(par->ground_effect_radius, x[QUAD_Z]);",
+               "phys_ground_effect_of(par->ground_effect_radius, x[QUAD_X]);"),
+    _extension("motors' reaction torque on yaw with its sign flipped",
+               "dx[QUAD_R] -= par->Jtp * (w_dot[0]", "dx[QUAD_R] += par->Jtp * (w_dot[0]"),
+    _extension("battery drain's sign flipped",
+               "-e.I / (3.6 * par->capacity)", "e.I / (3.6 * par->capacity)"),
+    _extension("pack's internal drop raises the voltage",
+               "e->V = (e->E + par->R_batt * (s1 / par->R_m - par->i_avionics)) /",
+               "e->V = (e->E - par->R_batt * (s1 / par->R_m - par->i_avionics)) /"),
+    _extension("motor torque without the no-load current",
+               "e->torque[k] = (e->i[k] - par->i_0) / kv;", "e->torque[k] = e->i[k] / kv;"),
+    _extension("motor 2 driven by throttle 3",
+               "e->i[k] = (u->throttle[k] * e->V - emf[k]) / par->R_m;",
+               "e->i[k] = (u->throttle[k == 1 ? 2 : k] * e->V - emf[k]) / par->R_m;"),
+]
+MUTANTS += EXTENSION_MUTANTS
 
 IDS = [m.name for m in MUTANTS]
 
@@ -129,14 +197,14 @@ def _core_test_fails(tree: Path) -> str | None:
         line for line in out.stdout.splitlines() if line.startswith("FAIL"))
 
 
-def _kill_suite_fails(tree: Path) -> str | None:
+def _kill_suite_fails(tree: Path, suite: tuple[str, ...] = KILL_SUITE) -> str | None:
     """The fast FMU tests against the copy's FMU: the first failing test, or None."""
     fmu = tree / "Quadcopter.fmu"
     subprocess.run([sys.executable, str(tree / "build_fmu.py"), "--output", str(fmu),
                     "--no-batch"], check=True, capture_output=True, text=True)
     env = {**os.environ, "QUADFMU_FMU": str(fmu)}
     out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *KILL_SUITE],
+        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *suite],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     if out.returncode == 0:
         return None
@@ -147,11 +215,12 @@ def _kill_suite_fails(tree: Path) -> str | None:
 def test_unmutated_copy_passes_the_kill_suite(build_dir):
     tree = _copy_tree(build_dir / "unmutated", None)
     assert _core_test_fails(tree) is None
-    assert _kill_suite_fails(tree) is None
+    assert _kill_suite_fails(tree, (*KILL_SUITE, *EXTENSION_SUITE)) is None
 
 
 @pytest.mark.parametrize("mutant", MUTANTS, ids=IDS)
 def test_mutant_is_killed(build_dir, mutant):
     tree = _copy_tree(build_dir / mutant.name.replace(" ", "-").replace(",", ""), mutant)
-    killed_by = _core_test_fails(tree) or _kill_suite_fails(tree)
-    assert killed_by, f"mutant {mutant.name!r} survived test_core.c and {', '.join(KILL_SUITE)}"
+    killed_by = _core_test_fails(tree) or _kill_suite_fails(tree, mutant.suite)
+    assert killed_by, (f"mutant {mutant.name!r} survived test_core.c and "
+                       f"{', '.join(mutant.suite)}")
