@@ -129,6 +129,23 @@ def test_ground_effect_scales_the_thrust_along_the_body_axis(fmu_path, Z, held_a
     np.testing.assert_allclose(term, expected, rtol=0, atol=TOL)
 
 
+@pytest.mark.parametrize("formulation", [1, 2])
+def test_x_frame_rolls_and_pitches_about_the_arms_between_the_axes(fmu_path, formulation):
+    """Rotors at 45°, 1 front-left, 2 front-right, 3 back-right, 4 back-left, each arm l/√2
+    along both body axes: U2 = b·l/√2·(ω1² + ω4² − ω2² − ω3²), U3 = b·l/√2·(ω3² + ω4² −
+    ω1² − ω2²) in place of eqs. (18), (19); the thrust and U4 are unchanged."""
+    term = _term(fmu_path, formulation, configuration=2)
+    w2 = (np.array([POSE[f"n{k}"] for k in range(1, 5)]) * RPM) ** 2
+    b, arm = PAPER["b"], PAPER["l"]
+    x_frame = b * arm / math.sqrt(2) * np.array([w2[0] + w2[3] - w2[1] - w2[2],
+                                                 w2[2] + w2[3] - w2[0] - w2[1]])
+    plus = b * arm * np.array([w2[3] - w2[1], w2[2] - w2[0]])
+    torque = (*(x_frame - plus), 0.0)
+    # Differences of squared speeds of 1.5e5 rad2/s2 that cancel to 1e3: rounding of 1e-11
+    # relative to the torques.
+    np.testing.assert_allclose(term, _expected(formulation, torque_B=torque), rtol=0, atol=1e-9)
+
+
 def test_rotor_lag_moves_each_rotor_towards_its_own_command(fmu_path):
     """tau·n' = n_cmd − n for each rotor; the thrust and torques follow n, not n_cmd."""
     tau = 0.05
