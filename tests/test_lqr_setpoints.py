@@ -34,7 +34,8 @@ REACHED = 0.01
 
 def _cases():
     """(start, goal) pairs of (X, Y, Z, psi): each distance along +X, -X, +Y, -Y, +Z, -Z and
-    along all three at once with a yaw change, and the issue's combined change."""
+    along all three at once with a yaw change, the issue's combined change, and a move with
+    a yaw change of 3 rad."""
     cases = []
     for d in (1.0, 2.0, 5.0, 20.0):
         hover = (0.0, 0.0, 1.0, 0.0)
@@ -45,6 +46,9 @@ def _cases():
         cases.append(((0.0, 0.0, 1.0 + d, 0.0), hover))  # -Z
         cases.append((hover, (d, -d, 1.0 + d, 1.0)))
     cases.append(((0.0, 1.0, 5.0, 0.3), (0.0, 0.0, 2.0, 0.0)))
+    # Nearly turning round on the way: without the turn of the errors to the measured yaw the
+    # gain pushes the wrong way until the yaw arrives (131 deg of tilt, lost 900 m away).
+    cases.append(((0.0, 0.0, 1.0, 0.0), (5.0, 0.0, 1.0, 3.0)))
     return cases
 
 
