@@ -33,10 +33,13 @@ BUILD_INPUTS = ("build_fmu.py", "quadfmu", "docs/conventions.md")
 # mutant stops at its first failure, so the quickest files come first).
 KILL_SUITE = ("tests/test_fmu_state.py", "tests/test_fmu_model_exchange.py",
               "tests/test_fmu_simulation.py")
-# The extension terms' own tests (about 10 s on an idle machine), which the mutants of
+# The extension terms' own tests (about 4 s on an idle machine), which the mutants of
 # EXTENSION_MUTANTS run instead: each of those breaks one term beyond the paper, which the
-# paper's tests above do not exercise.
+# paper's tests above and test_core.c do not exercise. Their FMUs are built at -O0 (a third
+# of the compile time): the same source and, with -ffp-contract=off, the same arithmetic,
+# and the tests compare with closed forms to 1e-12, not bit for bit.
 EXTENSION_SUITE = ("tests/test_extension_terms.py",)
+EXTENSION_CFLAGS = "-O0"
 
 
 
@@ -46,6 +49,8 @@ class Mutant:
     file: str  # under fmu_src/
     replacements: tuple[tuple[str, str], ...]  # (original, mutated), each original once
     suite: tuple[str, ...] = KILL_SUITE  # the FMU tests that must kill it
+    cflags: str = ""  # added to the FMU build's flags
+    core_test: bool = True  # whether test_core.c is tried first
 
     def apply(self, text: str) -> str:
         for original, mutated in self.replacements:
@@ -92,7 +97,8 @@ MUTANTS = [
 
 
 def _extension(name: str, original: str, mutated: str) -> Mutant:
-    return Mutant(name, "quad_physics.h", ((original, mutated),), EXTENSION_SUITE)
+    return Mutant(name, "quad_physics.h", ((original, mutated),), EXTENSION_SUITE,
+                  EXTENSION_CFLAGS, core_test=False)
 
 
 # One break of sign or axis of each extension term of quad_physics.h (issue 23).
@@ -197,11 +203,13 @@ def _core_test_fails(tree: Path) -> str | None:
         line for line in out.stdout.splitlines() if line.startswith("FAIL"))
 
 
-def _kill_suite_fails(tree: Path, suite: tuple[str, ...] = KILL_SUITE) -> str | None:
+def _kill_suite_fails(tree: Path, suite: tuple[str, ...] = KILL_SUITE,
+                      cflags: str = "") -> str | None:
     """The fast FMU tests against the copy's FMU: the first failing test, or None."""
-    fmu = tree / "Quadcopter.fmu"
+    fmu = tree / f"Quadcopter{cflags}.fmu"
     subprocess.run([sys.executable, str(tree / "build_fmu.py"), "--output", str(fmu),
-                    "--no-batch"], check=True, capture_output=True, text=True)
+                    "--no-batch", f"--extra-cflags={cflags}"],
+                   check=True, capture_output=True, text=True)
     env = {**os.environ, "QUADFMU_FMU": str(fmu)}
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *suite],
@@ -216,11 +224,13 @@ def test_unmutated_copy_passes_the_kill_suite(build_dir):
     tree = _copy_tree(build_dir / "unmutated", None)
     assert _core_test_fails(tree) is None
     assert _kill_suite_fails(tree, (*KILL_SUITE, *EXTENSION_SUITE)) is None
+    assert _kill_suite_fails(tree, EXTENSION_SUITE, EXTENSION_CFLAGS) is None
 
 
 @pytest.mark.parametrize("mutant", MUTANTS, ids=IDS)
 def test_mutant_is_killed(build_dir, mutant):
     tree = _copy_tree(build_dir / mutant.name.replace(" ", "-").replace(",", ""), mutant)
-    killed_by = _core_test_fails(tree) or _kill_suite_fails(tree, mutant.suite)
+    killed_by = (mutant.core_test and _core_test_fails(tree)) or \
+        _kill_suite_fails(tree, mutant.suite, mutant.cflags)
     assert killed_by, (f"mutant {mutant.name!r} survived test_core.c and "
                        f"{', '.join(mutant.suite)}")
