@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 import build_fmu  # noqa: E402
 from quadfmu.control import LQR  # noqa: E402
+from quadfmu.fmu import fmu_path  # noqa: E402
 
 PERIODS = {1: (0.1, 0.105, 0.108, 0.11, 0.112), 2: (0.12, 0.125, 0.13, 0.135, 0.14)}
 STEPS = (0.01, 0.02, 0.04, 0.05, 0.1, 0.5, 1.0)
@@ -56,7 +57,7 @@ def unbounded_build(folder: Path) -> Path:
 
 
 def main() -> None:
-    fmu = str(build_fmu.CLOSED_LOOP_OUTPUT)
+    fmu = str(fmu_path("QuadClosedLoop"))  # built first in a fresh checkout
     print("communication step | X, Z at 20 s (controller_period 10 ms)")
     for h in STEPS:
         r = fmpy.simulate_fmu(fmu, start_values={"X_ref": 1.0, "Z_ref": 1.0}, stop_time=20.0,
