@@ -86,6 +86,9 @@ static void quad_outputs_to_variables(const QuadOutputs *o, int with_pose, doubl
     v[QR_I_batt] = o->I_batt;
     v[QR_SoC] = o->SoC;
     v[QR_P_batt] = o->P_batt;
+    v[QR_ax_B] = o->ax_B;
+    v[QR_ay_B] = o->ay_B;
+    v[QR_az_B] = o->az_B;
 }
 
 #endif

@@ -196,6 +196,7 @@ typedef struct {
     double V_batt, I_batt;     /* pack terminal voltage [V] and current [A] */
     double SoC;                /* state of charge [1] */
     double P_batt;             /* electrical power the pack delivers, V_batt I_batt [W] */
+    double ax_B, ay_B, az_B;   /* specific force R^T (xi_ddot - g_E), B-frame [m/s^2] */
 } QuadOutputs;
 
 enum { QUAD_NOUT = (int)(sizeof(QuadOutputs) / sizeof(double)) };

@@ -613,6 +613,16 @@ PHYS_INLINE void phys_velocities(QuadFormulation form, const double x[QUAD_NX],
     }
 }
 
+/* The net upward force on a vehicle at the ground [N]: the thrust's vertical part (in ground
+ * effect at Z = 0) and the external force's, against the weight. R is that of x. */
+PHYS_INLINE double phys_ground_lift(const QuadParams *par, QuadFeatures f, const QuadControls *u,
+                                    const double x[QUAD_NX], const double R[9])
+{
+    QuadControls actual;
+    u = phys_acting_controls(par, f, u, x, &actual);
+    return R[8] * u->U1 * phys_ground_effect(par, 0.0) + u->F_E[2] - par->m * par->g;
+}
+
 /* The ground at Z = 0 as a constraint applied after each sub-step: the vehicle cannot go
  * below it, and while the thrust's vertical part and any external force cannot lift it, it
  * rests there (legs and friction take every velocity and rate). Takes off as soon as the
@@ -621,16 +631,13 @@ PHYS_INLINE void phys_ground_contact(const QuadParams *par, QuadFormulation form
                                      QuadFeatures f, const QuadControls *u,
                                      double x[QUAD_NX])
 {
-    double R[9], v_E[3], v_B[3], lift;
-    QuadControls actual;
+    double R[9], v_E[3], v_B[3];
     int i;
     if (x[QUAD_Z] > 0.0) return;
-    u = phys_acting_controls(par, f, u, x, &actual);
     phys_rotation(&x[QUAD_QW], R);
-    lift = R[8] * u->U1 * phys_ground_effect(par, 0.0) + u->F_E[2] - par->m * par->g;
     phys_velocities(form, x, v_E, v_B);
     x[QUAD_Z] = 0.0;
-    if (lift <= 0.0 && v_E[2] <= 0.0) {
+    if (phys_ground_lift(par, f, u, x, R) <= 0.0 && v_E[2] <= 0.0) {
         for (i = 0; i < 3; ++i) v_E[i] = x[QUAD_P + i] = 0.0;
     } else if (v_E[2] < 0.0) {
         v_E[2] = 0.0;
@@ -757,10 +764,51 @@ PHYS_INLINE void phys_state_from_pose(const QuadParams *par, QuadFormulation for
     }
 }
 
+/* The true specific force f_B = R^T (xi_ddot - g_E) [m/s^2], g_E = [0 0 -g]: what an ideal
+ * accelerometer at the centre of gravity reads (hover [0 0 +g], free fall [0 0 0]). xi_ddot
+ * comes from the derivative the state is integrated with: eq. (27)'s rows directly, or in eq.
+ * (24) from xi_ddot = R (v_B_dot + omega_B x v_B). A vehicle that the ground carries (at rest
+ * on it, as phys_ground_contact leaves it) does not accelerate: f_B = R^T [0 0 g]. */
+PHYS_INLINE void phys_specific_force(const QuadParams *par, QuadFormulation form,
+                                     const QuadControls *u, const double x[QUAD_NX],
+                                     double f_B[3])
+{
+    const QuadFeatures f = phys_features(par, u);
+    QuadInverses inv;
+    double dx[QUAD_NX], R[9], a[3];
+    int i;
+    phys_rotation(&x[QUAD_QW], R);
+    if (f.ground && x[QUAD_Z] <= 0.0 && phys_ground_lift(par, f, u, x, R) <= 0.0) {
+        for (i = 0; i < 3; ++i) f_B[i] = par->g * R[6 + i];
+        return;
+    }
+    phys_inverses(par, &inv);
+    phys_rates(par, &inv, form, f, u, x, dx);
+    if (form == QUAD_HYBRID_FRAME) {
+        /* R^T (xi_ddot + [0 0 g]) */
+        a[0] = dx[QUAD_V1];
+        a[1] = dx[QUAD_V2];
+        a[2] = dx[QUAD_V3] + par->g;
+        for (i = 0; i < 3; ++i) f_B[i] = R[i] * a[0] + R[3 + i] * a[1] + R[6 + i] * a[2];
+    } else {
+        /* v_B_dot + omega_B x v_B + R^T [0 0 g] */
+        const double p = x[QUAD_P], q = x[QUAD_Q], r = x[QUAD_R];
+        const double vu = x[QUAD_V1], vv = x[QUAD_V2], vw = x[QUAD_V3];
+        f_B[0] = dx[QUAD_V1] + (q * vw - r * vv) + par->g * R[6];
+        f_B[1] = dx[QUAD_V2] + (r * vu - p * vw) + par->g * R[7];
+        f_B[2] = dx[QUAD_V3] + (p * vv - q * vu) + par->g * R[8];
+    }
+    /* A finite state can still have a thrust over a near-zero mass (1e-306 kg) that
+     * overflows: the force is then reported at the end of the range, and an infinite thrust
+     * times an axis it has no part along (0 * inf) as none, never as inf or NaN. */
+    for (i = 0; i < 3; ++i) f_B[i] = isnan(f_B[i]) ? 0.0 : phys_capped(f_B[i]);
+}
+
 PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
                               const double x[QUAD_NX], const QuadControls *c,
                               QuadOutputs *out)
 {
+    const QuadControls *commanded = c; /* c becomes the controls of the actual rotors */
     const QuadFeatures f = phys_features(par, c);
     const int states = f.lagging || f.motors;
     QuadControls actual;
@@ -817,6 +865,13 @@ PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
     out->I_batt = e.I;
     out->SoC = x[QUAD_SOC];
     out->P_batt = e.V * e.I;
+    {
+        double f_B[3];
+        phys_specific_force(par, form, commanded, x, f_B);
+        out->ax_B = f_B[0];
+        out->ay_B = f_B[1];
+        out->az_B = f_B[2];
+    }
 }
 
 PHYS_INLINE int phys_state_is_finite(const double x[QUAD_NX])

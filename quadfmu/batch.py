@@ -44,7 +44,8 @@ INITIAL_NAMES = fmu_module.pose_names()
 OUTPUT_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
                 "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
                 "n1_actual", "n2_actual", "n3_actual", "n4_actual",
-                "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt")
+                "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt",
+                "ax_B", "ay_B", "az_B")
 
 _double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _int_p = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")

@@ -444,6 +444,26 @@ DERIVATIVES = {
 }
 
 
+def specific_force(formulation: str, x, inputs: Inputs, params) -> np.ndarray:
+    """Specific force f^B = R^T·(ξ̈ − g^E), m/s2, g^E = (0, 0, −g) (eq. 13): what an ideal
+    accelerometer at the centre of gravity reads, hover (0, 0, g), free fall 0.
+
+    ξ̈ is taken from the formulation's own derivative: eq. (27) gives it directly; eqs. (3)
+    and (24) give it as d(R·v^B)/dt = R·(v̇^B + ω^B × v^B).
+    """
+    P = _as_parameters(params)
+    _check_choice("formulation", formulation, FORMULATIONS)
+    dx = DERIVATIVES[formulation](x, inputs, P)
+    _, attitude, velocity, omega_B = unpack_state(x)
+    R = attitude if formulation == "rotation" else rotation_matrix(*attitude)
+    velocity_dot = unpack_state(dx).velocity
+    if formulation == "hybrid":
+        xi_ddot = velocity_dot
+    else:
+        xi_ddot = R @ (velocity_dot + _cross(omega_B, velocity))
+    return R.T @ (xi_ddot - np.array([0.0, 0.0, -P.g]))
+
+
 # --------------------------------------------------------------------------
 # Attitude conversions
 # --------------------------------------------------------------------------
