@@ -196,6 +196,7 @@ def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dic
     if "compose" in spec:
         spec = compose_closed_loop(spec, model_toml.parent, paper_set)
     paper = tomllib.loads(paper_set.read_text(encoding="utf-8"))["parameters"]
+    spec["variable"] = expand_counts(spec["variable"])
     names = set()
     for var in spec["variable"]:
         var.setdefault("type", "Real")
@@ -239,6 +240,21 @@ def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dic
     if len(set(states)) != len(states):
         raise BuildError(f"{model_toml}: a state has two derivatives")
     return spec
+
+
+def expand_counts(rows: list[dict]) -> list[dict]:
+    """A row with ``count = n`` stands for n rows name[0]..name[n-1] with value references
+    vr..vr+n-1, in that order (an array of the memory, say)."""
+    out = []
+    for row in rows:
+        count = row.get("count")
+        if count is None:
+            out.append(row)
+            continue
+        base = {key: value for key, value in row.items() if key != "count"}
+        out += [{**base, "name": f"{row['name']}[{k}]", "vr": row["vr"] + k}
+                for k in range(count)]
+    return out
 
 
 def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
@@ -535,7 +551,8 @@ def render_parameters_header(spec: dict) -> str:
 def _unit_xml(name: str, unit: dict) -> str:
     base = {k: v for k, v in unit.items() if k not in ("display",)}
     attrs = " ".join(f'{k}="{_num(v)}"' for k, v in base.items())
-    inner = [f"      <BaseUnit {attrs}/>"]
+    # A unit with no base-unit exponents (a noise density's sqrt(s)) is given by name only.
+    inner = [f"      <BaseUnit {attrs}/>"] if attrs else []
     for disp_name, factor in unit.get("display", []):
         inner.append(f'      <DisplayUnit name="{disp_name}" factor="{_num(float(factor))}"/>')
     return f'    <Unit name="{name}">\n' + "\n".join(inner) + "\n    </Unit>"
@@ -786,7 +803,9 @@ def render_model_description_fmi3(spec: dict, token: str) -> str:
     units = E(root, "UnitDefinitions")
     for name, unit in spec["units"].items():
         element = E(units, "Unit", {"name": name})
-        E(element, "BaseUnit", {k: _num(x) for k, x in unit.items() if k != "display"})
+        base = {k: _num(x) for k, x in unit.items() if k != "display"}
+        if base:
+            E(element, "BaseUnit", base)
         for display, factor in unit.get("display", []):
             E(element, "DisplayUnit", {"name": display, "factor": _num(float(factor))})
     categories = E(root, "LogCategories")

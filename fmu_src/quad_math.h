@@ -1,5 +1,5 @@
 /*
- * atan2, sin, cos and hypot written out in IEEE double arithmetic (+, -, *, / and sqrt, each
+ * atan2, sin, cos, hypot, log and exp written out in IEEE double arithmetic (+, -, *, / and sqrt, each
  * correctly rounded by IEEE 754, plus fabs and signbit, which only move bits), so that every
  * platform, compiler and C runtime gives the same bits. The C runtimes do not: glibc's and
  * the UCRT's (wine's) differ in the last bit for some 3% of sines and cosines, 18% of atan2
@@ -20,7 +20,8 @@
 #ifndef QUAD_MATH_H
 #define QUAD_MATH_H
 
-#include <math.h> /* fabs, signbit, sqrt, HUGE_VAL: exact on every C runtime */
+#include <math.h> /* fabs, signbit, sqrt, floor, frexp, ldexp, HUGE_VAL: exact on every
+                   * C runtime */
 
 typedef struct {
     double hi, lo;
@@ -437,6 +438,64 @@ static inline double qm_hypot(double x, double y)
     /* sqrt(S) = h + (S - h^2) / (2 h) to ~2^-106; S - h^2 is small and exact enough. */
     h = h + (((sum.hi - hh.hi) - hh.lo) + sum.lo) / (2.0 * h);
     return h * (1.0 / s);
+}
+
+/* ---- log, exp --------------------------------------------------------------------------- */
+
+/* ln 2 = QM_LN2_HI + QM_LN2_LO, QM_LN2_HI on 32 bits so that k * QM_LN2_HI is exact for
+ * |k| < 2^21. */
+#define QM_LN2_HI 0x1.62e42fee00000p-1
+#define QM_LN2_LO 0x1.a39ef35793c76p-33
+#define QM_INV_LN2 0x1.71547652b82fep+0
+
+/* Natural logarithm of x > 0 (log(0) = -inf, log(+inf) = +inf, NaN or x < 0: NaN). Not from
+ * a table as the functions above: x = 2^k m with m in [sqrt(1/2), sqrt(2)), f = m - 1
+ * (exact), s = f / (2 + f), log m = 2 atanh(s) = f - f^2/2 + s (f^2/2 + R(s^2)) with R the
+ * atanh series to s^22 (truncated below 2^-62 of the result). Within an ulp or so, not
+ * always correctly rounded; the same bits on every platform, which is what the sensors'
+ * noise needs. */
+static inline double qm_log(double x)
+{
+    double m, f, s, z, hf2, R, dk;
+    int k = 0, n;
+    if (!(x > 0.0)) return x == 0.0 ? -HUGE_VAL : (x - x) / (x - x);
+    if (x == HUGE_VAL) return x;
+    if (x < 0x1p-1022) {
+        x *= 0x1p54; /* subnormal: exact scaling into the normal range */
+        k = -54;
+    }
+    m = frexp(x, &n); /* exact: m in [1/2, 1) */
+    k += n;
+    if (m < 0x1.6a09e667f3bcdp-1) {
+        m *= 2.0;
+        k -= 1;
+    }
+    f = m - 1.0;
+    s = f / (2.0 + f);
+    z = s * s;
+    R = 2.0 / 23.0;
+    for (n = 10; n >= 1; --n) R = 2.0 / (2.0 * n + 1.0) + z * R;
+    R *= z;
+    hf2 = 0.5 * f * f;
+    dk = (double)k;
+    return dk * QM_LN2_HI - ((hf2 - (s * (hf2 + R) + dk * QM_LN2_LO)) - f);
+}
+
+/* e^x: x = k ln 2 + r, |r| <= ln(2)/2 (Cody and Waite's two-part ln 2), e^r by its Taylor
+ * polynomial to r^14, times 2^k (ldexp, exact). Within an ulp or so; the same bits on every
+ * platform. Overflows to +inf above ~709.78, underflows to 0 below ~-745. */
+static inline double qm_exp(double x)
+{
+    double k, r, p;
+    int n;
+    if (x != x) return x;
+    if (x > 709.8) return HUGE_VAL;
+    if (x < -745.2) return 0.0;
+    k = floor(x * QM_INV_LN2 + 0.5);
+    r = (x - k * QM_LN2_HI) - k * QM_LN2_LO;
+    p = 1.0;
+    for (n = 14; n >= 1; --n) p = 1.0 + p * r / (double)n;
+    return ldexp(p, (int)k);
 }
 
 #endif
