@@ -77,6 +77,7 @@ CONTROLLER_OUTPUT = ROOT / "dist" / "QuadController.fmu"
 HOVER_SSP = ROOT / "dist" / "QuadHover.ssp"
 CLOSED_LOOP_TOML = FMU_SRC / "closedloop.toml"
 CLOSED_LOOP_OUTPUT = ROOT / "dist" / "QuadClosedLoop.fmu"
+SENSORS_TOML = FMU_SRC / "sensors.toml"
 # The FMI 3.0 FMU: the same model identifier, so it lives in a folder of its own.
 DEFAULT_OUTPUT_FMI3 = ROOT / "dist" / "fmi3" / "Quadcopter.fmu"
 FMI_VERSIONS = ("2.0", "3.0")

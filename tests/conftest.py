@@ -70,3 +70,21 @@ def sweep_of_50(tmp_path_factory):
                      trajectories=True, trajectory_every=5)
     run_sweep(spec, out=out, progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def sensors_fmu_path(tmp_path_factory):
+    """QuadSensors.fmu (FMI 2.0) built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("sensors") / "QuadSensors.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML)
+
+
+@pytest.fixture(scope="session")
+def sensors_fmu3_path(tmp_path_factory):
+    """QuadSensors.fmu in FMI 3.0, built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("sensors3") / "QuadSensors.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML, fmi_version="3.0")
