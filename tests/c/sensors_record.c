@@ -17,29 +17,34 @@ static void still(SensTruth *truth)
     truth->gps_enabled = 1;
 }
 
-/* n IMU samples: out[k] = accelerometer x y z, gyroscope x y z of sample k. */
-void record_imu(const SensParams *par, long n, double *out)
+/* n bins of `every` IMU samples each: out[b] = the bin's means of accelerometer x y z,
+ * gyroscope x y z. */
+void record_imu(const SensParams *par, long n, long every, double *out)
 {
     SensDerived d;
     SensTruth truth;
-    static double mem[SENS_NMEM];
-    long k;
+    double mem[SENS_NMEM];
+    long b, k;
     int i;
     still(&truth);
     sens_derive(par, &d);
     sens_start(par, &d, 0.0, mem);
-    for (k = 0; k < n; ++k) {
-        sens_advance(par, &d, &truth, (double)k / par->imu_rate, 1, mem);
-        for (i = 0; i < 6; ++i) out[6 * k + i] = mem[SM_IMU + i];
+    for (b = 0; b < n; ++b) {
+        double sum[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        for (k = 0; k < every; ++k) {
+            sens_advance(par, &d, &truth, (double)(b * every + k) / par->imu_rate, 1, mem);
+            for (i = 0; i < 6; ++i) sum[i] += mem[SM_IMU + i];
+        }
+        for (i = 0; i < 6; ++i) out[6 * b + i] = sum[i] / (double)every;
     }
 }
 
-/* n GNSS fixes as measured (before the delay): out[k] = X Y Z Xdot Ydot Zdot of fix k. */
+/* n GNSS fixes as measured (before the delay): out[k] = X Y Z of fix k. */
 void record_gps(const SensParams *par, long n, double *out)
 {
     SensDerived d;
     SensTruth truth;
-    static double mem[SENS_NMEM];
+    double mem[SENS_NMEM];
     long k;
     int i;
     still(&truth);
@@ -47,6 +52,6 @@ void record_gps(const SensParams *par, long n, double *out)
     sens_start(par, &d, 0.0, mem);
     for (k = 0; k < n; ++k) {
         sens_advance(par, &d, &truth, (double)k / par->gps_rate, 1, mem);
-        for (i = 0; i < 6; ++i) out[6 * k + i] = mem[SM_FIXES + FIX_N * (k % SENS_FIX_DEPTH) + i];
+        for (i = 0; i < 3; ++i) out[3 * k + i] = mem[SM_FIXES + FIX_N * (k % SENS_FIX_DEPTH) + i];
     }
 }
