@@ -1,4 +1,4 @@
-"""QuadController.fmu and QuadClosedLoop.fmu fuzzed (tests/ctrl_fuzz.py) in a subprocess: no
+"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/ctrl_fuzz.py) in a subprocess: no
 sequence of calls crashes or hangs them, legal calls succeed, illegal ones fail, outputs are
 finite. Both as built; the controller also built with AddressSanitizer and UBSan."""
 
@@ -17,7 +17,8 @@ import build_fmu
 
 FUZZ = Path(__file__).with_name("ctrl_fuzz.py")
 TABLES = {"QuadController": build_fmu.CONTROLLER_TOML,
-          "QuadClosedLoop": build_fmu.CLOSED_LOOP_TOML}
+          "QuadClosedLoop": build_fmu.CLOSED_LOOP_TOML,
+          "QuadSensors": build_fmu.SENSORS_TOML}
 
 
 def fuzz(fmu_path, examples, table, env=None):
@@ -38,7 +39,8 @@ def fuzz(fmu_path, examples, table, env=None):
 
 @pytest.mark.parametrize("model", sorted(TABLES))
 def test_no_call_sequence_breaks_the_fmu(request, model):
-    fixture = {"QuadController": "controller_fmu_path", "QuadClosedLoop": "closed_loop_fmu_path"}
+    fixture = {"QuadController": "controller_fmu_path", "QuadClosedLoop": "closed_loop_fmu_path",
+               "QuadSensors": "sensors_fmu_path"}
     fuzz(request.getfixturevalue(fixture[model]), 120, TABLES[model])
 
 
