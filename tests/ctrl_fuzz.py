@@ -1,4 +1,4 @@
-"""Fuzzing QuadController.fmu and QuadClosedLoop.fmu (run in a subprocess by
+"""Fuzzing QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu (run in a subprocess by
 tests/test_controller_robustness.py, so that a crash is a signal, not a dead test session).
 
     python tests/ctrl_fuzz.py FMU EXAMPLES TABLE

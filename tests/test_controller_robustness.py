@@ -1,6 +1,7 @@
-"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/ctrl_fuzz.py) in a subprocess: no
-sequence of calls crashes or hangs them, legal calls succeed, illegal ones fail, outputs are
-finite. Both as built; the controller also built with AddressSanitizer and UBSan."""
+"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/ctrl_fuzz.py) in
+a subprocess: no sequence of calls crashes or hangs them, legal calls succeed, illegal ones
+fail, outputs are finite. All as built; the controller also built with AddressSanitizer and
+UBSan."""
 
 from __future__ import annotations
 

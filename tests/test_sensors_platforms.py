@@ -8,8 +8,14 @@ from __future__ import annotations
 import zipfile
 
 from fmpy import read_model_description
-from harness import (build_host_harness, build_windows_harness, require, require_zig, run,
-                     wine_command)
+from harness import (
+    build_host_harness,
+    build_windows_harness,
+    require,
+    require_zig,
+    run,
+    wine_command,
+)
 
 import build_fmu
 
