@@ -43,7 +43,8 @@ def build_library(out: Path) -> ctypes.CDLL:
                    check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(out))
     vec = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-    for name, n_in in (("atan2", 2), ("sin", 1), ("cos", 1), ("hypot", 2)):
+    for name, n_in in (("atan2", 2), ("sin", 1), ("cos", 1), ("hypot", 2), ("log", 1),
+                       ("exp", 1)):
         fn = getattr(lib, f"quad_math_{name}_n")
         fn.argtypes = [*[vec] * (n_in + 1), ctypes.c_long]
         fn.restype = None
@@ -209,6 +210,37 @@ def test_hypot_is_correctly_rounded_but_in_rare_cases(qm, name):
     x, y = hypot_sets(N)[name]
     worst, wrong = accuracy("hypot", qm("hypot", x, y), x, y)
     assert worst < MAX_ULP and wrong <= N // 10000, (name, worst, wrong)
+
+
+def log_exp_sets(n: int) -> dict[str, tuple[str, np.ndarray]]:
+    rng = np.random.default_rng(20261224)
+    return {
+        # The polar method's s in (0, 1), and any magnitudes, subnormals included.
+        "log of (0, 1)": ("log", rng.uniform(0, 1, n)),
+        "log near 1": ("log", 1 + rng.uniform(-2.0 ** -10, 2.0 ** -10, n)),
+        "log of any magnitudes": ("log", 2.0 ** rng.uniform(-1074, 1023, n)),
+        # The Gauss-Markov coefficients exp(-1/(rate tau)) and the ISA's powers.
+        "exp near 0": ("exp", rng.uniform(-1e-3, 0, n)),
+        "exp of its range": ("exp", rng.uniform(-708, 709, n)),
+    }
+
+
+@pytest.mark.parametrize("name", list(log_exp_sets(1)))
+def test_log_and_exp_are_within_about_an_ulp(qm, name):
+    """qm_log and qm_exp are not the table-driven double-double kind: faithful, not correctly
+    rounded. Measured (N = 6000 per set): at most 1.04 ulp (exp near its overflow)."""
+    function, x = log_exp_sets(N)[name]
+    worst, _ = accuracy(function, qm(function, x), x)
+    # 1.5 ulp: the polynomial's roundings on top of the last one; the sensors' noise needs
+    # the same bits everywhere, not the last bit right. A wrong coefficient costs millions.
+    assert worst < 1.5, (name, worst)
+
+
+def test_log_and_exp_of_zeros_infinities_and_nan(qm):
+    log = qm("log", [0.0, -0.0, INF, -1.0, NAN, 1.0])
+    assert list(log[:3]) == [-INF, -INF, INF] and np.isnan(log[3:5]).all() and log[5] == 0.0
+    exp = qm("exp", [0.0, 1000.0, -1000.0, INF, -INF, NAN])
+    assert list(exp[:5]) == [1.0, INF, 0.0, INF, 0.0] and np.isnan(exp[5])
 
 
 # C99 Annex F.9.1.4, and the angles of the axes and diagonals, correctly rounded.

@@ -37,3 +37,15 @@ QM_EXPORT void quad_math_hypot_n(const double *x, const double *y, double *out, 
     long i;
     for (i = 0; i < n; ++i) out[i] = qm_hypot(x[i], y[i]);
 }
+
+QM_EXPORT void quad_math_log_n(const double *x, double *out, long n)
+{
+    long i;
+    for (i = 0; i < n; ++i) out[i] = qm_log(x[i]);
+}
+
+QM_EXPORT void quad_math_exp_n(const double *x, double *out, long n)
+{
+    long i;
+    for (i = 0; i < n; ++i) out[i] = qm_exp(x[i]);
+}
