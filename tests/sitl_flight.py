@@ -31,6 +31,9 @@ NORTH = 20.0  # m
 YAW_DEG = 0.0  # ArduPilot's yaw, clockwise from north: north, a quarter turn to the left
 # of the start (the model's psi = 0 faces east, ArduPilot's 90 degrees)
 YAW_SETTLE = 2.0  # s of ArduPilot's time after its estimate reached YAW_DEG
+# s of ArduPilot's time at a waypoint after its estimate came within 0.5 m of it: the
+# position controller is still braking onto it then
+WAYPOINT_SETTLE = 3.0
 # MAVLink's copter modes.
 GUIDED, LAND = 4, 9
 
@@ -140,6 +143,11 @@ class Mission:
             0, 1, 1, self.mavutil.mavlink.MAV_FRAME_LOCAL_NED, 0b110111111000,
             x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)
 
+    def settle(self, seconds: float) -> None:
+        """Lets `seconds` of ArduPilot's time pass with the last command standing."""
+        until = self.t + seconds
+        self.wait(lambda: self.t >= until, seconds + 5, "settle")
+
     def fly(self) -> Flight:
         m = self.mavutil.mavlink
         self.link.wait_heartbeat(timeout=60)
@@ -162,18 +170,19 @@ class Mission:
         self.go_to(NORTH, 0, -TAKEOFF_ALT)
         self.wait(lambda: self.near(NORTH, 0, -TAKEOFF_ALT, 0.5), 60, "reach 20 m north",
                   every=lambda: self.go_to(NORTH, 0, -TAKEOFF_ALT))
+        self.settle(WAYPOINT_SETTLE)
         self.mark("north")
         self.go_to(0, 0, -TAKEOFF_ALT)
         self.wait(lambda: self.near(0, 0, -TAKEOFF_ALT, 0.5), 60, "come back",
                   every=lambda: self.go_to(0, 0, -TAKEOFF_ALT))
+        self.settle(WAYPOINT_SETTLE)
         self.mark("back")
         # Yaw to face north (a quarter turn counter-clockwise from east), absolute: the spins
         # tested in the loop.
         self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0)
         self.wait(lambda: abs(math.degrees(self.yaw) - YAW_DEG) < 2.0, 30, "yaw to north",
                   every=lambda: self.command(m.MAV_CMD_CONDITION_YAW, YAW_DEG, 0, 1, 0))
-        settled = self.t + YAW_SETTLE
-        self.wait(lambda: self.t >= settled, YAW_SETTLE + 5, "settle")
+        self.settle(YAW_SETTLE)
         self.mark("yawed")
         self.wait(lambda: self.mode == LAND, 30, "enter LAND",
                   every=lambda: self.link.mav.set_mode_send(
