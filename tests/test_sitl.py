@@ -172,9 +172,6 @@ def test_attitude_in_ned_is_p_r_c_both_ways():
         back = np.array(frames.quaternion_from_ned(q_ned))
         # 1e-15: two products by 1/sqrt(2); the sign of a quaternion is free
         np.testing.assert_allclose(back * np.sign(back @ q), q, atol=1e-15)
-        # R^T by the bridge's own product equals the matrix's transpose
-        a = rng.normal(size=3)
-        np.testing.assert_allclose(frames.rotate_to_body(q, a), R.T @ a, atol=1e-12)
     # Level and psi = 0 the nose faces east, ArduPilot's yaw 90 degrees; the model's psi > 0
     # turns it to the left (counter-clockwise seen from above), so ArduPilot's yaw falls
     for psi in (0.0, 0.5, -2.0):

@@ -77,40 +77,6 @@ def quaternion_from_ned(q_NED) -> tuple[float, float, float, float]:
     return quaternion_to_ned(q_NED)
 
 
-def rotate_to_body(q, a_E) -> tuple[float, float, float]:
-    """R^T a_E for the unit quaternion q = (qw, qx, qy, qz) of R (eq. 7, B to E): the
-    transposed rows of quadfmu.reference.rotation_from_quaternion, applied to a_E."""
-    w, x, y, z = q
-    a0, a1, a2 = a_E
-    return (
-        (1 - 2 * (y * y + z * z)) * a0 + 2 * (x * y + w * z) * a1 + 2 * (x * z - w * y) * a2,
-        2 * (x * y - w * z) * a0 + (1 - 2 * (x * x + z * z)) * a1 + 2 * (y * z + w * x) * a2,
-        2 * (x * z + w * y) * a0 + 2 * (y * z - w * x) * a1 + (1 - 2 * (x * x + y * y)) * a2,
-    )
-
-
-def specific_force_B(q, xi_ddot_E, g: float) -> tuple[float, float, float]:
-    """What an accelerometer at the centre of gravity reads, in B: f_B = R^T (xi_ddot -
-    g_E) with g_E = (0, 0, -g). At rest or in hover it is +g along Z_B."""
-    return rotate_to_body(q, (xi_ddot_E[0], xi_ddot_E[1], xi_ddot_E[2] + g))
-
-
-def specific_force_from_derivative(q, formulation: int, der_V, v_B, omega_B,
-                                   g: float) -> tuple[float, float, float]:
-    """f_B from the derivative the FMU integrates, der(state.V1..V3). In the hybrid frame
-    (formulation 2, eq. 27) der_V is xi_ddot itself; in the body frame (formulation 1,
-    eq. 24) it is dv_B/dt, and xi_dot = R v_B gives R^T xi_ddot = dv_B/dt + omega_B x v_B."""
-    if formulation == 2:
-        return specific_force_B(q, der_V, g)
-    u, v, w = v_B
-    p, q_, r = omega_B
-    # R^T g e_z is the third row of R, transposed.
-    gx, gy, gz = rotate_to_body(q, (0.0, 0.0, g))
-    return (der_V[0] + q_ * w - r * v + gx,
-            der_V[1] + r * u - p * w + gy,
-            der_V[2] + p * v - q_ * u + gz)
-
-
 def throttle_of_pwm(pwm: float) -> float:
     """ESC throttle in [0, 1] from one servo PWM (us), linear over [PWM_MIN, PWM_MAX]; a
     channel at 0 (never set) or below the range is 0."""

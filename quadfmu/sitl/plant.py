@@ -20,7 +20,6 @@ import numpy as np
 
 from quadfmu import simulation
 from quadfmu.errors import FMUError, OptionError
-from quadfmu.sitl import frames
 from quadfmu.stepper import Stepper
 
 # What the bridge sets unless told otherwise (--param overrides each), and why:
@@ -34,11 +33,11 @@ SITL_DEFAULTS = {
     "drag_lin": 0.25,
 }
 
-# What the reply is made of, read first every frame: the state and the derivative of the
-# integrated velocity (for the specific force).
+# What the reply is made of, read first every frame: the state and the plant's specific
+# force (its outputs ax_B ay_B az_B, from the derivative the state is integrated with).
 STATE = ("X", "Y", "Z", "Xdot", "Ydot", "Zdot", "u", "v", "w", "p", "q", "r",
          "qw", "qx", "qy", "qz", "n1_actual", "n2_actual", "n3_actual", "n4_actual",
-         "der(state.V1)", "der(state.V2)", "der(state.V3)")
+         "ax_B", "ay_B", "az_B")
 WIND_NAMES = ("wind_x_E", "wind_y_E", "wind_z_E")
 
 
@@ -131,16 +130,9 @@ class Plant:
         return dict(zip(self.read_names, self.values, strict=True))
 
     def specific_force_B(self) -> tuple[float, float, float]:
-        """The accelerometer's reading in B (frames.specific_force_from_derivative). Resting
-        on the ground (the FMU's contact holds it: Z = 0, every velocity 0), the ground
-        carries the weight and xi_ddot = 0, whatever the derivative of free flight says."""
-        (_, _, Z, Xdot, Ydot, Zdot, u, v, w, p, q, r, qw, qx, qy, qz,
-         _, _, _, _, dV1, dV2, dV3) = self.values[:len(STATE)]
-        attitude = (qw, qx, qy, qz)
-        if self.ground and Z <= 0.0 and Xdot == Ydot == Zdot == 0.0:
-            return frames.specific_force_B(attitude, (0.0, 0.0, 0.0), self.g)
-        return frames.specific_force_from_derivative(
-            attitude, self.formulation, (dV1, dV2, dV3), (u, v, w), (p, q, r), self.g)
+        """The accelerometer's reading in B: the plant's ax_B ay_B az_B, which read +g along
+        Z_B resting on the ground (the contact carries the weight)."""
+        return tuple(self.values[len(STATE) - 3:len(STATE)])
 
     def close(self) -> None:
         self.stepper.close()
