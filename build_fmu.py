@@ -411,7 +411,7 @@ def _header_tables(reals: list[dict], ints: list[dict]) -> list[str]:
     for v in ints:
         out.append(
             f'    {{{v["vr"]}u, "{v["name"]}", {_causality(v)}, {_initial(v)}, '
-            f'{int(v["start"])}, {int(v["min"])}, {int(v["max"])}}},'
+            f'{int(v.get("start", 0))}, {int(v["min"])}, {int(v["max"])}}},'
         )
     out += ["};", ""]
     return out
@@ -535,7 +535,8 @@ def render_parameters_header(spec: dict) -> str:
 def _unit_xml(name: str, unit: dict) -> str:
     base = {k: v for k, v in unit.items() if k not in ("display",)}
     attrs = " ".join(f'{k}="{_num(v)}"' for k, v in base.items())
-    inner = [f"      <BaseUnit {attrs}/>"]
+    # A unit with no SI form (a noise density's s^-1/2) has no BaseUnit, as FMI allows.
+    inner = [f"      <BaseUnit {attrs}/>"] if base else []
     for disp_name, factor in unit.get("display", []):
         inner.append(f'      <DisplayUnit name="{disp_name}" factor="{_num(float(factor))}"/>')
     return f'    <Unit name="{name}">\n' + "\n".join(inner) + "\n    </Unit>"

@@ -1,0 +1,496 @@
+/*
+ * The error-state EKF of ekf_core.h. docs/estimation.md derives each block; the comments here
+ * say only what the code does and why it is written that way.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "ekf_core.h"
+#include "quad_physics.h" /* R of eq. (7), Euler angles, quad_math.h's sin/cos/atan2 */
+
+typedef char ekf_state_is_doubles[sizeof(EkfState) % sizeof(double) == 0 ? 1 : -1];
+
+#define N EKF_N
+
+/* ---- small vector helpers ------------------------------------------------------------ */
+
+static void mat_vec(const double R[9], const double a[3], double out[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) out[i] = R[3 * i] * a[0] + R[3 * i + 1] * a[1] + R[3 * i + 2] * a[2];
+}
+
+static void quat_multiply(const double a[4], const double b[4], double out[4])
+{
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3];
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2];
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1];
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0];
+}
+
+/* q <- q * exp(rotation vector theta_B / 2): a rotation by theta_B in the B-frame, then
+ * renormalised (quad_math.h's sin and cos: the same bits on every platform). */
+static void quat_rotate_body(double q[4], const double theta_B[3])
+{
+    const double angle = sqrt(theta_B[0] * theta_B[0] + theta_B[1] * theta_B[1] +
+                              theta_B[2] * theta_B[2]);
+    double dq[4], out[4], s, c, k, norm;
+    int i;
+    if (angle < 1e-12) {
+        dq[0] = 1.0;
+        k = 0.5;
+    } else {
+        qm_sincos(0.5 * angle, &s, &c);
+        dq[0] = c;
+        k = s / angle;
+    }
+    for (i = 0; i < 3; ++i) dq[i + 1] = k * theta_B[i];
+    quat_multiply(q, dq, out);
+    norm = sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3]);
+    for (i = 0; i < 4; ++i) q[i] = out[i] / norm;
+}
+
+static double wrap_pi(double a)
+{
+    return qm_atan2(qm_sin(a), qm_cos(a));
+}
+
+static int all_finite(const double *v, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+static void symmetrise(double P[N * N])
+{
+    int i, j;
+    for (i = 0; i < N; ++i)
+        for (j = i + 1; j < N; ++j) P[i * N + j] = P[j * N + i] = 0.5 * (P[i * N + j] + P[j * N + i]);
+}
+
+/* ---- alignment ---------------------------------------------------------------------- */
+
+/* The yaw at which the B-frame field mag_B, levelled with roll phi and pitch theta, points
+ * along the Earth field's horizontal direction (declination east of north, E-frame ENU). */
+static double heading_from_mag(const EkfParams *par, const double mag_B[3], double phi,
+                               double theta)
+{
+    double sf, cf, st, ct, level_x, level_y, north_x, north_y;
+    qm_sincos(phi, &sf, &cf);
+    qm_sincos(theta, &st, &ct);
+    /* m_L = Ry(theta) Rx(phi) m_B, the field in the yawed frame (R = Rz Ry Rx, eq. 7). */
+    level_x = ct * mag_B[0] + st * sf * mag_B[1] + st * cf * mag_B[2];
+    level_y = cf * mag_B[1] - sf * mag_B[2];
+    qm_sincos(par->mag_declination, &north_x, &north_y); /* (sin D, cos D) in ENU */
+    return wrap_pi(qm_atan2(north_y, north_x) - qm_atan2(level_y, level_x));
+}
+
+static void set_initial_covariance(const EkfParams *par, EkfState *s)
+{
+    const double sig[N] = {par->pos_sigma, par->pos_sigma, par->pos_sigma,
+                           par->vel_sigma, par->vel_sigma, par->vel_sigma,
+                           par->tilt_sigma, par->tilt_sigma, par->yaw_sigma,
+                           par->gyro_bias_sigma, par->gyro_bias_sigma, par->gyro_bias_sigma,
+                           par->accel_bias_sigma, par->accel_bias_sigma, par->accel_bias_sigma,
+                           par->gps_bias_sigma_h, par->gps_bias_sigma_h, par->gps_bias_sigma_v};
+    int i;
+    memset(s->P, 0, sizeof s->P);
+    for (i = 0; i < N; ++i) s->P[i * N + i] = sig[i] * sig[i];
+}
+
+/* Tilt from the mean specific force at rest (f_B = R^T (0, 0, g)), yaw from the mean field. */
+static void align(const EkfParams *par, EkfState *s)
+{
+    QuadEuler eta;
+    double f[3], m[3];
+    int i;
+    for (i = 0; i < 3; ++i) {
+        f[i] = s->align_accel[i] / s->align_n;
+        m[i] = s->align_mag[i] / s->align_n;
+    }
+    eta.phi = qm_atan2(f[1], f[2]);
+    eta.theta = qm_atan2(-f[0], qm_hypot(f[1], f[2]));
+    eta.psi = heading_from_mag(par, m, eta.phi, eta.theta);
+    phys_quat_from_euler(&eta, s->q);
+    s->baro_offset = s->align_baro / s->align_n - par->p0[2];
+    s->health = EKF_NOMINAL;
+    s->t_last_gps = s->t;
+}
+
+/* ---- prediction --------------------------------------------------------------------- */
+
+typedef struct {
+    int row, col;
+    double value;
+} Entry;
+
+/* P <- Phi P Phi^T + Q with Phi = I + E and E sparse: P + E P + (E P)^T + (E P) E^T. */
+static void propagate_covariance(double P[N * N], const Entry *E, int nE, const double Q[N])
+{
+    static const double zero[N * N];
+    double A[N * N], B[N * N];
+    int e, i, j;
+    memcpy(A, zero, sizeof A);
+    for (e = 0; e < nE; ++e)
+        for (j = 0; j < N; ++j) A[E[e].row * N + j] += E[e].value * P[E[e].col * N + j];
+    for (i = 0; i < N; ++i)
+        for (j = 0; j < N; ++j) B[i * N + j] = P[i * N + j] + A[i * N + j] + A[j * N + i];
+    for (e = 0; e < nE; ++e)
+        for (i = 0; i < N; ++i) B[i * N + E[e].row] += A[i * N + E[e].col] * E[e].value;
+    for (i = 0; i < N; ++i) B[i * N + i] += Q[i];
+    memcpy(P, B, sizeof B);
+    symmetrise(P);
+}
+
+static void predict(const EkfParams *par, EkfState *s, const double imu[6], double dt)
+{
+    double R[9], a_B[3], w_B[3], a_E[3], dtheta[3], Q[N];
+    Entry E[40];
+    int nE = 0, i, j, slot;
+    const double decay = dt / par->gps_bias_tau;
+    for (i = 0; i < 3; ++i) {
+        a_B[i] = imu[i] - s->ba[i];
+        w_B[i] = imu[3 + i] - s->bg[i];
+        dtheta[i] = w_B[i] * dt;
+    }
+    phys_rotation(s->q, R);
+    mat_vec(R, a_B, a_E);
+    a_E[2] -= par->g;
+
+    /* The error-state transition, first order in dt (docs/estimation.md, eq. P1). */
+    for (i = 0; i < 3; ++i) {
+        E[nE++] = (Entry){EKF_DP + i, EKF_DV + i, dt};
+        E[nE++] = (Entry){EKF_DTH + i, EKF_DBG + i, -dt};
+        E[nE++] = (Entry){EKF_DBGPS + i, EKF_DBGPS + i, -decay};
+        for (j = 0; j < 3; ++j) {
+            /* dv' = -R [a_B]x dtheta - R db_a: column j of R [a_B]x is R (e_j x a_B). */
+            const double c[3] = {j == 0 ? 0.0 : (j == 1 ? a_B[2] : -a_B[1]),
+                                 j == 1 ? 0.0 : (j == 0 ? -a_B[2] : a_B[0]),
+                                 j == 2 ? 0.0 : (j == 0 ? a_B[1] : -a_B[0])};
+            const double Rc = R[3 * i] * c[0] + R[3 * i + 1] * c[1] + R[3 * i + 2] * c[2];
+            if (Rc != 0.0) E[nE++] = (Entry){EKF_DV + i, EKF_DTH + j, -Rc * dt};
+            E[nE++] = (Entry){EKF_DV + i, EKF_DBA + j, -R[3 * i + j] * dt};
+        }
+    }
+    /* dtheta' = -[w_B]x dtheta */
+    E[nE++] = (Entry){EKF_DTH + 0, EKF_DTH + 1, w_B[2] * dt};
+    E[nE++] = (Entry){EKF_DTH + 0, EKF_DTH + 2, -w_B[1] * dt};
+    E[nE++] = (Entry){EKF_DTH + 1, EKF_DTH + 0, -w_B[2] * dt};
+    E[nE++] = (Entry){EKF_DTH + 1, EKF_DTH + 2, w_B[0] * dt};
+    E[nE++] = (Entry){EKF_DTH + 2, EKF_DTH + 0, w_B[1] * dt};
+    E[nE++] = (Entry){EKF_DTH + 2, EKF_DTH + 1, -w_B[0] * dt};
+
+    /* Discrete process noise: white densities integrated over dt (docs/estimation.md). */
+    for (i = 0; i < 3; ++i) {
+        Q[EKF_DP + i] = 0.0;
+        Q[EKF_DV + i] = par->accel_noise * par->accel_noise * dt;
+        Q[EKF_DTH + i] = par->gyro_noise * par->gyro_noise * dt;
+        Q[EKF_DBG + i] = par->gyro_bias_walk * par->gyro_bias_walk * dt;
+        Q[EKF_DBA + i] = par->accel_bias_walk * par->accel_bias_walk * dt;
+    }
+    Q[EKF_DBGPS + 0] = Q[EKF_DBGPS + 1] = 2.0 * decay * par->gps_bias_sigma_h * par->gps_bias_sigma_h;
+    Q[EKF_DBGPS + 2] = 2.0 * decay * par->gps_bias_sigma_v * par->gps_bias_sigma_v;
+    propagate_covariance(s->P, E, nE, Q);
+
+    /* The nominal state: the mean acceleration over dt, then the attitude. */
+    for (i = 0; i < 3; ++i) {
+        s->p[i] += s->v[i] * dt + 0.5 * a_E[i] * dt * dt;
+        s->v[i] += a_E[i] * dt;
+        s->bgps[i] *= 1.0 - decay;
+    }
+    quat_rotate_body(s->q, dtheta);
+
+    slot = ((int)s->hist_head + 1) % EKF_HISTORY;
+    for (i = 0; i < 3; ++i) {
+        s->hist[slot][i] = s->p[i];
+        s->hist[slot][3 + i] = s->v[i];
+    }
+    s->hist_head = slot;
+    if (s->hist_count < EKF_HISTORY) s->hist_count += 1.0;
+}
+
+/* ---- updates ------------------------------------------------------------------------ */
+
+/* One measurement row: up to three non-zero entries of H. */
+typedef struct {
+    int n, col[3];
+    double h[3];
+    double innovation, variance; /* y = z - h(x), and the noise variance of z */
+} Row;
+
+static double hph(const double P[N * N], const Row *a, const Row *b)
+{
+    double sum = 0.0;
+    int i, j;
+    for (i = 0; i < a->n; ++i)
+        for (j = 0; j < b->n; ++j) sum += a->h[i] * P[a->col[i] * N + b->col[j]] * b->h[j];
+    return sum;
+}
+
+/* y^T S^-1 y for the m rows together (S = H P H^T + R), by Cholesky; -1 if S is not
+ * positive definite. */
+static double normalised_innovation(const double P[N * N], const Row *rows, int m)
+{
+    double L[6][6], z[6], nis = 0.0;
+    int i, j, k;
+    for (i = 0; i < m; ++i) {
+        for (j = 0; j <= i; ++j) {
+            double sum = hph(P, &rows[i], &rows[j]) + (i == j ? rows[i].variance : 0.0);
+            for (k = 0; k < j; ++k) sum -= L[i][k] * L[j][k];
+            if (i == j) {
+                if (!(sum > 0.0)) return -1.0;
+                L[i][i] = sqrt(sum);
+            } else {
+                L[i][j] = sum / L[j][j];
+            }
+        }
+    }
+    for (i = 0; i < m; ++i) {
+        double sum = rows[i].innovation;
+        for (k = 0; k < i; ++k) sum -= L[i][k] * z[k];
+        z[i] = sum / L[i][i];
+        nis += z[i] * z[i];
+    }
+    return nis;
+}
+
+/* The rows as sequential scalar updates (R diagonal: the same as one batch update), then
+ * the error state injected into the nominal one and reset to zero. */
+static void fuse(EkfState *s, const Row *rows, int m)
+{
+    double dx[N] = {0}, PH[N], S, r;
+    int i, j, k, r_i;
+    for (r_i = 0; r_i < m; ++r_i) {
+        const Row *row = &rows[r_i];
+        for (i = 0; i < N; ++i) {
+            PH[i] = 0.0;
+            for (k = 0; k < row->n; ++k) PH[i] += s->P[i * N + row->col[k]] * row->h[k];
+        }
+        S = row->variance;
+        r = row->innovation;
+        for (k = 0; k < row->n; ++k) {
+            S += row->h[k] * PH[row->col[k]];
+            r -= row->h[k] * dx[row->col[k]];
+        }
+        for (i = 0; i < N; ++i) dx[i] += PH[i] / S * r;
+        for (i = 0; i < N; ++i)
+            for (j = 0; j < N; ++j) s->P[i * N + j] -= PH[i] * PH[j] / S;
+    }
+    symmetrise(s->P);
+    for (i = 0; i < N; ++i) s->P[i * N + i] = fmax(s->P[i * N + i], 0.0);
+    for (i = 0; i < 3; ++i) {
+        s->p[i] += dx[EKF_DP + i];
+        s->v[i] += dx[EKF_DV + i];
+        s->bg[i] += dx[EKF_DBG + i];
+        s->ba[i] += dx[EKF_DBA + i];
+        s->bgps[i] += dx[EKF_DBGPS + i];
+    }
+    quat_rotate_body(s->q, &dx[EKF_DTH]);
+}
+
+static Row row1(int col, double innovation, double variance)
+{
+    Row row = {1, {col, 0, 0}, {1.0, 0.0, 0.0}, innovation, variance};
+    return row;
+}
+
+static int differs(const double *a, const double *b, int n)
+{
+    return memcmp(a, b, (size_t)n * sizeof *a) != 0;
+}
+
+/* GNSS position and velocity, fix of gps_latency ago, against the state of then: the
+ * innovation from the stored state, the update applied now (docs/estimation.md, latency). */
+static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
+{
+    double z[6], past[6], nis;
+    Row rows[6];
+    long back = lround(par->gps_latency * par->imu_rate);
+    int i, slot;
+    memcpy(z, in->gps_pos, 3 * sizeof *z);
+    memcpy(z + 3, in->gps_vel, 3 * sizeof *z);
+    if (s->has_last_gps != 0.0 && !differs(z, s->last_gps, 6)) return;
+    memcpy(s->last_gps, z, sizeof z);
+    s->has_last_gps = 1.0;
+    if (!all_finite(z, 6)) {
+        s->invalid_inputs += 1.0;
+        return;
+    }
+    if (back > (long)s->hist_count - 1) back = (long)s->hist_count - 1;
+    if (back < 0) {
+        memcpy(past, s->p, 3 * sizeof *past);
+        memcpy(past + 3, s->v, 3 * sizeof *past);
+    } else {
+        slot = ((int)s->hist_head - (int)back + EKF_HISTORY) % EKF_HISTORY;
+        memcpy(past, s->hist[slot], sizeof past);
+    }
+    for (i = 0; i < 3; ++i) {
+        const double noise = i < 2 ? par->gps_pos_noise_h : par->gps_pos_noise_v;
+        rows[i] = row1(EKF_DP + i, z[i] - past[i] - s->bgps[i], noise * noise);
+        rows[i].n = 2;
+        rows[i].col[1] = EKF_DBGPS + i;
+        rows[i].h[1] = 1.0;
+        rows[3 + i] = row1(EKF_DV + i, z[3 + i] - past[3 + i],
+                           par->gps_vel_noise * par->gps_vel_noise);
+    }
+    for (i = 0; i < 6; ++i) s->innov_gps[i] = rows[i].innovation;
+    nis = normalised_innovation(s->P, rows, 6);
+    s->nis_gps = nis;
+    if (nis < 0.0 || nis > par->gate_gps) {
+        s->gps_rejected += 1.0;
+        return;
+    }
+    fuse(s, rows, 6);
+    s->gps_fused += 1.0;
+    s->t_last_gps = s->t;
+}
+
+static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
+{
+    Row row;
+    double nis;
+    if (s->has_last_baro != 0.0 && s->last_baro == in->baro_alt) return;
+    s->last_baro = in->baro_alt;
+    s->has_last_baro = 1.0;
+    if (!isfinite(in->baro_alt)) {
+        s->invalid_inputs += 1.0;
+        return;
+    }
+    row = row1(EKF_DP + 2, in->baro_alt - s->baro_offset - s->p[2],
+               par->baro_noise * par->baro_noise);
+    s->innov_baro = row.innovation;
+    nis = normalised_innovation(s->P, &row, 1);
+    if (nis < 0.0 || nis > par->gate_baro) {
+        s->baro_rejected += 1.0;
+        return;
+    }
+    fuse(s, &row, 1);
+}
+
+/* The yaw of the levelled field against the estimate's: dpsi = (sin phi dtheta_y +
+ * cos phi dtheta_z) / cos theta for a B-frame rotation error (the yaw row of eq. 8). */
+static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
+{
+    QuadEuler eta;
+    Row row;
+    double nis, sf, cf, ct, st;
+    if (s->has_last_mag != 0.0 && !differs(in->mag, s->last_mag, 3)) return;
+    memcpy(s->last_mag, in->mag, sizeof s->last_mag);
+    s->has_last_mag = 1.0;
+    if (!all_finite(in->mag, 3) || (in->mag[0] == 0.0 && in->mag[1] == 0.0 && in->mag[2] == 0.0)) {
+        s->invalid_inputs += 1.0;
+        return;
+    }
+    phys_euler_from_quat(s->q, &eta);
+    qm_sincos(eta.phi, &sf, &cf);
+    qm_sincos(eta.theta, &st, &ct);
+    if (fabs(ct) < 0.1) return; /* near gimbal lock the heading of the field is undefined */
+    row.n = 2;
+    row.col[0] = EKF_DTH + 1;
+    row.col[1] = EKF_DTH + 2;
+    row.h[0] = sf / ct;
+    row.h[1] = cf / ct;
+    row.innovation = wrap_pi(heading_from_mag(par, in->mag, eta.phi, eta.theta) - eta.psi);
+    row.variance = par->mag_heading_noise * par->mag_heading_noise;
+    s->innov_heading = row.innovation;
+    nis = normalised_innovation(s->P, &row, 1);
+    if (nis < 0.0 || nis > par->gate_mag) {
+        s->mag_rejected += 1.0;
+        return;
+    }
+    fuse(s, &row, 1);
+}
+
+/* ---- the filter --------------------------------------------------------------------- */
+
+void ekf_init(const EkfParams *par, EkfState *s, double t0)
+{
+    memset(s, 0, sizeof *s);
+    s->t = t0;
+    s->q[0] = 1.0;
+    memcpy(s->p, par->p0, sizeof s->p);
+    s->hist_head = EKF_HISTORY - 1;
+    s->health = EKF_ALIGNING;
+    s->t_last_gps = t0;
+    set_initial_covariance(par, s);
+}
+
+void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double t_next)
+{
+    const double dt = t_next - s->t;
+    double imu[6];
+    int i;
+    memcpy(imu, in->accel, 3 * sizeof *imu);
+    memcpy(imu + 3, in->gyro, 3 * sizeof *imu);
+    if (all_finite(imu, 6)) {
+        memcpy(s->last_imu, imu, sizeof imu);
+    } else {
+        s->invalid_inputs += 1.0; /* the last finite sample stands in */
+        memcpy(imu, s->last_imu, sizeof imu);
+    }
+    if (s->health == EKF_ALIGNING) {
+        if (all_finite(in->mag, 3) && isfinite(in->baro_alt) && all_finite(imu, 3)) {
+            for (i = 0; i < 3; ++i) {
+                s->align_accel[i] += imu[i];
+                s->align_mag[i] += in->mag[i];
+            }
+            s->align_baro += in->baro_alt;
+            s->align_n += 1.0;
+        }
+        s->t = t_next;
+        if (s->align_n > 0.0 && s->align_n >= par->align_time * par->imu_rate) align(par, s);
+        return;
+    }
+    if (in->gps_fix > 0.0) update_gps(par, s, in);
+    update_baro(par, s, in);
+    update_mag(par, s, in);
+    predict(par, s, imu, dt);
+    s->t = t_next;
+    s->health = s->t - s->t_last_gps > par->gps_timeout ? EKF_NO_GNSS : EKF_NOMINAL;
+}
+
+int ekf_state_is_valid(const EkfState *s)
+{
+    const double *v = (const double *)s;
+    double norm;
+    size_t i;
+    for (i = 0; i < EKF_MEMORY_N; ++i)
+        if (!isfinite(v[i])) return 0;
+    norm = s->q[0] * s->q[0] + s->q[1] * s->q[1] + s->q[2] * s->q[2] + s->q[3] * s->q[3];
+    if (fabs(norm - 1.0) > 1e-6) return 0;
+    for (i = 0; i < N; ++i)
+        if (s->P[i * N + i] < 0.0) return 0;
+    if (!(s->hist_head >= 0.0 && s->hist_head < EKF_HISTORY && s->hist_head == floor(s->hist_head)))
+        return 0;
+    if (!(s->hist_count >= 0.0 && s->hist_count <= EKF_HISTORY)) return 0;
+    return s->health == EKF_ALIGNING || s->health == EKF_NOMINAL || s->health == EKF_NO_GNSS;
+}
+
+int ekf_params_refusal(const EkfParams *par, char *buf, unsigned long size)
+{
+    const double back = par->gps_latency * par->imu_rate;
+    if (back > EKF_HISTORY - 1) {
+        snprintf(buf, size, "gps_latency = %g s at imu_rate = %g Hz is %g samples: at most %d "
+                 "are kept", par->gps_latency, par->imu_rate, back, EKF_HISTORY - 1);
+        return 1;
+    }
+    return 0;
+}
+
+void ekf_euler(const EkfState *s, double eta[3])
+{
+    QuadEuler e;
+    phys_euler_from_quat(s->q, &e);
+    eta[0] = e.phi;
+    eta[1] = e.theta;
+    eta[2] = e.psi;
+}
+
+void ekf_rates(const EkfState *s, double omega_B[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) omega_B[i] = s->last_imu[3 + i] - s->bg[i];
+}

@@ -1,0 +1,32 @@
+/*
+ * What the shared FMI glue (fmu_glue.h) needs to know of the estimator: its variable table
+ * (est_variables.h, rendered by build_fmu.py from estimator.toml) under the glue's names, the
+ * data derived from the variables' values, and the hooks of est_fmu.c. build_fmu.py puts this
+ * file into the estimator FMU's sources as the fmu_model.h the glue includes.
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <stddef.h>
+
+#include "ekf_core.h"
+#include "est_variables.h"
+
+/* Co-simulation only. The glue's state vector, saved with an FMU state, is the filter's whole
+ * memory: EkfState's doubles (its estimate, covariance, the GNSS latency's history and its
+ * counters), of which the table shows the time (memory.t) as its one discrete state. */
+#define FMU_MODEL_EXCHANGE 0
+
+/* Derived from the variables' values by fmu_model_refresh, never saved in an FMU state. */
+typedef struct {
+    EkfParams par;
+} FmuModelData;
+
+#include "fmu_hooks.h"
+
+/* The state vector is EkfState, not the table's one row (fmu_hooks.h's default); the glue
+ * uses the table's state rows only for Model Exchange, which this FMU does not offer. */
+#undef FMU_NX
+#define FMU_NX ((int)EKF_MEMORY_N)
+
+#endif
