@@ -30,20 +30,25 @@ static void quat_multiply(const double a[4], const double b[4], double out[4])
 }
 
 /* q <- q * exp(rotation vector theta_B / 2): a rotation by theta_B in the B-frame, then
- * renormalised (quad_math.h's sin and cos: the same bits on every platform). */
+ * renormalised. A prediction's rotation is small (|omega| dt), where the Taylor series of
+ * cos(a/2) and sin(a/2)/a to a^8 is exact to rounding (the next term < 3e-20 for a < 0.1) and
+ * costs a tenth of quad_math.h's sin and cos; larger ones (an update's) use those. Either way
+ * + - * / and sqrt only: the same bits on every platform. */
 static void quat_rotate_body(double q[4], const double theta_B[3])
 {
-    const double angle = sqrt(theta_B[0] * theta_B[0] + theta_B[1] * theta_B[1] +
-                              theta_B[2] * theta_B[2]);
-    double dq[4], out[4], s, c, k, norm;
+    const double a2 = theta_B[0] * theta_B[0] + theta_B[1] * theta_B[1] +
+                      theta_B[2] * theta_B[2];
+    double dq[4], out[4], k, norm;
     int i;
-    if (angle < 1e-12) {
-        dq[0] = 1.0;
-        k = 0.5;
+    if (a2 < 1e-2) {
+        const double h2 = 0.25 * a2; /* (a/2)^2 */
+        dq[0] = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)));
+        k = 0.5 * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0))));
     } else {
-        qm_sincos(0.5 * angle, &s, &c);
-        dq[0] = c;
-        k = s / angle;
+        const double angle = sqrt(a2);
+        double sin_half;
+        qm_sincos(0.5 * angle, &sin_half, &dq[0]);
+        k = sin_half / angle;
     }
     for (i = 0; i < 3; ++i) dq[i + 1] = k * theta_B[i];
     quat_multiply(q, dq, out);
@@ -51,9 +56,14 @@ static void quat_rotate_body(double q[4], const double theta_B[3])
     for (i = 0; i < 4; ++i) q[i] = out[i] / norm;
 }
 
+/* An angle into [-pi, pi] by whole turns (exact for the few turns the callers' differences
+ * of atan2 values span). */
 static double wrap_pi(double a)
 {
-    return qm_atan2(qm_sin(a), qm_cos(a));
+    if (!isfinite(a)) return a;
+    while (a > QUAD_PI) a -= 2.0 * QUAD_PI;
+    while (a < -QUAD_PI) a += 2.0 * QUAD_PI;
+    return a;
 }
 
 static int all_finite(const double *v, int n)
@@ -95,10 +105,35 @@ static void set_initial_covariance(const EkfParams *par, EkfState *s)
                            par->tilt_sigma, par->tilt_sigma, par->yaw_sigma,
                            par->gyro_bias_sigma, par->gyro_bias_sigma, par->gyro_bias_sigma,
                            par->accel_bias_sigma, par->accel_bias_sigma, par->accel_bias_sigma,
-                           par->gps_bias_sigma_h, par->gps_bias_sigma_h, par->gps_bias_sigma_v};
+                           par->gps_bias_sigma_h, par->gps_bias_sigma_h, par->gps_bias_sigma_v,
+                           par->baro_bias_sigma};
     int i;
     memset(s->P, 0, sizeof s->P);
     for (i = 0; i < N; ++i) s->P[i * N + i] = sig[i] * sig[i];
+}
+
+/* The tilt the alignment finds is off by the accelerometer bias across the specific force f:
+ * dtheta = [f]x b_a / |f|^2 (docs/estimation.md, alignment), plus tilt_sigma; the covariance
+ * says so, so that the filter knows the two errors are one until the vehicle manoeuvres. */
+static void tilt_covariance(const EkfParams *par, const double f[3], double P[N * N])
+{
+    const double f2 = f[0] * f[0] + f[1] * f[1] + f[2] * f[2];
+    const double s2 = par->accel_bias_sigma * par->accel_bias_sigma;
+    const double M[3][3] = {{0.0, -f[2] / f2, f[1] / f2},
+                            {f[2] / f2, 0.0, -f[0] / f2},
+                            {-f[1] / f2, f[0] / f2, 0.0}};
+    int i, j, k;
+    for (i = 0; i < 3; ++i) {
+        for (j = 0; j < 3; ++j) {
+            double mm = 0.0;
+            for (k = 0; k < 3; ++k) mm += M[i][k] * M[j][k];
+            P[(EKF_DTH + i) * N + EKF_DTH + j] = s2 * mm + (i == j && i < 2 ? par->tilt_sigma *
+                                                            par->tilt_sigma : 0.0);
+            P[(EKF_DTH + i) * N + EKF_DBA + j] = P[(EKF_DBA + j) * N + EKF_DTH + i] =
+                s2 * M[i][j];
+        }
+    }
+    P[(EKF_DTH + 2) * N + EKF_DTH + 2] += par->yaw_sigma * par->yaw_sigma;
 }
 
 /* Tilt from the mean specific force at rest (f_B = R^T (0, 0, g)), yaw from the mean field. */
@@ -111,6 +146,14 @@ static void align(const EkfParams *par, EkfState *s)
         f[i] = s->align_accel[i] / s->align_n;
         m[i] = s->align_mag[i] / s->align_n;
     }
+    /* At rest the mean gyro sample is the gyro bias, known to the noise averaged over the
+     * alignment's samples. */
+    for (i = 0; i < 3; ++i) {
+        s->bg[i] = s->align_gyro[i] / s->align_n;
+        s->P[(EKF_DBG + i) * N + EKF_DBG + i] =
+            par->gyro_noise * par->gyro_noise * par->imu_rate / s->align_n;
+    }
+    tilt_covariance(par, f, s->P);
     eta.phi = qm_atan2(f[1], f[2]);
     eta.theta = qm_atan2(-f[0], qm_hypot(f[1], f[2]));
     eta.psi = heading_from_mag(par, m, eta.phi, eta.theta);
@@ -166,12 +209,12 @@ static void predict(const EkfParams *par, EkfState *s, const double imu[6], doub
         E[nE++] = (Entry){EKF_DTH + i, EKF_DBG + i, -dt};
         E[nE++] = (Entry){EKF_DBGPS + i, EKF_DBGPS + i, -decay};
         for (j = 0; j < 3; ++j) {
-            /* dv' = -R [a_B]x dtheta - R db_a: column j of R [a_B]x is R (e_j x a_B). */
+            /* dv' = -R [a_B]x dtheta - R db_a: column j of -R [a_B]x is R (e_j x a_B). */
             const double c[3] = {j == 0 ? 0.0 : (j == 1 ? a_B[2] : -a_B[1]),
                                  j == 1 ? 0.0 : (j == 0 ? -a_B[2] : a_B[0]),
                                  j == 2 ? 0.0 : (j == 0 ? a_B[1] : -a_B[0])};
             const double Rc = R[3 * i] * c[0] + R[3 * i + 1] * c[1] + R[3 * i + 2] * c[2];
-            if (Rc != 0.0) E[nE++] = (Entry){EKF_DV + i, EKF_DTH + j, -Rc * dt};
+            if (Rc != 0.0) E[nE++] = (Entry){EKF_DV + i, EKF_DTH + j, Rc * dt};
             E[nE++] = (Entry){EKF_DV + i, EKF_DBA + j, -R[3 * i + j] * dt};
         }
     }
@@ -193,6 +236,7 @@ static void predict(const EkfParams *par, EkfState *s, const double imu[6], doub
     }
     Q[EKF_DBGPS + 0] = Q[EKF_DBGPS + 1] = 2.0 * decay * par->gps_bias_sigma_h * par->gps_bias_sigma_h;
     Q[EKF_DBGPS + 2] = 2.0 * decay * par->gps_bias_sigma_v * par->gps_bias_sigma_v;
+    Q[EKF_DBBARO] = par->baro_bias_walk * par->baro_bias_walk * dt;
     propagate_covariance(s->P, E, nE, Q);
 
     /* The nominal state: the mean acceleration over dt, then the attitude. */
@@ -288,6 +332,7 @@ static void fuse(EkfState *s, const Row *rows, int m)
         s->ba[i] += dx[EKF_DBA + i];
         s->bgps[i] += dx[EKF_DBGPS + i];
     }
+    s->bbaro += dx[EKF_DBBARO];
     quat_rotate_body(s->q, &dx[EKF_DTH]);
 }
 
@@ -359,8 +404,11 @@ static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
         s->invalid_inputs += 1.0;
         return;
     }
-    row = row1(EKF_DP + 2, in->baro_alt - s->baro_offset - s->p[2],
+    row = row1(EKF_DP + 2, in->baro_alt - s->baro_offset - s->bbaro - s->p[2],
                par->baro_noise * par->baro_noise);
+    row.n = 2;
+    row.col[1] = EKF_DBBARO;
+    row.h[1] = 1.0;
     s->innov_baro = row.innovation;
     nis = normalised_innovation(s->P, &row, 1);
     if (nis < 0.0 || nis > par->gate_baro) {
@@ -370,13 +418,29 @@ static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
     fuse(s, &row, 1);
 }
 
-/* The yaw of the levelled field against the estimate's: dpsi = (sin phi dtheta_y +
- * cos phi dtheta_z) / cos theta for a B-frame rotation error (the yaw row of eq. 8). */
+/* The Earth field in the E-frame (ENU) as a unit vector: declination east of north,
+ * inclination below the horizon. */
+static void earth_field(const EkfParams *par, double m_E[3])
+{
+    double sd, cd, si, ci;
+    qm_sincos(par->mag_declination, &sd, &cd);
+    qm_sincos(par->mag_inclination, &si, &ci);
+    m_E[0] = ci * sd;
+    m_E[1] = ci * cd;
+    m_E[2] = -si;
+}
+
+/* The heading of the field levelled with the estimate's roll and pitch, against the estimate's
+ * yaw. The levelling uses the estimate's tilt, so a tilt error shows in the heading too: H is
+ * the derivative of the heading of the field a vehicle at R (I + [dtheta]x) would measure,
+ * levelled with the estimate's tilt, taken by central differences (docs/estimation.md). */
 static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
 {
+    static const double eps = 1e-6; /* [rad]: truncation ~eps^2, rounding ~1e-16 / eps */
     QuadEuler eta;
     Row row;
-    double nis, sf, cf, ct, st;
+    double nis, R[9], m_E[3], m_B[3], ct, st;
+    int j, k;
     if (s->has_last_mag != 0.0 && !differs(in->mag, s->last_mag, 3)) return;
     memcpy(s->last_mag, in->mag, sizeof s->last_mag);
     s->has_last_mag = 1.0;
@@ -385,14 +449,27 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
         return;
     }
     phys_euler_from_quat(s->q, &eta);
-    qm_sincos(eta.phi, &sf, &cf);
     qm_sincos(eta.theta, &st, &ct);
     if (fabs(ct) < 0.1) return; /* near gimbal lock the heading of the field is undefined */
-    row.n = 2;
-    row.col[0] = EKF_DTH + 1;
-    row.col[1] = EKF_DTH + 2;
-    row.h[0] = sf / ct;
-    row.h[1] = cf / ct;
+    phys_rotation(s->q, R);
+    earth_field(par, m_E);
+    for (k = 0; k < 3; ++k) m_B[k] = R[k] * m_E[0] + R[3 + k] * m_E[1] + R[6 + k] * m_E[2];
+    row.n = 3;
+    for (j = 0; j < 3; ++j) {
+        /* (I - [d]x) m_B = m_B - d x m_B for d = +-eps e_j */
+        double plus[3], minus[3], d[3] = {0.0, 0.0, 0.0}, cross[3];
+        d[j] = eps;
+        cross[0] = d[1] * m_B[2] - d[2] * m_B[1];
+        cross[1] = d[2] * m_B[0] - d[0] * m_B[2];
+        cross[2] = d[0] * m_B[1] - d[1] * m_B[0];
+        for (k = 0; k < 3; ++k) {
+            plus[k] = m_B[k] - cross[k];
+            minus[k] = m_B[k] + cross[k];
+        }
+        row.col[j] = EKF_DTH + j;
+        row.h[j] = wrap_pi(heading_from_mag(par, plus, eta.phi, eta.theta) -
+                           heading_from_mag(par, minus, eta.phi, eta.theta)) / (2.0 * eps);
+    }
     row.innovation = wrap_pi(heading_from_mag(par, in->mag, eta.phi, eta.theta) - eta.psi);
     row.variance = par->mag_heading_noise * par->mag_heading_noise;
     s->innov_heading = row.innovation;
@@ -435,6 +512,7 @@ void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double t_n
         if (all_finite(in->mag, 3) && isfinite(in->baro_alt) && all_finite(imu, 3)) {
             for (i = 0; i < 3; ++i) {
                 s->align_accel[i] += imu[i];
+                s->align_gyro[i] += imu[3 + i];
                 s->align_mag[i] += in->mag[i];
             }
             s->align_baro += in->baro_alt;

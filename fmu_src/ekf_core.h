@@ -7,20 +7,22 @@
  * docs/estimation.md.
  *
  * Nominal state: position p_E, velocity v_E, attitude q (B to E), gyro bias b_g, accelerometer
- * bias b_a, and the GNSS position error b_gps (a first-order Gauss-Markov process, so that the
- * filter stays consistent when the fixes' errors are correlated in time). Error state, in this
+ * bias b_a, the GNSS position error b_gps (a first-order Gauss-Markov process, so that the
+ * filter stays consistent when the fixes' errors are correlated in time) and the barometer's
+ * drift b_baro (a random walk from the offset taken at the alignment). Error state, in this
  * order (EKF_DP.. below): dp, dv, dtheta (a small rotation in the B-frame: R_true = R (I +
- * [dtheta]x)), db_g, db_a, db_gps.
+ * [dtheta]x)), db_g, db_a, db_gps, db_baro.
  *
  * EkfState is doubles only, so that the FMU's memory (saved with an FMU state) is its bytes.
  */
 #ifndef EKF_CORE_H
 #define EKF_CORE_H
 
-#define EKF_N 18           /* error-state dimension */
+#define EKF_N 19           /* error-state dimension */
 #define EKF_HISTORY 256    /* past IMU samples kept for the GNSS latency */
 
-enum { EKF_DP = 0, EKF_DV = 3, EKF_DTH = 6, EKF_DBG = 9, EKF_DBA = 12, EKF_DBGPS = 15 };
+enum { EKF_DP = 0, EKF_DV = 3, EKF_DTH = 6, EKF_DBG = 9, EKF_DBA = 12, EKF_DBGPS = 15,
+       EKF_DBBARO = 18 };
 
 /* Health (EkfState.health). */
 enum { EKF_ALIGNING = 0, EKF_NOMINAL = 1, EKF_NO_GNSS = 2 };
@@ -47,8 +49,11 @@ typedef struct {
     double gps_latency;         /* age of a fix when it arrives [s] */
     double gps_timeout;         /* no fix fused for this long: health EKF_NO_GNSS [s] */
     double baro_noise;          /* barometric altitude noise [m] */
+    double baro_bias_sigma;     /* the baro offset's uncertainty after the alignment [m] */
+    double baro_bias_walk;      /* the baro drift's random walk density [m/sqrt(s)] */
     double mag_heading_noise;   /* magnetic heading noise [rad] */
     double mag_declination;     /* magnetic declination, east of north [rad] */
+    double mag_inclination;     /* magnetic inclination, below the horizon [rad] */
     double gate_gps;            /* chi-square gate on the 6-dof GNSS innovation */
     double gate_baro;           /* chi-square gate on the baro innovation (1 dof) */
     double gate_mag;            /* chi-square gate on the heading innovation (1 dof) */
@@ -70,14 +75,14 @@ typedef struct {
 
 typedef struct {
     double t;                     /* time of the estimate [s] */
-    double p[3], v[3], q[4], bg[3], ba[3], bgps[3];
+    double p[3], v[3], q[4], bg[3], ba[3], bgps[3], bbaro;
     double P[EKF_N * EKF_N];      /* error-state covariance, row-major */
     /* p and v after each of the last EKF_HISTORY predictions; hist_count filled, hist_head
      * the slot of the newest. */
     double hist[EKF_HISTORY][6];
     double hist_head, hist_count;
     /* Alignment: sums over the samples at rest, and their number. */
-    double align_accel[3], align_mag[3], align_baro, align_n;
+    double align_accel[3], align_gyro[3], align_mag[3], align_baro, align_n;
     double baro_offset;           /* baro_alt - Z, set at alignment [m] */
     double last_imu[6];           /* the last finite IMU sample (accel, gyro) */
     double last_baro, last_mag[3], last_gps[6], has_last_baro, has_last_mag, has_last_gps;

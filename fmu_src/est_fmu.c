@@ -40,8 +40,11 @@ static void params_from_variables(const double *v, EkfParams *p)
     p->gps_latency = v[QR_gps_latency];
     p->gps_timeout = v[QR_gps_timeout];
     p->baro_noise = v[QR_baro_noise];
+    p->baro_bias_sigma = v[QR_baro_bias_sigma];
+    p->baro_bias_walk = v[QR_baro_bias_walk];
     p->mag_heading_noise = v[QR_mag_heading_noise];
     p->mag_declination = v[QR_mag_declination];
+    p->mag_inclination = v[QR_mag_inclination];
     p->gate_gps = v[QR_gate_gps];
     p->gate_baro = v[QR_gate_baro];
     p->gate_mag = v[QR_gate_mag];
@@ -99,7 +102,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
                                    QR_var_gyro_bias_x, QR_var_gyro_bias_y, QR_var_gyro_bias_z,
                                    QR_var_accel_bias_x, QR_var_accel_bias_y,
                                    QR_var_accel_bias_z, QR_var_gps_bias_X, QR_var_gps_bias_Y,
-                                   QR_var_gps_bias_Z};
+                                   QR_var_gps_bias_Z, QR_var_baro_bias};
     ekf_euler(s, eta);
     ekf_rates(s, omega);
     for (i = 0; i < 3; ++i) {
@@ -114,6 +117,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     for (i = 0; i < 4; ++i) v[quat[i]] = s->q[i];
     for (i = 0; i < 6; ++i) v[innov[i]] = s->innov_gps[i];
     for (i = 0; i < EKF_N; ++i) v[var[i]] = s->P[i * EKF_N + i];
+    v[QR_baro_bias] = s->bbaro;
     v[QR_nis_gps] = s->nis_gps;
     v[QR_innov_baro] = s->innov_baro;
     v[QR_innov_heading] = s->innov_heading;
