@@ -77,6 +77,9 @@ CONTROLLER_OUTPUT = ROOT / "dist" / "QuadController.fmu"
 HOVER_SSP = ROOT / "dist" / "QuadHover.ssp"
 CLOSED_LOOP_TOML = FMU_SRC / "closedloop.toml"
 CLOSED_LOOP_OUTPUT = ROOT / "dist" / "QuadClosedLoop.fmu"
+# The estimator (docs/estimation.md): QuadSensors.fmu's outputs in, the estimated pose out.
+ESTIMATOR_TOML = FMU_SRC / "estimator.toml"
+ESTIMATOR_OUTPUT = ROOT / "dist" / "QuadEstimator.fmu"
 # The FMI 3.0 FMU: the same model identifier, so it lives in a folder of its own.
 DEFAULT_OUTPUT_FMI3 = ROOT / "dist" / "fmi3" / "Quadcopter.fmu"
 FMI_VERSIONS = ("2.0", "3.0")

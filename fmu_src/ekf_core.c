@@ -106,7 +106,7 @@ static void set_initial_covariance(const EkfParams *par, EkfState *s)
                            par->gyro_bias_sigma, par->gyro_bias_sigma, par->gyro_bias_sigma,
                            par->accel_bias_sigma, par->accel_bias_sigma, par->accel_bias_sigma,
                            par->gps_bias_sigma_h, par->gps_bias_sigma_h, par->gps_bias_sigma_v,
-                           par->baro_bias_sigma};
+                           par->baro_bias_sigma, par->mag_heading_bias_sigma};
     int i;
     memset(s->P, 0, sizeof s->P);
     for (i = 0; i < N; ++i) s->P[i * N + i] = sig[i] * sig[i];
@@ -133,7 +133,11 @@ static void tilt_covariance(const EkfParams *par, const double f[3], double P[N 
                 s2 * M[i][j];
         }
     }
-    P[(EKF_DTH + 2) * N + EKF_DTH + 2] += par->yaw_sigma * par->yaw_sigma;
+    /* The yaw from the field carries the heading's error: dpsi = -b_psi + noise. */
+    P[(EKF_DTH + 2) * N + EKF_DTH + 2] += par->yaw_sigma * par->yaw_sigma +
+                                          par->mag_heading_bias_sigma * par->mag_heading_bias_sigma;
+    P[(EKF_DTH + 2) * N + EKF_DBPSI] = P[EKF_DBPSI * N + EKF_DTH + 2] =
+        -par->mag_heading_bias_sigma * par->mag_heading_bias_sigma;
 }
 
 /* Tilt from the mean specific force at rest (f_B = R^T (0, 0, g)), yaw from the mean field. */
@@ -158,7 +162,11 @@ static void align(const EkfParams *par, EkfState *s)
     eta.theta = qm_atan2(-f[0], qm_hypot(f[1], f[2]));
     eta.psi = heading_from_mag(par, m, eta.phi, eta.theta);
     phys_quat_from_euler(&eta, s->q);
+    /* The baro offset is taken as if the vehicle were at p0: its error is the start's. */
     s->baro_offset = s->align_baro / s->align_n - par->p0[2];
+    s->P[EKF_DBBARO * N + EKF_DBBARO] += s->P[(EKF_DP + 2) * N + EKF_DP + 2];
+    s->P[EKF_DBBARO * N + EKF_DP + 2] = s->P[(EKF_DP + 2) * N + EKF_DBBARO] =
+        -s->P[(EKF_DP + 2) * N + EKF_DP + 2];
     s->health = EKF_NOMINAL;
     s->t_last_gps = s->t;
 }
@@ -237,6 +245,7 @@ static void predict(const EkfParams *par, EkfState *s, const double imu[6], doub
     Q[EKF_DBGPS + 0] = Q[EKF_DBGPS + 1] = 2.0 * decay * par->gps_bias_sigma_h * par->gps_bias_sigma_h;
     Q[EKF_DBGPS + 2] = 2.0 * decay * par->gps_bias_sigma_v * par->gps_bias_sigma_v;
     Q[EKF_DBBARO] = par->baro_bias_walk * par->baro_bias_walk * dt;
+    Q[EKF_DBPSI] = par->mag_heading_bias_walk * par->mag_heading_bias_walk * dt;
     propagate_covariance(s->P, E, nE, Q);
 
     /* The nominal state: the mean acceleration over dt, then the attitude. */
@@ -258,10 +267,10 @@ static void predict(const EkfParams *par, EkfState *s, const double imu[6], doub
 
 /* ---- updates ------------------------------------------------------------------------ */
 
-/* One measurement row: up to three non-zero entries of H. */
+/* One measurement row: up to seven non-zero entries of H. */
 typedef struct {
-    int n, col[3];
-    double h[3];
+    int n, col[7];
+    double h[7];
     double innovation, variance; /* y = z - h(x), and the noise variance of z */
 } Row;
 
@@ -319,6 +328,7 @@ static void fuse(EkfState *s, const Row *rows, int m)
             S += row->h[k] * PH[row->col[k]];
             r -= row->h[k] * dx[row->col[k]];
         }
+        if (!(S > 0.0)) continue; /* nothing to learn from this row (a degenerate P) */
         for (i = 0; i < N; ++i) dx[i] += PH[i] / S * r;
         for (i = 0; i < N; ++i)
             for (j = 0; j < N; ++j) s->P[i * N + j] -= PH[i] * PH[j] / S;
@@ -333,12 +343,14 @@ static void fuse(EkfState *s, const Row *rows, int m)
         s->bgps[i] += dx[EKF_DBGPS + i];
     }
     s->bbaro += dx[EKF_DBBARO];
+    s->bpsi += dx[EKF_DBPSI];
     quat_rotate_body(s->q, &dx[EKF_DTH]);
 }
 
 static Row row1(int col, double innovation, double variance)
 {
-    Row row = {1, {col, 0, 0}, {1.0, 0.0, 0.0}, innovation, variance};
+    Row row = {1, {col, 0, 0, 0, 0, 0, 0}, {1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, innovation,
+               variance};
     return row;
 }
 
@@ -347,14 +359,17 @@ static int differs(const double *a, const double *b, int n)
     return memcmp(a, b, (size_t)n * sizeof *a) != 0;
 }
 
-/* GNSS position and velocity, fix of gps_latency ago, against the state of then: the
- * innovation from the stored state, the update applied now (docs/estimation.md, latency). */
+/* GNSS position and velocity, a fix of gps_latency ago, against the state of then: the
+ * innovation from the state stored then, and H that of the error then in terms of the error
+ * now, to first order in the lag L (docs/estimation.md, latency): dp_then = dp - L dv,
+ * dv_then = dv + L (R [a_B]x dtheta + R db_a), with the accelerometer's white noise over L
+ * added to the velocity's variance. */
 static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
 {
-    double z[6], past[6], nis;
+    double z[6], past[6], nis, R[9], a_B[3], lag;
     Row rows[6];
     long back = lround(par->gps_latency * par->imu_rate);
-    int i, slot;
+    int i, j, slot;
     memcpy(z, in->gps_pos, 3 * sizeof *z);
     memcpy(z + 3, in->gps_vel, 3 * sizeof *z);
     if (s->has_last_gps != 0.0 && !differs(z, s->last_gps, 6)) return;
@@ -366,20 +381,39 @@ static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
     }
     if (back > (long)s->hist_count - 1) back = (long)s->hist_count - 1;
     if (back < 0) {
+        back = 0;
         memcpy(past, s->p, 3 * sizeof *past);
         memcpy(past + 3, s->v, 3 * sizeof *past);
     } else {
         slot = ((int)s->hist_head - (int)back + EKF_HISTORY) % EKF_HISTORY;
         memcpy(past, s->hist[slot], sizeof past);
     }
+    lag = (double)back / par->imu_rate;
+    phys_rotation(s->q, R);
+    for (i = 0; i < 3; ++i) a_B[i] = s->last_imu[i] - s->ba[i];
     for (i = 0; i < 3; ++i) {
-        const double noise = i < 2 ? par->gps_pos_noise_h : par->gps_pos_noise_v;
-        rows[i] = row1(EKF_DP + i, z[i] - past[i] - s->bgps[i], noise * noise);
-        rows[i].n = 2;
-        rows[i].col[1] = EKF_DBGPS + i;
-        rows[i].h[1] = 1.0;
-        rows[3 + i] = row1(EKF_DV + i, z[3 + i] - past[3 + i],
-                           par->gps_vel_noise * par->gps_vel_noise);
+        const double pos_noise = i < 2 ? par->gps_pos_noise_h : par->gps_pos_noise_v;
+        const double vel_noise = i < 2 ? par->gps_vel_noise_h : par->gps_vel_noise_v;
+        Row *pos = &rows[i], *vel = &rows[3 + i];
+        *pos = row1(EKF_DP + i, z[i] - past[i] - s->bgps[i], pos_noise * pos_noise);
+        pos->n = 3;
+        pos->col[1] = EKF_DBGPS + i;
+        pos->h[1] = 1.0;
+        pos->col[2] = EKF_DV + i;
+        pos->h[2] = -lag;
+        *vel = row1(EKF_DV + i, z[3 + i] - past[3 + i],
+                    vel_noise * vel_noise + par->accel_noise * par->accel_noise * lag);
+        for (j = 0; j < 3; ++j) {
+            /* column j of R [a_B]x is R (a_B x e_j) */
+            const double c[3] = {j == 0 ? 0.0 : (j == 1 ? -a_B[2] : a_B[1]),
+                                 j == 1 ? 0.0 : (j == 0 ? a_B[2] : -a_B[0]),
+                                 j == 2 ? 0.0 : (j == 0 ? -a_B[1] : a_B[0])};
+            vel->col[1 + j] = EKF_DTH + j;
+            vel->h[1 + j] = lag * (R[3 * i] * c[0] + R[3 * i + 1] * c[1] + R[3 * i + 2] * c[2]);
+            vel->col[4 + j] = EKF_DBA + j;
+            vel->h[4 + j] = lag * R[3 * i + j];
+        }
+        vel->n = 7;
     }
     for (i = 0; i < 6; ++i) s->innov_gps[i] = rows[i].innovation;
     nis = normalised_innovation(s->P, rows, 6);
@@ -439,7 +473,7 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
     static const double eps = 1e-6; /* [rad]: truncation ~eps^2, rounding ~1e-16 / eps */
     QuadEuler eta;
     Row row;
-    double nis, R[9], m_E[3], m_B[3], ct, st;
+    double nis, R[9], m_E[3], rotated[3], m_B[3], ct, st, sb, cb;
     int j, k;
     if (s->has_last_mag != 0.0 && !differs(in->mag, s->last_mag, 3)) return;
     memcpy(s->last_mag, in->mag, sizeof s->last_mag);
@@ -451,10 +485,18 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
     phys_euler_from_quat(s->q, &eta);
     qm_sincos(eta.theta, &st, &ct);
     if (fabs(ct) < 0.1) return; /* near gimbal lock the heading of the field is undefined */
+    /* The field the estimate expects: R^T Rz(-b_psi) m_E (the heading's error as a yaw). */
     phys_rotation(s->q, R);
     earth_field(par, m_E);
-    for (k = 0; k < 3; ++k) m_B[k] = R[k] * m_E[0] + R[3 + k] * m_E[1] + R[6 + k] * m_E[2];
-    row.n = 3;
+    qm_sincos(s->bpsi, &sb, &cb);
+    rotated[0] = cb * m_E[0] + sb * m_E[1];
+    rotated[1] = -sb * m_E[0] + cb * m_E[1];
+    rotated[2] = m_E[2];
+    for (k = 0; k < 3; ++k)
+        m_B[k] = R[k] * rotated[0] + R[3 + k] * rotated[1] + R[6 + k] * rotated[2];
+    row.n = 4;
+    row.col[3] = EKF_DBPSI;
+    row.h[3] = 1.0;
     for (j = 0; j < 3; ++j) {
         /* (I - [d]x) m_B = m_B - d x m_B for d = +-eps e_j */
         double plus[3], minus[3], d[3] = {0.0, 0.0, 0.0}, cross[3];
@@ -470,7 +512,8 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
         row.h[j] = wrap_pi(heading_from_mag(par, plus, eta.phi, eta.theta) -
                            heading_from_mag(par, minus, eta.phi, eta.theta)) / (2.0 * eps);
     }
-    row.innovation = wrap_pi(heading_from_mag(par, in->mag, eta.phi, eta.theta) - eta.psi);
+    row.innovation = wrap_pi(heading_from_mag(par, in->mag, eta.phi, eta.theta) - eta.psi -
+                             s->bpsi);
     row.variance = par->mag_heading_noise * par->mag_heading_noise;
     s->innov_heading = row.innovation;
     nis = normalised_innovation(s->P, &row, 1);
@@ -495,9 +538,8 @@ void ekf_init(const EkfParams *par, EkfState *s, double t0)
     set_initial_covariance(par, s);
 }
 
-void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double t_next)
+void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double dt, double t_next)
 {
-    const double dt = t_next - s->t;
     double imu[6];
     int i;
     memcpy(imu, in->accel, 3 * sizeof *imu);
@@ -522,7 +564,7 @@ void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double t_n
         if (s->align_n > 0.0 && s->align_n >= par->align_time * par->imu_rate) align(par, s);
         return;
     }
-    if (in->gps_fix > 0.0) update_gps(par, s, in);
+    if (in->gps_fix > 0.5) update_gps(par, s, in);
     update_baro(par, s, in);
     update_mag(par, s, in);
     predict(par, s, imu, dt);

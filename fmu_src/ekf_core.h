@@ -9,20 +9,22 @@
  * Nominal state: position p_E, velocity v_E, attitude q (B to E), gyro bias b_g, accelerometer
  * bias b_a, the GNSS position error b_gps (a first-order Gauss-Markov process, so that the
  * filter stays consistent when the fixes' errors are correlated in time) and the barometer's
- * drift b_baro (a random walk from the offset taken at the alignment). Error state, in this
- * order (EKF_DP.. below): dp, dv, dtheta (a small rotation in the B-frame: R_true = R (I +
- * [dtheta]x)), db_g, db_a, db_gps, db_baro.
+ * drift b_baro (a random walk from the offset taken at the alignment) and the magnetic
+ * heading's error b_psi (the hard and soft iron's, constant while the vehicle holds its
+ * attitude; GNSS accelerations tell it apart from the yaw). Error state, in this order
+ * (EKF_DP.. below): dp, dv, dtheta (a small rotation in the B-frame: R_true = R (I +
+ * [dtheta]x)), db_g, db_a, db_gps, db_baro, db_psi.
  *
  * EkfState is doubles only, so that the FMU's memory (saved with an FMU state) is its bytes.
  */
 #ifndef EKF_CORE_H
 #define EKF_CORE_H
 
-#define EKF_N 19           /* error-state dimension */
+#define EKF_N 20           /* error-state dimension */
 #define EKF_HISTORY 256    /* past IMU samples kept for the GNSS latency */
 
 enum { EKF_DP = 0, EKF_DV = 3, EKF_DTH = 6, EKF_DBG = 9, EKF_DBA = 12, EKF_DBGPS = 15,
-       EKF_DBBARO = 18 };
+       EKF_DBBARO = 18, EKF_DBPSI = 19 };
 
 /* Health (EkfState.health). */
 enum { EKF_ALIGNING = 0, EKF_NOMINAL = 1, EKF_NO_GNSS = 2 };
@@ -42,7 +44,8 @@ typedef struct {
     double yaw_sigma;           /* initial yaw uncertainty [rad] */
     double gps_pos_noise_h;     /* GNSS horizontal position white noise [m] */
     double gps_pos_noise_v;     /* GNSS vertical position white noise [m] */
-    double gps_vel_noise;       /* GNSS velocity white noise [m/s] */
+    double gps_vel_noise_h;     /* GNSS horizontal velocity white noise [m/s] */
+    double gps_vel_noise_v;     /* GNSS vertical velocity white noise [m/s] */
     double gps_bias_sigma_h;    /* GNSS horizontal Gauss-Markov error, steady sigma [m] */
     double gps_bias_sigma_v;    /* GNSS vertical Gauss-Markov error, steady sigma [m] */
     double gps_bias_tau;        /* its correlation time [s] */
@@ -52,6 +55,8 @@ typedef struct {
     double baro_bias_sigma;     /* the baro offset's uncertainty after the alignment [m] */
     double baro_bias_walk;      /* the baro drift's random walk density [m/sqrt(s)] */
     double mag_heading_noise;   /* magnetic heading noise [rad] */
+    double mag_heading_bias_sigma; /* the magnetic heading's error, initial sigma [rad] */
+    double mag_heading_bias_walk;  /* its random walk density [rad/sqrt(s)] */
     double mag_declination;     /* magnetic declination, east of north [rad] */
     double mag_inclination;     /* magnetic inclination, below the horizon [rad] */
     double gate_gps;            /* chi-square gate on the 6-dof GNSS innovation */
@@ -70,12 +75,12 @@ typedef struct {
     double mag[3];     /* mag_x..z, B-frame [gauss] */
     double gps_pos[3]; /* gps_X..Z, E-frame [m] */
     double gps_vel[3]; /* gps_Xdot..Zdot [m/s] */
-    double gps_fix;    /* > 0: the fix is valid */
+    double gps_fix;    /* > 0.5: the fix is valid (QuadSensors.fmu's 1 or 0) */
 } EkfInputs;
 
 typedef struct {
     double t;                     /* time of the estimate [s] */
-    double p[3], v[3], q[4], bg[3], ba[3], bgps[3], bbaro;
+    double p[3], v[3], q[4], bg[3], ba[3], bgps[3], bbaro, bpsi;
     double P[EKF_N * EKF_N];      /* error-state covariance, row-major */
     /* p and v after each of the last EKF_HISTORY predictions; hist_count filled, hist_head
      * the slot of the newest. */
@@ -97,10 +102,11 @@ typedef struct {
 
 /* A fresh filter at time t0, aligning from its first align_time of samples. */
 void ekf_init(const EkfParams *par, EkfState *s, double t0);
-/* One IMU sample period, from s->t to t_next (the caller computes it as t0 + k h): the new
+/* One IMU sample period dt, ending at t_next (the caller's clock, t0 + k dt): the new
  * measurements in `in` fused (GNSS against the state of gps_latency ago), then the state
- * predicted to t_next with the IMU sample. */
-void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double t_next);
+ * predicted over dt with the IMU sample. dt is given, not t_next - s->t, so that the
+ * prediction does not depend on how the caller's clock rounds. */
+void ekf_step(const EkfParams *par, EkfState *s, const EkfInputs *in, double dt, double t_next);
 /* Whether a state can be one of ekf_step's: finite, unit quaternion, non-negative variances,
  * counters in range. */
 int ekf_state_is_valid(const EkfState *s);

@@ -33,7 +33,8 @@ static void params_from_variables(const double *v, EkfParams *p)
     p->yaw_sigma = v[QR_yaw_sigma];
     p->gps_pos_noise_h = v[QR_gps_pos_noise_h];
     p->gps_pos_noise_v = v[QR_gps_pos_noise_v];
-    p->gps_vel_noise = v[QR_gps_vel_noise];
+    p->gps_vel_noise_h = v[QR_gps_vel_noise_h];
+    p->gps_vel_noise_v = v[QR_gps_vel_noise_v];
     p->gps_bias_sigma_h = v[QR_gps_bias_sigma_h];
     p->gps_bias_sigma_v = v[QR_gps_bias_sigma_v];
     p->gps_bias_tau = v[QR_gps_bias_tau];
@@ -43,6 +44,8 @@ static void params_from_variables(const double *v, EkfParams *p)
     p->baro_bias_sigma = v[QR_baro_bias_sigma];
     p->baro_bias_walk = v[QR_baro_bias_walk];
     p->mag_heading_noise = v[QR_mag_heading_noise];
+    p->mag_heading_bias_sigma = v[QR_mag_heading_bias_sigma];
+    p->mag_heading_bias_walk = v[QR_mag_heading_bias_walk];
     p->mag_declination = v[QR_mag_declination];
     p->mag_inclination = v[QR_mag_inclination];
     p->gate_gps = v[QR_gate_gps];
@@ -73,7 +76,7 @@ static void inputs_from_variables(const GlueInstance *inst, EkfInputs *in)
     in->gps_vel[0] = v[QR_gps_Xdot];
     in->gps_vel[1] = v[QR_gps_Ydot];
     in->gps_vel[2] = v[QR_gps_Zdot];
-    in->gps_fix = (double)inst->s.integer[QI_gps_fix];
+    in->gps_fix = v[QR_gps_fix];
 }
 
 void fmu_model_refresh(GlueInstance *inst)
@@ -102,7 +105,8 @@ void fmu_model_update_outputs(GlueInstance *inst)
                                    QR_var_gyro_bias_x, QR_var_gyro_bias_y, QR_var_gyro_bias_z,
                                    QR_var_accel_bias_x, QR_var_accel_bias_y,
                                    QR_var_accel_bias_z, QR_var_gps_bias_X, QR_var_gps_bias_Y,
-                                   QR_var_gps_bias_Z, QR_var_baro_bias};
+                                   QR_var_gps_bias_Z, QR_var_baro_bias,
+                                   QR_var_heading_bias};
     ekf_euler(s, eta);
     ekf_rates(s, omega);
     for (i = 0; i < 3; ++i) {
@@ -118,6 +122,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     for (i = 0; i < 6; ++i) v[innov[i]] = s->innov_gps[i];
     for (i = 0; i < EKF_N; ++i) v[var[i]] = s->P[i * EKF_N + i];
     v[QR_baro_bias] = s->bbaro;
+    v[QR_heading_bias] = s->bpsi;
     v[QR_nis_gps] = s->nis_gps;
     v[QR_innov_baro] = s->innov_baro;
     v[QR_innov_heading] = s->innov_heading;
@@ -186,7 +191,7 @@ void fmu_model_substep(const GlueInstance *inst, double x[], double h)
 {
     EkfInputs in;
     inputs_from_variables(inst, &in);
-    ekf_step(&inst->model.par, memory(x), &in, inst->s.time + h);
+    ekf_step(&inst->model.par, memory(x), &in, h, inst->s.time + h);
 }
 
 /* A whole communication step from tc: the same n filter steps at the same times as the glue's
@@ -202,7 +207,7 @@ void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
     fmu_model_begin_step(inst, x);
     for (k = 1; k <= n; ++k) {
         const double t_prev = k == 1 ? tc : tc + (double)(k - 1) * h;
-        ekf_step(&inst->model.par, memory(x), &in, t_prev + h);
+        ekf_step(&inst->model.par, memory(x), &in, h, t_prev + h);
     }
 }
 

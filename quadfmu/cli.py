@@ -247,7 +247,8 @@ def _add_fmu_path(sub):
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="the FMI version (default 2)")
     p.add_argument("--name", default="Quadcopter",
-                   help="the model: Quadcopter (default), QuadController, QuadClosedLoop")
+                   help="the model: Quadcopter (default), QuadController, QuadClosedLoop, "
+                        "QuadEstimator")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     p.set_defaults(run=_run_fmu_path)
 

@@ -70,3 +70,21 @@ def sweep_of_50(tmp_path_factory):
                      trajectories=True, trajectory_every=5)
     run_sweep(spec, out=out, progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def estimator_fmu_path(tmp_path_factory):
+    """QuadEstimator.fmu (FMI 2.0) built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("estimator") / "QuadEstimator.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML)
+
+
+@pytest.fixture(scope="session")
+def estimator_fmu3_path(tmp_path_factory):
+    """QuadEstimator.fmu in FMI 3.0, built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("estimator3") / "QuadEstimator.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML, fmi_version="3.0")

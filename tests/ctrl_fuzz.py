@@ -38,7 +38,9 @@ def main(path: str, examples: int, table: str) -> None:
     md = read_model_description(path)
     unzipped = extract(path)
     variables = [v for v in md.modelVariables if v.causality in ("input", "parameter")]
-    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    # The Real outputs (QuadEstimator.fmu's counters are Integers, read with fmi2GetReal
+    # they would be unknown value references).
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     names = [v.name for v in variables]
     by_name = {v.name: v for v in variables}
 

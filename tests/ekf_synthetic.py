@@ -10,11 +10,12 @@ Frames as docs/conventions.md: E-frame ENU, Z_E up; R of eq. (7) takes B to E.""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 # The Earth field of the tests [gauss]: intensity, inclination (down), declination (east).
-FIELD = (0.5, np.radians(60.0), np.radians(4.0))
+FIELD = (0.48438, np.radians(62.603), np.radians(4.942))  # QuadSensors.fmu's default (Zagreb)
 
 
 def smoothstep(t, T):
@@ -61,9 +62,10 @@ class Truth:
     ba: np.ndarray       # (n, 3) accelerometer bias [m/s2]
 
 
+@lru_cache(maxsize=4)
 def truth(duration: float, rate: float, g: float) -> Truth:
     """The flight sampled at t_k = k / rate; derivatives by central differences over 1e-4 s
-    (truncation ~1e-9 of these slow motions, rounding ~1e-8)."""
+    (truncation ~1e-9 of these slow motions, rounding ~1e-8). Cached: the callers only read."""
     t = np.arange(int(round(duration * rate))) / rate
     h = 1e-4
     p = position(t)
@@ -122,7 +124,12 @@ def sensors(tr: Truth, par: dict, rng: np.random.Generator, *, mag_sigma: float,
     k_mag = np.floor(tr.t * mag_rate + 1e-9).astype(int)
     i_mag = (k_mag * rate / mag_rate).round().astype(int)
     mag_noise = rng.normal(0.0, mag_sigma, (k_mag[-1] + 1, 3))
-    mag = np.einsum("nji,j->ni", tr.R[i_mag], earth_field()) + mag_noise[k_mag]
+    # The heading's error as the filter models it: the field as if the vehicle were yawed by
+    # b_psi more (hard and soft iron seen by a vehicle holding its attitude).
+    b_psi = rng.normal(0.0, par["mag_heading_bias_sigma"])
+    c, s = np.cos(b_psi), np.sin(b_psi)
+    field = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ earth_field()  # Rz(-b)
+    mag = np.einsum("nji,j->ni", tr.R[i_mag], field) + mag_noise[k_mag]
 
     # GNSS: the fix at k / gps_rate is the vehicle's at k / gps_rate - latency.
     k_gps = np.floor(tr.t * gps_rate + 1e-9).astype(int)
@@ -138,7 +145,8 @@ def sensors(tr: Truth, par: dict, rng: np.random.Generator, *, mag_sigma: float,
         gm[j] = phi * gm[j - 1] + rng.normal(0.0, sig * np.sqrt(1 - phi ** 2))
     white = np.array([par["gps_pos_noise_h"], par["gps_pos_noise_h"], par["gps_pos_noise_v"]])
     gps_pos = tr.p[i_fix] + gm + rng.normal(0.0, 1.0, (fixes, 3)) * white
-    gps_vel = tr.v[i_fix] + rng.normal(0.0, par["gps_vel_noise"], (fixes, 3))
+    gps_vel = tr.v[i_fix] + rng.normal(0.0, 1.0, (fixes, 3)) * np.array(
+        [par["gps_vel_noise_h"], par["gps_vel_noise_h"], par["gps_vel_noise_v"]])
     fix = np.full(fixes, 3.0)
     fix_times = np.arange(fixes) / gps_rate
     if outage is not None:
@@ -146,9 +154,14 @@ def sensors(tr: Truth, par: dict, rng: np.random.Generator, *, mag_sigma: float,
     if outlier is not None:
         gps_pos[np.argmin(abs(fix_times - outlier[0])), 0] += outlier[1]
 
+    # The vehicle starts where the filter is told it does, to pos_sigma.
+    start = rng.normal(0.0, par["pos_sigma"], 3)
+    p = tr.p + start
+    gps_pos = gps_pos + start
+    baro = baro + start[2]
     rows = np.concatenate([accel, gyro, baro[:, None], mag, gps_pos[k_gps], gps_vel[k_gps],
                            fix[k_gps][:, None]], axis=1)
-    return rows, Truth(tr.t, tr.p, tr.v, tr.R, tr.f_B, tr.omega_B, bg, ba)
+    return rows, Truth(tr.t, p, tr.v, tr.R, tr.f_B, tr.omega_B, bg, ba)
 
 
 def quat_to_matrix(q):
@@ -184,5 +197,5 @@ def errors(states, tr: Truth, every: int):
     e = np.concatenate([tr.p[idx] - states["p"], tr.v[idx] - states["v"],
                         attitude_error(tr.R[idx], R_est), tr.bg[idx - 1] - states["bg"],
                         tr.ba[idx - 1] - states["ba"]], axis=1)
-    P = states["P"].reshape(-1, 19, 19)[:, :15, :15]
+    P = states["P"].reshape(-1, 20, 20)[:, :15, :15]
     return e, P, R_est, idx

@@ -23,7 +23,7 @@ EXPORT void ekf_harness_run(const EkfParams *par, double t0, long n, double dt,
     long k;
     ekf_init(par, &s, t0);
     for (k = 0; k < n; ++k) {
-        ekf_step(par, &s, &inputs[k], t0 + (double)(k + 1) * dt);
+        ekf_step(par, &s, &inputs[k], dt, t0 + (double)(k + 1) * dt);
         if ((k + 1) % every == 0) memcpy(&states[(k + 1) / every - 1], &s, sizeof s);
     }
 }
