@@ -88,3 +88,21 @@ def estimator_fmu3_path(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("estimator3") / "QuadEstimator.fmu"
     return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML, fmi_version="3.0")
+
+
+@pytest.fixture(scope="session")
+def sensors_fmu_path(tmp_path_factory):
+    """QuadSensors.fmu (FMI 2.0) built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("sensors") / "QuadSensors.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML)
+
+
+@pytest.fixture(scope="session")
+def sensors_fmu3_path(tmp_path_factory):
+    """QuadSensors.fmu in FMI 3.0, built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("sensors3") / "QuadSensors.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML, fmi_version="3.0")
