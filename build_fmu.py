@@ -75,6 +75,7 @@ DEFAULT_OUTPUT = ROOT / "dist" / "Quadcopter.fmu"
 CONTROLLER_TOML = FMU_SRC / "controller.toml"
 CONTROLLER_OUTPUT = ROOT / "dist" / "QuadController.fmu"
 HOVER_SSP = ROOT / "dist" / "QuadHover.ssp"
+GNC_SSP = ROOT / "dist" / "QuadGNC.ssp"
 CLOSED_LOOP_TOML = FMU_SRC / "closedloop.toml"
 CLOSED_LOOP_OUTPUT = ROOT / "dist" / "QuadClosedLoop.fmu"
 # The estimator (docs/estimation.md): QuadSensors.fmu's outputs in, the estimated pose out.
@@ -321,24 +322,38 @@ def _controller_defaults() -> dict[str, float]:
     return fmu_parameter_defaults()
 
 
+def _system_module():
+    """quadfmu.system, which writes the SSP archives (the build imports it only for them)."""
+    sys.path.insert(0, str(ROOT))
+    try:
+        from quadfmu import system
+    except ImportError as exc:
+        raise BuildError(f"writing an SSP needs quadfmu's dependencies ({exc}); install them "
+                         "with 'pip install -e .'") from None
+    finally:
+        sys.path.remove(str(ROOT))
+    return system
+
+
 def write_hover_ssp(output: Path = HOVER_SSP, *, quiet: bool = True,
                     quadcopter_fmu: Path = DEFAULT_OUTPUT,
                     controller_fmu: Path = CONTROLLER_OUTPUT) -> Path:
     """dist/QuadHover.ssp: the two FMUs (of dist/) as a system (quadfmu.system;
     pyssp-standard writes it)."""
-    sys.path.insert(0, str(ROOT))
-    try:
-        from quadfmu import system
-    except ImportError as exc:
-        raise BuildError(f"writing {output.name} needs quadfmu's dependencies ({exc}); "
-                         "install them with 'pip install -e .'") from None
-    finally:
-        sys.path.remove(str(ROOT))
-    system.write_hover_ssp(output, quadcopter_fmu=quadcopter_fmu,
-                           controller_fmu=controller_fmu)
+    _system_module().write_hover_ssp(output, quadcopter_fmu=quadcopter_fmu,
+                                     controller_fmu=controller_fmu)
     if not quiet:
         print(f"wrote {output}")
     return output
+
+
+def write_gnc_ssp(output: Path = GNC_SSP, *, folder: Path = ROOT / "dist") -> Path:
+    """dist/QuadGNC.ssp: plant, sensors, estimator and controller (the FMI 2.0 FMUs in
+    folder) as a system (quadfmu.system.write_gnc_ssp)."""
+    return _system_module().write_gnc_ssp(
+        output, quadcopter_fmu=folder / DEFAULT_OUTPUT.name,
+        sensors_fmu=folder / "QuadSensors.fmu", estimator_fmu=folder / ESTIMATOR_OUTPUT.name,
+        controller_fmu=folder / CONTROLLER_OUTPUT.name)
 
 
 def c_name(name: str) -> str:
@@ -1335,7 +1350,7 @@ def artefacts(platforms: str = "host", *, cc: str | None = None,
     of its FMI versions, with binaries for ``platforms`` (parse_platforms: "host", this
     machine with its C compiler, or a wheel platform of WHEEL_PLATFORMS with zig, ...); each
     table's rows with every start value resolved, as JSON (an installed package has no
-    fmu_src/ to read them from); QuadHover.ssp over the FMUs; the batch library, for the one
+    fmu_src/ to read them from); QuadHover.ssp and QuadGNC.ssp over the FMUs; the batch library, for the one
     platform named, or for this machine with its compiler when several are."""
     chosen = parse_platforms(platforms)
     flags = extra_cflags or []
@@ -1355,6 +1370,8 @@ def artefacts(platforms: str = "host", *, cc: str | None = None,
         HOVER_SSP.name, "ssp", "QuadHover", "",
         lambda path: write_hover_ssp(path, quadcopter_fmu=path.parent / DEFAULT_OUTPUT.name,
                                      controller_fmu=path.parent / CONTROLLER_OUTPUT.name)))
+    out.append(Artefact(GNC_SSP.name, "ssp", "QuadGNC", "",
+                        lambda path: write_gnc_ssp(path, folder=path.parent)))
     if batch:
         ((binaries_dir, how),) = chosen.items() if len(chosen) == 1 else [(platform_dir(),
                                                                             "host")]

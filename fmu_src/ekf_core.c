@@ -140,6 +140,18 @@ static void tilt_covariance(const EkfParams *par, const double f[3], double P[N 
         -par->mag_heading_bias_sigma * par->mag_heading_bias_sigma;
 }
 
+static int at_rest(const EkfParams *par, const EkfState *s)
+{
+    double f2 = 0.0, w;
+    int i;
+    for (i = 0; i < 3; ++i) {
+        f2 += (s->align_accel[i] / s->align_n) * (s->align_accel[i] / s->align_n);
+        w = s->align_gyro[i] / s->align_n;
+        if (fabs(w) > 0.05) return 0;
+    }
+    return fabs(sqrt(f2) - par->g) < 0.05 * par->g;
+}
+
 /* Tilt from the mean specific force at rest (f_B = R^T (0, 0, g)), yaw from the mean field. */
 static void align(const EkfParams *par, EkfState *s)
 {
@@ -150,12 +162,16 @@ static void align(const EkfParams *par, EkfState *s)
         f[i] = s->align_accel[i] / s->align_n;
         m[i] = s->align_mag[i] / s->align_n;
     }
-    /* At rest the mean gyro sample is the gyro bias, known to the noise averaged over the
-     * alignment's samples. */
-    for (i = 0; i < 3; ++i) {
-        s->bg[i] = s->align_gyro[i] / s->align_n;
-        s->P[(EKF_DBG + i) * N + EKF_DBG + i] =
-            par->gyro_noise * par->gyro_noise * par->imu_rate / s->align_n;
+    /* At rest (the specific force g within 5 %, no rate above 0.05 rad/s) the mean gyro
+     * sample is the gyro bias plus the averaged noise: combined with the turn-on prior. A
+     * vehicle already thrusting or turning (a take-off from t = 0) keeps the prior. */
+    if (at_rest(par, s)) {
+        const double prior = par->gyro_bias_sigma * par->gyro_bias_sigma;
+        const double noise = par->gyro_noise * par->gyro_noise * par->imu_rate / s->align_n;
+        for (i = 0; i < 3; ++i) {
+            s->bg[i] = s->align_gyro[i] / s->align_n * prior / (prior + noise);
+            s->P[(EKF_DBG + i) * N + EKF_DBG + i] = prior * noise / (prior + noise);
+        }
     }
     tilt_covariance(par, f, s->P);
     eta.phi = qm_atan2(f[1], f[2]);
@@ -359,6 +375,28 @@ static int differs(const double *a, const double *b, int n)
     return memcmp(a, b, (size_t)n * sizeof *a) != 0;
 }
 
+/* Fixes that keep failing the gate mean the estimate, not the fixes, went astray (a filter
+ * is never better than its model): position and velocity taken from the fix (less the GNSS
+ * error estimate and the innovation's lag), their covariance the fix's, uncorrelated. */
+static void reset_to_fix(const EkfParams *par, EkfState *s, const Row rows[6])
+{
+    int i, j, k;
+    (void)par;
+    for (i = 0; i < 6; ++i) {
+        double *x = i < 3 ? &s->p[i] : &s->v[i - 3];
+        *x += rows[i].innovation;
+        /* the history moves with the state, so that the next fix's innovation is a fix's */
+        for (k = 0; k < EKF_HISTORY; ++k) s->hist[k][i] += rows[i].innovation;
+    }
+    for (i = EKF_DP; i < EKF_DTH; ++i) {
+        for (j = 0; j < N; ++j) s->P[i * N + j] = s->P[j * N + i] = 0.0;
+        s->P[i * N + i] = rows[i].variance;
+    }
+    s->gps_resets += 1.0;
+    s->gps_rejected_run = 0.0;
+    s->t_last_gps = s->t;
+}
+
 /* GNSS position and velocity, a fix of gps_latency ago, against the state of then: the
  * innovation from the state stored then, and H that of the error then in terms of the error
  * now, to first order in the lag L (docs/estimation.md, latency): dp_then = dp - L dv,
@@ -420,10 +458,13 @@ static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
     s->nis_gps = nis;
     if (nis < 0.0 || nis > par->gate_gps) {
         s->gps_rejected += 1.0;
+        s->gps_rejected_run += 1.0;
+        if (s->gps_rejected_run > par->gps_reset_count) reset_to_fix(par, s, rows);
         return;
     }
     fuse(s, rows, 6);
     s->gps_fused += 1.0;
+    s->gps_rejected_run = 0.0;
     s->t_last_gps = s->t;
 }
 

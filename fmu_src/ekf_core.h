@@ -60,6 +60,7 @@ typedef struct {
     double mag_declination;     /* magnetic declination, east of north [rad] */
     double mag_inclination;     /* magnetic inclination, below the horizon [rad] */
     double gate_gps;            /* chi-square gate on the 6-dof GNSS innovation */
+    double gps_reset_count;     /* this many fixes rejected in a row: the next resets p, v */
     double gate_baro;           /* chi-square gate on the baro innovation (1 dof) */
     double gate_mag;            /* chi-square gate on the heading innovation (1 dof) */
     double align_time;          /* averaging time of the alignment at rest [s] */
@@ -95,6 +96,7 @@ typedef struct {
     /* Innovations of the last update of each kind, and the GNSS one's normalised square. */
     double innov_gps[6], innov_baro, innov_heading, nis_gps;
     double gps_fused, gps_rejected, baro_rejected, mag_rejected, invalid_inputs;
+    double gps_rejected_run, gps_resets; /* rejections since the last fused fix; resets */
     double health;
 } EkfState;
 

@@ -49,6 +49,7 @@ static void params_from_variables(const double *v, EkfParams *p)
     p->mag_declination = v[QR_mag_declination];
     p->mag_inclination = v[QR_mag_inclination];
     p->gate_gps = v[QR_gate_gps];
+    p->gps_reset_count = v[QR_gps_reset_count];
     p->gate_baro = v[QR_gate_baro];
     p->gate_mag = v[QR_gate_mag];
     p->align_time = v[QR_align_time];
@@ -134,6 +135,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     n[QI_baro_rejected] = (int)fmin(s->baro_rejected, 2147483647.0);
     n[QI_mag_rejected] = (int)fmin(s->mag_rejected, 2147483647.0);
     n[QI_invalid_inputs] = (int)fmin(s->invalid_inputs, 2147483647.0);
+    n[QI_gps_resets] = (int)fmin(s->gps_resets, 2147483647.0);
 }
 
 void fmu_model_derivatives(const GlueInstance *inst, double dx[])

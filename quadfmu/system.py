@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,54 @@ def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLik
                     stop_time: float = 10.0) -> Path:
     """Writes the SSP (atomically) and returns its path. parameters: per component
     ("quadcopter", "controller"), start values by variable name; default HOVER_PARAMETERS."""
+    fmus = {QUAD: quadcopter_fmu, CONTROLLER: controller_fmu}
+    ports = {QUAD: (RPM_NAMES, STATE_NAMES), CONTROLLER: (STATE_NAMES, RPM_NAMES)}
+    connections = [*[(QUAD, n, CONTROLLER, n) for n in STATE_NAMES],
+                   *[(CONTROLLER, n, QUAD, n) for n in RPM_NAMES]]
+    return _write_ssp(path, "QuadHover", fmus, ports, connections,
+                      HOVER_PARAMETERS if parameters is None else parameters, stop_time)
+
+
+# ---- QuadGNC.ssp: the loop closed on what the sensors say ---------------------------------
+
+SENSORS, ESTIMATOR = "sensors", "estimator"
+# What QuadSensors.fmu reads of the plant (docs/sensors.md) and QuadEstimator.fmu of it.
+TRUTH_NAMES = ("X", "Y", "Z", "Xdot", "Ydot", "Zdot", "p", "q", "r", "qw", "qx", "qy", "qz",
+               "ax_B", "ay_B", "az_B")
+SENSOR_NAMES = ("imu_ax", "imu_ay", "imu_az", "imu_gx", "imu_gy", "imu_gz", "baro_alt",
+                "mag_x", "mag_y", "mag_z", "gps_X", "gps_Y", "gps_Z", "gps_Xdot", "gps_Ydot",
+                "gps_Zdot", "gps_fix")
+# The take-off to 1 m and 1 m east, flown on the estimate. At the IMU's 1 kHz the estimator
+# predicts with every sample (docs/estimation.md); the controller is tuned for 10 ms and
+# holds at 1 ms too (its documentation).
+GNC_PARAMETERS = {QUAD: {"formulation": 2}, CONTROLLER: {"X_ref": 1.0, "Z_ref": 1.0}}
+GNC_STEP = 0.001
+
+
+def write_gnc_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLike,
+                  sensors_fmu: str | os.PathLike, estimator_fmu: str | os.PathLike,
+                  controller_fmu: str | os.PathLike,
+                  parameters: Mapping[str, Mapping[str, float]] | None = None,
+                  stop_time: float = 60.0) -> Path:
+    """QuadGNC.ssp (atomically): plant -> sensors -> estimator -> controller -> plant, the
+    controller reading the estimate under the names it reads the truth by. parameters: per
+    component ("quadcopter", "sensors", "estimator", "controller"); default GNC_PARAMETERS."""
+    fmus = {QUAD: quadcopter_fmu, SENSORS: sensors_fmu, ESTIMATOR: estimator_fmu,
+            CONTROLLER: controller_fmu}
+    ports = {QUAD: (RPM_NAMES, TRUTH_NAMES), SENSORS: (TRUTH_NAMES, SENSOR_NAMES),
+             ESTIMATOR: (SENSOR_NAMES, STATE_NAMES), CONTROLLER: (STATE_NAMES, RPM_NAMES)}
+    connections = [*[(QUAD, n, SENSORS, n) for n in TRUTH_NAMES],
+                   *[(SENSORS, n, ESTIMATOR, n) for n in SENSOR_NAMES],
+                   *[(ESTIMATOR, n, CONTROLLER, n) for n in STATE_NAMES],
+                   *[(CONTROLLER, n, QUAD, n) for n in RPM_NAMES]]
+    return _write_ssp(path, "QuadGNC", fmus, ports, connections,
+                      GNC_PARAMETERS if parameters is None else parameters, stop_time)
+
+
+def _write_ssp(path, name, fmus, ports, connections, parameters, stop_time):
+    """An SSP 1.0 archive of co-simulation FMUs (component -> FMU path) with the connectors
+    `ports` (component -> (inputs, outputs)), the connections (from, output, to, input) and
+    start values as parameter bindings; written with pyssp-standard, atomically."""
     from pyssp_standard import SSP
     from pyssp_standard.common_content_ssc import TypeReal
     from pyssp_standard.parameter_types import ParameterType
@@ -57,17 +105,18 @@ def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLik
     from pyssp_standard.ssv import SSVElem
 
     path = Path(path)
-    parameters = HOVER_PARAMETERS if parameters is None else parameters
-    unknown = set(parameters) - {QUAD, CONTROLLER}
+    unknown = set(parameters) - set(fmus)
     if unknown:
         raise OptionError(f"parameters for unknown component(s) {sorted(unknown)}; the "
-                          f"system has {QUAD!r} and {CONTROLLER!r}")
-    fmus = {QUAD: Path(quadcopter_fmu), CONTROLLER: Path(controller_fmu)}
-    for name, fmu in fmus.items():
+                          f"system has {', '.join(repr(c) for c in fmus)}")
+    fmus = {c: Path(f) for c, f in fmus.items()}
+    for component_name, fmu in fmus.items():
         if not fmu.is_file():
-            raise OptionError(f"the {name} FMU {fmu} does not exist (python build_fmu.py)")
+            raise OptionError(f"the {component_name} FMU {fmu} does not exist "
+                              "(python build_fmu.py)")
 
-    def component(name: str, inputs, outputs) -> Component:
+    def component(name: str) -> Component:
+        inputs, outputs = ports[name]
         c = Component()
         c.name, c.component_type = name, "application/x-fmu-sharedlibrary"
         c.source = f"resources/{fmus[name].name}"
@@ -96,20 +145,16 @@ def write_hover_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLik
             for fmu in fmus.values():
                 ssp.add_resource(fmu)
             with ssp.system_structure as ssd:
-                ssd.name, ssd.version = "QuadHover", "1.0"
+                ssd.name, ssd.version = name, "1.0"
                 # The same FMUs give the same file: no clock in it (the FMUs' zips also date
                 # every entry 1980-01-01).
                 ssd.top_level_metadata.update({"generationTool": "quadfmu",
                                                "generationDateAndTime": REPRODUCIBLE_DATE})
-                system = System(name="QuadHover")
-                system.elements = [component(QUAD, RPM_NAMES, STATE_NAMES),
-                                   component(CONTROLLER, STATE_NAMES, RPM_NAMES)]
-                system.connections = [
-                    *[Connection(start_element=QUAD, start_connector=n, end_element=CONTROLLER,
-                                 end_connector=n) for n in STATE_NAMES],
-                    *[Connection(start_element=CONTROLLER, start_connector=n, end_element=QUAD,
-                                 end_connector=n) for n in RPM_NAMES],
-                ]
+                system = System(name=name)
+                system.elements = [component(c) for c in fmus]
+                system.connections = [Connection(start_element=a, start_connector=out,
+                                                 end_element=b, end_connector=inp)
+                                      for a, out, b, inp in connections]
                 ssd.system = system
                 experiment = DefaultExperiment()
                 experiment.start_time, experiment.stop_time = 0.0, float(stop_time)
@@ -246,12 +291,17 @@ def _structure(ssp: Path):
 
 
 def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
-        start_values: Mapping[str, Mapping[str, float]] | None = None):
+        start_values: Mapping[str, Mapping[str, float]] | None = None,
+        record: Mapping[str, Sequence[str]] | None = None,
+        overrides: Callable[[float], Mapping[str, Mapping[str, float]]] | None = None):
     """Runs an SSP of co-simulation FMUs as libcosim's fixed-step algorithm does, with fmpy:
     initialisation passes outputs to connected inputs until they settle; then every step,
     all FMUs step from t_k (inputs as they are), their outputs at t_k+1 go to the connected
     inputs. Returns a quadfmu Result of the component whose FMU is the Quadcopter (its inputs
-    n1..n4 first, then all its outputs), as quadfmu.simulate does."""
+    n1..n4 first, then all its outputs), as quadfmu.simulate does; record adds other
+    components' Real variables as columns "component.name" (QuadGNC.ssp's estimate, say).
+    overrides(t_k), if given, gives per component inputs set over the step from t_k after the
+    connections' (a force on the quadcopter's Fx_E, a GNSS outage on the sensors')."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -295,12 +345,24 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
             for s in slaves.values():
                 s.enterInitializationMode()
 
+            # The connections grouped by the component they leave and the one they enter:
+            # one fmi2GetReal per source and one fmi2SetReal per destination each transfer.
+            sources: dict[str, list] = {}
+            for a, out, b, inp in connections:
+                sources.setdefault(a, []).append((refs[a][out].valueReference, b,
+                                                  refs[b][inp].valueReference))
+
             def transfer():
                 """Every output read first, then every input set (Jacobi, as libcosim)."""
-                values = [slaves[a].getReal([refs[a][out].valueReference])
-                          for a, out, _, _ in connections]
-                for (_, _, b, inp), value in zip(connections, values, strict=True):
-                    slaves[b].setReal([refs[b][inp].valueReference], value)
+                incoming: dict[str, tuple[list, list]] = {}
+                for a, links in sources.items():
+                    values = slaves[a].getReal([vr for vr, _, _ in links])
+                    for (_, b, vr_in), value in zip(links, values, strict=True):
+                        incoming.setdefault(b, ([], []))
+                        incoming[b][0].append(vr_in)
+                        incoming[b][1].append(value)
+                for b, (vrs_in, values) in incoming.items():
+                    slaves[b].setReal(vrs_in, values)
 
             for _ in slaves:  # as many passes as there are FMUs: no algebraic loop remains
                 transfer()
@@ -315,13 +377,30 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
             recorded = [*RPM_NAMES, *[v.name for v in md.modelVariables
                                       if v.causality == "output"]]
             vrs = [refs[quad][v].valueReference for v in recorded]
-            table = np.empty((n + 1, len(recorded)))
-            table[0] = slaves[quad].getReal(vrs)
+            extra = [(c, name) for c, names in (record or {}).items() for name in names]
+            for c, name in extra:
+                if c not in refs or name not in refs[c] or refs[c][name].type != "Real":
+                    raise OptionError(f"record: component {c!r} has no Real variable {name!r}")
+            extra_vrs = {c: [refs[c][name].valueReference for cc, name in extra if cc == c]
+                         for c in dict.fromkeys(c for c, _ in extra)}
+
+            def sample():
+                row = list(slaves[quad].getReal(vrs))
+                for c, c_vrs in extra_vrs.items():
+                    row += slaves[c].getReal(c_vrs)
+                return row
+
+            table = np.empty((n + 1, len(recorded) + len(extra)))
+            table[0] = sample()
             for k in range(n):
+                for c, values in (overrides(k * step) if overrides else {}).items():
+                    slaves[c].setReal([refs[c][v].valueReference for v in values],
+                                      [float(x) for x in values.values()])
                 for s in slaves.values():
                     s.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
-                table[k + 1] = slaves[quad].getReal(vrs)  # n1..n4 of the step just taken
+                table[k + 1] = sample()  # n1..n4 of the step just taken
                 transfer()
+            recorded += [f"{c}.{name}" for c, name in extra]
             table[0, :4] = table[1, :4]
             parameters = {v.name: float(slaves[quad].getReal([v.valueReference])[0])
                           if v.type == "Real" else
@@ -332,7 +411,9 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
                 if initialised:
                     s.terminate()
                 s.freeInstance()
-    units = {name: refs[quad][name].unit or "" for name in recorded}
+    units = {name: (refs[quad][name].unit if name in refs[quad] else
+                    refs[name.split(".")[0]][name.split(".", 1)[1]].unit) or ""
+             for name in recorded}
     formulation = {1: "body", 2: "hybrid"}.get(int(parameters.get("formulation", 1)), "body")
     return Result(
         np.arange(n + 1) * step, {name: table[:, j] for j, name in enumerate(recorded)},

@@ -27,7 +27,8 @@ PARAM_FIELDS = ("imu_rate", "g", "gyro_noise", "accel_noise", "gyro_bias_walk",
                 "gps_vel_noise_h", "gps_vel_noise_v", "gps_bias_sigma_h", "gps_bias_sigma_v", "gps_bias_tau",
                 "gps_latency", "gps_timeout", "baro_noise", "baro_bias_sigma",
                 "baro_bias_walk", "mag_heading_noise", "mag_heading_bias_sigma",
-                "mag_heading_bias_walk", "mag_declination", "mag_inclination", "gate_gps", "gate_baro", "gate_mag", "align_time")
+                "mag_heading_bias_walk", "mag_declination", "mag_inclination", "gate_gps",
+                "gps_reset_count", "gate_baro", "gate_mag", "align_time")
 
 
 class Params(ctypes.Structure):
@@ -58,7 +59,8 @@ class State(ctypes.Structure):
         _d("last_gps", 6), _d("has_last_baro"), _d("has_last_mag"), _d("has_last_gps"),
         _d("t_last_gps"), _d("innov_gps", 6), _d("innov_baro"), _d("innov_heading"),
         _d("nis_gps"), _d("gps_fused"), _d("gps_rejected"), _d("baro_rejected"),
-        _d("mag_rejected"), _d("invalid_inputs"), _d("health"),
+        _d("mag_rejected"), _d("invalid_inputs"), _d("gps_rejected_run"), _d("gps_resets"),
+        _d("health"),
     ]
 
 
