@@ -221,10 +221,13 @@ def run_libcosim(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01
     force on Fx_E, say); a name left out again goes back to its connection."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
 
     n = _check_times(stop_time, step)
+    # libcosim traces every FMI call otherwise (megabytes for a 1 ms QuadGNC.ssp run).
+    log_output_level(CosimLogLevel.WARNING)
     execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * NS)))
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
     refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
