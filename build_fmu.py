@@ -1350,8 +1350,9 @@ def artefacts(platforms: str = "host", *, cc: str | None = None,
     of its FMI versions, with binaries for ``platforms`` (parse_platforms: "host", this
     machine with its C compiler, or a wheel platform of WHEEL_PLATFORMS with zig, ...); each
     table's rows with every start value resolved, as JSON (an installed package has no
-    fmu_src/ to read them from); QuadHover.ssp and QuadGNC.ssp over the FMUs; the batch library, for the one
-    platform named, or for this machine with its compiler when several are."""
+    fmu_src/ to read them from); QuadHover.ssp and QuadGNC.ssp over the FMUs; the batch
+    library, for the one platform named, or for this machine with its compiler when several
+    are."""
     chosen = parse_platforms(platforms)
     flags = extra_cflags or []
     out: list[Artefact] = []

@@ -24,7 +24,8 @@ HISTORY = 256   # EKF_HISTORY
 PARAM_FIELDS = ("imu_rate", "g", "gyro_noise", "accel_noise", "gyro_bias_walk",
                 "accel_bias_walk", "gyro_bias_sigma", "accel_bias_sigma", "pos_sigma",
                 "vel_sigma", "tilt_sigma", "yaw_sigma", "gps_pos_noise_h", "gps_pos_noise_v",
-                "gps_vel_noise_h", "gps_vel_noise_v", "gps_bias_sigma_h", "gps_bias_sigma_v", "gps_bias_tau",
+                "gps_vel_noise_h", "gps_vel_noise_v", "gps_bias_sigma_h", "gps_bias_sigma_v",
+                "gps_bias_tau",
                 "gps_latency", "gps_timeout", "baro_noise", "baro_bias_sigma",
                 "baro_bias_walk", "mag_heading_noise", "mag_heading_bias_sigma",
                 "mag_heading_bias_walk", "mag_declination", "mag_inclination", "gate_gps",
@@ -51,7 +52,8 @@ def _d(name, n=None):
 
 class State(ctypes.Structure):
     _fields_ = [
-        _d("t"), _d("p", 3), _d("v", 3), _d("q", 4), _d("bg", 3), _d("ba", 3), _d("bgps", 3), _d("bbaro"), _d("bpsi"),
+        _d("t"), _d("p", 3), _d("v", 3), _d("q", 4), _d("bg", 3), _d("ba", 3), _d("bgps", 3),
+        _d("bbaro"), _d("bpsi"),
         ("P", ctypes.c_double * (N * N)), ("hist", (ctypes.c_double * 6) * HISTORY),
         _d("hist_head"), _d("hist_count"),
         _d("align_accel", 3), _d("align_gyro", 3), _d("align_mag", 3), _d("align_baro"),

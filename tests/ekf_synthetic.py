@@ -56,8 +56,8 @@ class Truth:
     p: np.ndarray        # (n, 3) position [m]
     v: np.ndarray        # (n, 3) velocity [m/s]
     R: np.ndarray        # (n, 3, 3) attitude, B to E
-    f_B: np.ndarray      # (n, 3) specific force [m/s2]
-    omega_B: np.ndarray  # (n, 3) body rates [rad/s]
+    f_B: np.ndarray      # (n, 3) specific force [m/s2]  # noqa: N815 (the frame suffix)
+    omega_B: np.ndarray  # (n, 3) body rates [rad/s]  # noqa: N815 (the frame suffix)
     bg: np.ndarray       # (n, 3) gyro bias [rad/s]
     ba: np.ndarray       # (n, 3) accelerometer bias [m/s2]
 
