@@ -248,7 +248,7 @@ def _add_fmu_path(sub):
                    help="the FMI version (default 2)")
     p.add_argument("--name", default="Quadcopter",
                    help="the model: Quadcopter (default), QuadController, QuadClosedLoop, "
-                        "QuadEstimator")
+                        "QuadSensors, QuadEstimator")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     p.set_defaults(run=_run_fmu_path)
 
