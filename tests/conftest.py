@@ -73,6 +73,24 @@ def sweep_of_50(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def estimator_fmu_path(tmp_path_factory):
+    """QuadEstimator.fmu (FMI 2.0) built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("estimator") / "QuadEstimator.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML)
+
+
+@pytest.fixture(scope="session")
+def estimator_fmu3_path(tmp_path_factory):
+    """QuadEstimator.fmu in FMI 3.0, built from the current sources, once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("estimator3") / "QuadEstimator.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML, fmi_version="3.0")
+
+
+@pytest.fixture(scope="session")
 def sensors_fmu_path(tmp_path_factory):
     """QuadSensors.fmu (FMI 2.0) built from the current sources, once per session."""
     import build_fmu
