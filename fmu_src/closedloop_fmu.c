@@ -124,13 +124,9 @@ void fmu_model_derivatives(const GlueInstance *inst, double dx[])
 
 int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
 {
-    if (inst->s.real[QR_n_min] > inst->s.real[QR_n_max]) {
-        glue_fail(inst, "%s: the rotor speed limits are reversed: n_min = %g rpm > n_max = "
-                  "%g rpm", fn, inst->s.real[QR_n_min], inst->s.real[QR_n_max]);
-        return 0;
-    }
     char why[300];
-    if (ctrl_design_refusal(&inst->model.ctrl, inst->model.design_failed, inst->s.real, why,
+    if (!quad_params_are_consistent(inst->s.real, &inst->model.par, why, sizeof why) ||
+        ctrl_design_refusal(&inst->model.ctrl, inst->model.design_failed, inst->s.real, why,
                             sizeof why)) {
         glue_fail(inst, "%s: %s", fn, why);
         return 0;
@@ -156,8 +152,7 @@ int fmu_model_states_are_valid(const double x[])
     int i;
     for (i = 0; i < CL_NX; ++i)
         if (!isfinite(x[i])) return 0;
-    return !(x[CL_QUAD + QUAD_QW] == 0.0 && x[CL_QUAD + QUAD_QX] == 0.0 &&
-             x[CL_QUAD + QUAD_QY] == 0.0 && x[CL_QUAD + QUAD_QZ] == 0.0);
+    return quad_attitude_is_valid(&x[CL_QUAD]);
 }
 
 long fmu_model_substep_count(const GlueInstance *inst, double H, double *h_max)

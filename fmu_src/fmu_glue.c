@@ -12,6 +12,10 @@
 /* A doStep needing more sub-steps than this is refused rather than left to run for minutes. */
 #define MAX_SUBSTEPS_PER_DO_STEP 100000000L
 
+static int values_are_allowed(GlueInstance *inst, const char *fn, const char *whose);
+static int first_non_finite_output(GlueInstance *inst);
+static int initialised_instance_is_valid(GlueInstance *inst, const char *fn, const char *which);
+
 /* ---- logging ------------------------------------------------------------------------- */
 
 /* Errors and warnings always reach the logger, as in the FMI reference FMUs, so that any
@@ -164,15 +168,15 @@ void glue_enter_initialization_mode(GlueInstance *inst) { inst->s.phase = PH_INI
 
 GlueStatus glue_exit_initialization_mode(GlueInstance *inst, const char *fn)
 {
-    if (!fmu_model_exit_initialization(inst, fn)) return GLUE_ERROR;
+    const int ready = inst->s.fmu_type == GLUE_MODEL_EXCHANGE ? PH_EVENT : PH_STEP_COMPLETE;
+    if (!values_are_allowed(inst, fn, "")) return GLUE_ERROR;
     refresh(inst);
-    if (!fmu_model_states_are_valid(inst->s.x))
-        return glue_fail(inst, "%s: the initial state is not finite", fn);
-    fmu_model_note_change(inst, NULL);
     /* Model Exchange continues in event mode (there are no events: the importer goes on to
-     * continuous-time mode), co-simulation ready for the first step. */
-    inst->s.phase = inst->s.fmu_type == GLUE_MODEL_EXCHANGE ? PH_EVENT : PH_STEP_COMPLETE;
-    inst->outputs_valid = 0;
+     * continuous-time mode), co-simulation ready for the first step; the checks see the
+     * instance as it will be, outputs and all. */
+    inst->s.phase = ready;
+    if (!initialised_instance_is_valid(inst, fn, "initial")) return GLUE_ERROR;
+    fmu_model_note_change(inst, NULL);
     return GLUE_OK;
 }
 
@@ -206,6 +210,14 @@ GlueStatus glue_get_reals(GlueInstance *inst, const char *fn, const unsigned int
         if (fmu_real_index(vr[i]) < 0)
             return glue_fail(inst, "%s: unknown value reference %u", fn, vr[i]);
     update_outputs(inst);
+    /* Never a non-finite value with OK: in the error phase after a refused initialisation,
+     * say, the outputs of the values refused may be inf or NaN. */
+    for (i = 0; i < n; ++i) {
+        const int k = fmu_real_index(vr[i]);
+        if (!isfinite(inst->s.real[k]))
+            return glue_fail(inst, "%s: %s = %g is not finite with the current parameters, "
+                             "inputs and state", fn, FMU_REALS[k].name, inst->s.real[k]);
+    }
     for (i = 0; i < n; ++i) value[i] = inst->s.real[fmu_real_index(vr[i])];
     return GLUE_OK;
 }
@@ -230,6 +242,97 @@ GlueStatus glue_no_variables(GlueInstance *inst, const char *fn, const char *typ
         return glue_fail(inst, "%s: unknown value reference %u (this FMU has no %s variables)",
                          fn, vr[0], type);
     return GLUE_OK;
+}
+
+/* The one check of a value a variable may hold, for the setters, initialisation and a
+ * restored FMU state: finite and inside the declared [min, max]. `whose` names where the value
+ * comes from in the message ("" for a setter's argument). Logs the refusal and returns 0. */
+static int real_is_allowed(GlueInstance *inst, const char *fn, const char *whose,
+                           const FmuRealVariable *var, double value)
+{
+    if (!isfinite(value))
+        glue_fail(inst, "%s: %s%s = %g is not a finite number", fn, whose, var->name, value);
+    else if (var->has_min && (value < var->min || (var->min_exclusive && value == var->min)))
+        glue_fail(inst, "%s: %s%s = %.17g is out of range: it must be %s %g %s", fn, whose,
+                  var->name, value, var->min_exclusive ? ">" : ">=", var->min, var->unit);
+    else if (var->has_max && value > var->max)
+        glue_fail(inst, "%s: %s%s = %.17g is out of range: it must be <= %g %s", fn, whose,
+                  var->name, value, var->max, var->unit);
+    else
+        return 1;
+    return 0;
+}
+
+static int integer_is_allowed(GlueInstance *inst, const char *fn, const char *whose,
+                              const FmuIntegerVariable *var, int value)
+{
+    if (value >= var->min && value <= var->max) return 1;
+    glue_fail(inst, "%s: %s%s = %d is out of range: it must be in [%d, %d]", fn, whose,
+              var->name, value, var->min, var->max);
+    return 0;
+}
+
+/* Whether a variable's value is one a tool sets (and so one the declared range binds) in
+ * this phase, rather than one the FMU computes: parameters, inputs, and the start values of
+ * the pose outputs before initialisation ends. */
+static int is_set_by_the_tool(const FmuRealVariable *var, int phase)
+{
+    return var->causality == QUAD_CAUSALITY_PARAMETER || var->causality == QUAD_CAUSALITY_INPUT ||
+           (var->causality == QUAD_CAUSALITY_OUTPUT && var->initial == QUAD_INITIAL_EXACT &&
+            (phase & PH_PRE_INIT));
+}
+
+/* Every value of the instance as the setters would check it (computed values: finite). */
+static int values_are_allowed(GlueInstance *inst, const char *fn, const char *whose)
+{
+    int i;
+    for (i = 0; i < FMU_NUM_REALS; ++i) {
+        const FmuRealVariable *var = &FMU_REALS[i];
+        const double value = inst->s.real[i];
+        if (is_set_by_the_tool(var, inst->s.phase)) {
+            if (!real_is_allowed(inst, fn, whose, var, value)) return 0;
+        } else if (!isfinite(value)) {
+            glue_fail(inst, "%s: %s%s = %g is not a finite number", fn, whose, var->name, value);
+            return 0;
+        }
+    }
+    for (i = 0; i < FMU_NUM_INTEGERS; ++i)
+        if (!integer_is_allowed(inst, fn, whose, &FMU_INTEGERS[i], inst->s.integer[i]))
+            return 0;
+    return 1;
+}
+
+/* The first real whose computed value is not finite after the outputs were brought up to
+ * date, or -1. */
+static int first_non_finite_output(GlueInstance *inst)
+{
+    int i;
+    update_outputs(inst);
+    for (i = 0; i < FMU_NUM_REALS; ++i)
+        if (!isfinite(inst->s.real[i])) return i;
+    return -1;
+}
+
+static int states_are_valid(GlueInstance *inst, const char *fn, const char *which)
+{
+    if (fmu_model_states_are_valid(inst->s.x)) return 1;
+    glue_fail(inst, "%s: the %s state is not finite, or its attitude quaternion has no norm in "
+              "(1e-6, 1e6)", fn, which);
+    return 0;
+}
+
+/* After initialisation (or restoring a state of an initialised instance): the model's own
+ * checks of its parameters, the state, and every output finite. Logs the refusal. */
+static int initialised_instance_is_valid(GlueInstance *inst, const char *fn, const char *which)
+{
+    int bad;
+    if (!fmu_model_exit_initialization(inst, fn) || !states_are_valid(inst, fn, which))
+        return 0;
+    bad = first_non_finite_output(inst);
+    if (bad < 0) return 1;
+    glue_fail(inst, "%s: %s = %g in the %s state is not finite with these parameters and "
+              "inputs", fn, FMU_REALS[bad].name, inst->s.real[bad], which);
+    return 0;
 }
 
 /* Whether a variable of this causality and initial may be set in the current phase: if not,
@@ -279,17 +382,9 @@ GlueStatus glue_set_reals(GlueInstance *inst, const char *fn, const unsigned int
         const FmuRealVariable *var;
         if (k < 0) return glue_fail(inst, "%s: unknown value reference %u", fn, vr[i]);
         var = &FMU_REALS[k];
-        if (!settable(inst, fn, var->name, var->causality, var->initial)) return GLUE_ERROR;
-        if (!isfinite(value[i]))
-            return glue_fail(inst, "%s: %s = %g is not a finite number", fn, var->name,
-                             value[i]);
-        if (var->has_min && (value[i] < var->min || (var->min_exclusive && value[i] == var->min)))
-            return glue_fail(inst, "%s: %s = %.17g is out of range: it must be %s %g %s", fn,
-                             var->name, value[i], var->min_exclusive ? ">" : ">=", var->min,
-                             var->unit);
-        if (var->has_max && value[i] > var->max)
-            return glue_fail(inst, "%s: %s = %.17g is out of range: it must be <= %g %s", fn,
-                             var->name, value[i], var->max, var->unit);
+        if (!settable(inst, fn, var->name, var->causality, var->initial) ||
+            !real_is_allowed(inst, fn, "", var, value[i]))
+            return GLUE_ERROR;
     }
     for (i = 0; i < n; ++i) inst->s.real[fmu_real_index(vr[i])] = value[i];
     refresh(inst);
@@ -306,10 +401,9 @@ GlueStatus glue_set_integers(GlueInstance *inst, const char *fn, const unsigned 
         const FmuIntegerVariable *var;
         if (k < 0) return glue_fail(inst, "%s: unknown value reference %u", fn, vr[i]);
         var = &FMU_INTEGERS[k];
-        if (!settable(inst, fn, var->name, var->causality, var->initial)) return GLUE_ERROR;
-        if (value[i] < var->min || value[i] > var->max)
-            return glue_fail(inst, "%s: %s = %d is out of range: it must be in [%d, %d]", fn,
-                             var->name, value[i], var->min, var->max);
+        if (!settable(inst, fn, var->name, var->causality, var->initial) ||
+            !integer_is_allowed(inst, fn, "", var, value[i]))
+            return GLUE_ERROR;
     }
     for (i = 0; i < n; ++i) inst->s.integer[fmu_integer_index(vr[i])] = value[i];
     refresh(inst);
@@ -318,10 +412,10 @@ GlueStatus glue_set_integers(GlueInstance *inst, const char *fn, const unsigned 
 
 /* ---- FMU states -------------------------------------------------------------------------- */
 
-/* The phases an FMU state may be saved in, for each interface. */
+/* Whether the bytes can be an FMU state at all: its interface, a phase a state may be saved
+ * in for that interface, finite times. What its values may be is restore_checked's. */
 static int snapshot_is_valid(const GlueSnapshot *s)
 {
-    int i;
     if (s->fmu_type != GLUE_MODEL_EXCHANGE && s->fmu_type != GLUE_CO_SIMULATION) return 0;
     switch (s->phase) {
     case PH_INSTANTIATED: case PH_INIT: case PH_TERMINATED: case PH_ERROR: break;
@@ -333,13 +427,8 @@ static int snapshot_is_valid(const GlueSnapshot *s)
         break;
     default: return 0;
     }
-    if (!isfinite(s->start_time) || !isfinite(s->time) || !fmu_model_states_are_valid(s->x))
-        return 0;
-    for (i = 0; i < FMU_NUM_REALS; ++i)
-        if (!isfinite(s->real[i])) return 0;
-    for (i = 0; i < FMU_NUM_INTEGERS; ++i)
-        if (s->integer[i] < FMU_INTEGERS[i].min || s->integer[i] > FMU_INTEGERS[i].max) return 0;
-    return 1;
+    return isfinite(s->start_time) && isfinite(s->time) &&
+           (!s->stop_time_defined || isfinite(s->stop_time));
 }
 
 GlueStatus glue_get_fmu_state(GlueInstance *inst, const char *fn, void **state)
@@ -356,6 +445,29 @@ GlueStatus glue_get_fmu_state(GlueInstance *inst, const char *fn, void **state)
     return GLUE_OK;
 }
 
+/* Whether an FMU state passes the checks its values would meet on their way in: those of the
+ * setters, and for an initialised instance those of initialisation (the model's own checks,
+ * a valid state, finite outputs). The checks run on the instance itself, with the state in
+ * it; `keep` says whether it stays there if it passes. A refused state leaves the instance's
+ * own state in place (in the error phase, as after any refused call). */
+static int restore_checked(GlueInstance *inst, const char *fn, const GlueSnapshot *snap,
+                           int keep)
+{
+    const GlueSnapshot kept = inst->s;
+    const int initialised = !(snap->phase & (PH_PRE_INIT | PH_ERROR));
+    int ok;
+    inst->s = *snap;
+    refresh(inst);
+    ok = values_are_allowed(inst, fn, "the FMU state's ") &&
+         (initialised ? initialised_instance_is_valid(inst, fn, "restored")
+                      : states_are_valid(inst, fn, "restored"));
+    if (ok && keep) return 1;
+    inst->s = kept;
+    refresh(inst);
+    if (!ok && inst->s.phase != PH_FATAL) inst->s.phase = PH_ERROR;
+    return ok;
+}
+
 GlueStatus glue_set_fmu_state(GlueInstance *inst, const char *fn, const void *state)
 {
     const GlueSnapshot *snap = (const GlueSnapshot *)state;
@@ -366,9 +478,7 @@ GlueStatus glue_set_fmu_state(GlueInstance *inst, const char *fn, const void *st
         return glue_fail(inst, "%s: the state was saved by a %s instance, this is a %s "
                          "instance", fn, glue_type_name(snap->fmu_type),
                          glue_type_name(inst->s.fmu_type));
-    inst->s = *snap;
-    refresh(inst);
-    return GLUE_OK;
+    return restore_checked(inst, fn, snap, 1) ? GLUE_OK : GLUE_ERROR;
 }
 
 GlueStatus glue_free_fmu_state(GlueInstance *inst, const char *fn, void **state)
@@ -410,6 +520,7 @@ GlueStatus glue_deserialize_fmu_state(GlueInstance *inst, const char *fn,
     memcpy(&snap, in + 8, sizeof snap);
     if (!snapshot_is_valid(&snap))
         return glue_fail(inst, "%s: the serialised state is corrupt", fn);
+    if (!restore_checked(inst, fn, &snap, 0)) return GLUE_ERROR;
     if (*state == NULL) {
         *state = inst->face->allocate(inst, 1, sizeof(GlueSnapshot));
         if (*state == NULL) return glue_fail(inst, "%s: out of memory", fn);
@@ -464,6 +575,11 @@ GlueStatus glue_get_derivatives(GlueInstance *inst, const char *fn, double dx_ou
     size_t i;
     if (check_state_array(inst, fn, dx_out, nx) != GLUE_OK) return GLUE_ERROR;
     fmu_model_derivatives(inst, dx);
+    for (i = 0; i < nx; ++i)
+        if (!isfinite(dx[i]))
+            return glue_fail(inst, "%s: the derivative of %s is %g: not finite at these states, "
+                             "parameters and inputs", fn, FMU_REALS[FMU_STATE_REALS[i]].name,
+                             dx[i]);
     for (i = 0; i < nx; ++i) dx_out[i] = dx[i];
     return GLUE_OK;
 }
@@ -513,7 +629,7 @@ GlueStatus glue_do_step(GlueInstance *inst, const char *fn, double tc, double H,
 {
     double x[FMU_NX], x_start[FMU_NX], tol, h_max, h = 0.0;
     long n, k;
-    int stop = 0;
+    int stop = 0, bad;
     if (!isfinite(tc))
         return glue_fail(inst, "%s: currentCommunicationPoint = %g is not finite", fn, tc);
     if (!(isfinite(H) && H > 0.0))
@@ -529,9 +645,12 @@ GlueStatus glue_do_step(GlueInstance *inst, const char *fn, double tc, double H,
                          inst->s.stop_time);
     n = fmu_model_substep_count(inst, H, &h_max);
     memcpy(x_start, inst->s.x, sizeof x_start);
+    /* The count saturates rather than wraps (phys_substep_count), so a huge H lands here;
+     * the number of sub-steps is reported as H / h_max, which a long may not hold. */
     if (n > MAX_SUBSTEPS_PER_DO_STEP)
-        return glue_fail(inst, "%s: communicationStepSize = %g would need %ld RK4 sub-steps of "
-                         "internal_step = %g (at most %ld per call)", fn, H, n, h_max,
+        return glue_fail(inst, "%s: communicationStepSize = %g s would need %.15g RK4 sub-steps "
+                         "of internal_step = %g s (at most %ld per call: the README's \"What a "
+                         "step costs\")", fn, H, ceil(H / h_max), h_max,
                          MAX_SUBSTEPS_PER_DO_STEP);
 
     memcpy(x, inst->s.x, sizeof x);
@@ -562,6 +681,17 @@ GlueStatus glue_do_step(GlueInstance *inst, const char *fn, double tc, double H,
     memcpy(inst->s.x, x, sizeof x);
     inst->s.time = k > n ? tc + H : tc + (double)(k - 1) * h;
     inst->outputs_valid = 0;
+    /* A finite state can still give outputs that are not (an overflowing force, say): such a
+     * step is not taken either. */
+    bad = first_non_finite_output(inst);
+    if (bad >= 0) {
+        const double value = inst->s.real[bad];
+        memcpy(inst->s.x, x_start, sizeof x);
+        inst->s.time = tc;
+        inst->outputs_valid = 0;
+        return glue_fail(inst, "%s: %s = %g at the end of the step from t = %.17g is not "
+                         "finite; the step was not taken", fn, FMU_REALS[bad].name, value, tc);
+    }
     fmu_model_note_change(inst, x_start);
     if (t_end != NULL) *t_end = inst->s.time;
     return GLUE_OK;

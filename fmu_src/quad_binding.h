@@ -9,6 +9,9 @@
 #ifndef QUAD_BINDING_H
 #define QUAD_BINDING_H
 
+#include <stddef.h>
+#include <stdio.h>
+
 #include "quad_model.h"
 
 /* Every QuadParams field from its variable of the same name (quad_parameters.h). */
@@ -19,6 +22,43 @@ static void quad_params_from_variables(const double *v, const int *integer, Quad
     QUAD_PARAMS_FIELDS(FROM_REAL, FROM_INTEGER)
 #undef FROM_REAL
 #undef FROM_INTEGER
+}
+
+/* The shortest rotor lag: 1/tau_rotor of a shorter one, times a rotor speed, overflows the
+ * rotor accelerations and the reaction torque. */
+#define QUAD_TAU_ROTOR_MIN 1e-6
+/* The smallest rotor inertia the motors of input_mode 2 may accelerate (their torque over
+ * it is the rotor acceleration). */
+#define QUAD_JTP_MOTORISED_MIN 1e-9
+
+/* The quadcopter's checks at the end of initialisation that no declared range expresses (a
+ * pair of values, or a range with a hole); the reason into why, 0 if refused. */
+static int quad_params_are_consistent(const double *v, const QuadParams *par, char *why,
+                                      size_t size)
+{
+    if (v[QR_n_min] > v[QR_n_max])
+        snprintf(why, size, "the rotor speed limits are reversed: n_min = %g rpm > n_max = %g "
+                 "rpm", v[QR_n_min], v[QR_n_max]);
+    else if (v[QR_tau_rotor] > 0.0 && v[QR_tau_rotor] < QUAD_TAU_ROTOR_MIN)
+        snprintf(why, size, "tau_rotor = %g s: the rotor lag is 0 (none) or at least %g s",
+                 v[QR_tau_rotor], QUAD_TAU_ROTOR_MIN);
+    else if (quad_motorised(par) && !(v[QR_Jtp] >= QUAD_JTP_MOTORISED_MIN))
+        snprintf(why, size, "input_mode = 2 needs the rotor inertia Jtp > 0 (at least %g kg.m2: "
+                 "the motors accelerate it), got Jtp = %g kg.m2", QUAD_JTP_MOTORISED_MIN,
+                 v[QR_Jtp]);
+    else
+        return 1;
+    return 0;
+}
+
+/* Whether the attitude quaternion of a state can be normalised: its norm in (1e-6, 1e6). The
+ * restoring term keeps an integrated |q| near 1, far from these bounds; outside them q/|q|
+ * loses its digits or |q|^2 overflows the outputs. */
+static int quad_attitude_is_valid(const double x[QUAD_NX])
+{
+    const double n2 = x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
+                      x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ];
+    return n2 > 1e-12 && n2 < 1e12;
 }
 
 /* The rotor commands (rpm or throttles, after quad_controls) are set; now the disturbances. */

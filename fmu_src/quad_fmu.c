@@ -59,17 +59,10 @@ void fmu_model_update_outputs(GlueInstance *inst)
 
 int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
 {
-    if (inst->s.real[QR_n_min] > inst->s.real[QR_n_max]) {
-        glue_fail(inst, "%s: the rotor speed limits are reversed: n_min = %g rpm > n_max = "
-                  "%g rpm", fn, inst->s.real[QR_n_min], inst->s.real[QR_n_max]);
-        return 0;
-    }
-    if (quad_motorised(&inst->model.par) && !(inst->s.real[QR_Jtp] > 0.0)) {
-        glue_fail(inst, "%s: input_mode = 2 needs the rotor inertia Jtp > 0 (the motors "
-                  "accelerate it), got Jtp = %g kg.m2", fn, inst->s.real[QR_Jtp]);
-        return 0;
-    }
-    return 1;
+    char why[300];
+    if (quad_params_are_consistent(inst->s.real, &inst->model.par, why, sizeof why)) return 1;
+    glue_fail(inst, "%s: %s", fn, why);
+    return 0;
 }
 
 void fmu_model_note_change(GlueInstance *inst, const double x_before[])
@@ -85,22 +78,21 @@ void fmu_model_note_change(GlueInstance *inst, const double x_before[])
 
 int fmu_model_check_states(GlueInstance *inst, const char *fn, const double x[])
 {
-    const double n2 = x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
-                      x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ];
-    /* An attitude needs a quaternion that can be normalised; the restoring term keeps an
-     * integrated |q| near 1, far from this bound. */
-    if (!(n2 > 1e-12 && n2 < 1e12)) {
+    if (!quad_attitude_is_valid(x)) {
         glue_fail(inst, "%s: |q| = %g: the attitude quaternion (state.qw .. state.qz) must "
-                  "have a norm in (1e-6, 1e6)", fn, sqrt(n2));
+                  "have a norm in (1e-6, 1e6)", fn,
+                  sqrt(x[QUAD_QW] * x[QUAD_QW] + x[QUAD_QX] * x[QUAD_QX] +
+                       x[QUAD_QY] * x[QUAD_QY] + x[QUAD_QZ] * x[QUAD_QZ]));
         return 0;
     }
     return 1;
 }
 
+/* The same window as an importer's states must meet (fmu_model_check_states): a state read
+ * back from an FMU state is held to it too. */
 int fmu_model_states_are_valid(const double x[])
 {
-    return quad_state_is_finite(x) &&
-           !(x[QUAD_QW] == 0.0 && x[QUAD_QX] == 0.0 && x[QUAD_QY] == 0.0 && x[QUAD_QZ] == 0.0);
+    return quad_state_is_finite(x) && quad_attitude_is_valid(x);
 }
 
 long fmu_model_substep_count(const GlueInstance *inst, double H, double *h_max)

@@ -19,6 +19,7 @@
 #define QUAD_PHYSICS_H
 
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 
 #include "quad_math.h"
@@ -586,13 +587,18 @@ PHYS_INLINE void phys_rk4_step(const QuadParams *par, const QuadInverses *inv,
     phys_normalise_quaternion(x);
 }
 
+/* The number of equal RK4 sub-steps over H, none longer than h_max. A count that a long
+ * cannot hold (H / h_max from about 9.2e18 with a 64-bit long, 2.1e9 with a 32-bit one, or not
+ * a number) saturates at LONG_MAX: converting it would be undefined and in practice wrapped to
+ * 1, one giant sub-step. Every caller refuses a count that large. */
 PHYS_INLINE long phys_substep_count(double H, double h_max)
 {
     /* The slack absorbs rounding in H / h_max, so that e.g. H = 0.003, h_max = 0.001 gives 3
      * sub-steps and not 4. */
-    const double ratio = H / h_max;
-    long n = (long)ceil(ratio * (1.0 - 1e-12));
-    return n < 1 ? 1 : n;
+    const double n = ceil(H / h_max * (1.0 - 1e-12));
+    /* (double)LONG_MAX rounds up to a power of two, so n < it converts exactly. */
+    if (!(n < (double)LONG_MAX)) return LONG_MAX;
+    return n < 1.0 ? 1 : (long)n;
 }
 
 /* Earth-frame velocity xi_dot and body-frame velocity v_B of a state. */

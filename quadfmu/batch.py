@@ -250,10 +250,19 @@ class _Timing:
         return self.n_steps // self.record_every + 1 if self.record_every else 0
 
 
+# The FMUs' cap on RK4 sub-steps per communication step (MAX_SUBSTEPS_PER_DO_STEP in
+# fmu_src/fmu_glue.c): beyond it the C core's count no longer means anything (it saturates).
+MAX_SUBSTEPS_PER_STEP = 100_000_000
+
+
 def _timing(stop_time, step, internal_step, record_every) -> _Timing:
     stop_time = positive_option("stop_time", stop_time)
     step = positive_option("step", step)
     internal_step = positive_option("internal_step", internal_step)
+    if step / internal_step > MAX_SUBSTEPS_PER_STEP:
+        raise OptionError(f"step = {step:g} s would need {step / internal_step:.15g} RK4 "
+                          f"sub-steps of internal_step = {internal_step:g} s (at most "
+                          f"{MAX_SUBSTEPS_PER_STEP} per step)")
     n_steps = round(stop_time / step)
     if n_steps < 1 or abs(n_steps * step - stop_time) > 1e-9 * max(1.0, stop_time):
         raise OptionError(f"stop_time = {stop_time:g} s is not a whole number of steps "

@@ -33,6 +33,15 @@ def controller_fmu_path(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def controller_fmu3_path(tmp_path_factory):
+    """QuadController.fmu for FMI 3.0, built from the current sources once per session."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("controller3") / "QuadController.fmu"
+    return build_fmu.build(out, model_toml=build_fmu.CONTROLLER_TOML, fmi_version="3.0")
+
+
+@pytest.fixture(scope="session")
 def hover_ssp_path(tmp_path_factory, fmu_path, controller_fmu_path):
     """QuadHover.ssp around the two FMUs, with X_ref = 1 m added to the take-off to 1 m."""
     from quadfmu import system

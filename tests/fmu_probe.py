@@ -140,9 +140,11 @@ SCENARIOS = {
     # 1e9 sub-steps asked for in one doStep; the internal step no shorter than that needs,
     # since the probe also flies 21 ordinary steps with it (2e5 sub-steps each here).
     "do_step_too_many_substeps": ("step", {"internal_step": 5e-8}, do_step(h=50.0)),
-    # Legal values whose motion overflows a double within one long doStep.
-    "state_blows_up": ("step", {"m": 1e-300, "internal_step": 1.0, "n1": 1e5, "n2": 1e5,
-                                "n3": 1e5, "n4": 1e5}, do_step(h=1e4)),
+    # Legal values whose motion overflows a double within one long doStep: climbing into a
+    # quadratic drag whose time constant (1/33 s) RK4 at 1 s cannot follow (at the 10 ms of
+    # the steps after it, it can).
+    "state_blows_up": ("step", {"drag_quad": 1.0, "internal_step": 1.0, "n1": 2e4, "n2": 2e4,
+                                "n3": 2e4, "n4": 2e4}, do_step(h=1e4)),
     "deserialize_garbage": ("step", {}, deserialize_garbage),
     "deserialize_corrupt": ("step", {}, deserialize_corrupt),
     "unknown_log_category": ("step", {}, unknown_log_category),

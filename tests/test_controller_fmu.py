@@ -121,14 +121,19 @@ def test_nonpositive_mass_is_refused_by_name(controller_fmu_path):
     assert "m = 0" in log and "out of range" in log
 
 
-def test_vehicle_with_no_finite_hover_speed_is_refused_at_initialisation(controller_fmu_path):
-    """b = 1e-320 (a positive denormal, inside b's range) makes m*g/(4*b) overflow: the
-    controller cannot hover the vehicle and says why when initialisation ends."""
+def test_vehicle_with_no_finite_hover_speed_is_refused_at_initialisation(controller_fmu_path,
+                                                                        closed_loop_fmu_path):
+    """b = 1e-320 (a positive denormal) makes m*g/(4*b) overflow: the controller's range of b
+    starts at 1e-15 and refuses it when set; the closed loop takes the quadcopter's range
+    (b = 0 is a vehicle without thrust) and says why when initialisation ends."""
+    log = _refusal(controller_fmu_path, lambda c, cv: c.setReal([cv["b"]], [1e-320]))
+    assert "b = 9.9998886718268301e-321 is out of range: it must be >= 1e-15 N.s2" in log
+
     def act(c, cv):
         c.setReal([cv["b"]], [1e-320])
         c.enterInitializationMode()
         c.exitInitializationMode()
-    log = _refusal(controller_fmu_path, act)
+    log = _refusal(closed_loop_fmu_path, act)
     assert "fmi2ExitInitializationMode" in log and "give no finite hover speed" in log
     assert "b = 9.99989e-321 N.s2" in log
 
