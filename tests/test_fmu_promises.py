@@ -219,17 +219,16 @@ def test_a_value_the_model_cannot_honour_is_out_of_the_declared_range(request, k
 
 
 def random_inside(v, rng):
-    """A value inside a Real variable's declared range, log-uniform over a positive one; None
-    without a range on both sides."""
-    if v.min is None or v.max is None:
-        return None
-    low, high = float(v.min), float(v.max)
+    """A value inside a Real variable's declared range, log-uniform (down to 1e-300 from a
+    bound of 0) over a positive one, an open end taken as 1e300: the description allows any
+    finite value there."""
+    low = float(v.min) if v.min is not None else -1e300
+    high = float(v.max) if v.max is not None else 1e300
     if rng.random() < 0.1:
         return high if rng.random() < 0.5 or getattr(v, "minExclusive", False) else low
-    if low > 0:
-        return math.exp(rng.uniform(math.log(low), math.log(high)))
-    if low == 0 and high > 0:
-        return 0.0 if rng.random() < 0.1 else high * 10 ** rng.uniform(-12, 0)
+    if low >= 0 and high > 0:
+        bottom = math.log10(low) if low > 0 else -300.0
+        return 10 ** rng.uniform(bottom, math.log10(high))
     return rng.uniform(low, high)
 
 
@@ -238,9 +237,7 @@ def random_set(f, rng):
     for v in f.md.modelVariables:
         if v.causality in ("parameter", "input") and v.type in ("Real", "Float64") \
                 and v.name != "internal_step":
-            value = random_inside(v, rng)
-            if value is not None:
-                values[v.name] = value
+            values[v.name] = random_inside(v, rng)
     if "n_min" in values:  # the pair and the hole that initialisation refuses (model.toml)
         values["n_min"], values["n_max"] = sorted((values["n_min"], values["n_max"]))
         if 0 < values["tau_rotor"] < 1e-6:
