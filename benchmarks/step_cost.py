@@ -29,6 +29,16 @@ from quadfmu.fmu import ensure_fmu, ensure_fmu3  # noqa: E402
 INTERNAL_STEP = 1e-3  # the default of model.toml
 
 
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def seconds_per_substep(path: Path, n: int) -> float:
     best = float("inf")
     for _ in range(3):
@@ -50,7 +60,7 @@ def main() -> None:
                                model_toml=build_fmu.CLOSED_LOOP_TOML)
         fmus = {"Quadcopter (FMI 2.0)": ensure_fmu(), "Quadcopter (FMI 3.0)": ensure_fmu3(),
                 "QuadClosedLoop (FMI 2.0)": loop}
-        print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        print(f"{cpu_name()}, {os.cpu_count()} cores, "
               f"load average {os.getloadavg()[0]:.1f} at the start")
         for name, path in fmus.items():
             s = seconds_per_substep(path, args.substeps)
