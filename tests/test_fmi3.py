@@ -467,13 +467,10 @@ def test_fmi3_refuses_a_foreign_instantiation_token(fmu3_path, fmu_path):
     assert ctypes.sizeof(ctypes.c_double) == 8
 
 
-def test_controller_fmi3_fmu_is_the_fmi2_one(tmp_path, controller_fmu_path):
+def test_controller_fmi3_fmu_is_the_fmi2_one(controller_fmu3_path, controller_fmu_path):
     """The second model on the same glue gets the FMI 3.0 face too: it validates and closes
     the same loop values as its FMI 2.0 FMU, bit for bit."""
-    import build_fmu
-
-    three = build_fmu.build(tmp_path / "QuadController.fmu", fmi_version="3.0",
-                            model_toml=build_fmu.CONTROLLER_TOML)
+    three = controller_fmu3_path
     out = subprocess.run([shutil.which("fmpy"), "validate", str(three)], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0 and "No problems found" in out.stdout, out.stdout
