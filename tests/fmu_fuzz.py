@@ -100,10 +100,13 @@ def valid_value(name, value):
         return False
     if name in ("n1", "n2", "n3", "n4"):
         return 0.0 <= value <= 1e5
-    if name in ("m", "l", "Ixx", "Iyy", "Izz", "internal_step"):
+    bounds = {"m": (1e-4, 1e4), "l": (1e-3, 100.0), "Ixx": (1e-9, 1e4), "Iyy": (1e-9, 1e4),
+              "Izz": (1e-9, 1e4), "g": (0.0, 100.0), "b": (0.0, 1.0), "d": (0.0, 1.0),
+              "Jtp": (0.0, 1.0)}
+    if name == "internal_step":
         return value > 0.0
-    if name in ("g", "b", "d", "Jtp"):
-        return value >= 0.0
+    if name in bounds:
+        return bounds[name][0] <= value <= bounds[name][1]
     return True
 
 
