@@ -107,10 +107,10 @@ def test_record_every_and_final_only_agree():
 
 
 def test_overflowing_vehicle_stops_and_is_reported_others_fly_on():
-    # Legal values that overflow: a climb into a quadratic drag whose time constant (1/33 s)
-    # RK4 at 1 s cannot follow; the vehicle without the drag flies on.
-    r = run_batch(rpm=[2e4] * 4, stop_time=10.0, step=1.0, internal_step=1.0,
-                  params={"drag_quad": np.array([0.0, 1.0])})
+    # A legal but absurd mass: the thrust acceleration overflows a double in one step.
+    m = np.array([1.0, 1e-306])
+    r = run_batch(rpm=[1e5, 1e5, 1e5, 1e5], stop_time=3.0, step=1.0, internal_step=1.0,
+                  params={"m": m})
     assert r.failed_step[0] == -1 and r.failed_step[1] >= 0
     assert np.all(np.isfinite(r.records))  # the FMU's rule: refuse the step, keep the state
 
@@ -119,7 +119,7 @@ def test_overflowing_vehicle_stops_and_is_reported_others_fly_on():
     ({"rpm": [3760, 3760, -1, 3760]}, RpmError, "rpm n[0, 0, 2] = -1.0 must be finite and >= 0"),
     ({"rpm": [3760, 3760, 3760]}, RpmError, "4 values"),
     ({"rpm": [3760] * 4, "params": {"m": 0.0}}, ParameterValueError,
-     "parameter m[0] = 0.0 must be finite and >= 0.0001 and <= 10000 kg"),
+     "parameter m[0] = 0.0 must be finite and > 0 and <= 10000 kg"),
     ({"rpm": [3760] * 4, "params": {"Ixy": 1.0}}, UnknownNameError, "did you mean 'Iyy' or 'Ixx'"),
     ({"rpm": [3760] * 4, "initial": {"Z": np.nan}}, ParameterValueError, "initial value Z"),
     ({"rpm": [3760] * 4, "stop_time": -1.0}, OptionError, "stop_time = -1.0"),
@@ -196,10 +196,10 @@ def test_a_checkout_reads_its_tables_once_until_one_changes(tmp_path, monkeypatc
     fmu_module._checkout_artefacts.cache_clear()
 
 
-def test_the_lightest_mass_with_its_rotors_stopped_falls_freely():
-    # The derivative multiplies by 1/m (1e4 at the declared minimum of m): zero thrust times
-    # it stays zero, and the fall is the one of any mass.
-    r = run_batch(rpm=[0.0] * 4, stop_time=0.1, step=0.01, params={"m": [1.0, 1e-4]},
+def test_a_subnormal_mass_with_its_rotors_stopped_falls_freely():
+    # The derivative multiplies by 1/m, which overflows for a subnormal mass (the range allows
+    # any m > 0): zero thrust times infinity would be NaN where zero over m is zero.
+    r = run_batch(rpm=[0.0] * 4, stop_time=0.1, step=0.01, params={"m": [1.0, 1e-310]},
                   initial={"Z": 10.0})
     assert np.all(r.failed_step == -1)
     np.testing.assert_array_equal(r["Z"][1], r["Z"][0])

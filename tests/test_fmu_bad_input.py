@@ -23,8 +23,8 @@ EXPECTED = {
     "negative_rpm": ["n3 = -1", "out of range", ">= 0 rpm"],
     "rpm_above_range": ["n4 = 200000", "<= 100000 rpm"],
     "nan_rpm_before_init": ["n1 = nan"],
-    "zero_mass": ["m = 0", ">= 0.0001 kg"],
-    "negative_mass": ["m = -1", ">= 0.0001 kg"],
+    "zero_mass": ["m = 0", "> 0 kg"],
+    "negative_mass": ["m = -1", "> 0 kg"],
     "nan_mass": ["m = nan"],
     "zero_inertia": ["Ixx = 0", ">= 1e-09 kg.m2"],
     "negative_inertia": ["Izz = -0.01"],
@@ -106,7 +106,7 @@ def _fmpy_cli(*args, cwd):
 def test_fmpy_cli_shows_the_fmus_reason_without_debug_logging(fmu_path, tmp_path):
     run = _fmpy_cli("simulate", str(fmu_path), "--start-values", "m", "0", cwd=tmp_path)
     assert run.returncode != 0
-    assert "m = 0 is out of range: it must be >= 0.0001 kg" in run.stdout + run.stderr
+    assert "m = 0 is out of range: it must be > 0 kg" in run.stdout + run.stderr
     assert "fmi2Instantiate" not in run.stdout + run.stderr  # the per-call trace stays off
 
 

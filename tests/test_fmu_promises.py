@@ -206,7 +206,7 @@ def test_controller_b_zeroed_in_a_state_before_initialisation_is_refused(control
 
 @pytest.mark.parametrize("kind, name, value", [
     ("quad2", "b", sys.float_info.max), ("quad3", "d", sys.float_info.max),
-    ("loop2", "d", sys.float_info.max), ("quad2", "m", 5e-324), ("quad3", "l", 1e300),
+    ("loop2", "d", sys.float_info.max), ("quad3", "l", 1e300),
     ("quad2", "Jtp", 1e300), ("quad2", "drag_quad", 1e300), ("quad3", "Mx_B", 1e308),
     ("quad2", "Fx_E", 1e300), ("ctrl2", "l", 5e-324), ("ctrl3", "l", 5e-324),
     ("ctrl2", "b", 5e-324), ("loop2", "g", sys.float_info.max),
@@ -225,7 +225,8 @@ def random_inside(v, rng):
     low = float(v.min) if v.min is not None else -1e300
     high = float(v.max) if v.max is not None else 1e300
     if rng.random() < 0.1:
-        return high if rng.random() < 0.5 or getattr(v, "minExclusive", False) else low
+        # A bound of 0 may be exclusive (m), which modelDescription.xml cannot say.
+        return high if rng.random() < 0.5 or low == 0 else low
     if low >= 0 and high > 0:
         bottom = math.log10(low) if low > 0 else -300.0
         return 10 ** rng.uniform(bottom, math.log10(high))
@@ -246,14 +247,27 @@ def random_set(f, rng):
 
 
 @pytest.mark.parametrize("kind", ["quad2", "quad3"])
+def test_a_mass_whose_accelerations_overflow_is_refused_at_initialisation(request, kind):
+    """m = 5e-324 (m has an open minimum of 0) gave der(state.V3) = inf with OK."""
+    f = Fmu(path_of(request, kind), "ModelExchange")
+    assert f.enter_initialization(m=5e-324)
+    assert not f.exit_initialization()
+    assert "is not finite" in f.last_error() and "der(state." in f.last_error()
+
+
+@pytest.mark.parametrize("kind", ["quad2", "quad3"])
 def test_random_parameter_sets_inside_the_ranges_give_finite_derivatives(request, kind):
     """Before: 23 of 150 random sets inside the declared ranges gave non-finite derivatives
-    with OK. The quadcopter's ranges are ones it honours: every set initialises."""
+    with OK. Now each initialises to finite values, or only a mass too small for its thrust
+    is refused at initialisation, naming the value."""
     rng = random.Random(23)
     for _ in range(150):
         f = Fmu(path_of(request, kind), "ModelExchange")
         values = random_set(f, rng)
-        assert f.initialize(**values), (f.last_error(), values)
+        if not f.initialize(**values):
+            assert values["m"] < 1e-200 and "is not finite" in f.last_error(), values
+            f.free()
+            continue
         ok, dx = f.derivatives()
         assert ok and all_finite(dx), (values, dx)
         ok, outputs = f.get(f.reals())

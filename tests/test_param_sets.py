@@ -140,7 +140,7 @@ MALFORMED = [
     (r'origin = "measured", note = "total mass', 'origin = "known", note = "total mass',
      "origin 'known' is not one of"),
     (r"value = 0.53,", 'value = "0.53",', "is not a number"),
-    (r"value = 0.53,", "value = -0.53,", "m = -0.53 kg must be >= 0.0001"),
+    (r"value = 0.53,", "value = -0.53,", "m = -0.53 kg must be > 0"),
     (r'^name = "os4"', 'name = "os5"', "differs from the file name"),
     (r"^\[parameters\]", "[parameters]\ninternal_step = { value = 1e-3, unit = \"s\", "
      "origin = \"chosen\" }", "simulation setting"),
