@@ -100,7 +100,9 @@ def valid_value(name, value):
         return False
     if name in ("n1", "n2", "n3", "n4"):
         return 0.0 <= value <= 1e5
-    bounds = {"m": (1e-4, 1e4), "l": (1e-3, 100.0), "Ixx": (1e-9, 1e4), "Iyy": (1e-9, 1e4),
+    if name == "m":
+        return 0.0 < value <= 1e4
+    bounds = {"l": (1e-3, 100.0), "Ixx": (1e-9, 1e4), "Iyy": (1e-9, 1e4),
               "Izz": (1e-9, 1e4), "g": (0.0, 100.0), "b": (0.0, 1.0), "d": (0.0, 1.0),
               "Jtp": (0.0, 1.0)}
     if name == "internal_step":
