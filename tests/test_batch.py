@@ -119,7 +119,7 @@ def test_overflowing_vehicle_stops_and_is_reported_others_fly_on():
     ({"rpm": [3760, 3760, -1, 3760]}, RpmError, "rpm n[0, 0, 2] = -1.0 must be finite and >= 0"),
     ({"rpm": [3760, 3760, 3760]}, RpmError, "4 values"),
     ({"rpm": [3760] * 4, "params": {"m": 0.0}}, ParameterValueError,
-     "parameter m[0] = 0.0 must be finite and > 0 kg"),
+     "parameter m[0] = 0.0 must be finite and > 0 and <= 10000 kg"),
     ({"rpm": [3760] * 4, "params": {"Ixy": 1.0}}, UnknownNameError, "did you mean 'Iyy' or 'Ixx'"),
     ({"rpm": [3760] * 4, "initial": {"Z": np.nan}}, ParameterValueError, "initial value Z"),
     ({"rpm": [3760] * 4, "stop_time": -1.0}, OptionError, "stop_time = -1.0"),

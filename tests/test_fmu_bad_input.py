@@ -26,7 +26,7 @@ EXPECTED = {
     "zero_mass": ["m = 0", "> 0 kg"],
     "negative_mass": ["m = -1", "> 0 kg"],
     "nan_mass": ["m = nan"],
-    "zero_inertia": ["Ixx = 0", "> 0 kg.m2"],
+    "zero_inertia": ["Ixx = 0", ">= 1e-09 kg.m2"],
     "negative_inertia": ["Izz = -0.01"],
     "infinite_arm": ["l = inf"],
     "negative_gravity": ["g = -9.81", ">= 0"],
