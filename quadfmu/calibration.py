@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +32,7 @@ from scipy.optimize import least_squares
 
 from quadfmu import paper
 from quadfmu import reference as ref
+from quadfmu.result import write_text_atomically
 
 PARAMETER_SET_PATH = Path(__file__).with_name("parameter_sets") / "paper.toml"
 
@@ -403,23 +402,9 @@ def parameter_set_text(cal: Calibration) -> str:
     return _FILE_HEADER + "\n".join(lines) + "\n"
 
 
-def write_atomically(path: Path, text: str) -> None:
-    """Write text to path through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
+        allow_abbrev=False,
         prog="python -m quadfmu.calibration",
         description="Recompute the 'paper' parameter set and print its derivation.",
     )
@@ -433,7 +418,7 @@ def main(argv=None) -> int:
         text = parameter_set_text(cal)
         if ref.Parameters.from_dict(_parse_values(text)) != cal.parameters:
             raise RuntimeError("the parameter-set text does not read back as the calibrated set")
-        write_atomically(PARAMETER_SET_PATH, text)
+        write_text_atomically(PARAMETER_SET_PATH, text)
         sys.stdout.write(f"\nwrote {PARAMETER_SET_PATH}\n")
     return 0
 

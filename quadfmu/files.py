@@ -11,6 +11,29 @@ from collections.abc import Callable
 from pathlib import Path
 
 
+class FileWriteError(OSError):
+    """A file could not be written (no such folder, no permission, no space): the message
+    names the file the caller asked for, never the temporary one beside it. An OSError, so
+    that code catching those still does; the quadfmu command exits with 1 on it."""
+
+    def __init__(self, path: str | Path, cause: OSError):
+        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
+
+    def __str__(self) -> str:
+        return f"cannot write {self.filename}: {self.strerror}"
+
+
+def make_directory(path: str | Path) -> Path:
+    """path made (with its parents) if missing, for writing into; FileWriteError naming it
+    if it cannot be."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FileWriteError(path, exc) from exc
+    return path
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], object], *,
                  executable: bool = False) -> Path:
     """Calls write(tmp) for a temporary file next to `path`, then moves it onto `path` with
@@ -21,6 +44,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object], *,
     0755 if executable), not mkstemp's 0600: another user, or a co-simulation tool running
     as one, can read what quadfmu writes. `write` must write into the existing file (open
     it with "w", as pathlib, zipfile, shutil.copyfile and pyarrow do), which keeps its mode.
+
+    A failure to create, write or move the file raises FileWriteError naming `path`; an
+    OSError of `write` about another file (a source it copies) passes through as it is.
     """
     path = Path(path)
     # The leading dot hides the temporary file from the sweep's chunk scan and pyarrow.
@@ -33,9 +59,12 @@ def atomic_write(path: str | Path, write: Callable[[Path], object], *,
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError) and not isinstance(exc, FileWriteError) and \
+                exc.filename in (None, str(tmp), str(path)):
+            raise FileWriteError(path, exc) from exc
         raise
     with contextlib.suppress(OSError):  # not every platform can open a directory
         fd = os.open(path.parent, os.O_RDONLY)

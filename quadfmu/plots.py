@@ -6,12 +6,11 @@ any figure atomically. The paper's Figures 5-14 are drawn by quadfmu.report.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from quadfmu.files import atomic_write, make_directory
 from quadfmu.result import Result
 
 ANGLES = ("phi", "theta", "psi")
@@ -76,22 +75,12 @@ def run_figures(result: Result) -> dict[str, object]:
 
 
 def save_png(figure, path: Path, *, dpi: int = 110) -> Path:
-    """Writes the figure as PNG at `path`, atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            figure.savefig(f, format="png", dpi=dpi, metadata={"Software": "quadfmu"})
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Writes the figure as PNG at `path`, atomically (quadfmu.files.atomic_write)."""
+    return atomic_write(path, lambda tmp: figure.savefig(
+        tmp, format="png", dpi=dpi, metadata={"Software": "quadfmu"}))
 
 
 def write_run_figures(result: Result, directory: Path) -> list[Path]:
     """The panels of `run_figures` as DIR/<stem>.png; returns the paths written."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    directory = make_directory(directory)
     return [save_png(fig, directory / f"{stem}.png") for stem, fig in run_figures(result).items()]

@@ -124,7 +124,7 @@ def test_parameter_set_text_reads_back_and_is_written_atomically(tmp_path):
     text = calibration.parameter_set_text(result)
     target = tmp_path / "paper.toml"
     target.write_text("old contents")
-    calibration.write_atomically(target, text)
+    calibration.write_text_atomically(target, text)
     assert ref.Parameters.from_toml(target) == PAPER_SET
     assert [p.name for p in tmp_path.iterdir()] == ["paper.toml"]  # no temporary file left
     # The stored file is exactly what the script writes for these values.

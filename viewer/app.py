@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from quadfmu.files import atomic_write
+
 from .scene import QuadScene, add_view_controls
 from .series import unique_names
 from .trajectory import Trajectory
@@ -293,10 +295,7 @@ def export_runs(
 
 
 def _write_atomically(path: Path, data: bytes) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-    return path
+    return atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
 
 
 def _fan_scene(server: viser.ViserServer, fan, parameters: Mapping[str, float]) -> QuadScene:
