@@ -43,8 +43,9 @@ class FMUBuildError(RuntimeError):
 
 
 class FMUFileError(QuadFMUError, ValueError):
-    """A file given as an FMU is not one: not a zip archive, truncated, without a
-    modelDescription.xml or with one that is not XML. The message names the file."""
+    """A file given as an FMU (or an SSP) is not one: not a zip archive, truncated, without
+    a modelDescription.xml (SystemStructure.ssd) or with one that is not XML. The message
+    names the file."""
 
 
 class ArtefactNotFoundError(QuadFMUError, LookupError):
@@ -238,23 +239,29 @@ def copy_fmus(out_dir: Path | str) -> list[Path]:
 def fmu_damage(path: Path | str) -> str | None:
     """What is wrong with the FMU file at path (None: a zip archive with a well-formed
     modelDescription.xml, which is all that can be told without loading it)."""
+    return archive_damage(path, kind="FMU", description="modelDescription.xml")
+
+
+def archive_damage(path: Path | str, *, kind: str, description: str) -> str | None:
+    """What is wrong with a zip archive of `kind` (FMU, SSP) that must hold the XML file
+    `description` at its root; None when nothing is, as far as can be told unopened."""
     try:
         with zipfile.ZipFile(path) as archive:
             broken = archive.testzip()
             if broken is not None:
-                return f"damaged FMU: its member {broken} fails its CRC check"
+                return f"damaged {kind}: its member {broken} fails its CRC check"
             try:
-                xml = archive.read("modelDescription.xml")
+                xml = archive.read(description)
             except KeyError:
-                return "not an FMU: the archive has no modelDescription.xml"
+                return f"not an {kind}: the archive has no {description}"
     except zipfile.BadZipFile as exc:
-        return f"not an FMU, or a truncated one: not a readable zip archive ({exc})"
+        return f"not an {kind}, or a truncated one: not a readable zip archive ({exc})"
     except (OSError, EOFError, zipfile.LargeZipFile) as exc:
-        return f"damaged FMU: cannot read the archive ({exc})"
+        return f"damaged {kind}: cannot read the archive ({exc})"
     try:
         ElementTree.fromstring(xml)
     except ElementTree.ParseError as exc:
-        return f"damaged FMU: modelDescription.xml is not well-formed XML ({exc})"
+        return f"damaged {kind}: {description} is not well-formed XML ({exc})"
     return None
 
 

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 
-from quadfmu.errors import OptionError
+from quadfmu.errors import OptionError, UnknownNameError
+from quadfmu.fmu import FMUFileError, archive_damage, fmu_damage
 
 STATE_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
 RPM_NAMES = ("n1", "n2", "n3", "n4")
@@ -156,6 +157,29 @@ def ssd_parameters(ssp: str | os.PathLike) -> dict[str, dict[str, float]]:
     return out
 
 
+def check_ssp(ssp: str | os.PathLike) -> Path:
+    """ssp as a Path, if it is a readable SSP archive: FileNotFoundError if it is missing,
+    FMUFileError (naming the file) if it is not a zip with a well-formed
+    SystemStructure.ssd; the one answer for a damaged file, as an FMU gets."""
+    ssp = Path(ssp)
+    if not ssp.is_file():
+        raise FileNotFoundError(2, "No such file", str(ssp))
+    damage = archive_damage(ssp, kind="SSP", description="SystemStructure.ssd")
+    if damage is not None:
+        raise FMUFileError(f"{ssp}: {damage}")
+    return ssp
+
+
+def check_components(start_values: Mapping[str, Mapping[str, float]] | None,
+                     components: Iterable[str]) -> None:
+    """UnknownNameError for a component of start_values the system does not have (a typo
+    there would otherwise set nothing and fly the defaults)."""
+    components = tuple(components)
+    for name in start_values or {}:
+        if name not in components:
+            raise UnknownNameError("component", name, components)
+
+
 def _check_times(stop_time: float, step: float) -> int:
     if not (np.isfinite(step) and step > 0):
         raise OptionError(f"step = {step!r} must be a positive number of seconds")
@@ -179,9 +203,11 @@ def run_libcosim(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01
     from libcosimpy.CosimManipulator import CosimManipulator
     from libcosimpy.CosimObserver import CosimObserver
 
+    ssp = check_ssp(ssp)
     n = _check_times(stop_time, step)
     execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * NS)))
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    check_components(start_values, index)
     refs = {name: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
             for name, i in index.items()}
     for comp, values in (start_values or {}).items():
@@ -257,11 +283,10 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
 
     from quadfmu.result import FMUIdentity, Result
 
-    ssp = Path(ssp)
-    if not ssp.is_file():
-        raise FileNotFoundError(2, "No such file", str(ssp))
+    ssp = check_ssp(ssp)
     n = _check_times(stop_time, step)
     components, connections, bound = _structure(ssp)
+    check_components(start_values, components)
     with tempfile.TemporaryDirectory(prefix="quadfmu-ssp-") as tmp:
         import zipfile
 
@@ -272,6 +297,9 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
         try:
             for name, source in components.items():
                 fmu = Path(tmp) / source
+                damage = "missing" if not fmu.is_file() else fmu_damage(fmu)
+                if damage is not None:
+                    raise FMUFileError(f"{ssp}: component {name!r}, {source}: {damage}")
                 md = read_model_description(fmu)
                 if md.coSimulation is None:
                     raise OptionError(f"{ssp}: component {name!r} ({source}) has no "
