@@ -488,6 +488,7 @@ def _run_fmpy(instance: _Instance, start_values: dict, schedule, grid, stop_time
         signal = schedule.signal(grid)
         if names != inputs.INPUT_NAMES:
             signal.dtype.names = ("time", *names)
+        signal = _with_undriven_inputs(signal, instance.model.description, start)
     try:
         result = simulate_fmu(
             instance.model.unzipdir,
@@ -509,6 +510,25 @@ def _run_fmpy(instance: _Instance, start_values: dict, schedule, grid, stop_time
         raise FMUError("fmpy.simulate_fmu", [*instance.messages, str(exc)]) from None
     table = np.column_stack([np.asarray(result[name], dtype=float) for name in recorded])
     return np.asarray(result["time"], dtype=float), table
+
+
+def _with_undriven_inputs(signal: np.ndarray, description, start: Mapping[str, float]
+                          ) -> np.ndarray:
+    """signal with a constant column for every Real input it does not drive, at the value
+    that input starts with. It stays there either way; but fmpy prints `Warning: missing
+    input for variable ...` for each input a signal lacks, which the user never gave."""
+    undriven = [v for v in description.modelVariables
+                if v.causality == "input" and v.type in ("Real", "Float64")
+                and v.name not in signal.dtype.names]
+    if not undriven:
+        return signal
+    out = np.empty(signal.shape, dtype=[*signal.dtype.descr,
+                                        *((v.name, "<f8") for v in undriven)])
+    for name in signal.dtype.names:
+        out[name] = signal[name]
+    for v in undriven:
+        out[v.name] = float(start.get(v.name, v.start if v.start is not None else 0.0))
+    return out
 
 
 def _initialize(instance: _Instance, start_values: dict, *, start_time: float,
