@@ -134,17 +134,22 @@ class Endurance:
         ])
 
 
-def endurance(param_set="f450", *, step: float = 0.1, fmu=None) -> Endurance:
+def endurance(param_set="f450", *, parameters: Mapping[str, float] | None = None,
+              step: float = 0.1, fmu=None) -> Endurance:
     """Hovers the vehicle of `param_set` in input_mode 2 until its pack is empty: every
     communication step the four throttles are the inverse motor model's for the hover speed
     at the measured V_batt (a feed-forward hover; the sag of the pack is followed, altitude
-    is not held). Returns the times to 80 % drawn and to empty."""
-    from quadfmu.simulation import simulate
+    is not held). `parameters` override values of the set by name (m=1.2, capacity=3000),
+    as in quadfmu.simulate. Returns the times to 80 % drawn and to empty."""
+    from quadfmu.simulation import check, simulate
 
     chosen = parameter_sets.load(param_set)
-    values = motor_values(chosen)
+    overrides = dict(parameters or {})
+    # Names and values checked as simulate checks them, before the hover is worked out.
+    check(throttle=(0.0,) * 4, parameter_set=chosen, parameters=overrides or None)
+    values = {**motor_values(chosen), **{k: float(v) for k, v in overrides.items()}}
     n_hover = parameter_sets.hover_rpm(values)
-    motor = InverseMotor.of(chosen)
+    motor = InverseMotor.of(values)
 
     def hover(t, outputs):
         return tuple(float(v) for v in motor.throttle([n_hover] * 4, outputs["V_batt"]))
@@ -152,15 +157,15 @@ def endurance(param_set="f450", *, step: float = 0.1, fmu=None) -> Endurance:
     # The time to empty at the starting current, from a short first flight; the long one
     # runs a quarter longer, the pack sagging and the current rising as it empties.
     names = ["V_batt", "I_batt", "SoC", "P_batt"]
-    first = simulate(throttle=hover, parameter_set=chosen, stop_time=10 * step, step=step,
-                     outputs=names, fmu=fmu, initial={"Z": 100.0})
+    options = dict(parameter_set=chosen, parameters=overrides or None, step=step,
+                   outputs=names, fmu=fmu, initial={"Z": 100.0})
+    first = simulate(throttle=hover, stop_time=10 * step, **options)
     current = float(first["I_batt"][-1])
     if not current > 0.0:
         raise OptionError(f"{chosen.name}: the hover draws no current; is it motorised?")
     guess = 3.6 * values["capacity"] * values["SoC_start"] / current
     stop = step * math.ceil(1.25 * guess / step)
-    run = simulate(throttle=hover, parameter_set=chosen, stop_time=stop, step=step,
-                   outputs=names, fmu=fmu, initial={"Z": 100.0})
+    run = simulate(throttle=hover, stop_time=stop, **options)
     soc, t = run["SoC"], run.time
     power = run["P_batt"]
     empty = np.flatnonzero(soc <= 0.0)
@@ -169,8 +174,11 @@ def endurance(param_set="f450", *, step: float = 0.1, fmu=None) -> Endurance:
     usable = np.flatnonzero(soc <= 1.0 - USABLE_FRACTION)
     k = int(empty[0])
     energy = float(np.trapezoid(power[: k + 1], t[: k + 1])) / 3600.0
+    name = chosen.name
+    if overrides:
+        name += " with " + ", ".join(f"{k}={v:g}" for k, v in overrides.items())
     return Endurance(
-        parameter_set=chosen.name, hover_rpm=n_hover,
+        parameter_set=name, hover_rpm=n_hover,
         throttle_start=float(first["throttle1"][-1]), current_start=current,
         power_start=float(first["P_batt"][-1]), usable_time=float(t[int(usable[0])]),
         empty_time=float(t[k]), energy=energy,
