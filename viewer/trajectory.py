@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -58,6 +59,7 @@ class Trajectory:
         self.time = np.asarray(self.time, dtype=float)
         if self.time.ndim != 1 or self.time.size == 0:
             raise TrajectoryError("a trajectory needs a non-empty 1-D time array")
+        _check_finite("time", self.time, self.time)
         if np.any(np.diff(self.time) <= 0):
             raise TrajectoryError("time must increase from sample to sample")
         values = {}
@@ -67,6 +69,8 @@ class Trajectory:
                 raise TrajectoryError(
                     f"{name!r} has {array.size} samples, time has {self.time.size}"
                 )
+            if name in DRAWN:
+                _check_finite(name, array, self.time)
             values[name] = array
         self.values = values
         missing = [n for n in POSITION if n not in values]
@@ -116,6 +120,22 @@ class Trajectory:
         out = {name: float(a[i]) for name, a in self.values.items()}
         out["time"] = float(self.time[i])
         return out
+
+
+# The outputs that place the vehicle: a NaN in one cannot be drawn. (Others may be NaN on
+# purpose: a live flight's setpoints are NaN in open loop.)
+DRAWN = frozenset({*POSITION, *ATTITUDE, *QUATERNION})
+
+
+def _check_finite(name: str, array: np.ndarray, time: np.ndarray) -> None:
+    """TrajectoryError naming the column and the first sample that is NaN or infinite:
+    neither the scene nor an exported page can place the vehicle there."""
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        k = int(bad[0])
+        raise TrajectoryError(f"{name!r} is {array[k]} at sample {k + 1} (t = {time[k]:g} s)"
+                              f"{f' and {bad.size - 1} more' if bad.size > 1 else ''}: "
+                              "the viewer draws finite numbers only")
 
 
 def _get(source, name: str):
@@ -211,11 +231,13 @@ def read_csv(path: str | Path, *, parameters: Mapping | None = None) -> Trajecto
             )
         for col, cell in enumerate(row):
             try:
-                data[line_no - 2, col] = float(cell)
+                data[line_no - 2, col] = value = float(cell)
             except ValueError:
+                value = None
+            if value is None or (names[col] in DRAWN | {"time"} and not math.isfinite(value)):
                 raise TrajectoryError(
                     f"{path}, line {line_no}, column {col + 1} ({names[col]}): "
-                    f"not a number: {cell!r}"
+                    f"not a {'finite ' if value is not None else ''}number: {cell!r}"
                 ) from None
     sidecar = _sidecar(path)
     sidecar_units = sidecar.get("units", {}) if isinstance(sidecar.get("units"), dict) else {}
