@@ -18,6 +18,9 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
+import secrets
+import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu import paper
+from quadfmu.files import FileWriteError, make_directory
 from quadfmu.plots import display_values, new_figure, save_png
 from quadfmu.result import Result, write_text_atomically
 from quadfmu.simulation import simulate
@@ -240,11 +244,47 @@ def _dashes(spec) -> list[float] | str:
 
 def write_report(out_dir: str | Path, *, parameter_set=None, formulation=None, fmu=None,
                  progress: Callable[[str], None] | None = None) -> Report:
-    """Runs the four cases and writes figures, figures.json, report.md and report.html."""
+    """Runs the four cases and writes figures, figures.json, report.md and report.html.
+
+    All of it is written into a temporary folder beside out_dir first and moved there when
+    complete, so that an interrupted or failed run leaves out_dir as it was: a new out_dir
+    appears whole (one rename); into an existing one the files move one by one, the two
+    reports last, and other files in it are kept."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"{out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    make_directory(out.parent)
+    # Made with the umask's mode (not mkdtemp's 0700): it becomes out_dir.
+    partial = out.parent / f".{out.name}.{os.getpid()}.{secrets.token_hex(4)}.partial"
+    try:
+        partial.mkdir()
+    except OSError as exc:
+        raise FileWriteError(out, exc) from exc
+    try:
+        written = _write_report_files(partial, parameter_set=parameter_set,
+                                      formulation=formulation, fmu=fmu, progress=progress)
+        _move_into(partial, out, last=("report.md", "report.html"))
+    finally:
+        shutil.rmtree(partial, ignore_errors=True)
+    figures, markdown, page, metadata, rows = written
+    return Report(out, [out / f.name for f in figures], out / markdown.name, out / page.name,
+                  out / metadata.name, rows)
+
+
+def _move_into(folder: Path, out: Path, *, last: tuple[str, ...]) -> None:
+    """The files of folder moved to out: by renaming folder when out is missing or empty,
+    else file by file (os.replace), the names in `last` after the others."""
+    try:
+        os.rename(folder, out)  # an empty directory is replaced too (POSIX rename)
+        return
+    except OSError:
+        if not out.is_dir():
+            raise
+    for f in sorted(folder.iterdir(), key=lambda f: (f.name in last, f.name)):
+        os.replace(f, out / f.name)
+
+
+def _write_report_files(out: Path, *, parameter_set, formulation, fmu, progress):
     results = run_cases(parameter_set=parameter_set, formulation=formulation, fmu=fmu,
                         progress=progress)
     rows = fit_rows(results)
@@ -264,7 +304,7 @@ def write_report(out_dir: str | Path, *, parameter_set=None, formulation=None, f
     write_text_atomically(markdown, render_markdown(rows, context))
     page = out / "report.html"
     write_text_atomically(page, render_html(rows, context))
-    return Report(out, figures, markdown, page, metadata, rows)
+    return figures, markdown, page, metadata, rows
 
 
 # ---- rendering --------------------------------------------------------------------------
