@@ -1397,6 +1397,7 @@ def build_all(out_dir: Path | str, platforms: str = "host", *, cc: str | None = 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
+        allow_abbrev=False,
         description="Build the Quadcopter FMUs (FMI 2.0 and FMI 3.0, co-simulation and Model "
                     "Exchange) from fmu_src/.",
         epilog="example: python build_fmu.py --fmi 3.0 --platforms all",

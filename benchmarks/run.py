@@ -347,7 +347,7 @@ def sweep_rows(n_flights: int) -> tuple[float | None, float | None]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
     parser.add_argument("--no-sweep", action="store_true", help="skip the sweep rows")
     parser.add_argument("--batch", action="store_true",

@@ -78,7 +78,7 @@ def _warm(address: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--flights", type=int, default=1000, help="flights per sweep (1000)")
     parser.add_argument("--scheduler", help="time only this running scheduler's cluster")
     args = parser.parse_args(argv)

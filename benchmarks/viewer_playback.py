@@ -168,7 +168,7 @@ CASES_MEASURED = (
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--seconds", type=float, default=4.0, help="measured play, s")
     parser.add_argument("--viewport", action="append", metavar="WxH",
                         help="the page's size in pixels, repeatable "

@@ -6,15 +6,15 @@
 
 See quadfmu.simulation.simulate for the options and quadfmu.inputs for the forms of
 rotor-speed input (constants, tables, fmpy input files, arrays, a callable controller).
+
+The names below are imported when first used (PEP 562), not with the package: the
+`quadfmu` command imports this package, and `quadfmu --help` must not wait for scipy,
+matplotlib and fmpy, which simulate and linearize bring in.
 """
 
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as _package_version
+from __future__ import annotations
 
-try:
-    __version__ = _package_version("quadfmu")
-except PackageNotFoundError:  # pragma: no cover - a source tree on sys.path, not installed
-    __version__ = "unknown"
+import importlib
 
 from quadfmu.errors import (
     FMUError,
@@ -27,42 +27,58 @@ from quadfmu.errors import (
     RpmError,
     UnknownNameError,
 )
-from quadfmu.fmu import FMUBuildError, build, ensure_fmu
-from quadfmu.linearization import linearize as linearize
-from quadfmu.parameters import (
-    ParameterSet,
-    drag_factor,
-    hover_rpm,
-    rotor_coefficients,
-    thrust_factor,
-)
-from quadfmu.parameters import available as parameter_sets
-from quadfmu.parameters import load as load_parameter_set
-from quadfmu.result import FMUIdentity, Result, read_csv
-from quadfmu.simulation import simulate
 
-__all__ = [
-    "FMUBuildError",
-    "FMUError",
-    "FMUIdentity",
-    "InputFileError",
-    "OptionError",
-    "ParameterSet",
-    "ParameterSetError",
-    "ParameterValueError",
-    "QuadFMUError",
-    "Result",
-    "ResultFileError",
-    "RpmError",
-    "UnknownNameError",
-    "build",
-    "drag_factor",
-    "ensure_fmu",
-    "hover_rpm",
-    "load_parameter_set",
-    "parameter_sets",
-    "read_csv",
-    "rotor_coefficients",
-    "simulate",
-    "thrust_factor",
+# name -> (module, its name there), imported on first use.
+_LAZY = {
+    "FMUBuildError": ("quadfmu.fmu", "FMUBuildError"),
+    "build": ("quadfmu.fmu", "build"),
+    "ensure_fmu": ("quadfmu.fmu", "ensure_fmu"),
+    "linearize": ("quadfmu.linearization", "linearize"),
+    "ParameterSet": ("quadfmu.parameters", "ParameterSet"),
+    "drag_factor": ("quadfmu.parameters", "drag_factor"),
+    "hover_rpm": ("quadfmu.parameters", "hover_rpm"),
+    "rotor_coefficients": ("quadfmu.parameters", "rotor_coefficients"),
+    "thrust_factor": ("quadfmu.parameters", "thrust_factor"),
+    "parameter_sets": ("quadfmu.parameters", "available"),
+    "load_parameter_set": ("quadfmu.parameters", "load"),
+    "FMUIdentity": ("quadfmu.result", "FMUIdentity"),
+    "Result": ("quadfmu.result", "Result"),
+    "read_csv": ("quadfmu.result", "read_csv"),
+    "simulate": ("quadfmu.simulation", "simulate"),
+}
+
+__all__ = [  # noqa: F822 - the lazy names are found by __getattr__
+    "FMUBuildError", "FMUError", "FMUIdentity", "InputFileError", "OptionError",
+    "ParameterSet", "ParameterSetError", "ParameterValueError", "QuadFMUError", "Result",
+    "ResultFileError", "RpmError", "UnknownNameError", "build", "drag_factor", "ensure_fmu",
+    "hover_rpm", "linearize", "load_parameter_set", "parameter_sets", "read_csv",
+    "rotor_coefficients", "simulate", "thrust_factor",
 ]
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("quadfmu")
+        except PackageNotFoundError:  # pragma: no cover - a source tree, not installed
+            value = "unknown"
+    elif name in _LAZY:
+        module, attribute = _LAZY[name]
+        value = getattr(importlib.import_module(module), attribute)
+    else:
+        # A submodule as an attribute (quadfmu.batch after `import quadfmu`), as before,
+        # when the package imported most of them.
+        try:
+            value = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *__all__, "__version__"})

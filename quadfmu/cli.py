@@ -21,34 +21,37 @@ used: ``viewer.cli.add_view_arguments(parser)`` defines the arguments of `quadfm
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import os
 import sys
 import time
 from pathlib import Path
 
+# Only light modules here: `quadfmu --help` and `--version` import nothing more (no numpy,
+# scipy, matplotlib or fmpy; tests/test_cli_first_steps.py checks). A command imports what
+# it needs when it runs, and the parsers of simulate, sweep and view, which need numpy,
+# pandas or the viewer to be defined, are filled in only when that command is given.
 import quadfmu
-from quadfmu import paper
+from quadfmu import extras
 from quadfmu.errors import QuadFMUError
+from quadfmu.files import FileWriteError, make_directory
 from quadfmu.fmu import FMUBuildError
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
 
-VIEWER_HINT = "install the viewer extra: pip install -e '.[viewer]'"
-
-
 class UsageError(QuadFMUError, ValueError):
     """Command-line arguments argparse (or a check of ours) rejects."""
 
 
-class ViewerUnavailableError(QuadFMUError, RuntimeError):
-    """The viewer package is missing, fails to import, or lacks the names quadfmu calls."""
-
-
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: no usage dump, a pointer to --help instead."""
+    """argparse with one-line errors: no usage dump, a pointer to --help instead; and no
+    prefix matching (allow_abbrev=False), so that a short option such as `--param` is
+    never read as a longer one (`--param-set`) a command happens to have."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         raise UsageError(f"{message} (see '{self.prog} --help')")
@@ -127,6 +130,8 @@ def load_result(source=None, /, **options):
 
 
 def _case_rpm(case) -> tuple[float, ...]:
+    from quadfmu import paper
+
     try:
         return paper.CASES[int(case)]
     except (KeyError, TypeError, ValueError):
@@ -225,8 +230,7 @@ def _write_installed(args, progress, started: float) -> int:
 def _output_dir(option: str, path: Path) -> Path:
     if path.exists() and not path.is_dir():
         raise UsageError(f"{option} {path}: exists and is not a directory")
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return make_directory(path)
 
 
 # ---- fmu-path -----------------------------------------------------------------------------
@@ -261,16 +265,22 @@ def _run_fmu_path(args) -> int:
 
 # ---- simulate -----------------------------------------------------------------------------
 
+SIMULATE_HELP = "simulate a Table 1 case, constant rpm or an input file"
 _SUMMARY = ("X", "Y", "Z", "phi", "theta", "psi", "U1", "U2", "U3", "U4")
 # Added to the summary of a run in input_mode 2 (motors and battery).
 _SUMMARY_MOTORS = ("n1_actual", "i1", "V_batt", "I_batt", "SoC", "P_batt")
 
 
-def _add_simulate(sub):
+def _add_simulate(sub, *, load: bool):
+    if not load:  # `quadfmu --help` lists it without importing the paper's tables (numpy)
+        sub.add_parser("simulate", help=SIMULATE_HELP)
+        return
+    from quadfmu import paper
+
     cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
                       for c, rpm in paper.CASES.items())
     p = sub.add_parser(
-        "simulate", help="simulate a Table 1 case, constant rpm or an input file",
+        "simulate", help=SIMULATE_HELP,
         formatter_class=_Formatter,
         description="Simulate the quadcopter and write the result as CSV (and the "
                     "metadata as CSV.json). Without --output, print the final state.\n"
@@ -331,6 +341,7 @@ def _add_simulate(sub):
 
 
 def _run_simulate(args) -> int:
+    from quadfmu import paper
     from quadfmu.simulation import check, simulate
 
     progress = _progress(args)
@@ -360,6 +371,7 @@ def _run_simulate(args) -> int:
         _existing_parent("--output", Path(args.output))
     if args.rrd:
         _existing_parent("--rrd", args.rrd)
+        _import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
     fmu_path = _ensure_fmu(args, progress)
     steps = args.stop_time / args.step
     if steps > 20_000:
@@ -418,11 +430,11 @@ def _print_summary(result) -> None:
 
 
 def _write_rrd(result, path: Path) -> None:
-    module = _import_viewer("viewer.rerun_export")
+    module = _import_viewer("viewer.rerun_export", needed_by="--rrd")
     write_rrd = getattr(module, "write_rrd", None)
     if write_rrd is None:
-        raise ViewerUnavailableError(
-            f"viewer.rerun_export has no write_rrd(result, path); {VIEWER_HINT}")
+        raise extras.ExtraMissingError("viewer", "viewer.rerun_export has no "
+                                       "write_rrd(result, path)", needed_by="--rrd")
     write_rrd(result, path)
 
 
@@ -472,6 +484,7 @@ def _run_system(args) -> int:
         _existing_parent("--output", Path(args.output))
     if args.rrd:
         _existing_parent("--rrd", args.rrd)
+        _import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
     started = time.perf_counter()
     result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
                         start_values=start_values)
@@ -521,8 +534,15 @@ def _run_paper(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
     fmu_path = _ensure_fmu(args, progress)
-    report = write_report(args.out, parameter_set=args.param_set,
-                          formulation=args.formulation, fmu=fmu_path, progress=progress)
+    try:
+        report = write_report(args.out, parameter_set=args.param_set,
+                              formulation=args.formulation, fmu=fmu_path, progress=progress)
+    except KeyboardInterrupt:
+        # write_report works in a temporary folder that it removes: say so, not just
+        # "interrupted", so that nobody looks for half a report.
+        print(f"quadfmu: interrupted: nothing was written to {args.out} (the report is "
+              "moved there only when complete)", file=sys.stderr)
+        return 130
     held = [r for r in report.rows if r.in_window]
     passed = sum(bool(r.within_tolerance) for r in held)
     print(f"wrote {len(report.figures)} figures, {report.markdown.name} and "
@@ -553,10 +573,15 @@ def _add_endurance(sub):
                     "them with published figures.",
         epilog="examples:\n"
                "  quadfmu endurance --param-set f450\n"
-               "  quadfmu endurance --param-set f450 --step 0.5\n",
+               "  quadfmu endurance --param-set f450 --step 0.5\n"
+               "  quadfmu endurance --param m=1.2 --param capacity=3000\n",
     )
     p.add_argument("--param-set", metavar="NAME|TOML", default="f450",
                    help="a parameter set with motors and battery (default f450)")
+    p.add_argument("--param", type=_name_value, action="append", default=[],
+                   metavar="NAME=VALUE",
+                   help="override one parameter of the set (repeatable), e.g. m=1.2, "
+                        "capacity=3000 (mAh)")
     p.add_argument("--step", type=_seconds, default=0.1, metavar="H",
                    help="communication step, s (default 0.1)")
     p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
@@ -570,7 +595,8 @@ def _run_endurance(args) -> int:
 
     parameters.load(args.param_set)  # a wrong name fails before the build
     fmu_path = _ensure_fmu(args, _progress(args))
-    print(endurance(args.param_set, step=args.step, fmu=fmu_path).summary())
+    print(endurance(args.param_set, parameters=dict(args.param) or None, step=args.step,
+                    fmu=fmu_path).summary())
     return 0
 
 
@@ -647,28 +673,26 @@ def _run_info(args) -> int:
 # ---- sweep (quadfmu.sweep) ---------------------------------------------------------------
 
 
-def _add_sweep(sub):
-    try:
-        from quadfmu.sweep import (
-            SWEEP_DESCRIPTION,
-            SWEEP_EPILOG,
-            add_sweep_arguments,
-            run_sweep_command,
-        )
-    except ImportError as exc:  # pandas or pyarrow missing: the rest of the CLI still works
-        reason = str(exc)
+SWEEP_HELP = "parameter sweeps and Monte Carlo over the batch path (the sweep extra)"
 
-        def unavailable(args):
-            raise UsageError(reason)
 
-        p = sub.add_parser("sweep", help="parameter sweeps (needs the sweep extra)",
-                           formatter_class=_Formatter)
-        p.set_defaults(run=unavailable)
+def _add_sweep(sub, *, load: bool):
+    """`quadfmu sweep`, whose options quadfmu.sweep defines: imported only when the command
+    is given, and then a missing pandas, pyarrow or tqdm is said as the extra to install,
+    for `quadfmu sweep --help` too, rather than a parser without options."""
+    if not load:
+        sub.add_parser("sweep", help=SWEEP_HELP)
         return
+    extras.require("sweep", *extras.MODULES["sweep"], needed_by="quadfmu sweep")
+    from quadfmu.sweep import (
+        SWEEP_DESCRIPTION,
+        SWEEP_EPILOG,
+        add_sweep_arguments,
+        run_sweep_command,
+    )
 
-    p = sub.add_parser("sweep", help="parameter sweeps and Monte Carlo over the batch path",
-                       formatter_class=_Formatter, description=SWEEP_DESCRIPTION,
-                       epilog=SWEEP_EPILOG)
+    p = sub.add_parser("sweep", help=SWEEP_HELP, formatter_class=_Formatter,
+                       description=SWEEP_DESCRIPTION, epilog=SWEEP_EPILOG)
     add_sweep_arguments(p)
     p.add_argument("--rrd", type=Path, metavar="PATH",
                    help="also write the kept trajectories (--trajectories) as a rerun "
@@ -678,10 +702,11 @@ def _add_sweep(sub):
     def run(args):
         if args.rrd is not None and not args.trajectories and args.spec is None:
             raise UsageError("--rrd draws the kept trajectories: add --trajectories")
+        if args.rrd is not None:  # before the sweep flies, not after
+            fans = _import_viewer("viewer.sweep_view", needed_by="--rrd")
+            module = _import_viewer("viewer.rerun_export", needed_by="--rrd")
         code = run_sweep_command(args)
         if code == 0 and args.rrd is not None:
-            fans = _import_viewer("viewer.sweep_view")
-            module = _import_viewer("viewer.rerun_export")
             args.rrd.parent.mkdir(parents=True, exist_ok=True)
             module.write_fan_rrd(fans.load_fan(args.out), args.rrd)
             print(f"wrote {args.rrd}")
@@ -693,18 +718,18 @@ def _add_sweep(sub):
 # ---- view (the viewer package) ------------------------------------------------------------
 
 
-def _import_viewer(module: str):
-    try:
-        return importlib.import_module(module)
-    except Exception as exc:  # a missing package, or one of its dependencies
-        reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-        raise ViewerUnavailableError(
-            f"the viewer is not available ({reason}); {VIEWER_HINT}") from None
+def _import_viewer(module: str, *, needed_by: str):
+    """A module of the viewer package, or ExtraMissingError naming the viewer extra."""
+    (imported,) = extras.require("viewer", module, needed_by=needed_by)
+    return imported
+
+
+VIEW_HELP = "show a run in the 3-D viewer (the viewer extra)"
 
 
 def _add_view(sub, *, load: bool):
     description = "Show a run in the 3-D viewer (the viewer/ package, `viewer` extra)."
-    p = sub.add_parser("view", help="show a run in the 3-D viewer (needs the viewer extra)",
+    p = sub.add_parser("view", help=VIEW_HELP,
                        formatter_class=_Formatter, description=description,
                        epilog="examples:\n"
                               "  quadfmu view --case 2                play case 2 of Table 1\n"
@@ -716,25 +741,35 @@ def _add_view(sub, *, load: bool):
                               "the run\n")
     if not load:
         return
-    module = _import_viewer("viewer.cli")
+    module = _import_viewer("viewer.cli", needed_by="quadfmu view")
     add_arguments = getattr(module, "add_view_arguments", None)
     run_view = getattr(module, "run_view", None)
     if add_arguments is None or run_view is None:
-        raise ViewerUnavailableError("viewer.cli lacks add_view_arguments(parser) or "
-                        f"run_view(args, result_loader); {VIEWER_HINT}")
+        raise extras.ExtraMissingError(
+            "viewer", "viewer.cli lacks add_view_arguments(parser) or "
+            "run_view(args, result_loader)", needed_by="quadfmu view")
     add_arguments(p)
-    p.set_defaults(run=lambda args: run_view(args, load_result) or 0)
+
+    def run(args):
+        # The viewer's modules import viser and rerun when they run, not with viewer.cli.
+        extras.require("viewer", *extras.MODULES["viewer"], needed_by="quadfmu view")
+        return run_view(args, load_result) or 0
+
+    p.set_defaults(run=run)
 
 
-def _wants_view(argv: list[str]) -> bool:
+def _command(argv: list[str]) -> str | None:
+    """The command word of argv (the first that is not an option), or None."""
     words = [a for a in argv if not a.startswith("-")]
-    return bool(words) and words[0] == "view"
+    return words[0] if words else None
 
 
 # ---- main ---------------------------------------------------------------------------------
 
 
-def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of `quadfmu`; the commands whose options need heavy imports (simulate,
+    sweep, view) get them only when `command` names them (see _command)."""
     parser = _Parser(
         prog="quadfmu",
         formatter_class=_Formatter,
@@ -754,20 +789,20 @@ def build_parser(*, load_viewer: bool = False) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
     _add_build(sub)
     _add_fmu_path(sub)
-    _add_simulate(sub)
+    _add_simulate(sub, load=command == "simulate")
     _add_system(sub)
     _add_paper(sub)
     _add_info(sub)
     _add_endurance(sub)
-    _add_sweep(sub)
-    _add_view(sub, load=load_viewer)
+    _add_sweep(sub, load=command == "sweep")
+    _add_view(sub, load=command == "view")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        parser = build_parser(load_viewer=_wants_view(argv))
+        parser = build_parser(_command(argv))
         args = parser.parse_args(argv)
         run = getattr(args, "run", None)
         if run is None:
@@ -778,6 +813,9 @@ def main(argv: list[str] | None = None) -> int:
         return status
     except BrokenPipeError:
         return _closed_pipe()
+    except FileWriteError as exc:  # a file the user asked for could not be written
+        _error(exc)
+        return EXIT_FAILED
     except (ValueError, QuadFMUError) as exc:
         _error(exc)
         return EXIT_FAILED if isinstance(exc, RuntimeError) else EXIT_BAD_INPUT

@@ -270,8 +270,9 @@ def test_missing_viewer_gives_a_clear_error_naming_the_extra(tmp_path):
         run = quadfmu(*args, cwd=tmp_path, env=env)
         assert run.returncode == 1, run.stderr
         lines = run.stderr.strip().splitlines()
-        assert len(lines) == 1 and "the viewer is not available" in lines[0]
-        assert "pip install -e '.[viewer]'" in lines[0] and "Traceback" not in run.stderr
+        assert len(lines) == 1 and "needs the viewer extra" in lines[0]
+        # From another folder than the checkout: the checkout's path, not '.'.
+        assert f"pip install -e '{REPO}[viewer]'" in lines[0] and "Traceback" not in run.stderr
 
 
 # ---- what a user meets first: files, damaged FMUs, pipes, versions ------------------------

@@ -312,6 +312,7 @@ def run_view(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
+        allow_abbrev=False,
         prog="python -m viewer",
         description="Show a quadfmu run in the browser (viser), or fly the FMU live.",
         epilog="Examples:" + __doc__.split("Examples:", 1)[1],

@@ -189,6 +189,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``python -m quadfmu.sweep``: the same as ``quadfmu sweep``."""
     parser = argparse.ArgumentParser(
+        allow_abbrev=False,
         prog="python -m quadfmu.sweep", description=SWEEP_DESCRIPTION, epilog=SWEEP_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_sweep_arguments(parser)
