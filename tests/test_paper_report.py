@@ -4,9 +4,9 @@ and a report whose table agrees with the published fits within issue 2's toleran
 from __future__ import annotations
 
 import json
+import resource
 import subprocess
 import sys
-import time
 from html.parser import HTMLParser
 
 import numpy as np
@@ -23,16 +23,17 @@ FIGURES = [number for number, _, _ in paper.FIGURES]
 def report_dir(tmp_path_factory):
     """The directory `quadfmu paper --out` writes, run once as a user would."""
     out = tmp_path_factory.mktemp("paper") / "out"
-    started = time.perf_counter()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     run = subprocess.run([sys.executable, "-m", "quadfmu", "paper", "--out", str(out)],
-                         capture_output=True, text=True, timeout=300, cwd=out.parent)
-    elapsed = time.perf_counter() - started
+                         capture_output=True, text=True, timeout=600, cwd=out.parent)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     assert run.returncode == 0, run.stderr
     assert "18 of 18 comparisons" in run.stdout
     assert "simulating case 4 of 4" in run.stderr  # progress is shown
-    # The main job should take seconds; a minute means something is badly wrong (the
-    # machine may be shared, so the bound is loose).
-    assert elapsed < 60
+    # The main job should take seconds; a minute means something is badly wrong. Counted
+    # in CPU seconds of the run, not wall clock, which a busy machine stretches many-fold.
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    assert cpu < 60
     return out
 
 

@@ -160,7 +160,7 @@ def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4)
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 120  # a bound on the start, not a wait: load 20
         while True:
             try:
                 socket.create_connection(("127.0.0.1", port), timeout=0.5).close()

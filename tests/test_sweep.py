@@ -384,12 +384,13 @@ def test_sweep_stopped_by_a_signal_resumes_from_its_chunks(tmp_path, signum):
                              str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 30  # imports and the first chunks on a busy machine
+        # A bound, not a wait: imports and the first chunks take seconds, more at load 20.
+        deadline = time.monotonic() + 120
         while len(chunk_files(out)) < 2 and time.monotonic() < deadline \
                 and proc.poll() is None:
             time.sleep(0.005)
         proc.send_signal(signum)
-        _, stderr = proc.communicate(timeout=30)
+        _, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -61,6 +61,10 @@ from viewer.trajectory import (  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 PARAMS = load_parameter_set("paper")
+# The bound on a wait for a condition (a server up, a message, a client), s: each holds
+# within a second on a quiet machine; two minutes means a bug, not a busy machine (at load
+# 10-20 on the 2-core machine a browser or a subprocess took tens of seconds).
+PATIENCE = 120.0
 # Poses travel as float32 on the wire and in viser's handles: 1e-6 relative is float32's
 # resolution (~6e-8) with margin.
 POSE_RTOL, POSE_ATOL = 1e-6, 1e-6
@@ -327,11 +331,14 @@ def test_playback_puts_the_vehicle_at_each_sample(server, case2):
 def test_playback_clock_plays_pauses_loops_and_scrubs(server, case2):
     scene = QuadScene(server, parameters=PARAMS)
     player = Player(server, scene, case2, playing=False, speed=4.0)
+    started = time.monotonic()
     player.play()
     time.sleep(0.25)
     t = player.now()
-    # 4× real time for 0.25 s is 1 s of the run; the slack covers a busy 2-core machine.
-    assert 0.7 < t < 2.0
+    elapsed = time.monotonic() - started
+    # 4× the wall-clock time between play() and now(): at least the 0.25 s slept, more on a
+    # busy machine, so the bounds are that interval's, not fixed ones.
+    assert 4 * 0.25 <= t <= 4 * elapsed
     player.pause()
     frozen = player.now()
     time.sleep(0.1)
@@ -367,8 +374,9 @@ def test_pose_updates_reach_a_websocket_client(server, case2):
     scene = QuadScene(server, parameters=PARAMS)
     player = Player(server, scene, case2, playing=False)
     url = f"ws://127.0.0.1:{server.get_port()}"
-    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10) as ws:
-        deadline = time.monotonic() + 10
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"],
+                 open_timeout=PATIENCE) as ws:
+        deadline = time.monotonic() + PATIENCE
 
         def messages():
             while time.monotonic() < deadline:
@@ -470,16 +478,28 @@ def test_live_flight_steps_in_real_time_and_pauses(server, fmu_path):
     scene = QuadScene(server, parameters=PARAMS)
     flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
     try:
+        h = flight.stepper.step
+        started = time.monotonic()
         flight.start()
-        time.sleep(0.6)
+        # It flies (until 0.3 s of flight; PATIENCE bounds a thread that never starts) ...
+        deadline = started + PATIENCE
+        while flight.stepper.time < 0.3 and time.monotonic() < deadline:
+            time.sleep(0.01)
         t = flight.stepper.time
-        # 0.6 s of wall clock at 1×; the slack covers thread start-up on a loaded machine.
-        assert 0.3 < t < 0.8
+        elapsed = time.monotonic() - started
+        assert t >= 0.3
+        # ... and never ahead of the wall clock at 1× (a step starts when it is due). A busy
+        # machine can only make it later, which the flight catches up or drops (MAX_LAG).
+        assert t <= elapsed + h + 1e-9
         flight.toggle_pause()
-        time.sleep(0.05)
         t_paused = flight.stepper.time
+        # Paused: at most the one step the flight's thread had begun (it waits for the lock
+        # toggle_pause held), however late the thread runs it; after that, nothing.
         time.sleep(0.3)
-        assert flight.stepper.time == t_paused
+        first_look = flight.stepper.time
+        time.sleep(0.3)
+        assert first_look - t_paused <= h + 1e-9
+        assert flight.stepper.time - t_paused <= h + 1e-9
     finally:
         flight.close()
 
@@ -506,7 +526,7 @@ def test_pixel_ratio_goes_into_the_url_printed_and_a_bad_one_fails_in_one_line(c
     with contextlib.redirect_stdout(printed):
         thread = threading.Thread(target=run_view, args=(args,), kwargs={"stop": stop})
         thread.start()
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + PATIENCE
         while "http://" not in printed.getvalue() and time.monotonic() < deadline:
             time.sleep(0.05)
         stop.set()
@@ -588,7 +608,7 @@ def _start_view(command, *argv):
     )
 
 
-def _read_url(proc, timeout=30.0) -> str:
+def _read_url(proc, timeout=PATIENCE) -> str:
     import re
     import selectors
 
@@ -649,7 +669,7 @@ def test_follow_keeps_a_browsers_orbit_and_whole_run_view_stops_it(server, case2
     scene = QuadScene(server, parameters=PARAMS)
     player = Player(server, scene, case2, playing=False)
     url = f"ws://127.0.0.1:{server.get_port()}"
-    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=10) as ws:
+    with connect(url, subprotocols=[f"viser-v{viser.__version__}"], open_timeout=PATIENCE) as ws:
         # A browser reports its camera; viser registers it then (see ViewerCameraMessage).
         from viser import _messages
 
@@ -659,7 +679,7 @@ def test_follow_keeps_a_browsers_orbit_and_whole_run_view_stops_it(server, case2
             image_height=600, image_width=800,
         )
         ws.send(_encode(report))
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + PATIENCE
         while not server.get_clients() and time.monotonic() < deadline:
             time.sleep(0.02)
         (client,) = server.get_clients().values()
