@@ -5,6 +5,10 @@ screenshots: the rotors' spin colours and the trail's magenta must appear in the
 and the picture must change while the run plays. Nothing is downloaded: chromium comes
 from apt-get (/usr/bin/chromium), viser's client from its installed package, and the test
 checks the page asks no other host.
+
+Every wait here is on a condition (a colour in the picture, a value in the page, the flight's
+state), polled until it holds: nothing sleeps for a time and then hopes. PATIENCE only
+bounds a wait that would otherwise never end; it is not how long a test takes.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with rerun-sdk and m
 
 from quadfmu.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
+from viewer import live as live_module  # noqa: E402
 from viewer.frames import CCW, CW, SPIN_COLOURS  # noqa: E402
 from viewer.live import CLOSED_LOOP, OPEN_LOOP, LiveFlight  # noqa: E402
 from viewer.playback import Player  # noqa: E402
@@ -51,6 +56,17 @@ SCENE_BOX = (0, 160, 930, 740)
 # default camera distance covers thousands of pixels, the trail hundreds.
 MIN_PIXELS = 150
 PARAMS = load_parameter_set("paper")
+# The bound on every wait, s. On a quiet machine each condition holds within a second; at
+# load 7-10 on the 2-core machine (a second full suite beside this one) a tab's first
+# connection took over 10 s and a screenshot over 30 s, Playwright's default. Two minutes is
+# far beyond what any healthy wait needs, so reaching it means a bug, not a slow machine.
+PATIENCE = 120.0
+# The live tests read the GUI and the flight, not the picture: their pages draw the 3D view
+# at a quarter of the pixels (`quadfmu view --pixel-ratio`, the option for a machine with
+# no GPU). At full size, the software renderer drawing the live flight's 30 frames a second
+# took all the CPU a browser got at load 10-17 on two cores: a fill() or a screenshot then
+# waited over two minutes.
+LIVE_PIXEL_RATIO = 0.25
 
 pytestmark = pytest.mark.skipif(
     not CHROMIUM.exists(),
@@ -100,6 +116,9 @@ def page(browser):
     """A page in a context of its own: closing the context closes its connections, so the
     server under test stops at once instead of waiting out keep-alive sockets."""
     context = browser.new_context(viewport=VIEWPORT)
+    # Playwright's own waits (screenshots, clicks, fills, expect) get the same bound.
+    context.set_default_timeout(PATIENCE * 1000)
+    sync_api.expect.set_options(timeout=PATIENCE * 1000)
     page = context.new_page()
     page.requested = []
     context.on("request", lambda request: page.requested.append(request.url))
@@ -112,14 +131,25 @@ def case2(fmu_path):
     return simulate_run(CASES[2], fmu=fmu_path, label="case 2")
 
 
-def wait_for_scene(page, predicate, timeout=25.0) -> bytes:
-    """Screenshots until `predicate(colour_counts)` holds; the last shot otherwise."""
-    deadline = time.monotonic() + timeout
+def poll(read, done, *, interval=0.1):
+    """read() again and again until done(value) holds (or PATIENCE runs out); the last
+    value. The caller asserts on it, so a wait that ran out fails with what was seen."""
+    deadline = time.monotonic() + PATIENCE
     while True:
-        png = page.screenshot()
-        if predicate(colour_counts(png)) or time.monotonic() > deadline:
-            return png
-        page.wait_for_timeout(250)
+        value = read()
+        if done(value) or time.monotonic() > deadline:
+            return value
+        time.sleep(interval)
+
+
+def wait_for_scene(page, predicate) -> bytes:
+    """Screenshots until `predicate(colour_counts)` holds; the last shot otherwise."""
+    return poll(page.screenshot, lambda png: predicate(colour_counts(png)))
+
+
+def picture_change(before: bytes, after: bytes) -> float:
+    """The mean |difference| of the scene's grey levels between two screenshots."""
+    return float(np.mean(np.abs(scene_pixels(after) - scene_pixels(before))))
 
 
 def vehicle_and_trail(counts) -> bool:
@@ -137,11 +167,9 @@ def number_box(page, label: str):
     return gui_row(page, label).locator("input[type=text]").first
 
 
-def wait_until(condition, timeout=10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return condition()
+def wait_until(condition) -> bool:
+    """True once condition() holds, polled every 50 ms; False if PATIENCE runs out."""
+    return bool(poll(condition, bool, interval=0.05))
 
 
 def hosts(urls) -> set[str]:
@@ -162,17 +190,25 @@ def served_case2(case2):
 
 
 @pytest.fixture
-def live(page, fmu_path):
+def live(page, fmu_path, monkeypatch):
     """(page, server, flight): the FMU flying live on 127.0.0.1, the page showing it; the
     page, the flight and the server closed afterwards."""
+    # These tests check the GUI's wiring and the flight, not the frame rate: 5 frames and
+    # 2 plot updates a second instead of 30 and 10, which a browser starved of CPU (load
+    # 20 on two cores) still follows; at 30 it fell minutes behind (see LIVE_PIXEL_RATIO).
+    monkeypatch.setattr(live_module, "DRAW_RATE", 5.0)
+    monkeypatch.setattr(live_module, "PLOT_RATE", 2.0)
     server = app.start_server("127.0.0.1", 0)
     flight = None
     try:
         scene = QuadScene(server, parameters=PARAMS)
         flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
         flight.start()
-        page.goto(f"http://127.0.0.1:{server.get_port()}/")
-        wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
+        page.goto(app.url_of(server, LIVE_PIXEL_RATIO))
+        # Ready when the page holds the vehicle and the GUI: read from the page's state,
+        # not from a screenshot (the other tests read the pixels).
+        assert "/vehicle" in scene_nodes(page, lambda names: "/vehicle" in names)
+        sync_api.expect(number_box(page, "n2")).to_be_visible()
         yield page, server, flight
     finally:
         page.context.close()  # drops the browser's connections: the server stops at once
@@ -195,17 +231,16 @@ def test_browser_renders_vehicle_and_trail_and_the_picture_changes_as_it_plays(
     assert vehicle_and_trail(counts), f"vehicle or trail not in the picture: {counts}, {cameras}"
 
     player.play()
-    page.wait_for_timeout(1200)
+    # Played on from 3 s to past 3.5 s (at 1×, half a second on a quiet machine).
+    assert wait_until(lambda: player.now() > 3.5), player.now()
     player.pause()
-    page.wait_for_timeout(400)  # let the last frame reach the browser and render
-    after = page.screenshot()
-    (tmp_path / "t4.png").write_bytes(after)
-    # 1.2 s of play from 3 s at 1×; 3.5 s allows for a slow start on a loaded machine.
-    assert player.now() > 3.5
-    assert vehicle_and_trail(colour_counts(after))
     # The vehicle rolled further and the camera followed it over the grid: a visible
     # change, well above the noise of re-rendering one frame (a mean of 0 grey levels).
-    change = np.mean(np.abs(scene_pixels(after) - scene_pixels(before)))
+    after = poll(page.screenshot, lambda png: picture_change(before, png) > 1.0
+                 and vehicle_and_trail(colour_counts(png)))
+    (tmp_path / "t4.png").write_bytes(after)
+    assert vehicle_and_trail(colour_counts(after))
+    change = picture_change(before, after)
     assert change > 1.0, f"the picture did not change while playing (mean |Δ| = {change:.2f})"
 
     # A second tab watches the same run.
@@ -228,10 +263,8 @@ def test_live_flight_follows_a_rotor_speed_typed_into_the_browser(live, tmp_path
     # Less thrust on rotor 2 (right) than on 4 (left): U2 > 0 rolls the vehicle (eq. 18).
     # Checked on the roll rate, which grows while U2 > 0 acts: phi itself wraps to -pi once
     # the vehicle has rolled past 180 deg, which a busy machine's catch-up steps can reach.
-    time.sleep(0.5)
-    flown = flight.history()
+    flown = poll(flight.history, lambda h: h["U2"][-1] > 0 and h["p"][-1] > 0)
     assert flown["U2"][-1] > 0 and flown["p"][-1] > 0
-    (tmp_path / "live.png").write_bytes(page.screenshot())
 
 
 def test_mode_control_renders_and_closes_the_loop_from_the_browser(live, tmp_path):
@@ -242,35 +275,46 @@ def test_mode_control_renders_and_closes_the_loop_from_the_browser(live, tmp_pat
     z_track, n2_track = (gui_row(page, n).locator("[role=slider]") for n in ("Z [m]", "n2"))
     assert z_track.get_attribute("aria-disabled") == "true"
     assert n2_track.get_attribute("aria-disabled") == "false"
-    (tmp_path / "open-loop.png").write_bytes(page.screenshot())
 
     mode.click()
     page.get_by_role("option", name=CLOSED_LOOP).click()
     assert wait_until(lambda: flight.mode == CLOSED_LOOP)
     # The server's switch reaches the page: setpoint sliders on, rotor sliders off.
-    sync_api.expect(z_track).to_have_attribute("aria-disabled", "false", timeout=10_000)
-    sync_api.expect(n2_track).to_have_attribute("aria-disabled", "true", timeout=10_000)
+    sync_api.expect(z_track).to_have_attribute("aria-disabled", "false")
+    sync_api.expect(n2_track).to_have_attribute("aria-disabled", "true")
     z_box = number_box(page, "Z [m]")
     z_box.fill("0.5")
     z_box.press("Enter")
     assert wait_until(lambda: flight.loop.target.Z == 0.5)
-    # 2 cm: the closed-loop tests' NEAR (twice the PID's worst settling error); 15 s of
-    # wall clock covers the 0.5 s ramp and settling on a loaded machine.
-    assert wait_until(lambda: abs(flight.history()["Z"][-1] - 0.5) < 0.02, timeout=15.0)
+    # 2 cm: the closed-loop tests' NEAR (twice the PID's worst settling error); the flight
+    # keeps wall-clock pace, so this is a few seconds, longer when the machine is busy.
+    assert wait_until(lambda: abs(flight.history()["Z"][-1] - 0.5) < 0.02)
     # viser 1.1 leaves a disabled slider's number box editable: a speed typed there
     # reaches the server, which ignores it and puts the controller's command back.
     n2_box = number_box(page, "n2")
     n2_box.fill("3000")
     n2_box.press("Enter")
-    sync_api.expect(n2_box).not_to_have_value("3000", timeout=10_000)
+    sync_api.expect(n2_box).not_to_have_value("3000")
     assert 3000.0 not in flight.history()["n2"]
-    (tmp_path / "closed-loop.png").write_bytes(page.screenshot())
     # A second tab watches the same flight, in the same mode, at the same setpoint.
     other = page.context.new_page()
-    other.goto(f"http://127.0.0.1:{server.get_port()}/")
+    other.goto(app.url_of(server, LIVE_PIXEL_RATIO))
+    # The tab shows "Inactive" and no GUI until its websocket is up: under load that took
+    # longer than the 10 s this test once allowed. Wait for the server to count it.
+    assert wait_until(lambda: len(server.get_clients()) == 2), server.get_clients()
     other_mode = gui_row(other, "mode").locator("input").first
-    sync_api.expect(other_mode).to_have_value(CLOSED_LOOP, timeout=10_000)
-    sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5", timeout=10_000)
+    sync_api.expect(other_mode).to_have_value(CLOSED_LOOP)
+    sync_api.expect(number_box(other, "Z [m]")).to_have_value("0.5")
+
+
+# viser's play button shows the "play" icon while the player is paused, "pause" while it plays.
+PAUSED_ICON = "svg.tabler-icon-player-play-filled"
+
+
+def press_play_button(page, *, playing: bool) -> None:
+    """Space, as viser's player takes it, and then wait for the button to show the state."""
+    page.keyboard.press("Space")
+    sync_api.expect(page.locator(PAUSED_ICON)).to_have_count(0 if playing else 1)
 
 
 EXPORT_CURSORS = """() => ({time: window.__quadfmuTime,
@@ -289,35 +333,48 @@ def test_exported_page_plays_the_run_without_python(page, case2, tmp_path):
     first = wait_for_scene(page, lambda c: min(c["ccw"], c["cw"]) >= MIN_PIXELS)
     assert min(colour_counts(first)["ccw"], colour_counts(first)["cw"]) >= MIN_PIXELS
     before = page.evaluate(EXPORT_CURSORS)
-    page.wait_for_timeout(1500)
-    later = page.screenshot()
+    later = poll(page.screenshot, lambda png: picture_change(first, png) > 1.0)
     (tmp_path / "first.png").write_bytes(first)
     (tmp_path / "later.png").write_bytes(later)
-    change = np.mean(np.abs(scene_pixels(later) - scene_pixels(first)))
+    change = picture_change(first, later)
     assert change > 1.0, f"the exported run did not play (mean |Δ| = {change:.2f})"
     assert hosts(page.requested) == set(), f"the page asked other hosts: {hosts(page.requested)}"
     # Each of the four plots has a cursor, and it moved as the page played.
-    after = page.evaluate(EXPORT_CURSORS)
+    start = (before["plots"] or [None])[0]
+
+    def cursors() -> dict:
+        return page.evaluate(EXPORT_CURSORS)
+
+    after = poll(cursors, lambda c: len(c["plots"]) == 4 and all(c["plots"])
+                 and (start is None or c["plots"][0]["t"] != start["t"]))
     assert len(after["plots"]) == 4 and all(after["plots"]), after
-    assert after["plots"][0]["t"] != before["plots"][0]["t"]
+    assert start is None or after["plots"][0]["t"] != start["t"]
     # Paused (space, as viser's player takes it), every cursor shows the time played, at
     # that time on its plot's time axis.
+    end = case2.time[-1]
+    # The player shows its time to 0.1 s, the cursors the frame's (one frame of the export).
+    shown = 0.05 + 1.0 / app.EXPORT_FRAME_RATE
+
+    def settled(c) -> bool:  # the last frame before the pause has reached every cursor
+        return all(p and p["t"] == c["time"] and abs(p["t"] - c["played"]) <= shown
+                   for p in c["plots"])
+
     for _ in range(4):
-        page.keyboard.press("Space")
-        page.wait_for_timeout(1000)
-        paused = page.evaluate(EXPORT_CURSORS)
-        if 0.2 < paused["played"] < case2.time[-1] - 0.2:
+        press_play_button(page, playing=False)
+        paused = poll(cursors, settled)
+        if 0.2 < paused["played"] < end - 0.2:
             break
         # Paused as the player turned round to the start (it resets the scene at its next
         # step only): play on a little and pause again.
-        page.keyboard.press("Space")
-        page.wait_for_timeout(700)
-    page.wait_for_timeout(500)
-    assert page.evaluate(EXPORT_CURSORS) == paused  # paused: nothing moves
+        press_play_button(page, playing=True)
+        poll(cursors, lambda c: 0.3 < c["played"] < end - 0.3)
+    # Paused: nothing moves. (Half a second is a check that nothing happens, not a wait
+    # for something: a slow machine can only make it easier to pass.)
+    time.sleep(0.5)
+    assert cursors() == paused
     for plot in paused["plots"]:
         assert plot["t"] == paused["time"]
-        # The player shows its time to 0.1 s; the run starts at 0.
-        assert abs(plot["t"] - paused["played"]) <= 0.05 + 1.0 / app.EXPORT_FRAME_RATE
+        assert abs(plot["t"] - paused["played"]) <= shown  # the run starts at 0
         on_axis = plot["x0"] + (plot["t"] - plot["t0"]) / (plot["t1"] - plot["t0"]) * (
             plot["x1"] - plot["x0"])
         assert plot["x0"] < plot["x"] < plot["x1"]
@@ -342,35 +399,27 @@ CHARTS = """() => Object.values(window.__viserTestpoints?.uplots || {}).map(u =>
 }))"""
 
 
-def charts(page, count: int, timeout=20.0) -> list[dict]:
+def charts(page, count: int) -> dict[str, dict]:
     """The page's uPlot charts (title, series labels, cursor time) once `count` are drawn."""
-    deadline = time.monotonic() + timeout
-    while True:
-        found = page.evaluate(CHARTS)
-        if len(found) >= count or time.monotonic() > deadline:
-            return {c["title"]: c for c in found}
-        page.wait_for_timeout(200)
+    found = poll(lambda: page.evaluate(CHARTS), lambda found: len(found) >= count)
+    return {c["title"]: c for c in found}
 
 
-def scene_nodes(page, predicate, timeout=20.0) -> list[str]:
+def scene_nodes(page, predicate) -> list[str]:
     """The names in the browser's scene tree, once `predicate(names)` holds (or time is up)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        names = page.evaluate(
-            "() => Object.keys(window.__viserSceneTree?.getState() || {})")
-        if predicate(names) or time.monotonic() > deadline:
-            return names
-        page.wait_for_timeout(200)
+    return poll(lambda: page.evaluate(
+        "() => Object.keys(window.__viserSceneTree?.getState() || {})"), predicate)
 
 
-def cursor_at(page, title: str, t: float, timeout=10.0) -> float | None:
-    deadline = time.monotonic() + timeout
-    while True:
-        now = charts(page, 1)[title]["cursor"]
-        # The cursor sits at a sample's time, sent rounded to float64: 1e-9 s.
-        if (now is not None and abs(now - t) < 1e-9) or time.monotonic() > deadline:
-            return now
-        page.wait_for_timeout(100)
+def cursor(page, title: str, done) -> float | None:
+    """The cursor time of the chart `title`, once done(time) holds (or time is up)."""
+    return poll(lambda: charts(page, 4).get(title, {}).get("cursor"),
+                lambda now: now is not None and done(now))
+
+
+def cursor_at(page, title: str, t: float) -> float | None:
+    # The cursor sits at a sample's time, sent rounded to float64: 1e-9 s.
+    return cursor(page, title, lambda now: abs(now - t) < 1e-9)
 
 
 def test_plots_show_each_group_with_the_papers_fit_and_a_cursor_that_follows_playback(
@@ -395,10 +444,9 @@ def test_plots_show_each_group_with_the_papers_fit_and_a_cursor_that_follows_pla
         assert chart["cursor"] == pytest.approx(1.25, abs=1e-9)
         assert abs(chart["drawn_at"] - 1.25) <= chart["pixel"], chart
     player.play()
-    page.wait_for_timeout(800)
-    moved = charts(page, 4)["rotor speeds n1..n4"]["cursor"]
+    # Played on from 1.25 s, the cursor follows: past 1.5 s (a quarter of a second at 1×).
+    moved = cursor(page, "rotor speeds n1..n4", lambda now: now > 1.5)
     player.pause()
-    # Played on from 1.25 s: 0.8 s of play at 1× moves it past 1.5 s even when slow.
     assert moved is not None and moved > 1.5
     (tmp_path / "plots.png").write_bytes(page.screenshot())
 
@@ -426,17 +474,13 @@ def test_two_runs_show_two_vehicles_in_their_colours_with_a_legend(case2, fmu_pa
         wanted = {"/vehicle", "/vehicle_2", "/trail", "/trail_2"}
         assert wanted <= set(scene_nodes(page, lambda names: wanted <= set(names)))
         first, second = run_colour(0), run_colour(1)
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
-            png = page.screenshot()
-            if min(run_colour_pixels(png, first), run_colour_pixels(png, second)) >= MIN_PIXELS:
-                break
-            page.wait_for_timeout(250)
+        png = poll(page.screenshot, lambda png: min(run_colour_pixels(png, first),
+                                                    run_colour_pixels(png, second)) >= MIN_PIXELS)
         (tmp_path / "compare.png").write_bytes(png)
         counts = [run_colour_pixels(png, c) for c in (first, second)]
         assert min(counts) >= MIN_PIXELS, f"a run's colour is missing: {counts}"
         legend = page.locator("span", has_text="■■")
-        sync_api.expect(legend).to_have_count(2, timeout=10_000)
+        sync_api.expect(legend).to_have_count(2)
         styles = [legend.nth(k).get_attribute("style") for k in range(2)]
         # The browser writes the colours back as rgb(...).
         assert styles == [f"color: rgb({', '.join(map(str, c))});" for c in (first, second)]
@@ -463,21 +507,21 @@ def test_a_sweep_of_50_trajectories_draws_50_trails_and_a_colour_bar(sweep_of_50
     import io as io_
     with contextlib.redirect_stdout(io_.StringIO()) as printed:
         thread.start()
-        assert wait_until(lambda: "http://" in printed.getvalue(), timeout=20)
+        assert wait_until(lambda: "http://" in printed.getvalue())
     url = re.search(r"(http://\S+/)", printed.getvalue()).group(1)
     try:
         page.goto(url)
-        sync_api.expect(page.locator(".quadfmu-colour-bar")).to_have_count(1, timeout=15_000)
+        sync_api.expect(page.locator(".quadfmu-colour-bar")).to_have_count(1)
         def trails(names):
             return [n for n in names if n.startswith("/sweep/run_")]
 
         assert len(trails(scene_nodes(page, lambda names: len(trails(names)) >= 50))) == 50
-        page.wait_for_timeout(1500)
-        png = page.screenshot()
-        (tmp_path / "fan.png").write_bytes(png)
         # Both ends of the colour map are in the picture: the fan is coloured by psi0.
         # A 1.5 px trail covers a few hundred pixels; 20 of one hue are a trail, not the
         # anti-aliased fringe of another.
+        png = poll(page.screenshot, lambda png: all(
+            run_colour_pixels(png, colour_map(end)) > 20 for end in (0.05, 0.95)))
+        (tmp_path / "fan.png").write_bytes(png)
         for end in (0.05, 0.95):
             assert run_colour_pixels(png, colour_map(end)) > 20
     finally:
