@@ -219,11 +219,12 @@ def test_to_csv_leaves_the_old_file_whole_when_writing_fails(case2, tmp_path, mo
     def refuse(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("quadfmu.result.os.replace", refuse)
-    with pytest.raises(OSError, match="disk full"):
+    monkeypatch.setattr("quadfmu.files.os.replace", refuse)
+    # The error names the file asked for, not the temporary one beside it.
+    with pytest.raises(OSError, match=f"cannot write {path}: disk full"):
         case2.to_csv(path)
     assert path.read_text() == "old\n"
-    assert not list(tmp_path.glob("*.part"))
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left
 
 
 def test_read_csv_names_the_line_of_a_bad_value(tmp_path):
