@@ -82,19 +82,36 @@ int quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFe
 
 /* The steppers of this build, the scalar one first, then the lane steppers narrowest first;
  * quadfmu.batch takes the widest the CPU runs unless told otherwise, and reports which. */
+/* The Euler angles of a block one lane at a time: the scalar path's. */
+void quad_lanes_euler_one_by_one(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
+{
+    int l;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double quat[4];
+        QuadEuler e;
+        int k;
+        for (k = 0; k < 4; ++k) quat[k] = x[QUAD_QW + k][l];
+        phys_euler_from_quat(quat, &e);
+        eta[0][l] = e.phi;
+        eta[1][l] = e.theta;
+        eta[2][l] = e.psi;
+    }
+}
+
 static const struct {
     const char *name;
     QuadLaneStepper *step;
+    QuadLaneEuler *euler;
 } ISAS[] = {
-    {"scalar (one vehicle at a time)", quad_lanes_one_by_one},
+    {"scalar (one vehicle at a time)", quad_lanes_one_by_one, quad_lanes_euler_one_by_one},
 #if defined(QUAD_LANES_X86)
-    {"baseline (x86-64, SSE2)", quad_lanes_step_baseline},
-    {"avx2 (x86-64-v3)", quad_lanes_step_avx2},
-    {"avx512 (x86-64-v4)", quad_lanes_step_avx512},
+    {"baseline (x86-64, SSE2)", quad_lanes_step_baseline, quad_lanes_euler_baseline},
+    {"avx2 (x86-64-v3)", quad_lanes_step_avx2, quad_lanes_euler_avx2},
+    {"avx512 (x86-64-v4)", quad_lanes_step_avx512, quad_lanes_euler_avx512},
 #elif defined(__aarch64__) || defined(_M_ARM64)
-    {"baseline (arm64, NEON)", quad_lanes_step_baseline},
+    {"baseline (arm64, NEON)", quad_lanes_step_baseline, quad_lanes_euler_baseline},
 #else
-    {"baseline", quad_lanes_step_baseline},
+    {"baseline", quad_lanes_step_baseline, quad_lanes_euler_baseline},
 #endif
 };
 
@@ -189,6 +206,10 @@ QUAD_BATCH_EXPORT void quad_batch_keys(long n, const double *params, const int *
     }
 }
 
+/* The last of QuadOutputs' fields that phys_state_outputs sets (X .. qz); phys_drive_outputs
+ * sets those after it. */
+enum { OUT_LAST_STATE = (int)(offsetof(QuadOutputs, qz) / sizeof(double)) };
+
 /* ---- flying a block ------------------------------------------------------------------ */
 
 /* What every block of a call shares. */
@@ -198,11 +219,16 @@ typedef struct {
     const double *params, *initial, *inputs;
     long par_stride, init_stride, in_stride; /* doubles from one vehicle's rows to the next's */
     const int *formulation;
-    double *records, *final;
+    void *records; /* n_records rows of the outputs `recorded` per vehicle, double or float */
+    const int *recorded; /* QuadOutputs indices, n_recorded of them */
+    int n_recorded, record_float32;
+    int record_drive; /* some recorded index is past qz: phys_drive_outputs is needed */
+    double *final;
     long *stop_step;
     int *stop_reason;
     QuadLaneLimits lim;
     QuadLaneStepper *step;
+    QuadLaneEuler *euler;
 } Batch;
 
 /* Vehicle v's parameter row, pose and first input row. */
@@ -267,6 +293,37 @@ static void record(Block *b, double *base, long stride, long offset)
     }
 }
 
+/* Record `at` of every used lane: the outputs B->recorded, in their order, into the vehicle's
+ * row of B->records, as doubles or floats. Only what they need is computed: the state's
+ * outputs with the Euler angles of the whole block at once (the lane stepper's
+ * quad_lanes_euler), the controls' and the pack's only when one of them is asked for. */
+static void record_selected(const Batch *B, Block *b, long at)
+{
+    double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED;
+    int l, j;
+    B->euler(b->x, eta);
+    for (l = 0; l < b->used; ++l) {
+        QuadOutputs o;
+        QuadEuler e;
+        double xl[QUAD_NX];
+        const double *src = &o.X;
+        const long first = (long)B->n_recorded * (B->n_records * b->vehicle[l] + at);
+        quad_lane_get(b->x, l, xl);
+        e.phi = eta[0][l];
+        e.theta = eta[1][l];
+        e.psi = eta[2][l];
+        phys_state_outputs(b->form, xl, &e, &o);
+        if (B->record_drive) phys_drive_outputs(&b->par[l], xl, &b->c[l], &o);
+        if (B->record_float32) {
+            float *dst = (float *)B->records + first;
+            for (j = 0; j < B->n_recorded; ++j) dst[j] = (float)src[B->recorded[j]];
+        } else {
+            double *dst = (double *)B->records + first;
+            for (j = 0; j < B->n_recorded; ++j) dst[j] = src[B->recorded[j]];
+        }
+    }
+}
+
 /* Reports the lanes that stopped in step k; returns the number still flying. */
 static int report_stops(const Batch *B, const Block *b, const long before[QUAD_LANES], long k)
 {
@@ -319,7 +376,6 @@ static void refly(const Batch *B, const Block *b, int l, long k, double xl[QUAD_
 
 static void fly_block(const Batch *B, Block *b)
 {
-    const long rec_stride = (long)QUAD_NOUT * B->n_records;
     /* Counters, not k / hold and k % record_every: a division a step costs as much as a
      * tenth of the step of a block. */
     long k, row = 0, next_row = B->hold > 0 ? B->hold : B->n_steps, to_record = B->record_every;
@@ -338,7 +394,7 @@ static void fly_block(const Batch *B, Block *b)
             B->stop_reason[v] = QUAD_STOP_NONE;
         }
     }
-    if (B->records != NULL) record(b, B->records, rec_stride, 0);
+    if (B->records != NULL) record_selected(B, b, 0);
 
     for (k = 0; k < B->n_steps; ++k) {
         if (k == next_row) { /* row_of(k): the next row, until the last */
@@ -363,7 +419,7 @@ static void fly_block(const Batch *B, Block *b)
          * results (and so quadfmu.simulate's) do. */
         if (B->records != NULL && --to_record == 0) {
             to_record = B->record_every;
-            record(b, B->records, rec_stride, (long)QUAD_NOUT * ((k + 1) / B->record_every));
+            record_selected(B, b, (k + 1) / B->record_every);
         }
     }
     {
@@ -397,8 +453,10 @@ static void block_features(const Batch *B, Block *b)
  *                                       k*hold .. (k+1)*hold - 1, the last to the end
  *   shared       QUAD_SHARED_*: params, initial or inputs of one vehicle's size, for all
  *   limits       [QUAD_NLIM]            tilt [rad] (>= pi: none), box low XYZ, high XYZ [m]
- *   records      [n_vehicles][n_records][QUAD_NOUT] or NULL; n_records =
- *                n_steps / record_every + 1 (step 0 and every record_every-th step)
+ *   recorded     [n_recorded]          the outputs to record: indices into QuadOutputs
+ *   records      [n_vehicles][n_records][n_recorded] doubles, or floats if record_float32,
+ *                or NULL; n_records = n_steps / record_every + 1 (step 0 and every
+ *                record_every-th step)
  *   final        [n_vehicles][QUAD_NOUT] outputs after the last step taken
  *   stop_step    [n_vehicles]           -1, or the step at which the vehicle stopped: one
  *                                       whose result was not finite (the state before it is
@@ -412,9 +470,9 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
                                       const double *params, const int *formulation,
                                       const double *initial, const double *inputs, long n_rows,
                                       int shared, long hold, const double *limits,
-                                      long record_every,
-                                      double *records, double *final, long *stop_step,
-                                      int *stop_reason, int isa)
+                                      long record_every, const int *recorded, int n_recorded,
+                                      int record_float32, void *records, double *final,
+                                      long *stop_step, int *stop_reason, int isa)
 {
     Batch B;
     Block b;
@@ -434,7 +492,12 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.init_stride = stride_of(shared, QUAD_SHARED_INITIAL, QUAD_NUM_POSE);
     B.in_stride = stride_of(shared, QUAD_SHARED_INPUTS, (long)QUAD_NIN * n_rows);
     B.formulation = formulation;
-    B.records = record_every > 0 ? records : NULL;
+    B.records = record_every > 0 && n_recorded > 0 ? records : NULL;
+    B.recorded = recorded;
+    B.n_recorded = n_recorded;
+    B.record_float32 = record_float32;
+    B.record_drive = 0;
+    for (j = 0; j < n_recorded; ++j) B.record_drive |= recorded[j] > OUT_LAST_STATE;
     B.final = final;
     B.stop_step = stop_step;
     B.stop_reason = stop_reason;
@@ -445,6 +508,7 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     }
     j = 0;
     B.step = ISAS[isa >= 0 && isa < N_ISAS ? isa : 1].step;
+    B.euler = ISAS[isa >= 0 && isa < N_ISAS ? isa : 1].euler;
 
     while (j < count) {
         const long key = keys[order[j]];

@@ -17,6 +17,8 @@
 #endif
 #define LANES_NAME2(isa) quad_lanes_step_##isa
 #define LANES_NAME(isa) LANES_NAME2(isa)
+#define EULER_NAME2(isa) quad_lanes_euler_##isa
+#define EULER_NAME(isa) EULER_NAME2(isa)
 
 /* One RK4 step of every lane. Inlined with constant form and features, the body has no
  * branch left, and the loop over lanes vectorises; `restrict` tells the compiler that the
@@ -179,4 +181,9 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
             for (k = 0; k < nx; ++k) x[k][l] = keep[k][l];
     }
     return stopped;
+}
+
+void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
+{
+    quad_lanes_euler_one_by_one(x, eta);
 }

@@ -218,15 +218,23 @@ typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, Quad
                             long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                             QuadLaneState trial, long stop[QUAD_LANES]);
 
+/* The Euler angles (phi, theta, psi) of every lane of a state block, eta[angle][lane], bit for
+ * bit phys_euler_from_quat's; one function per instruction set, as the steppers. */
+typedef void QuadLaneEuler(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES]);
+
 /* The stepper that flies one lane at a time through the scalar core (quad_batch.c, its
  * "scalar" integrator): what the lane steppers fly the kinds of vehicle with that they have no
  * vectorised loop for. */
 QuadLaneStepper quad_lanes_one_by_one;
+QuadLaneEuler quad_lanes_euler_one_by_one;
 QuadLaneStepper quad_lanes_step_baseline;
+QuadLaneEuler quad_lanes_euler_baseline;
 #if defined(__x86_64__) || defined(_M_X64)
 #define QUAD_LANES_X86 1
 QuadLaneStepper quad_lanes_step_avx2;
 QuadLaneStepper quad_lanes_step_avx512;
+QuadLaneEuler quad_lanes_euler_avx2;
+QuadLaneEuler quad_lanes_euler_avx512;
 #endif
 
 #endif

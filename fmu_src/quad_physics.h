@@ -757,26 +757,21 @@ PHYS_INLINE void phys_state_from_pose(const QuadParams *par, QuadFormulation for
     }
 }
 
-PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
-                              const double x[QUAD_NX], const QuadControls *c,
-                              QuadOutputs *out)
+/* The outputs that are the state's alone, X .. qz of QuadOutputs, with the Euler angles eta
+ * of its quaternion (phys_euler_from_quat): what a trajectory of the pose needs. */
+PHYS_INLINE void phys_state_outputs(QuadFormulation form, const double x[QUAD_NX],
+                                    const QuadEuler *eta, QuadOutputs *out)
 {
-    const QuadFeatures f = phys_features(par, c);
-    const int states = f.lagging || f.motors;
-    QuadControls actual;
-    Electrics e;
     double xi_dot[3], v_B[3];
     /* q and -q are the same attitude; report the one with qw >= 0. */
     const double sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
-    QuadEuler eta;
     phys_velocities(form, x, xi_dot, v_B);
-    phys_euler_from_quat(&x[QUAD_QW], &eta);
     out->X = x[QUAD_X];
     out->Y = x[QUAD_Y];
     out->Z = x[QUAD_Z];
-    out->phi = eta.phi;
-    out->theta = eta.theta;
-    out->psi = eta.psi;
+    out->phi = eta->phi;
+    out->theta = eta->theta;
+    out->psi = eta->psi;
     out->Xdot = xi_dot[0];
     out->Ydot = xi_dot[1];
     out->Zdot = xi_dot[2];
@@ -790,6 +785,16 @@ PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
     out->qx = sign * x[QUAD_QX];
     out->qy = sign * x[QUAD_QY];
     out->qz = sign * x[QUAD_QZ];
+}
+
+/* The outputs of the controls acting and the pack, U1 .. P_batt of QuadOutputs. */
+PHYS_INLINE void phys_drive_outputs(const QuadParams *par, const double x[QUAD_NX],
+                                    const QuadControls *c, QuadOutputs *out)
+{
+    const QuadFeatures f = phys_features(par, c);
+    const int states = f.lagging || f.motors;
+    QuadControls actual;
+    Electrics e;
     /* What acts on the body: the controls of the actual rotor speeds. */
     c = phys_acting_controls(par, f, c, x, &actual);
     out->U1 = c->U1;
@@ -817,6 +822,16 @@ PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
     out->I_batt = e.I;
     out->SoC = x[QUAD_SOC];
     out->P_batt = e.V * e.I;
+}
+
+PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
+                              const double x[QUAD_NX], const QuadControls *c,
+                              QuadOutputs *out)
+{
+    QuadEuler eta;
+    phys_euler_from_quat(&x[QUAD_QW], &eta);
+    phys_state_outputs(form, x, &eta, out);
+    phys_drive_outputs(par, x, c, out);
 }
 
 PHYS_INLINE int phys_state_is_finite(const double x[QUAD_NX])

@@ -114,7 +114,8 @@ def _load(path: str):
         _long_p, _long_p, ctypes.c_long, ctypes.c_long, ctypes.c_double, ctypes.c_double,
         _double_p, _int_p, _double_p, _double_p, ctypes.c_long, ctypes.c_int, ctypes.c_long,
         _double_p,
-        ctypes.c_long, ctypes.c_void_p, _double_p, _long_p, _int_p, ctypes.c_int,
+        ctypes.c_long, _int_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, _double_p,
+        _long_p, _int_p, ctypes.c_int,
     ]
     return lib
 
@@ -147,7 +148,8 @@ class BatchResult:
     """Trajectories of a batch: ``result["X"]`` is (vehicles, records)."""
 
     time: np.ndarray          # (records,) s
-    records: np.ndarray | None  # (vehicles, records, outputs) or None when not recorded
+    # (vehicles, records, len(recorded)) or None when not recorded; float64 or float32.
+    records: np.ndarray | None
     final: np.ndarray         # (vehicles, outputs), after the last step
     failed_step: np.ndarray   # (vehicles,) -1, or the step at which the state overflowed
     parameters: dict[str, np.ndarray]
@@ -156,6 +158,7 @@ class BatchResult:
     stop_step: np.ndarray
     stop_reason: np.ndarray
     isa: str                  # the lane integrator that ran (available_isas)
+    recorded: tuple[str, ...] = OUTPUT_NAMES  # the outputs in records' last axis, in order
 
     names = OUTPUT_NAMES
 
@@ -163,7 +166,11 @@ class BatchResult:
         if self.records is None:
             raise OptionError("this batch recorded no trajectories (record_every=0); "
                               "use .final_value(name)")
-        return self.records[:, :, _output_index(name)]
+        _output_index(name)  # an unknown name is named as such
+        if name not in self.recorded:
+            raise OptionError(f"output {name!r} was not recorded (record = "
+                              f"{list(self.recorded)}); use .final_value({name!r})")
+        return self.records[:, :, self.recorded.index(name)]
 
     def final_value(self, name: str) -> np.ndarray:
         return self.final[:, _output_index(name)]
@@ -381,8 +388,74 @@ def _limits(stop_tilt, stop_box) -> np.ndarray:
     return np.concatenate([[tilt], low, high])
 
 
+@dataclass(frozen=True)
+class _Recording:
+    """What run_batch records: the outputs (names, and their QuadOutputs indices), the
+    element type, and the caller's buffer to record into (or None: a new one)."""
+
+    names: tuple[str, ...]
+    indices: np.ndarray  # intc
+    dtype: np.dtype
+    out: np.ndarray | None
+    every: int
+
+    def buffer(self, n: int, n_records: int) -> np.ndarray | None:
+        if not self.every:
+            return None
+        shape = (n, n_records, len(self.names))
+        if self.out is None:
+            return np.empty(shape, dtype=self.dtype)
+        out = self.out
+        if not isinstance(out, np.ndarray):
+            raise OptionError(f"out must be a numpy array, got {type(out).__name__}")
+        if out.shape != shape:
+            raise OptionError(f"out has shape {out.shape}; this run records {shape} "
+                              "(vehicles, records, outputs recorded)")
+        if out.dtype != self.dtype:
+            raise OptionError(f"out has dtype {out.dtype}; this run records {self.dtype} "
+                              f"(dtype={str(self.dtype)!r})")
+        if not out.flags.c_contiguous or not out.flags.writeable or not out.flags.aligned:
+            raise OptionError("out must be a C-contiguous, aligned, writeable array "
+                              "(np.empty(shape, dtype) is)")
+        return out
+
+
+_RECORD_DTYPES = {"float64": np.dtype(np.float64), "float32": np.dtype(np.float32)}
+
+
+def _recording(record, record_every: int, dtype, out) -> _Recording:
+    """run_batch's record, dtype and out, checked."""
+    if record is None:
+        names = OUTPUT_NAMES
+    else:
+        if isinstance(record, str) or not hasattr(record, "__iter__"):
+            raise OptionError(f"record = {record!r} must be a list of output names, "
+                              "e.g. ['X', 'Y', 'Z']")
+        names = tuple(record)
+        for name in names:
+            if not isinstance(name, str):
+                raise OptionError(f"record = {record!r}: {name!r} is not an output name")
+            _output_index(name)
+        if not names:
+            raise OptionError("record = [] names no output: give names, or record_every=0 "
+                              "for the final outputs only")
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise OptionError(f"record = {list(names)} names {repeated[0]!r} twice")
+    try:
+        key = np.dtype(dtype).name
+    except TypeError:
+        key = None
+    if key not in _RECORD_DTYPES:
+        raise OptionError(f"dtype = {dtype!r} must be 'float64' or 'float32'")
+    if out is not None and not record_every:
+        raise OptionError("out is given but record_every=0 records nothing to put in it")
+    indices = np.array([OUTPUT_NAMES.index(name) for name in names], dtype=np.intc)
+    return _Recording(names, indices, _RECORD_DTYPES[key], out, record_every)
+
+
 def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
-         threads) -> tuple:
+         threads, recording: _Recording) -> tuple:
     """Runs the C core over every vehicle: (records, final, stop_step, stop_reason)."""
     n, n_rows = form.shape[0], inputs.shape[1]
     # Arrays of one row hold what every vehicle shares.
@@ -390,12 +463,12 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
                                          (SHARED_INPUTS, inputs))
                  if rows.shape[0] == 1 < n)
     keys = np.empty(n, dtype=_C_LONG)
-    records = (np.empty((n, timing.n_records, len(OUTPUT_NAMES)))
-               if timing.record_every else None)
+    records = recording.buffer(n, timing.n_records)
     final = np.empty((n, len(OUTPUT_NAMES)))
     stop_step = np.empty(n, dtype=_C_LONG)
     stop_reason = np.empty(n, dtype=np.intc)
     rec_ptr = records.ctypes.data if records is not None else None
+    float32 = int(recording.dtype == np.float32)
 
     def work(part: range) -> None:
         """Flies vehicles part.start .. part.stop - 1: each thread its own range, keys and
@@ -410,8 +483,9 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
                                      dtype=_C_LONG)
         lib.quad_batch_run(order, keys, len(order), timing.n_steps, timing.step,
                            timing.internal_step, par, form, init, inputs, n_rows, shared, hold,
-                           limits, timing.record_every, rec_ptr, final, stop_step, stop_reason,
-                           isa)
+                           limits, timing.record_every, recording.indices,
+                           len(recording.indices), float32, rec_ptr, final, stop_step,
+                           stop_reason, isa)
 
     workers = (os.cpu_count() or 1) if threads == 0 else max(1, int(threads or 1))
     bounds = np.linspace(0, n, min(workers, n) + 1).round().astype(int)
@@ -474,6 +548,9 @@ def run_batch(
     formulation=1,
     internal_step: float = 1e-3,
     record_every: int = 1,
+    record=None,
+    dtype="float64",
+    out: np.ndarray | None = None,
     wind_E=None,
     F_E=None,
     M_B=None,
@@ -495,6 +572,14 @@ def run_batch(
     initial: X Y Z phi theta psi Xdot Ydot Zdot p q r -> scalar or (N,) array.
     formulation: 1 (eq. 24) or 2 (eq. 27), scalar or (N,).
     record_every: record the outputs every this many steps (0: only the final outputs).
+    record: the names of the outputs to record (default all of OUTPUT_NAMES), in the order
+        of records' last axis; the others are not computed where the record needs none of
+        them. ``final`` always holds every output, as float64.
+    dtype: "float64" (default) or "float32", the records' element type: each value is the
+        float64 one rounded once.
+    out: an array of shape (vehicles, records, len(record)) and that dtype, C-contiguous, to
+        record into instead of a new one: a caller that reuses it across runs faults no
+        fresh pages. The result's records is this array.
     stop_tilt: stop a vehicle at the first step that ends tilted (Z_B from Z_E) beyond this
         many radians; stop_box: ((X_min, X_max), (Y_min, Y_max), (Z_min, Z_max)) [m], stop a
         vehicle at the first step that ends outside. A stopped vehicle's later records
@@ -503,6 +588,7 @@ def run_batch(
     isa: the lane integrator ("baseline", "avx2", "avx512"; default the widest this CPU runs).
     """
     timing = _timing(stop_time, step, internal_step, record_every)
+    recording = _recording(record, timing.record_every, dtype, out)
     rpm_rows, params = _rotor_inputs(rpm, throttle, params)
     disturbances = {}
     for name, value in zip(DISTURBANCE_NAMES, (wind_E, F_E, M_B), strict=True):
@@ -520,10 +606,10 @@ def run_batch(
     chosen = _isa_index(lib, isa)
 
     records, final, stop_step, stop_reason = _fly(lib, chosen, timing, par, form, init,
-                                                  inputs, hold, limits, threads)
+                                                  inputs, hold, limits, threads, recording)
     failed = np.where(stop_reason == STOP_REASONS.index("not finite"), stop_step, -1)
     time = (np.arange(timing.n_records) * (timing.step * timing.record_every)
             if timing.record_every else np.empty(0))
     return BatchResult(time=time, records=records, final=final, failed_step=failed,
                        parameters=used, stop_step=stop_step, stop_reason=stop_reason,
-                       isa=lib.quad_batch_isa_name(chosen).decode())
+                       isa=lib.quad_batch_isa_name(chosen).decode(), recorded=recording.names)

@@ -203,3 +203,75 @@ def test_a_subnormal_mass_with_its_rotors_stopped_falls_freely():
                   initial={"Z": 10.0})
     assert np.all(r.failed_step == -1)
     np.testing.assert_array_equal(r["Z"][1], r["Z"][0])
+
+
+POSE = ["X", "Y", "Z", "phi", "theta", "psi"]
+
+
+@pytest.mark.parametrize("formulation", [1, 2])
+def test_recording_some_outputs_gives_the_full_records_columns_bit_for_bit(formulation):
+    """record= computes only what the asked outputs need (the Euler angles of the whole block
+    at once, the controls and the pack only when asked): the values must be the full record's,
+    in the order asked, whether drive outputs are among them or not, as float64 and as the
+    float64 values rounded once to float32."""
+    rpm, params, initial = random_batch(11, seed=30 + formulation)
+    params["tau_rotor"] = 0.02  # n*_actual and U* from the lagging rotor states
+    common = dict(rpm=rpm, stop_time=0.6, params=params, initial=initial,
+                  formulation=formulation, rpm_interval=0.1, record_every=3)
+    full = run_batch(**common)
+    # The final outputs come from the FMU's phys_outputs, apart from the recording code.
+    np.testing.assert_array_equal(full.records[:, -1], full.final)
+    for names in (POSE, ["psi", "qz", "U3", "X", "n2_actual", "P_batt"], ["w"]):
+        some = run_batch(**common, record=names)
+        assert some.records.shape == (11, full.records.shape[1], len(names))
+        assert some.recorded == tuple(names)
+        np.testing.assert_array_equal(
+            some.records, full.records[:, :, [OUTPUT_NAMES.index(n) for n in names]])
+        np.testing.assert_array_equal(some.final, full.final)
+        single = run_batch(**common, record=names, dtype="float32")
+        assert single.records.dtype == np.float32
+        np.testing.assert_array_equal(single.records, some.records.astype(np.float32))
+    assert np.ptp(full["phi"]) > 0 and np.ptp(full["psi"]) > 0  # the angles move
+
+
+def test_a_callers_buffer_is_recorded_into_and_reused():
+    rpm, params, initial = random_batch(9, seed=12)
+    common = dict(rpm=rpm, stop_time=0.3, params=params, initial=initial, record=POSE)
+    fresh = run_batch(**common)
+    out = np.full(fresh.records.shape, np.nan)  # anything left unwritten stays NaN
+    for _ in range(2):
+        again = run_batch(**common, out=out)
+        assert again.records is out
+        np.testing.assert_array_equal(out, fresh.records)
+    single = np.full(fresh.records.shape, np.nan, dtype=np.float32)
+    run_batch(**common, out=single, dtype="float32")
+    np.testing.assert_array_equal(single, fresh.records.astype(np.float32))
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"record": "X"}, "record = 'X' must be a list of output names"),
+    ({"record": []}, "record = [] names no output"),
+    ({"record": ["X", "X"]}, "names 'X' twice"),
+    ({"record": [3]}, "3 is not an output name"),
+    ({"dtype": "float16"}, "dtype = 'float16' must be 'float64' or 'float32'"),
+    ({"out": np.empty((2, 11, 6))}, "out has shape (2, 11, 6); this run records (3, 11, 6)"),
+    ({"out": np.empty((3, 11, 6), np.float32)}, "out has dtype float32; this run records float64"),
+    ({"out": np.empty((3, 11, 12))[:, :, ::2]}, "out must be a C-contiguous"),
+    ({"out": [[0.0]]}, "out must be a numpy array, got list"),
+    ({"out": np.empty((3, 11, 6)), "record_every": 0}, "record_every=0 records nothing"),
+])
+def test_bad_record_dtype_or_buffer_is_named(kwargs, words):
+    kwargs = {"record": POSE, **kwargs}
+    with pytest.raises(OptionError) as info:
+        run_batch(rpm=np.full((3, 4), 3760.0), stop_time=0.1, **kwargs)
+    assert words in str(info.value)
+
+
+def test_an_output_not_recorded_is_named_and_unknown_names_still_are():
+    r = run_batch(rpm=[3760.0] * 4, stop_time=0.1, record=["Z"])
+    assert r["Z"].shape == (1, 11)
+    with pytest.raises(OptionError, match="output 'U1' was not recorded"):
+        r["U1"]
+    assert r.final_value("U1").shape == (1,)
+    with pytest.raises(UnknownNameError):
+        run_batch(rpm=[3760.0] * 4, stop_time=0.1, record=["Zed"])
