@@ -91,8 +91,11 @@ LANE_SOURCE = "quad_lanes.c"
 LANE_ISAS_X86 = {"baseline": ("x86-64", "x86_64"), "avx2": ("x86-64-v3", "x86_64_v3"),
                  "avx512": ("x86-64-v4", "x86_64_v4")}
 # -O3 vectorises the loop over lanes; -fno-math-errno lets sqrt be one instruction (it changes
-# no result: errno is never read). -ffp-contract=off stays, from CFLAGS.
-LANE_CFLAGS = ["-O3", "-fno-math-errno"]
+# no result: errno is never read). -fno-trapping-math lets the compiler compute both arms of
+# a select, which the Euler angles' loops (quad_lanes_euler) need to vectorise; it changes no
+# operation either: nothing here reads or traps on the floating-point flags. -ffp-contract=off
+# stays, from CFLAGS.
+LANE_CFLAGS = ["-O3", "-fno-math-errno", "-fno-trapping-math"]
 # GCC vectorises the lane loop only once the loops over the 17 states inside it are unrolled
 # (its default unrolls loops of at most 16 iterations). Scheduling before register allocation,
 # weighing register pressure, spills less of the long RK4 body (a few per cent on one

@@ -206,9 +206,20 @@ QUAD_BATCH_EXPORT void quad_batch_keys(long n, const double *params, const int *
     }
 }
 
-/* The last of QuadOutputs' fields that phys_state_outputs sets (X .. qz); phys_drive_outputs
- * sets those after it. */
-enum { OUT_LAST_STATE = (int)(offsetof(QuadOutputs, qz) / sizeof(double)) };
+/* What a recorded output is computed from (record_selected): the state's rows alone (X Y Z,
+ * p q r), the Euler angles, phys_state_outputs (the others up to qz), phys_drive_outputs (the
+ * rest). */
+enum { NEEDS_EULER = 1, NEEDS_STATE = 2, NEEDS_DRIVE = 4 };
+
+#define OUT_INDEX(field) ((int)(offsetof(QuadOutputs, field) / sizeof(double)))
+
+static int needs_of(int output)
+{
+    if (output > OUT_INDEX(qz)) return NEEDS_DRIVE;
+    if (output >= OUT_INDEX(phi) && output <= OUT_INDEX(psi)) return NEEDS_EULER;
+    if (output <= OUT_INDEX(Z) || (output >= OUT_INDEX(p) && output <= OUT_INDEX(r))) return 0;
+    return NEEDS_STATE;
+}
 
 /* ---- flying a block ------------------------------------------------------------------ */
 
@@ -222,7 +233,7 @@ typedef struct {
     void *records; /* n_records rows of the outputs `recorded` per vehicle, double or float */
     const int *recorded; /* QuadOutputs indices, n_recorded of them */
     int n_recorded, record_float32;
-    int record_drive; /* some recorded index is past qz: phys_drive_outputs is needed */
+    int record_needs; /* NEEDS_*: what the recorded outputs are computed from */
     double *final;
     long *stop_step;
     int *stop_reason;
@@ -294,26 +305,43 @@ static void record(Block *b, double *base, long stride, long offset)
 }
 
 /* Record `at` of every used lane: the outputs B->recorded, in their order, into the vehicle's
- * row of B->records, as doubles or floats. Only what they need is computed: the state's
- * outputs with the Euler angles of the whole block at once (the lane stepper's
- * quad_lanes_euler), the controls' and the pack's only when one of them is asked for. */
+ * row of B->records, as doubles or floats. Only what they need is computed: the Euler angles
+ * of the whole block at once (the lane stepper's quad_lanes_euler) when one is asked for, the
+ * state's other outputs (the velocities, the quaternion's sign) and the controls' and the
+ * pack's (phys_drive_outputs) only when one of theirs is; the position and the body rates
+ * are the state's rows as phys_state_outputs copies them. */
 static void record_selected(const Batch *B, Block *b, long at)
 {
     double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED;
     int l, j;
-    B->euler(b->x, eta);
+    if (B->record_needs & NEEDS_EULER) B->euler(b->x, eta);
     for (l = 0; l < b->used; ++l) {
         QuadOutputs o;
-        QuadEuler e;
-        double xl[QUAD_NX];
         const double *src = &o.X;
         const long first = (long)B->n_recorded * (B->n_records * b->vehicle[l] + at);
-        quad_lane_get(b->x, l, xl);
-        e.phi = eta[0][l];
-        e.theta = eta[1][l];
-        e.psi = eta[2][l];
-        phys_state_outputs(b->form, xl, &e, &o);
-        if (B->record_drive) phys_drive_outputs(&b->par[l], xl, &b->c[l], &o);
+        if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) {
+            double xl[QUAD_NX];
+            QuadEuler e = {0.0, 0.0, 0.0};
+            quad_lane_get(b->x, l, xl);
+            if (B->record_needs & NEEDS_EULER) {
+                e.phi = eta[0][l];
+                e.theta = eta[1][l];
+                e.psi = eta[2][l];
+            }
+            phys_state_outputs(b->form, xl, &e, &o);
+            if (B->record_needs & NEEDS_DRIVE)
+                phys_drive_outputs(&b->par[l], xl, &b->c[l], &o);
+        } else {
+            o.X = b->x[QUAD_X][l];
+            o.Y = b->x[QUAD_Y][l];
+            o.Z = b->x[QUAD_Z][l];
+            o.p = b->x[QUAD_P][l];
+            o.q = b->x[QUAD_Q][l];
+            o.r = b->x[QUAD_R][l];
+            o.phi = eta[0][l];
+            o.theta = eta[1][l];
+            o.psi = eta[2][l];
+        }
         if (B->record_float32) {
             float *dst = (float *)B->records + first;
             for (j = 0; j < B->n_recorded; ++j) dst[j] = (float)src[B->recorded[j]];
@@ -496,8 +524,8 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.recorded = recorded;
     B.n_recorded = n_recorded;
     B.record_float32 = record_float32;
-    B.record_drive = 0;
-    for (j = 0; j < n_recorded; ++j) B.record_drive |= recorded[j] > OUT_LAST_STATE;
+    B.record_needs = 0;
+    for (j = 0; j < n_recorded; ++j) B.record_needs |= needs_of(recorded[j]);
     B.final = final;
     B.stop_step = stop_step;
     B.stop_reason = stop_reason;

@@ -183,7 +183,54 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
     return stopped;
 }
 
+/* The Euler angles of every lane: phys_euler_try's parts in loops over the lanes, which
+ * vectorise (but for the table's, a gather), then phys_euler_from_quat's exact routine for
+ * the lanes whose rounding tests did not decide (some 1 in 30 lanes). */
 void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
 {
-    quad_lanes_euler_one_by_one(x, eta);
+    double y_arg[3][QUAD_LANES], x_arg[3][QUAD_LANES], atan_hi[3][QUAD_LANES],
+        atan_lo[3][QUAD_LANES];
+    int k[3][QUAD_LANES], locked[QUAD_LANES], decided[QUAD_LANES], j, l, all = 1;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l], x[QUAD_QZ][l]};
+        double y[3], xa[3];
+        locked[l] = phys_euler_arguments(quat, y, xa);
+        for (j = 0; j < 3; ++j) {
+            y_arg[j][l] = y[j];
+            x_arg[j][l] = xa[j];
+            k[j][l] = qm_atan2_try_index(y[j], xa[j]);
+        }
+    }
+    for (j = 0; j < 3; ++j)
+        for (l = 0; l < QUAD_LANES; ++l) {
+            atan_hi[j][l] = QM_ATAN[k[j][l]][0];
+            atan_lo[j][l] = QM_ATAN[k[j][l]][1];
+        }
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double angle[3];
+        QuadEuler e;
+        /* Written out: GCC vectorises no loop with a loop inside it this long. */
+        decided[l] = qm_atan2_try_at(y_arg[0][l], x_arg[0][l], k[0][l], atan_hi[0][l],
+                                     atan_lo[0][l], &angle[0]) &
+                     qm_atan2_try_at(y_arg[1][l], x_arg[1][l], k[1][l], atan_hi[1][l],
+                                     atan_lo[1][l], &angle[1]) &
+                     qm_atan2_try_at(y_arg[2][l], x_arg[2][l], k[2][l], atan_hi[2][l],
+                                     atan_lo[2][l], &angle[2]);
+        phys_euler_of(angle, locked[l], &e);
+        eta[0][l] = e.phi;
+        eta[1][l] = e.theta;
+        eta[2][l] = e.psi;
+    }
+    for (l = 0; l < QUAD_LANES; ++l) all &= decided[l];
+    if (all) return;
+    for (l = 0; l < QUAD_LANES; ++l)
+        if (!decided[l]) {
+            const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l],
+                                    x[QUAD_QZ][l]};
+            QuadEuler e;
+            phys_euler_from_quat(quat, &e);
+            eta[0][l] = e.phi;
+            eta[1][l] = e.theta;
+            eta[2][l] = e.psi;
+        }
 }

@@ -245,6 +245,73 @@ static inline double qm_atan2(double y, double x)
     return (y_negative ? -1.0 : 1.0) * r;
 }
 
+/* The bound, relative to the result, on how far qm_atan2_try's unrounded hi + lo and
+ * qm_atan2's may each be from atan2 itself: 2^-66 each (the analysis above: the series'
+ * rounding and its first dropped term, the table's hi + lo), taken 2^5 times over. Where the
+ * interval this wide about hi + lo holds no point halfway between two doubles, both round to
+ * the same double. */
+#define QM_ATAN2_TRY_BOUND 0x1p-60
+
+/* atan2(y, x) with qm_atan2's bits, fast: without its branches (a loop over a block's lanes
+ * vectorises) and with cheaper exact products, then a rounding test. In two parts, so that a
+ * loop over lanes may look the table up in a loop of its own (a gather, which GCC does not
+ * vectorise beside the selects): qm_atan2_try_index, the table point k; qm_atan2_try_at, the
+ * rest, given QM_ATAN[k]. qm_atan2_try is both. Returns 1 with the result in *out if the
+ * test decides it; 0 if not, or if the arguments are not ordinary (zero both, infinite,
+ * NaN, or so large or small that qm_atan2 scales them), and then *out is to be discarded
+ * for qm_atan2(y, x). */
+static inline int qm_atan2_try_index(double y, double x)
+{
+    const double ax = fabs(x), ay = fabs(y);
+    const int swap = ay > ax;
+    const double q = (swap ? ax : ay) / (swap ? ay : ax);
+    /* round(64 q), as qm_atan_ratio's k, of q in [0, 1], or of 0 when q is NaN (0 / 0, inf /
+     * inf): the index stays in the table whatever the arguments. */
+    return ((int)((q <= 1.0 ? q : 0.0) * 128.0) + 1) >> 1;
+}
+
+static inline int qm_atan2_try_at(double y, double x, int k, double atan_hi, double atan_lo,
+                                  double *out)
+{
+    const int x_negative = copysign(1.0, x) < 0.0, y_negative = copysign(1.0, y) < 0.0;
+    const double ax = fabs(x), ay = fabs(y);
+    const int swap = ay > ax;
+    const double n = swap ? ax : ay, d = swap ? ay : ax;
+    /* NaN fails every comparison, infinity the second; & rather than &&, which would be
+     * branches. */
+    const int ordinary = (d >= 0x1p-300) & (d <= 0x1p500) & ((n == 0.0) | (n >= 0x1p-400));
+    const double c = k * (1.0 / 64.0);
+    /* c has at most 7 significant bits (k <= 64): c times the upper 46 bits of d (Veltkamp's
+     * split at 2^7 + 1) is exact, and so is c times the lower 7. So n - c d and d + c n are
+     * double-doubles exact but for one rounding of 2^-99 d, where qm_atan_ratio splits both
+     * factors in full. */
+    const double td = 129.0 * d, dh = td - (td - d), dl = d - dh;
+    const double tn = 129.0 * n, nh = tn - (tn - n), nl = n - nh;
+    const double sign_a = swap != x_negative ? -1.0 : 1.0;
+    QmDD num = qm_two_sum(n, -c * dh), den = qm_two_sum(d, c * nh), r, a, base;
+    double r2, p, e;
+    num = qm_fast_two_sum(num.hi, num.lo - c * dl);
+    den = qm_fast_two_sum(den.hi, den.lo + c * nl);
+    r = qm_div(num, den);
+    r2 = r.hi * r.hi;
+    p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
+    r = qm_fast_two_sum(r.hi, r.lo + r.hi * p);
+    a = qm_add_fast(qm_dd(atan_hi, atan_lo), r);
+    base = qm_dd(swap ? QM_PI_2.hi : x_negative ? QM_PI.hi : 0.0,
+                 swap ? QM_PI_2.lo : x_negative ? QM_PI.lo : 0.0);
+    a = qm_add_fast(base, qm_dd(sign_a * a.hi, sign_a * a.lo));
+    /* The rounding test: the ends of the interval round alike. */
+    e = QM_ATAN2_TRY_BOUND * fabs(a.hi);
+    *out = (y_negative ? -1.0 : 1.0) * (a.hi + a.lo);
+    return ordinary & (a.hi + (a.lo - e) == a.hi + (a.lo + e));
+}
+
+static inline int qm_atan2_try(double y, double x, double *out)
+{
+    const int k = qm_atan2_try_index(y, x);
+    return qm_atan2_try_at(y, x, k, QM_ATAN[k][0], QM_ATAN[k][1], out);
+}
+
 /* ---- sin, cos -------------------------------------------------------------------------- */
 
 /* sin(j/64) hi, lo, cos(j/64) hi, lo for j = 0..51. */

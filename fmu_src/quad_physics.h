@@ -714,9 +714,50 @@ PHYS_INLINE double phys_wrap_half_open(double a)
     return a <= -QUAD_PI ? QUAD_PI : a;
 }
 
+/* The arguments of the Euler angles' atan2 (theta, phi, psi) from quat by eq. (7), as
+ * phys_euler_from_quat takes them, both branches' chosen by selects; returns whether the
+ * attitude is in gimbal lock (phi then 0). */
+PHYS_INLINE int phys_euler_arguments(const double quat[4], double y[3], double x[3])
+{
+    double R[9], cos_theta;
+    int locked;
+    phys_rotation(quat, R);
+    cos_theta = sqrt(R[0] * R[0] + R[3] * R[3]);
+    locked = !(cos_theta > QUAD_GIMBAL_COS);
+    y[0] = -R[6];
+    x[0] = cos_theta;
+    y[1] = R[7];
+    x[1] = R[8];
+    y[2] = locked ? -R[1] : R[3];
+    x[2] = locked ? R[4] : R[0];
+    return locked;
+}
+
+/* eta from the three atan2 of phys_euler_arguments. */
+PHYS_INLINE void phys_euler_of(const double angle[3], int locked, QuadEuler *eta)
+{
+    eta->theta = angle[0];
+    eta->phi = locked ? 0.0 : phys_wrap_half_open(angle[1]);
+    eta->psi = phys_wrap_half_open(angle[2]);
+}
+
+/* The Euler angles of quat through qm_atan2_try, without a branch (a loop over lanes
+ * vectorises); returns 0 if a rounding test did not decide, and then eta is to be discarded
+ * for phys_euler_from_quat's. */
+PHYS_INLINE int phys_euler_try(const double quat[4], QuadEuler *eta)
+{
+    double y[3], x[3], angle[3];
+    const int locked = phys_euler_arguments(quat, y, x);
+    int j, decided = 1;
+    for (j = 0; j < 3; ++j) decided &= qm_atan2_try(y[j], x[j], &angle[j]);
+    phys_euler_of(angle, locked, eta);
+    return decided;
+}
+
 PHYS_INLINE void phys_euler_from_quat(const double quat[4], QuadEuler *eta)
 {
     double R[9], cos_theta;
+    if (phys_euler_try(quat, eta)) return; /* the same bits, when its tests decide */
     phys_rotation(quat, R);
     /* eq. (7): R31 = -sin(theta), R11 = cos(psi) cos(theta), R21 = sin(psi) cos(theta).
      * quad_math.h's atan2, correctly rounded on every platform (the C runtimes' differ). */

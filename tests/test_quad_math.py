@@ -47,6 +47,8 @@ def build_library(out: Path) -> ctypes.CDLL:
         fn = getattr(lib, f"quad_math_{name}_n")
         fn.argtypes = [*[vec] * (n_in + 1), ctypes.c_long]
         fn.restype = None
+    lib.quad_math_atan2_try_n.argtypes = [vec] * 4 + [ctypes.c_long]
+    lib.quad_math_atan2_try_n.restype = None
     return lib
 
 
@@ -57,6 +59,10 @@ def qm(tmp_path_factory):
     def call(name: str, *args) -> np.ndarray:
         args = [np.ascontiguousarray(a, dtype=np.float64) for a in args]
         out = np.empty_like(args[0])
+        if name == "atan2_try":  # (results, decided)
+            decided = np.empty_like(args[0])
+            lib.quad_math_atan2_try_n(*args, out, decided, len(out))
+            return out, decided.astype(bool)
         getattr(lib, f"quad_math_{name}_n")(*args, out, len(out))
         return out
 
@@ -194,6 +200,42 @@ def test_atan2_is_correctly_rounded_but_in_rare_cases(qm, name):
     y, x = atan2_sets(N)[name]
     worst, wrong = accuracy("atan2", qm("atan2", y, x), y, x)
     assert worst < MAX_ULP and wrong <= N // 10000, (name, worst, wrong)
+
+
+def rotation_entries(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The Euler angles' atan2 arguments as a flight gives them: entries of rotation matrices
+    of random attitudes near hover and far from it, exact zeros (a level start) among them."""
+    rng = np.random.default_rng(20261224)
+    q = rng.normal(size=(n, 4)) * np.where(rng.random((n, 1)) < 0.5, [1, 1e-3, 1e-3, 1e-3], 1)
+    q[rng.random(n) < 0.05, 1:3] = 0.0
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    w, x, y, z = q.T
+    r31, r32, r33 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    r11, r21 = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
+    return (np.concatenate([-r31, r32, r21]),
+            np.concatenate([np.sqrt(r11 * r11 + r21 * r21), r33, r11]))
+
+
+@pytest.mark.parametrize("name", [*atan2_sets(1), "rotation entries", "C99 special cases"])
+def test_the_fast_atan2_gives_qm_atan2s_bits_or_declines(qm, name):
+    """qm_atan2_try (the Euler angles' fast path) returns qm_atan2's bits, signed zeros
+    included, wherever its rounding test decides, and declines (for qm_atan2 to decide) only
+    rarely: on the rotation entries a flight gives, fewer than 5 in 100 (the test's interval
+    is 2^-60 of the result wide, 2^-7.5 of an ulp at worst: some 1 in 100 expected)."""
+    if name == "rotation entries":
+        y, x = rotation_entries(100_000)
+    elif name == "C99 special cases":
+        y, x = (np.array([a[i] for a, _ in ATAN2_SPECIAL] + [NAN, 1.0]) for i in (0, 1))
+    else:
+        y, x = atan2_sets(20_000)[name]
+    fast, decided = qm("atan2_try", y, x)
+    exact_bits = qm("atan2", y, x).view(np.int64)
+    assert np.array_equal(fast.view(np.int64)[decided], exact_bits[decided]), name
+    if name == "rotation entries":
+        assert np.count_nonzero(~decided) < 0.05 * len(y)
+        assert np.count_nonzero(~decided) > 0  # the fallback is exercised too
+    if name == "C99 special cases":  # infinities, NaN, both zero: always the exact routine
+        assert not decided[~np.isfinite(y) | ~np.isfinite(x) | ((y == 0) & (x == 0))].any()
 
 
 @pytest.mark.parametrize("name", list(sincos_sets(1)))

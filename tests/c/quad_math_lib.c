@@ -37,3 +37,11 @@ QM_EXPORT void quad_math_hypot_n(const double *x, const double *y, double *out, 
     long i;
     for (i = 0; i < n; ++i) out[i] = qm_hypot(x[i], y[i]);
 }
+
+/* qm_atan2_try of n pairs: its results, and whether its rounding test decided each. */
+QM_EXPORT void quad_math_atan2_try_n(const double *y, const double *x, double *out,
+                                     double *decided, long n)
+{
+    long i;
+    for (i = 0; i < n; ++i) decided[i] = qm_atan2_try(y[i], x[i], &out[i]);
+}
