@@ -14,6 +14,9 @@ import pyarrow as pa
 from quadfmu.batch import INITIAL_NAMES, OUTPUT_NAMES, PARAMETER_NAMES, run_batch
 
 POSE = ("X", "Y", "Z", "phi", "theta", "psi")
+# What summarize reads at every communication point: run_batch records these and the
+# trajectories' outputs, no others.
+SUMMARY_OUTPUTS = ("X", "Y", "Z", "phi", "theta", "qw", "qx", "qy", "qz")
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,7 @@ class ChunkTask:
     box: tuple[float, float, float] | None
     trajectory_every: int  # 0: no trajectories
     threads: int = 1
+    trajectory_outputs: tuple[str, ...] = OUTPUT_NAMES  # the trajectories' columns, in order
 
     @property
     def count(self) -> int:
@@ -47,12 +51,22 @@ def simulate_chunk(task: ChunkTask) -> dict[str, np.ndarray]:
         params={name: task.params[:, j] for j, name in enumerate(PARAMETER_NAMES)},
         initial={name: task.initial[:, j] for j, name in enumerate(INITIAL_NAMES)},
         formulation=task.formulation, internal_step=task.internal_step, record_every=1,
+        record=recorded_outputs(task.trajectory_outputs if task.trajectory_every else ()),
         threads=task.threads,
     )
     out = summarize(result, start=task.initial[:, :3], box=task.box, step=task.step)
     if task.trajectory_every:
-        out["trajectory"] = np.ascontiguousarray(result.records[:, ::task.trajectory_every])
+        columns = [result.recorded.index(name) for name in task.trajectory_outputs]
+        out["trajectory"] = np.ascontiguousarray(
+            result.records[:, ::task.trajectory_every][:, :, columns])
     return out
+
+
+def recorded_outputs(trajectory_outputs) -> tuple[str, ...]:
+    """The outputs a chunk records at every point: the summary's and the trajectories', in
+    OUTPUT_NAMES order."""
+    wanted = set(SUMMARY_OUTPUTS) | set(trajectory_outputs)
+    return tuple(name for name in OUTPUT_NAMES if name in wanted)
 
 
 def summarize(result, *, start: np.ndarray, box: Sequence[float] | None,
@@ -60,10 +74,10 @@ def summarize(result, *, start: np.ndarray, box: Sequence[float] | None,
     """The summary metrics of a BatchResult recorded at every communication point (see the
     module docstring for their definitions); `start` is (n, 3), X0 Y0 Z0 of each run."""
     rec = result.records
-    col = {name: OUTPUT_NAMES.index(name) for name in OUTPUT_NAMES}
+    col = {name: j for j, name in enumerate(result.recorded)}
     out: dict[str, np.ndarray] = {}
     for name in POSE:
-        out[f"{name}_final"] = result.final[:, col[name]].copy()
+        out[f"{name}_final"] = result.final_value(name).copy()
     out["max_abs_phi"] = np.max(np.abs(rec[:, :, col["phi"]]), axis=1)
     out["max_abs_theta"] = np.max(np.abs(rec[:, :, col["theta"]]), axis=1)
     qw, qx, qy, qz = (rec[:, :, col[n]] for n in ("qw", "qx", "qy", "qz"))
@@ -101,14 +115,16 @@ def _summary_frame(inputs: Mapping[str, object], metrics: Mapping[str, np.ndarra
     return pd.DataFrame(columns)
 
 
-def _trajectory_table(first: int, records: np.ndarray, step: float, every: int) -> pa.Table:
+def _trajectory_table(first: int, records: np.ndarray, step: float, every: int,
+                      names: Sequence[str] = OUTPUT_NAMES) -> pa.Table:
+    """records (runs, points, len(names)) as a table: run, time, then the outputs `names`."""
     n, count, _ = records.shape
-    flat = records.reshape(n * count, len(OUTPUT_NAMES))
+    flat = records.reshape(n * count, len(names))
     columns = {
         "run": pa.array(np.repeat(np.arange(first, first + n, dtype=np.int64), count)),
         "time": pa.array(np.tile(np.arange(count) * (every * step), n)),
     }
-    for j, name in enumerate(OUTPUT_NAMES):
+    for j, name in enumerate(names):
         columns[name] = pa.array(np.ascontiguousarray(flat[:, j]))
     return pa.table(columns)
 

@@ -86,6 +86,9 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     output.add_argument("--csv", action="store_true", help="also write DIR/summary.csv")
     output.add_argument("--trajectories", action="store_true", default=None,
                         help="also keep every run's trajectory (DIR/trajectories/)")
+    output.add_argument("--record", metavar="X,Y,Z,...",
+                        help="keep these outputs in the trajectories, not every one (implies "
+                             "--trajectories)")
     output.add_argument("--trajectory-every", type=int, metavar="K",
                         help="keep every K-th communication point of the trajectories (1)")
     output.add_argument("--overwrite", action="store_true",
@@ -126,10 +129,12 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
         # Each --rpm is N1 N2 N3 N4 (four words) or N1,N2,N3,N4 (one): the spec reads both.
         data["rpm"] = [" ".join(words) for words in args.rpm or []]
     for key in ("seed", "stop_time", "step", "internal_step", "formulation", "param_set",
-                "box", "trajectories", "trajectory_every"):
+                "box", "trajectories", "trajectory_every", "record"):
         value = getattr(args, key)
         if value is not None:
             data[key] = value
+    if args.record is not None:
+        data["trajectories"] = True
     return SweepSpec.from_dict(data, source="the command line")
 
 

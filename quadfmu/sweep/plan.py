@@ -11,7 +11,7 @@ import pandas as pd
 from quadfmu import parameters as parameter_sets
 from quadfmu.batch import OUTPUT_NAMES, PARAMETER_NAMES, parameter_defaults
 from quadfmu.errors import ParameterValueError
-from quadfmu.sweep.chunk import ChunkTask
+from quadfmu.sweep.chunk import ChunkTask, recorded_outputs
 from quadfmu.sweep.rules import INITIAL_INPUTS
 from quadfmu.sweep.spec import SweepSpec
 
@@ -98,7 +98,7 @@ class _Plan:
             stop_time=spec.stop_time, step=spec.step, internal_step=spec.internal_step,
             formulation=spec.formulation, box=spec.box,
             trajectory_every=spec.trajectory_every if spec.trajectories else 0,
-            threads=threads,
+            threads=threads, trajectory_outputs=spec.record or OUTPUT_NAMES,
         )
 
     def inputs(self, first: int, stop: int) -> dict[str, object]:
@@ -120,7 +120,8 @@ class _Plan:
 def default_chunk_size(spec: SweepSpec) -> int:
     """About 16 chunks per sweep (a progress bar that moves, work for every Dask worker, a
     small loss on interruption), at least 32 runs, at most what fits in 64 MiB of records."""
-    per_run = (spec.n_steps + 1) * len(OUTPUT_NAMES) * 8
+    recorded = recorded_outputs((spec.record or OUTPUT_NAMES) if spec.trajectories else ())
+    per_run = (spec.n_steps + 1) * len(recorded) * 8
     cap = max(1, _CHUNK_MEMORY // per_run)
     target = max(-(-spec.n_runs // 16), min(spec.n_runs, 32))
     return max(1, min(cap, target))

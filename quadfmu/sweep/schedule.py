@@ -17,7 +17,7 @@ import pandas as pd
 import pyarrow as pa
 
 from quadfmu import fmu as fmu_module
-from quadfmu.batch import ensure_library
+from quadfmu.batch import OUTPUT_NAMES, ensure_library
 from quadfmu.errors import OptionError
 from quadfmu.sweep.chunk import _summary_frame, _trajectory_table, simulate_chunk
 from quadfmu.sweep.errors import SchedulerError, SweepInterrupted, WorkerError
@@ -48,7 +48,8 @@ class SweepResult:
     _trajectories: pd.DataFrame | None = None
 
     def trajectories(self, runs: Iterable[int] | None = None) -> pd.DataFrame:
-        """run, time and every output, for all runs or the given run ids."""
+        """run, time and the recorded outputs (spec.record, or every output), for all runs
+        or the given run ids."""
         if not self.spec.trajectories:
             raise OptionError("this sweep recorded no trajectories (trajectories=True)")
         if self.out is not None:
@@ -139,7 +140,7 @@ class _Sink:
         table = None
         if spec.trajectories:
             table = _trajectory_table(first, metrics["trajectory"], spec.step,
-                                      spec.trajectory_every)
+                                      spec.trajectory_every, spec.record or OUTPUT_NAMES)
         if self.directory is not None:
             self.directory.save(first, stop, summary, table)
         else:

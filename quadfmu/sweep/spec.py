@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu import parameters as parameter_sets
-from quadfmu.batch import PARAMETER_NAMES, positive_option
+from quadfmu.batch import OUTPUT_NAMES, PARAMETER_NAMES, positive_option
 from quadfmu.errors import OptionError, RpmError, UnknownNameError
 from quadfmu.paper import CASES
 from quadfmu.simulation import formulation_number
@@ -92,6 +92,8 @@ class SweepSpec:
     box: tuple[float, float, float] | None = None  # half-widths around the start, m
     trajectories: bool = False
     trajectory_every: int = 1  # keep every this many communication points
+    # The outputs the trajectories keep, in order (None: every output); "X,Y,Z" read too.
+    record: tuple[str, ...] | None = None
 
     def __post_init__(self):
         def put(name, value):
@@ -165,6 +167,7 @@ class SweepSpec:
         if not isinstance(self.trajectories, bool):
             raise OptionError(f"trajectories = {self.trajectories!r} must be true or false")
         put("trajectory_every", _int_option("trajectory_every", self.trajectory_every, 1))
+        put("record", _record(self.record, self.trajectories))
 
     # -- sizes
 
@@ -209,6 +212,8 @@ class SweepSpec:
             "box": None if self.box is None else list(self.box),
             "trajectories": self.trajectories,
             "trajectory_every": self.trajectory_every,
+            # Only when given: the identity (and so the resume) of earlier sweeps stays.
+            **({} if self.record is None else {"record": list(self.record)}),
         }
 
     @classmethod
@@ -243,6 +248,28 @@ class SweepSpec:
 
     def replace(self, **changes) -> SweepSpec:
         return dataclasses.replace(self, **changes)
+
+
+def _record(record, trajectories: bool) -> tuple[str, ...] | None:
+    """SweepSpec.record checked: output names, each once, for trajectories that are kept."""
+    if record is None:
+        return None
+    names = record.split(",") if isinstance(record, str) else record
+    if not isinstance(names, list | tuple):
+        raise OptionError(f"record = {record!r} must be output names, e.g. X,Y,Z")
+    names = tuple(str(n).strip() for n in names)
+    for name in names:
+        if name not in OUTPUT_NAMES:
+            raise UnknownNameError("output in record:", name, OUTPUT_NAMES)
+    if not names:
+        raise OptionError("record names no output")
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise OptionError(f"record: {repeated[0]} is named twice")
+    if not trajectories:
+        raise OptionError("record names the trajectories' outputs: it needs trajectories = "
+                          "true (--trajectories)")
+    return names
 
 
 # The keys of a spec file: SweepSpec's fields, one source of truth.
