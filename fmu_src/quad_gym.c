@@ -169,21 +169,6 @@ static void observe(const GymEnv *e, GymBlock *b, int l, float *obs)
     for (i = 0; i < 9; ++i) obs[6 + i] = (float)R[i];
 }
 
-static double reward(const GymEnv *e, const float *obs, const double a[4])
-{
-    const double *c = e->cfg;
-    double p = 0.0, v = 0.0, w = 0.0, u = 0.0;
-    int i;
-    for (i = 0; i < 3; ++i) {
-        p += (double)obs[i] * obs[i];
-        v += (double)obs[3 + i] * obs[3 + i];
-        w += (double)obs[15 + i] * obs[15 + i];
-    }
-    for (i = 0; i < 4; ++i) u += a[i] * a[i];
-    return 1.0 - c[CFG_W_POSITION] * sqrt(p) - c[CFG_W_VELOCITY] * sqrt(v) -
-           c[CFG_W_RATE] * sqrt(w) - c[CFG_W_ACTION] * u;
-}
-
 /* A random start near hover at the target, the rotors at the hover input. */
 static void reset_lane(GymEnv *e, GymBlock *b, int l)
 {
@@ -276,48 +261,110 @@ QUAD_GYM_EXPORT void quad_gym_reset(void *buffer, const unsigned char *mask,
     }
 }
 
+/* The controls of the actions a (clipped) of every lane but those that reset (whose reset set
+ * theirs), as set_controls sets one lane's: a loop over the lanes, writing the lane rows
+ * directly, which vectorises. f: the block's features. */
+static void block_controls(GymEnv *e, GymBlock *b, QuadFeatures f, double a[4][QUAD_LANES],
+                           const int resets[QUAD_LANES])
+{
+    const double *c = e->cfg;
+    const double no_torque[3] = {0.0, 0.0, 0.0};
+    const int rotor_rows = !(f.lagging || f.motors); /* phys_set_rotors' rule */
+    int l, k;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        const double seconds = (double)b->t[l] * c[CFG_PHYSICS_STEPS] * c[CFG_INTERNAL_STEP];
+        const int gust = seconds >= c[CFG_GUST_START] - 1e-9 &&
+                         seconds < c[CFG_GUST_START] + c[CFG_GUST_DURATION] - 1e-9;
+        double input[4], F[3];
+        QuadControls u;
+        for (k = 0; k < 4; ++k) {
+            const double ak = a[k][l] < -1.0 ? -1.0 : a[k][l] > 1.0 ? 1.0 : a[k][l];
+            a[k][l] = ak;
+            input[k] = c[CFG_HOVER_INPUT] * (1.0 + c[CFG_ACTION_SCALE] * ak);
+        }
+        for (k = 0; k < 3; ++k) F[k] = c[CFG_FORCE + k] + (gust ? c[CFG_GUST + k] : 0.0);
+        phys_controls(&e->par, input, &u);
+        phys_set_disturbances(&u, &c[CFG_WIND], F, no_torque);
+#define TO_CTL(name, field) \
+    b->in.ctl[QC_##name][l] = resets[l] ? b->in.ctl[QC_##name][l] : u.field;
+        QUAD_CONTROL_FIELDS(TO_CTL)
+#undef TO_CTL
+        if (rotor_rows)
+            for (k = 0; k < 4; ++k)
+                b->x[QUAD_N1 + k][l] = resets[l] ? b->x[QUAD_N1 + k][l] : u.n_cmd[k];
+    }
+}
+
+/* Every lane's observation (as observe's) and reward (as reward's) from the block's rows, in a
+ * loop over the lanes that vectorises: form is a constant where it is inlined. */
+PHYS_INLINE void block_observe(const GymEnv *e, GymBlock *b, QuadFormulation form,
+                               double a[4][QUAD_LANES], float obs[QUAD_LANES][OBS],
+                               double reward_of[QUAD_LANES])
+{
+    const double *c = e->cfg;
+    int l, i;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double xl[QUAD_NX], R[9], xi_dot[3], v_B[3], p = 0.0, v = 0.0, w = 0.0, u = 0.0;
+        float *o = obs[l];
+        quad_lane_get(b->x, l, xl);
+        phys_rotation(&xl[QUAD_QW], R);
+        phys_velocities(form, xl, xi_dot, v_B);
+        for (i = 0; i < 3; ++i) {
+            o[i] = (float)(xl[QUAD_X + i] - c[CFG_TARGET + i]);
+            o[3 + i] = (float)xi_dot[i];
+            o[15 + i] = (float)xl[QUAD_P + i];
+        }
+        for (i = 0; i < 9; ++i) o[6 + i] = (float)R[i];
+        for (i = 0; i < 3; ++i) {
+            p += (double)o[i] * o[i];
+            v += (double)o[3 + i] * o[3 + i];
+            w += (double)o[15 + i] * o[15 + i];
+        }
+        for (i = 0; i < 4; ++i) u += a[i][l] * a[i][l];
+        reward_of[l] = 1.0 - c[CFG_W_POSITION] * sqrt(p) - c[CFG_W_VELOCITY] * sqrt(v) -
+                       c[CFG_W_RATE] * sqrt(w) - c[CFG_W_ACTION] * u;
+    }
+}
+
 /* One action of every vehicle: actions [n][4] in [-1, 1] (clipped), then physics_steps
  * sub-steps. A vehicle whose episode ended on the last call is reset instead (when
- * autoreset is on), with reward 0 and neither flag set. */
+ * autoreset is on), with reward 0 and neither flag set. The controls, observations and
+ * rewards are computed in loops over the lanes of a block, as the physics is. */
 QUAD_GYM_EXPORT void quad_gym_step(void *buffer, const float *actions, float *obs,
                                    double *rewards, unsigned char *terminated,
                                    unsigned char *truncated)
 {
     GymEnv *e = env_in(buffer);
     const double *c = e->cfg;
+    QuadFeatures f;
+    QuadControls u;
     long j;
     int l, k;
+    /* Every lane shares the parameters and the disturbances' presence: one QuadFeatures. */
+    memset(&u, 0, sizeof u);
+    u.disturbed = e->disturbed;
+    f = phys_features(&e->par, &u);
     for (j = 0; j < e->n_blocks; ++j) {
         GymBlock *b = &e->block[j];
-        double a[QUAD_LANES][4];
-        QuadFeatures f;
-        QuadControls u;
+        double a[4][QUAD_LANES], reward_of[QUAD_LANES];
+        float block_obs[QUAD_LANES][OBS];
         int resets[QUAD_LANES];
         for (l = 0; l < QUAD_LANES; ++l) {
             const long i = j * QUAD_LANES + l;
-            double input[4];
+            for (k = 0; k < 4; ++k) a[k][l] = i < e->n ? (double)actions[4 * i + k] : 0.0;
             resets[l] = c[CFG_AUTORESET] != 0.0 && b->done[l];
-            for (k = 0; k < 4; ++k) {
-                double ak = i < e->n ? (double)actions[4 * i + k] : 0.0;
-                ak = ak < -1.0 ? -1.0 : ak > 1.0 ? 1.0 : ak;
-                a[l][k] = ak;
-                input[k] = c[CFG_HOVER_INPUT] * (1.0 + c[CFG_ACTION_SCALE] * ak);
-            }
-            if (resets[l])
-                reset_lane(e, b, l);
-            else
-                set_controls(e, b, l, input, b->t[l]);
+            if (resets[l]) reset_lane(e, b, l);
         }
-        /* Every lane shares the parameters and the disturbances' presence: one QuadFeatures. */
-        memset(&u, 0, sizeof u);
-        u.disturbed = e->disturbed;
-        f = phys_features(&e->par, &u);
+        block_controls(e, b, f, a, resets);
         for (l = 0; l < QUAD_LANES; ++l)
             if (resets[l]) b->stop[l] = QUAD_STOP_UNUSED; /* the fresh start is not stepped */
         e->step(&b->in, e->form, f, e->substeps, e->h, &e->limits, b->x, b->trial, b->stop);
+        if (e->form == QUAD_HYBRID_FRAME)
+            block_observe(e, b, QUAD_HYBRID_FRAME, a, block_obs, reward_of);
+        else
+            block_observe(e, b, QUAD_BODY_FRAME, a, block_obs, reward_of);
         for (l = 0; l < QUAD_LANES; ++l) {
             const long i = j * QUAD_LANES + l;
-            float *o = obs + OBS * (i < e->n ? i : 0);
             int term, trunc;
             if (resets[l]) {
                 b->stop[l] = QUAD_STOP_NONE;
@@ -329,8 +376,8 @@ QUAD_GYM_EXPORT void quad_gym_step(void *buffer, const float *actions, float *ob
                 b->done[l] = term || trunc;
             }
             if (i >= e->n) continue;
-            observe(e, b, l, o);
-            rewards[i] = resets[l] ? 0.0 : reward(e, o, a[l]);
+            memcpy(obs + OBS * i, block_obs[l], sizeof block_obs[l]);
+            rewards[i] = resets[l] ? 0.0 : reward_of[l];
             terminated[i] = (unsigned char)term;
             truncated[i] = (unsigned char)trunc;
         }
