@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from quadfmu import paper, reference  # noqa: E402
-from quadfmu.batch import run_batch  # noqa: E402
+from quadfmu.batch import OUTPUT_NAMES, run_batch  # noqa: E402
 from quadfmu.fmu import PAPER_SET, ensure_fmu  # noqa: E402
 
 CASE_2 = paper.CASES[2]
@@ -215,7 +215,117 @@ def lane_rows(row, quick: bool) -> None:
         f"{two:.2f}x one thread (median of {repeats} side-by-side ratios; of the best times "
         f"{rate['two'] / rate[widest]:.2f}x), {two / ceiling:.2f} of two processes'; "
         f"target >= 1.8x quiet: {ok}")
+    record_rows(row, quick, widest)
+    flop_rows(row, widest, rate[widest])
     vector_env_row(row, quick, widest)
+
+
+def record_rows(row, quick: bool, widest: str) -> None:
+    """4096 vehicles x 500 steps at 1 ms (one RK4 step each) unrecorded, recording the six
+    pose outputs every step and recording every output, side by side; the records go into
+    buffers made once and reused (run_batch's out=), as a Monte Carlo loop would."""
+    n_veh, seconds, repeats = (1024, 0.25, 3) if quick else (4096, 0.5, 7)
+    rng = np.random.default_rng(0)
+    rpm = 3760 + rng.uniform(-5, 5, size=(n_veh, 4))
+    common = dict(rpm=rpm, stop_time=seconds, step=1e-3, isa=widest,
+                  initial={"phi": 0.05, "psi": 0.3})
+    pose = ["X", "Y", "Z", "phi", "theta", "psi"]
+    n_records = round(seconds / 1e-3) + 1
+    pose_out = np.empty((n_veh, n_records, len(pose)))
+    all_out = np.empty((n_veh, n_records, len(OUTPUT_NAMES)))
+    runs = {"unrecorded": lambda: run_batch(**common, record_every=0),
+            "pose": lambda: run_batch(**common, record=pose, out=pose_out),
+            "all": lambda: run_batch(**common, out=all_out)}
+    times = side_by_side(runs, repeats)
+    best = shortest(times)
+    steps = round(seconds / 1e-3)
+    load = f"load {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
+    row(f"record: {n_veh} vehicles x {steps} steps, {widest}, unrecorded",
+        f"{best['unrecorded'] * 1e3:.1f} ms", load)
+    for name, label, target in (("pose", "the six pose outputs", 1.5),
+                                ("all", f"all {len(OUTPUT_NAMES)} outputs", 3.0)):
+        slower = ratio(times, name, "unrecorded")
+        row(f"record: same, recording {label} every step", f"{best[name] * 1e3:.1f} ms",
+            f"{slower:.2f}x unrecorded (median of {repeats} side-by-side ratios); target <= "
+            f"{target:g}x: {'met' if slower <= target else 'NOT MET'}; {load}")
+
+
+# The packed floating-point arithmetic of a lane loop: one operation per lane each.
+_PACKED_FLOP = ("addpd", "subpd", "mulpd", "divpd", "sqrtpd", "minpd", "maxpd")
+
+
+def counted_rk4_flops(isa: str) -> int:
+    """Floating-point operations per vehicle in one RK4 step of the paper's model in the body
+    frame, counted in the compiled code: the lane loop (quad_lanes.c's lanes_rk4) compiled as
+    the batch library compiles it for `isa`, disassembled, and its packed add, subtract,
+    multiply, divide and square-root instructions inside the loop counted (each is one
+    operation on every lane of its vector; every one of them is executed every pass)."""
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+
+    import build_fmu
+
+    flags = [*build_fmu.CFLAGS, *build_fmu.LANE_CFLAGS, *build_fmu.GCC_LANE_CFLAGS]
+    march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in [build_fmu.LANE_SOURCE, *build_fmu.BATCH_HEADERS]:
+            shutil.copyfile(build_fmu.FMU_SRC / name, Path(tmp) / name)
+        (Path(tmp) / "quad_parameters.h").write_text(
+            build_fmu.render_parameters_header(build_fmu.load_spec()))
+        (Path(tmp) / "count.c").write_text(
+            '#include "quad_lanes.c"\n'
+            "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"
+            "\n{ lanes_rk4(in, QUAD_BODY_FRAME, KIND_paper, 1e-3, x); }\n")
+        flags = [f for f in flags if f != "-shared"]
+        subprocess.run(["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
+                        "-c", "count.c", "-o", "count.o"], cwd=tmp, check=True)
+        text = subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
+                              check=True, capture_output=True, text=True).stdout
+    body = text[text.index("<count_rk4>:"):].split("\n\n")[0].splitlines()
+    code = [(int(m[1], 16), m[2]) for line in body
+            if (m := re.match(r"\s*([0-9a-f]+):\s+(.*)", line))]
+    # The loop over the lanes: from the target of its one backward branch to the branch.
+    back = [(at, int(m[1], 16)) for at, ins in code
+            if (m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and int(m[1], 16) < at]
+    if len(back) != 1:
+        raise RuntimeError(f"expected one loop in the counted RK4 step, found {len(back)}")
+    end, start = back[0]
+    return sum(1 for at, ins in code if start <= at <= end
+               and ins.split()[0].lstrip("v") in _PACKED_FLOP)
+
+
+def flop_rows(row, widest: str, rate: float) -> None:
+    """Floating-point operations per vehicle-step (counted), and the share of the core's
+    peak they reach at the lanes' measured rate."""
+    try:
+        flops = counted_rk4_flops(widest)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        row("flops per vehicle-step", "not counted", str(exc)[:80])
+        return
+    ghz = _cpu_ghz()
+    width = {"baseline": 2, "avx2": 4, "avx512": 8}[widest]
+    # Two add/multiply pipes of the vector width each (AMD Zen 2/3 and Intel since Haswell
+    # issue two 256-bit FP operations a cycle; without fused multiply-adds, which
+    # -ffp-contract=off forbids, each is one operation): 2 x width per cycle per core.
+    per_cycle = 2 * width
+    peak = ghz * 1e9 * per_cycle
+    achieved = flops * rate
+    row(f"flops per vehicle-step, {widest}, body frame (counted in the compiled lane loop)",
+        f"{flops}", f"{achieved / 1e9:.1f} GFLOP/s on 1 thread at the lanes' rate above")
+    row("  fraction of one core's peak", f"{achieved / peak:.0%}",
+        f"peak = 1 core x {ghz:.2f} GHz x {per_cycle} flops/cycle ({widest}: 2 pipes x "
+        f"{width} doubles, no FMA) = {peak / 1e9:.1f} GFLOP/s; the machine's "
+        f"{os.cpu_count()} cores: {peak * (os.cpu_count() or 1) / 1e9:.1f}")
+
+
+def _cpu_ghz() -> float:
+    """The clock /proc/cpuinfo reports (the nominal one in a VM)."""
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("cpu MHz"):
+            return float(line.split(":")[1]) / 1e3
+    raise ValueError("no cpu MHz in /proc/cpuinfo")
 
 
 def vector_env_row(row, quick: bool, widest: str) -> None:
@@ -249,7 +359,8 @@ def vector_env_row(row, quick: bool, widest: str) -> None:
     row(f"vector env: {n} vehicles x {actions} actions x 10 physics steps",
         f"{steps / best['env'] / 1e6:.1f} M phys-steps/s",
         f"raw core {steps / best['core'] / 1e6:.1f} M; env takes {slower:.2f}x the core's time, "
-        f"target <= 2x: {'met' if slower <= 2.0 else 'NOT MET'}")
+        f"target <= 1.3x: {'met' if slower <= 1.3 else 'NOT MET'}; "
+        f"load {os.getloadavg()[0]:.1f}")
 
 
 def simulate_10s(repeats: int) -> float:
