@@ -306,18 +306,20 @@ def flop_rows(row, widest: str, rate: float) -> None:
         return
     ghz = _cpu_ghz()
     width = {"baseline": 2, "avx2": 4, "avx512": 8}[widest]
-    # Two add/multiply pipes of the vector width each (AMD Zen 2/3 and Intel since Haswell
-    # issue two 256-bit FP operations a cycle; without fused multiply-adds, which
-    # -ffp-contract=off forbids, each is one operation): 2 x width per cycle per core.
-    per_cycle = 2 * width
+    # The usual peak: two vector pipes issuing a cycle, each a fused multiply-add (2 flops a
+    # double) where the instruction set has one (x86-64-v3 and v4 include FMA), an add or a
+    # multiply on SSE2. The lane loop issues no FMA (-ffp-contract=off keeps every rounding),
+    # so on a core whose pipes all fuse, half of this is its own ceiling.
+    per_cycle = 2 * width * (1 if widest == "baseline" else 2)
     peak = ghz * 1e9 * per_cycle
     achieved = flops * rate
     row(f"flops per vehicle-step, {widest}, body frame (counted in the compiled lane loop)",
         f"{flops}", f"{achieved / 1e9:.1f} GFLOP/s on 1 thread at the lanes' rate above")
     row("  fraction of one core's peak", f"{achieved / peak:.0%}",
         f"peak = 1 core x {ghz:.2f} GHz x {per_cycle} flops/cycle ({widest}: 2 pipes x "
-        f"{width} doubles, no FMA) = {peak / 1e9:.1f} GFLOP/s; the machine's "
-        f"{os.cpu_count()} cores: {peak * (os.cpu_count() or 1) / 1e9:.1f}")
+        f"{width} doubles{' x 2 (FMA)' if widest != 'baseline' else ''}) = "
+        f"{peak / 1e9:.1f} GFLOP/s; the machine's {os.cpu_count()} cores: "
+        f"{peak * (os.cpu_count() or 1) / 1e9:.1f}; load {os.getloadavg()[0]:.1f}")
 
 
 def _cpu_ghz() -> float:
