@@ -161,3 +161,34 @@ def test_bad_env_options_are_named(options, words):
     with pytest.raises(OptionError) as info:
         qgym.QuadHoverVectorEnv(2, **options)
     assert words in str(info.value)
+
+
+def test_rewards_are_the_documented_formula_of_the_observations_and_clipped_actions():
+    """reward = 1 - w_p |e_p| - w_v |xi_dot| - w_w |omega_B| - w_a |a|^2 of the observation
+    returned (float32, summed in double) and the action clipped to [-1, 1], evaluated here in
+    the C code's order: exact equality, for 13 vehicles (a full block and a partial one)."""
+    from quadfmu.gym import REWARD_WEIGHTS
+
+    envs = gymnasium.make_vec("QuadHover-v0", num_envs=13, vectorization_mode="vector_entry_point")
+    envs.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        actions = rng.uniform(-1.5, 1.5, size=(13, 4)).astype(np.float32)  # some clipped
+        obs, rewards, *_ = envs.step(actions)
+        o = obs.astype(np.float64)
+        a = np.clip(actions.astype(np.float64), -1.0, 1.0)
+
+        def norm(cols, o=o):
+            total = np.zeros(13)
+            for j in cols:
+                total = total + o[:, j] * o[:, j]
+            return np.sqrt(total)
+
+        u = np.zeros(13)
+        for k in range(4):
+            u = u + a[:, k] * a[:, k]
+        w = REWARD_WEIGHTS
+        expected = (1.0 - w["position"] * norm(range(3)) - w["velocity"] * norm(range(3, 6))
+                    - w["rate"] * norm(range(15, 18)) - w["action"] * u)
+        np.testing.assert_array_equal(rewards, expected)
+    envs.close()
