@@ -354,7 +354,7 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
                str(tmp_path / "linux.bin")])
     assert out.returncode == 0, out.stderr[-2000:]
     on_windows, on_linux = ((tmp_path / f).read_bytes() for f in ("win.bin", "linux.bin"))
-    assert len(on_linux) == 4 * 8 * len(pairs)
+    assert len(on_linux) == 6 * 8 * len(pairs)
     assert on_windows == on_linux
 
 

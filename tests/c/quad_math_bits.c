@@ -1,5 +1,5 @@
-/* For each pair (a, b) of doubles read from argv[1], writes qm_atan2(a, b), qm_sin(a), qm_cos(a)
- * and qm_hypot(a, b) to argv[2]: built for Linux and for Windows (run under wine), the two
+/* For each pair (a, b) of doubles read from argv[1], writes qm_atan2(a, b), qm_sin(a), qm_cos(a),
+ * qm_hypot(a, b), qm_atan2_try's result and whether it decided (1.0 or 0.0) to argv[2]: built for Linux and for Windows (run under wine), the two
  * files must be equal byte for byte (tests/test_quad_math.py). */
 #include <stdio.h>
 
@@ -20,8 +20,10 @@ int main(int argc, char **argv)
         return 1;
     }
     while (fread(ab, sizeof ab, 1, in) == 1) {
-        const double r[4] = {qm_atan2(ab[0], ab[1]), qm_sin(ab[0]), qm_cos(ab[0]),
-                             qm_hypot(ab[0], ab[1])};
+        double fast;
+        const double decided = qm_atan2_try(ab[0], ab[1], &fast);
+        const double r[6] = {qm_atan2(ab[0], ab[1]), qm_sin(ab[0]), qm_cos(ab[0]),
+                             qm_hypot(ab[0], ab[1]), fast, decided};
         if (fwrite(r, sizeof r, 1, out) != 1) return 1;
     }
     return fclose(out) != 0 || ferror(in);
