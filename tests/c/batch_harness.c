@@ -37,7 +37,8 @@ typedef int (*IsaSupportedFn)(int);
 typedef void (*KeysFn)(long, const double *, const int *, const double *, long, int, long *);
 typedef void (*RunFn)(const long *, const long *, long, long, double, double, const double *,
                       const int *, const double *, const double *, long, int, long,
-                      const double *, long, double *, double *, long *, int *, int);
+                      const double *, long, const int *, int, int, void *, double *, long *,
+                      int *, int);
 
 static void *read_exactly(FILE *f, size_t size)
 {
@@ -136,8 +137,8 @@ int main(int argc, char **argv)
         int32_t isa32 = isa;
         if (!isa_supported(isa)) continue;
         run(order, keys, n, (long)header[2], steps[0], steps[1], params, formulation, initial,
-            inputs, n_rows, 0, (long)header[3], limits, 0, NULL, final, stop_step, stop_reason,
-            isa);
+            inputs, n_rows, 0, (long)header[3], limits, 0, NULL, 0, 0, NULL, final, stop_step,
+            stop_reason, isa); /* record_every 0: no records, only the final outputs */
         fwrite(&isa32, sizeof isa32, 1, out);
         fwrite(final, sizeof(double), (size_t)(n * n_outputs), out);
         for (i = 0; i < n; ++i) {
