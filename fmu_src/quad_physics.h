@@ -727,9 +727,50 @@ PHYS_INLINE double phys_wrap_half_open(double a)
     return a <= -QUAD_PI ? QUAD_PI : a;
 }
 
+/* The arguments of the Euler angles' atan2 (theta, phi, psi) from quat by eq. (7), as
+ * phys_euler_from_quat takes them, both branches' chosen by selects; returns whether the
+ * attitude is in gimbal lock (phi then 0). */
+PHYS_INLINE int phys_euler_arguments(const double quat[4], double y[3], double x[3])
+{
+    double R[9], cos_theta;
+    int locked;
+    phys_rotation(quat, R);
+    cos_theta = sqrt(R[0] * R[0] + R[3] * R[3]);
+    locked = !(cos_theta > QUAD_GIMBAL_COS);
+    y[0] = -R[6];
+    x[0] = cos_theta;
+    y[1] = R[7];
+    x[1] = R[8];
+    y[2] = locked ? -R[1] : R[3];
+    x[2] = locked ? R[4] : R[0];
+    return locked;
+}
+
+/* eta from the three atan2 of phys_euler_arguments. */
+PHYS_INLINE void phys_euler_of(const double angle[3], int locked, QuadEuler *eta)
+{
+    eta->theta = angle[0];
+    eta->phi = locked ? 0.0 : phys_wrap_half_open(angle[1]);
+    eta->psi = phys_wrap_half_open(angle[2]);
+}
+
+/* The Euler angles of quat through qm_atan2_try, without a branch (a loop over lanes
+ * vectorises); returns 0 if a rounding test did not decide, and then eta is to be discarded
+ * for phys_euler_from_quat's. */
+PHYS_INLINE int phys_euler_try(const double quat[4], QuadEuler *eta)
+{
+    double y[3], x[3], angle[3];
+    const int locked = phys_euler_arguments(quat, y, x);
+    int j, decided = 1;
+    for (j = 0; j < 3; ++j) decided &= qm_atan2_try(y[j], x[j], &angle[j]);
+    phys_euler_of(angle, locked, eta);
+    return decided;
+}
+
 PHYS_INLINE void phys_euler_from_quat(const double quat[4], QuadEuler *eta)
 {
     double R[9], cos_theta;
+    if (phys_euler_try(quat, eta)) return; /* the same bits, when its tests decide */
     phys_rotation(quat, R);
     /* eq. (7): R31 = -sin(theta), R11 = cos(psi) cos(theta), R21 = sin(psi) cos(theta).
      * quad_math.h's atan2, correctly rounded on every platform (the C runtimes' differ). */
@@ -810,27 +851,21 @@ PHYS_INLINE void phys_specific_force(const QuadParams *par, QuadFormulation form
     for (i = 0; i < 3; ++i) f_B[i] = isnan(f_B[i]) ? 0.0 : phys_capped(f_B[i]);
 }
 
-PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
-                              const double x[QUAD_NX], const QuadControls *c,
-                              QuadOutputs *out)
+/* The outputs that are the state's alone, X .. qz of QuadOutputs, with the Euler angles eta
+ * of its quaternion (phys_euler_from_quat): what a trajectory of the pose needs. */
+PHYS_INLINE void phys_state_outputs(QuadFormulation form, const double x[QUAD_NX],
+                                    const QuadEuler *eta, QuadOutputs *out)
 {
-    const QuadControls *commanded = c; /* c becomes the controls of the actual rotors */
-    const QuadFeatures f = phys_features(par, c);
-    const int states = f.lagging || f.motors;
-    QuadControls actual;
-    Electrics e;
     double xi_dot[3], v_B[3];
     /* q and -q are the same attitude; report the one with qw >= 0. */
     const double sign = x[QUAD_QW] < 0.0 ? -1.0 : 1.0;
-    QuadEuler eta;
     phys_velocities(form, x, xi_dot, v_B);
-    phys_euler_from_quat(&x[QUAD_QW], &eta);
     out->X = x[QUAD_X];
     out->Y = x[QUAD_Y];
     out->Z = x[QUAD_Z];
-    out->phi = eta.phi;
-    out->theta = eta.theta;
-    out->psi = eta.psi;
+    out->phi = eta->phi;
+    out->theta = eta->theta;
+    out->psi = eta->psi;
     out->Xdot = xi_dot[0];
     out->Ydot = xi_dot[1];
     out->Zdot = xi_dot[2];
@@ -844,6 +879,19 @@ PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
     out->qx = sign * x[QUAD_QX];
     out->qy = sign * x[QUAD_QY];
     out->qz = sign * x[QUAD_QZ];
+}
+
+/* The outputs of the controls acting and the pack, U1 .. P_batt of QuadOutputs, and the
+ * specific force ax_B .. az_B that they and the state give. */
+PHYS_INLINE void phys_drive_outputs(const QuadParams *par, QuadFormulation form,
+                                    const double x[QUAD_NX], const QuadControls *c,
+                                    QuadOutputs *out)
+{
+    const QuadControls *commanded = c; /* c becomes the controls of the actual rotors */
+    const QuadFeatures f = phys_features(par, c);
+    const int states = f.lagging || f.motors;
+    QuadControls actual;
+    Electrics e;
     /* What acts on the body: the controls of the actual rotor speeds. */
     c = phys_acting_controls(par, f, c, x, &actual);
     out->U1 = c->U1;
@@ -878,6 +926,16 @@ PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
         out->ay_B = f_B[1];
         out->az_B = f_B[2];
     }
+}
+
+PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,
+                              const double x[QUAD_NX], const QuadControls *c,
+                              QuadOutputs *out)
+{
+    QuadEuler eta;
+    phys_euler_from_quat(&x[QUAD_QW], &eta);
+    phys_state_outputs(form, x, &eta, out);
+    phys_drive_outputs(par, form, x, c, out);
 }
 
 PHYS_INLINE int phys_state_is_finite(const double x[QUAD_NX])
