@@ -90,7 +90,7 @@ MUTANTS = [
          "for (i = QUAD_QW; i < QUAD_QZ; ++i) x[i] *= s;"),
     )),
     Mutant("one sub-step too many", "quad_physics.h", (
-        ("return n < 1 ? 1 : n;", "return n < 1 ? 1 : n + 1;"),
+        ("return n < 1.0 ? 1 : (long)n;", "return n < 1.0 ? 1 : (long)n + 1;"),
     )),
 ]
 
