@@ -103,7 +103,9 @@ HOVER = np.array([0.0, 0.0, -TAKEOFF_ALT])
 
 def test_takes_off_to_10_m_and_holds_within_half_a_metre_for_30_s(calm):
     marks = calm.flight.marks
-    assert marks["hold_end"] - marks["at_altitude"] >= HOLD_SECONDS
+    # 1e-6 s: the marks are ArduPilot's millisecond times as doubles, and 80.475 - 50.475
+    # rounds to 29.999999999999993
+    assert marks["hold_end"] - marks["at_altitude"] >= HOLD_SECONDS - 1e-6
     held = calm.between("at_altitude", "hold_end")
     error = np.linalg.norm(held - HOVER, axis=1)
     assert error.max() < 0.5, f"worst {error.max():.3f} m off the hover point"
