@@ -167,7 +167,10 @@ def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
         assert ardupilot > 0.0 and bridge > 0.0
         ratios[name] = simulated / (bridge + ardupilot)
     load, cores = flights["load"], os.cpu_count() or 1
-    if load > cores:
+    # The two flights fly at once, each pair on a core of its own: a core to spare is a load
+    # of at most cores - 1 (at 2.1 on 2 cores this measured 5.22x and 5.02x, too near 5 to
+    # hold on a busy CI machine).
+    if load > max(cores - 1, 1):
         pytest.skip(f"load average {load:.1f} on {cores} cores: CPU-time speed "
                     + ", ".join(f"{n} {r:.2f}x" for n, r in ratios.items())
                     + "; the 5x of issue 26 is for a machine with a core to spare")
