@@ -43,7 +43,7 @@ WRITE = os.environ.get("QUADFMU_GOLDEN_WRITE") == "1"
 # Table 1 of the paper, rotor speeds n1..n4 in rpm (typed out here on purpose: the snapshot
 # must not follow a change of quadfmu.paper.CASES).
 TABLE_1 = {1: (3760, 3760, 3760, 3760), 2: (3760, 3759, 3760, 3761),
-           3: (3759, 3760, 3761, 3760), 4: (3759, 3759, 3761, 3761)}
+           3: (3759, 3760, 3761, 3760), 4: (3759, 3761, 3759, 3761)}
 
 # The content-hash attributes, masked before the byte comparison.
 _TOKEN = re.compile(r'\b(guid|instantiationToken|generationDateAndTime)="([^"]*)"')
