@@ -11,12 +11,16 @@ the FMUs or their results, and say so in the commit). The test uses public names
 fmpy and the session fixtures of conftest.py), so code may move under it.
 
 What is compared:
-- modelDescription.xml byte for byte, with one attribute masked: the FMI 2.0 `guid` and the
-  FMI 3.0 `instantiationToken`. They are a content hash (build_fmu.build: sha256 over the
-  names and bytes of the table, the paper set and every C source and header that goes into
-  the FMU), so any edit or rename of a source changes them while the FMU stays the same; the
-  test checks their form instead, and that the binary accepts the token (every run
-  instantiates with it). No generationDateAndTime is written; it would be masked too.
+- modelDescription.xml byte for byte, with two things masked:
+  - the FMI 2.0 `guid` and the FMI 3.0 `instantiationToken`. They are a content hash
+    (build_fmu.build: sha256 over the names and bytes of the table, the paper set and every
+    C source and header that goes into the FMU), so any edit or rename of a source changes
+    them while the FMU stays the same; the test checks their form instead, and the binary
+    checks at instantiation that it is its own (every run below instantiates). No
+    generationDateAndTime is written; it would be masked too.
+  - FMI 2.0's `<SourceFiles>` lists: they name the C files shipped in sources/, which the
+    redesign regroups (a shared cosim_only.c, say) without changing the FMU; the test checks
+    instead that the list names exactly the .c files the FMU's sources/ holds.
 - runs: every recorded array's float64 bytes (sha256), plus a few values each, stored as
   exact reprs, so that a failure names the run, the variable and where it first differs.
 """
@@ -47,6 +51,7 @@ TABLE_1 = {1: (3760, 3760, 3760, 3760), 2: (3760, 3759, 3760, 3761),
 
 # The content-hash attributes, masked before the byte comparison.
 _TOKEN = re.compile(r'\b(guid|instantiationToken|generationDateAndTime)="([^"]*)"')
+_SOURCE_FILES = re.compile(r"<SourceFiles>(.*?)</SourceFiles>", re.DOTALL)
 _UUID = re.compile(r"\{[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}\}")
 
 
@@ -145,11 +150,18 @@ def test_model_description_is_byte_for_byte_52a7279s(name, request):
     fmu = request.getfixturevalue(FMUS[name])
     with zipfile.ZipFile(fmu) as z:
         text = z.read("modelDescription.xml").decode("utf-8")
+        shipped = sorted(Path(n).name for n in z.namelist()
+                         if n.startswith("sources/") and n.endswith(".c"))
     tokens = _TOKEN.findall(text)
     expected = "instantiationToken" if name.endswith("3.0") else "guid"
     assert [key for key, _ in tokens] == [expected], tokens
     assert _UUID.fullmatch(tokens[0][1]), f"{expected} {tokens[0][1]!r} is not a braced UUID"
-    _compare_text(name, _TOKEN.sub(lambda m: f'{m.group(1)}="*"', text))
+    for listed in _SOURCE_FILES.findall(text):  # FMI 2.0: once under each interface
+        names = re.findall(r'<File name="([^"]+)"/>', listed)
+        assert sorted(names) == shipped, f"SourceFiles {names} against sources/ {shipped}"
+    assert bool(_SOURCE_FILES.search(text)) == name.endswith("2.0")
+    text = _SOURCE_FILES.sub("<SourceFiles>*</SourceFiles>", _TOKEN.sub(r'\1="*"', text))
+    _compare_text(name, text)
 
 
 # ---- the plant through quadfmu.simulate -----------------------------------------------
