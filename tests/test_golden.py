@@ -41,7 +41,9 @@ import pytest
 
 import quadfmu
 
-GOLDEN = Path(__file__).parent / "data" / "golden"
+# tests/data/golden, found from wherever under tests/ this file is moved.
+TESTS = next(p for p in Path(__file__).resolve().parents if p.name == "tests")
+GOLDEN = TESTS / "data" / "golden"
 WRITE = os.environ.get("QUADFMU_GOLDEN_WRITE") == "1"
 
 # Table 1 of the paper, rotor speeds n1..n4 in rpm (typed out here on purpose: the snapshot
