@@ -32,7 +32,13 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu import fmu as fmu_module
-from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
+from quadfmu.errors import (
+    BatchLibraryError,
+    OptionError,
+    ParameterValueError,
+    RpmError,
+    UnknownNameError,
+)
 
 # The parameters of a vehicle (every FMU parameter but the settings), in the order of
 # quad_batch_run's params rows, and the pose that sets its initial state, in the order of
@@ -53,10 +59,6 @@ _int_p = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
 # is 64 bits since numpy 2. The library's long arrays are made of this type.
 _C_LONG = np.dtype(ctypes.c_long)
 _long_p = np.ctypeslib.ndpointer(dtype=_C_LONG, flags="C_CONTIGUOUS")
-
-
-class BatchLibraryError(RuntimeError):
-    """The batch library is missing, stale beyond rebuilding, or does not match this code."""
 
 
 def ensure_library(path: Path | str | None = None) -> Path:

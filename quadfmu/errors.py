@@ -1,9 +1,16 @@
 """The errors quadfmu raises, each a type a caller can catch and a message a user can act on.
 
-Everything here derives from `QuadFMUError`. Input problems (a misspelt name, a bad stop
-time, a malformed input file, an rpm out of range) are found in Python before the FMU is
-instantiated and are also `ValueError`s; `FMUError` is what the FMU itself refused, with the
-FMU's own log message in it. Building the FMU fails with `quadfmu.fmu.FMUBuildError`.
+Every error class of quadfmu and its viewer is here and derives from `QuadFMUError` (the
+sweep's own, in quadfmu.sweep.errors, derive too); each is also the builtin error a caller
+may catch instead. Input problems (a misspelt name, a bad stop time, a malformed input file,
+an rpm out of range) are found in Python before the FMU is instantiated and are also
+`ValueError`s; `FMUError` is what the FMU itself refused, with the FMU's own log message in
+it; building the FMU fails with `FMUBuildError`, writing a file with `FileWriteError` (an
+`OSError`). The modules that raise them re-export them where they were defined before
+(`quadfmu.fmu.FMUBuildError`, `quadfmu.files.FileWriteError`, ...). Not an error, so not
+here: `quadfmu.sweep.SweepInterrupted`, a `KeyboardInterrupt` like Ctrl-C itself.
+
+Standard library only: every module of quadfmu may import this one.
 """
 
 from __future__ import annotations
@@ -93,6 +100,61 @@ class FMUError(QuadFMUError, RuntimeError):
             text += ": " + "; ".join(m[len(prefix):] if m.startswith(prefix) else m
                                      for m in self.messages)
         super().__init__(text)
+
+
+class UsageError(QuadFMUError, ValueError):
+    """Command-line arguments argparse (or a check of the quadfmu command) rejects."""
+
+
+class FMUBuildError(QuadFMUError, RuntimeError):
+    """The FMU could not be built (no compiler, no fmpy, a compile error). The message's
+    first line says what failed; the lines after it are the compiler's output."""
+
+
+class FMUFileError(QuadFMUError, ValueError):
+    """A file given as an FMU (or an SSP) is not one: not a zip archive, truncated, without
+    a modelDescription.xml (SystemStructure.ssd) or with one that is not XML. The message
+    names the file."""
+
+
+class ArtefactNotFoundError(QuadFMUError, LookupError):
+    """No such FMU (model, FMI version) in this installation or checkout; the message
+    lists the ones there are."""
+
+
+class BatchLibraryError(QuadFMUError, RuntimeError):
+    """The batch library is missing, stale beyond rebuilding, or does not match this code."""
+
+
+class FileWriteError(QuadFMUError, OSError):
+    """A file could not be written (no such folder, no permission, no space): the message
+    names the file the caller asked for, never the temporary one beside it. An OSError, so
+    that code catching those still does; the quadfmu command exits with 1 on it."""
+
+    def __init__(self, path, cause: OSError):
+        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
+
+    def __str__(self) -> str:
+        return f"cannot write {self.filename}: {self.strerror}"
+
+
+class ExtraMissingError(QuadFMUError, RuntimeError):
+    """A command needs an extra that is missing or fails to import. The message names the
+    extra and `install`, the pip command that fits how quadfmu was installed
+    (quadfmu.extras.install_command)."""
+
+    def __init__(self, extra: str, reason: str, *, needed_by: str, install: str):
+        self.extra = extra
+        super().__init__(f"{needed_by} needs the {extra} extra ({reason}); install it: "
+                         f"{install}")
+
+
+class MalformedPacketError(QuadFMUError, ValueError):
+    """A datagram that is not one of ArduPilot's servo packets; says why."""
+
+
+class TrajectoryError(QuadFMUError, ValueError):
+    """A run the viewer cannot show (no time, no position, ragged arrays, bad CSV)."""
 
 
 def closest(name: str, valid: Iterable[str], n: int = 3) -> list[str]:

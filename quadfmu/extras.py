@@ -13,7 +13,7 @@ import importlib
 from pathlib import Path
 from types import ModuleType
 
-from quadfmu.errors import QuadFMUError
+from quadfmu.errors import ExtraMissingError
 
 # What each extra brings that a command imports (pyproject.toml's lists, by import name).
 MODULES = {
@@ -22,16 +22,6 @@ MODULES = {
 }
 # The top-level folder of a source checkout, which an editable install points at.
 CHECKOUT = Path(__file__).resolve().parent.parent
-
-
-class ExtraMissingError(QuadFMUError, RuntimeError):
-    """A command needs an extra that is missing or fails to import. The message names the
-    extra and the pip command that fits how quadfmu was installed."""
-
-    def __init__(self, extra: str, reason: str, *, needed_by: str):
-        self.extra = extra
-        super().__init__(f"{needed_by} needs the {extra} extra ({reason}); install it: "
-                         f"{install_command(extra)}")
 
 
 def from_checkout() -> bool:
@@ -51,6 +41,11 @@ def install_command(extra: str) -> str:
     return f"pip install 'quadfmu[{extra}]'"
 
 
+def missing(extra: str, reason: str, *, needed_by: str) -> ExtraMissingError:
+    """The error saying that `needed_by` needs `extra` (for `reason`) and how to install it."""
+    return ExtraMissingError(extra, reason, needed_by=needed_by, install=install_command(extra))
+
+
 def require(extra: str, *modules: str, needed_by: str) -> list[ModuleType]:
     """The modules, imported; ExtraMissingError naming `extra` if one cannot be (missing,
     or broken: any exception its import raises)."""
@@ -60,5 +55,5 @@ def require(extra: str, *modules: str, needed_by: str) -> list[ModuleType]:
             out.append(importlib.import_module(name))
         except Exception as exc:
             reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-            raise ExtraMissingError(extra, reason, needed_by=needed_by) from None
+            raise missing(extra, reason, needed_by=needed_by) from None
     return out

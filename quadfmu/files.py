@@ -1,6 +1,6 @@
 """Writing a file atomically, with the permissions a new file normally gets: the one way
-quadfmu (the build, sweeps) puts a file in place. Standard library only, so that
-build_fmu.py can use it too."""
+quadfmu (the build, sweeps) puts a file in place. Standard library and quadfmu.errors only
+(which build_fmu.py, loading this file by its path, finds beside it)."""
 
 from __future__ import annotations
 
@@ -10,17 +10,7 @@ import secrets
 from collections.abc import Callable
 from pathlib import Path
 
-
-class FileWriteError(OSError):
-    """A file could not be written (no such folder, no permission, no space): the message
-    names the file the caller asked for, never the temporary one beside it. An OSError, so
-    that code catching those still does; the quadfmu command exits with 1 on it."""
-
-    def __init__(self, path: str | Path, cause: OSError):
-        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
-
-    def __str__(self) -> str:
-        return f"cannot write {self.filename}: {self.strerror}"
+from quadfmu.errors import FileWriteError
 
 
 def make_directory(path: str | Path) -> Path:
@@ -32,6 +22,11 @@ def make_directory(path: str | Path) -> Path:
     except OSError as exc:
         raise FileWriteError(path, exc) from exc
     return path
+
+
+def write_text_atomically(path: str | Path, text: str) -> Path:
+    """Writes text (UTF-8, newlines as \\n) to path with atomic_write."""
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8", newline="\n"))
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], object], *,

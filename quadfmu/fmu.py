@@ -22,7 +22,7 @@ from functools import lru_cache
 from pathlib import Path
 from xml.etree import ElementTree
 
-from quadfmu.errors import QuadFMUError
+from quadfmu.errors import ArtefactNotFoundError, FMUBuildError, FMUFileError
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO_ROOT / "fmu_src"
@@ -36,21 +36,6 @@ MANIFEST = "manifest.json"
 DEFAULT_MODEL = "Quadcopter"
 # The FMI 3.0 FMU of the same model (same model identifier, so in a folder of its own).
 DEFAULT_FMU3 = DIST / "fmi3" / "Quadcopter.fmu"
-
-
-class FMUBuildError(RuntimeError):
-    """The FMU could not be built (no compiler, no fmpy, a compile error)."""
-
-
-class FMUFileError(QuadFMUError, ValueError):
-    """A file given as an FMU (or an SSP) is not one: not a zip archive, truncated, without
-    a modelDescription.xml (SystemStructure.ssd) or with one that is not XML. The message
-    names the file."""
-
-
-class ArtefactNotFoundError(QuadFMUError, LookupError):
-    """No such FMU (model, FMI version) in this installation or checkout; the message
-    lists the ones there are."""
 
 
 def source_files() -> list[Path]:

@@ -50,3 +50,47 @@ def test_the_help_is_the_recorded_one(monkeypatch, snapshot, entry, argv):
     got = help_text(entry, argv)
     assert got == expected, "".join(difflib.unified_diff(
         expected.splitlines(True), got.splitlines(True), snapshot, "now"))
+
+
+def _cli_imports(path: Path) -> set[str]:
+    """The quadfmu.cli modules a file imports, anywhere in its code."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names if node.module == "quadfmu"}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+    return {name for name in found if name.split(".")[:2] == ["quadfmu", "cli"]}
+
+
+def test_every_command_is_registered_one_way_and_imports_only_the_shared_modules():
+    import importlib
+
+    from quadfmu.cli import COMMANDS
+
+    assert [c.name for c in COMMANDS] == list(COMMANDS_LISTED)
+    shared = {"quadfmu.cli.options", "quadfmu.cli.output"}
+    for command in COMMANDS:
+        module = importlib.import_module(command.module)
+        assert callable(module.add_parser), command
+        # No circle: a command imports the shared modules, never quadfmu.cli (whose main
+        # imports the commands) nor another command.
+        assert _cli_imports(Path(module.__file__)) <= shared, command.module
+    # and the shared modules import no command: options nothing of quadfmu.cli at all.
+    options, output = (Path(importlib.import_module(n).__file__) for n in sorted(shared))
+    assert _cli_imports(options) == set()
+    assert _cli_imports(output) == {"quadfmu.cli.options"}
+
+
+def test_no_module_of_the_cli_is_over_500_lines():
+    import quadfmu.cli
+
+    lengths = {p.name: len(p.read_text(encoding="utf-8").splitlines())
+               for p in Path(quadfmu.cli.__file__).parent.glob("*.py")}
+    assert len(lengths) >= len(COMMANDS_LISTED) and max(lengths.values()) <= 500, lengths
+
+
+COMMANDS_LISTED = COMMANDS  # the order `quadfmu --help` lists them in (the snapshot)

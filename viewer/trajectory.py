@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import quadfmu
+from quadfmu.errors import TrajectoryError
 from quadfmu.paper import CASES
 from quadfmu.simulation import output_names
 
@@ -40,10 +41,6 @@ NAMES = tuple(dict.fromkeys(POSITION + ATTITUDE + QUATERNION + RPM + THROTTLE + 
 
 # Two samples closer than this in time are the same communication point, s.
 TIME_TOLERANCE = 1e-9
-
-
-class TrajectoryError(ValueError):
-    """A run the viewer cannot show (no time, no position, ragged arrays, bad CSV)."""
 
 
 @dataclass

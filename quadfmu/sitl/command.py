@@ -1,7 +1,7 @@
 """`quadfmu sitl`: the command line of the bridge (docs/sitl.md).
 
-quadfmu.cli registers it with `add_parser(subparsers, formatter)`; this module imports only
-argparse until the command runs.
+quadfmu.cli registers it as it does every command, by `add_parser(subparsers, help)`; this
+module imports only argparse (and quadfmu.cli.options) until the command runs.
 """
 
 from __future__ import annotations
@@ -25,12 +25,12 @@ then, in ArduCopter's folder (docs/sitl.md):
 """
 
 
-def add_parser(sub, formatter) -> argparse.ArgumentParser:
-    from quadfmu.cli import _name_value
+def add_parser(sub, help: str) -> argparse.ArgumentParser:
+    from quadfmu.cli.options import Formatter, name_value
 
     p = sub.add_parser(
-        "sitl", help="be ArduPilot's JSON physics backend (software in the loop)",
-        formatter_class=formatter, epilog=EPILOG,
+        "sitl", help=help,
+        formatter_class=Formatter, epilog=EPILOG,
         description="Serve the model to ArduPilot's SITL over its JSON interface: one servo "
                     "packet in, the model stepped by 1/frame_rate, one state out (lock-step; "
                     "ArduPilot's --speedup sets the pace). Ctrl-C stops it and writes the "
@@ -41,7 +41,7 @@ def add_parser(sub, formatter) -> argparse.ArgumentParser:
     p.add_argument("--param-set", default="f450", metavar="NAME|TOML",
                    help="vehicle parameters (default f450: motors and battery, throttles "
                         "from PWM)")
-    p.add_argument("--param", type=_name_value, action="append", default=[],
+    p.add_argument("--param", type=name_value, action="append", default=[],
                    metavar="NAME=VALUE", help="override one parameter (repeatable)")
     p.add_argument("--max-rpm", type=float, metavar="RPM",
                    help="drive rotor speeds instead of motors: n = throttle * RPM "
@@ -79,25 +79,25 @@ def run(args) -> int:
     if args.parm_path:
         print(parm_path())
         return 0
-    from quadfmu import cli
+    from quadfmu.cli.options import ensure_fmu, existing_parent, progress_printer, write_rrd
     from quadfmu.errors import OptionError
     from quadfmu.sitl.bridge import Bridge
     from quadfmu.sitl.frames import ned_to_e
     from quadfmu.sitl.plant import Plant
 
-    progress = cli._progress(args)
+    progress = progress_printer(args)
     if not 0 <= args.port <= 65535:
         raise OptionError(f"--port must be in [0, 65535], got {args.port}")
     for option, path in (("--output", args.output), ("--rrd", args.rrd),
                          ("--frame-log", args.frame_log)):
         if path is not None:
-            cli._existing_parent(option, path)
+            existing_parent(option, path)
     record = None
     if args.outputs:
         from quadfmu.simulation import _output_names
 
         record = _output_names([n.strip() for n in args.outputs.split(",") if n.strip()])
-    fmu_path = cli._ensure_fmu(args, progress)
+    fmu_path = ensure_fmu(args, progress)
     plant = Plant(parameter_set=args.param_set, parameters=dict(args.param),
                   max_rpm=args.max_rpm, wind_E=ned_to_e(args.wind), fmu=fmu_path)
     view = None
@@ -123,7 +123,7 @@ def run(args) -> int:
             result.to_csv(args.output)
             progress(f"wrote {args.output} ({len(result)} rows) and {args.output.name}.json")
         if args.rrd is not None:
-            cli._write_rrd(result, args.rrd)
+            write_rrd(result, args.rrd)
             progress(f"wrote {args.rrd}")
     return 0
 
@@ -142,9 +142,9 @@ def _stop_on_sigterm(bridge):
 
 
 def _viewer():
-    from quadfmu.cli import _import_viewer
+    from quadfmu.cli.options import import_viewer
 
-    return _import_viewer("viewer.sitl_view")
+    return import_viewer("viewer.sitl_view", needed_by="quadfmu sitl --view")
 
 
 def _summary(bridge, progress) -> None:

@@ -19,16 +19,14 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple
 
+from quadfmu.errors import MalformedPacketError
+
 MAGIC_16 = 18458
 MAGIC_32 = 29569
 CHANNELS = {MAGIC_16: 16, MAGIC_32: 32}
 _HEADER = struct.Struct("<HHI")
 _PWM = {magic: struct.Struct(f"<{n}H") for magic, n in CHANNELS.items()}
 PACKET_SIZE = {magic: _HEADER.size + s.size for magic, s in _PWM.items()}
-
-
-class MalformedPacketError(ValueError):
-    """A datagram that is not one of ArduPilot's servo packets; says why."""
 
 
 class ServoPacket(NamedTuple):  # a tuple: made 1200 times a simulated second

@@ -1,0 +1,69 @@
+"""`quadfmu system`: an SSP system run by libcosim."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from quadfmu.cli.options import (
+    Formatter,
+    UsageError,
+    existing_parent,
+    import_viewer,
+    name_value,
+    progress_printer,
+    seconds,
+)
+from quadfmu.cli.output import deliver
+
+
+def add_parser(sub, help: str):
+    p = sub.add_parser(
+        "system", help=help,
+        formatter_class=Formatter,
+        description="Run an SSP 1.0 system of co-simulation FMUs, such as dist/QuadHover.ssp "
+                    "(the quadcopter flown by QuadController.fmu), with libcosim's fixed-step "
+                    "algorithm, and write the quadcopter's run as CSV (and CSV.json) like "
+                    "'quadfmu simulate': 'quadfmu view' plays it.",
+        epilog="examples:\n"
+               "  quadfmu system dist/QuadHover.ssp --stop-time 10 --output run.csv\n"
+               "  quadfmu system dist/QuadHover.ssp --set controller.X_ref=1 --rrd run.rrd\n",
+    )
+    p.add_argument("ssp", type=Path, metavar="FILE.ssp", help="the SSP archive")
+    p.add_argument("--stop-time", type=seconds, default=10.0, metavar="S",
+                   help="end of the run, s (default 10)")
+    p.add_argument("--step", type=seconds, default=0.01, metavar="H",
+                   help="communication step, s (default 0.01)")
+    p.add_argument("--set", type=name_value, action="append", default=[],
+                   metavar="COMPONENT.NAME=VALUE",
+                   help="a start value of a component's variable (repeatable), on top of the "
+                        "SSD's parameter bindings, e.g. controller.Z_ref=2")
+    p.add_argument("--output", "-o", metavar="CSV",
+                   help="write the result to this CSV ('-' for stdout)")
+    p.add_argument("--rrd", type=Path, metavar="PATH",
+                   help="write a rerun recording (needs the viewer extra)")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=_run_system)
+
+
+def _run_system(args) -> int:
+    from quadfmu import system
+
+    progress = progress_printer(args)
+    start_values: dict[str, dict[str, float]] = {}
+    for name, value in args.set:
+        component, dot, variable = name.partition(".")
+        if not dot or not component or not variable:
+            raise UsageError(f"--set {name}={value:g}: expected COMPONENT.NAME=VALUE")
+        start_values.setdefault(component, {})[variable] = value
+    if args.output and args.output != "-":
+        existing_parent("--output", Path(args.output))
+    if args.rrd:
+        existing_parent("--rrd", args.rrd)
+        import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+    started = time.perf_counter()
+    result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
+                        start_values=start_values)
+    elapsed = time.perf_counter() - started
+    deliver(result, args, progress, elapsed)
+    return 0
