@@ -32,7 +32,7 @@ from scipy.optimize import least_squares
 
 from quadfmu import paper
 from quadfmu import reference as ref
-from quadfmu.result import write_text_atomically
+from quadfmu.files import write_text_atomically
 
 PARAMETER_SET_PATH = Path(__file__).with_name("parameter_sets") / "paper.toml"
 

@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu import paper
-from quadfmu.files import FileWriteError, make_directory
+from quadfmu.files import FileWriteError, make_directory, write_text_atomically
 from quadfmu.plots import display_values, new_figure, save_png
-from quadfmu.result import Result, write_text_atomically
+from quadfmu.result import Result
 from quadfmu.simulation import simulate
 
 STOP_TIME = 5.0  # s, the span of the paper's figures

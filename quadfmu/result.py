@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu.errors import ResultFileError, UnknownNameError
-from quadfmu.files import atomic_write
+from quadfmu.files import write_text_atomically
 
 METADATA_FORMAT = "quadfmu-result/1"
 
@@ -212,6 +212,3 @@ def _table_units(names) -> dict[str, str]:
     return {name: table[name] for name in names if name in table}
 
 
-def write_text_atomically(path: Path, text: str) -> None:
-    """Writes text (UTF-8, newlines as \\n) to path with quadfmu.files.atomic_write."""
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8", newline="\n"))

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu.errors import OptionError, UnknownNameError
+from quadfmu.files import atomic_write
 from quadfmu.fmu import FMUFileError, archive_damage, fmu_damage
 
 STATE_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
@@ -146,9 +147,9 @@ def _write_ssp(path, name, fmus, ports, connections, parameters, stop_time, step
         return c
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, part = tempfile.mkstemp(prefix=".", suffix=".ssp.part", dir=path.parent)
-    os.close(fd)
-    os.unlink(part)
+    # pyssp makes the archive in a scratch folder; atomic_write puts it in place, rezipped.
+    scratch = tempfile.TemporaryDirectory(prefix="quadfmu-ssp-")
+    part = Path(scratch.name) / path.name
     try:
         with SSP(part, mode="w") as ssp:
             for fmu in fmus.values():
@@ -172,12 +173,9 @@ def _write_ssp(path, name, fmus, ports, connections, parameters, stop_time, step
                 experiment.annotations.add_annotation(_oms_annotation(
                     None, resultFile=f"{name}_res.csv", loggingInterval="0"))
                 ssd.default_experiment = experiment
-        _rezip_reproducibly(Path(part))
-        os.chmod(part, 0o644)
-        os.replace(part, path)
-    except BaseException:
-        Path(part).unlink(missing_ok=True)
-        raise
+        atomic_write(path, lambda tmp: _rezip_reproducibly(part, tmp))
+    finally:
+        scratch.cleanup()
     return path
 
 
@@ -201,14 +199,14 @@ def _oms_annotation(solver: str | None, **attributes: str):
     return annotation
 
 
-def _rezip_reproducibly(archive: Path) -> None:
-    """The archive's entries again, sorted, dated 1980-01-01, files only: the bytes then
-    depend on the contents alone (pyssp-standard zips with the files' times)."""
+def _rezip_reproducibly(archive: Path, target: Path) -> None:
+    """The archive's entries again into target, sorted, dated 1980-01-01, files only: the
+    bytes then depend on the contents alone (pyssp-standard zips with the files' times)."""
     import zipfile
 
     with zipfile.ZipFile(archive) as z:
         entries = sorted((i.filename, z.read(i)) for i in z.infolist() if not i.is_dir())
-    with zipfile.ZipFile(archive, "w") as z:
+    with zipfile.ZipFile(target, "w") as z:
         for name, data in entries:
             info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED

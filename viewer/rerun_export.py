@@ -38,7 +38,6 @@ Quaternions leave the run scalar-first and reach rerun scalar-last through
 
 from __future__ import annotations
 
-import os
 import re
 import uuid
 from collections.abc import Mapping
@@ -47,6 +46,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from quadfmu.files import atomic_write
 
 from .frames import PLUS, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
 from .scene import ACTUAL_RPM, rotor_thrusts
@@ -272,21 +273,15 @@ def log_runs(rec: rr.RecordingStream, runs: list[Trajectory], params) -> None:
 
 def _save(path: str | Path, write, default_blueprint) -> Path:
     """Writes a recording to path, whole or not at all (see write_rrd)."""
-    path = Path(path)
-    # A name of our own in the same folder (so the rename cannot cross file systems);
-    # rerun creates the file, with the permissions any new file gets.
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
+
+    def record(tmp: Path) -> None:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
-        rec.save(tmp, default_blueprint=default_blueprint)
+        rec.save(tmp, default_blueprint=default_blueprint)  # truncates tmp, keeps its mode
         write(rec)
         rec.flush()
         rec.disconnect()  # closes the file sink, which writes the footer
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write(path, record)
 
 
 def write_runs_rrd(runs: list[Trajectory], path: str | Path, *,
