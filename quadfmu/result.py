@@ -11,8 +11,10 @@ by fmpy) reads too, with units from the FMU's variable table and no parameters.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -168,40 +170,111 @@ def metadata_path(csv_path: str | Path) -> Path:
     return csv_path.with_name(csv_path.name + ".json")
 
 
+@dataclass(frozen=True)
+class CSVTable:
+    """The numbers of a result CSV as read_table reads them: the column names, the units
+    the header gave ("phi [deg]"), an (N, columns) array and each row's line in the file."""
+
+    names: tuple[str, ...]
+    units: dict[str, str]
+    data: np.ndarray
+    lines: np.ndarray
+
+    def where(self, path, row: int, column: int) -> str:
+        """"<path>, line L, column C (name)" of data[row, column], for a message."""
+        return (f"{path}, line {int(self.lines[row])}, column {column + 1} "
+                f"({self.names[column]})")
+
+
+_HEADER_CELL = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
+
+
+def read_table(path: str | Path, *, error=ResultFileError) -> CSVTable:
+    """The one reader of the CSV quadfmu writes (Result.to_csv, `quadfmu simulate
+    --output`) and `fmpy simulate --output-file` writes, for quadfmu.read_csv and the
+    viewer alike. The rules: UTF-8 (a byte-order mark is allowed); blank lines and lines
+    starting with '#' are skipped; the header names the columns, quoted or not, each
+    optionally with a unit in brackets ("phi [deg]"), no name empty or twice, 'time' first;
+    then at least one row of as many numbers (nan and inf are numbers here; a reader that
+    draws them refuses them). A file that breaks a rule raises `error(message)`, the
+    message naming the file, its line and column."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a UTF-8 text file ({exc.reason})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror}") from None
+    numbered = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
+                if line.strip() and not line.lstrip().startswith("#")]
+    if not numbered:
+        raise error(f"{path}: the file is empty; it needs a header row and data rows")
+    rows = csv.reader((line for _, line in numbered), skipinitialspace=True)
+    header_line = numbered[0][0]
+    names, units = [], {}
+    for column, cell in enumerate(next(rows), start=1):
+        match = _HEADER_CELL.match(cell)
+        name = match.group("name") if match else cell.strip()
+        if not name:
+            raise error(f"{path}, line {header_line}, column {column}: empty column name")
+        if name in names:
+            raise error(f"{path}, line {header_line}, column {column}: the column name "
+                        f"{name!r} appears twice")
+        names.append(name)
+        if match and match.group("unit") is not None:
+            units[name] = match.group("unit").strip()
+    if names[0] != "time":
+        raise error(f"{path}, line {header_line}: the first column must be 'time', "
+                    f"not {names[0]!r}")
+    data = np.empty((len(numbered) - 1, len(names)))
+    for k, ((line, _), cells) in enumerate(zip(numbered[1:], rows, strict=True)):
+        if len(cells) != len(names):
+            raise error(f"{path}, line {line}: {len(cells)} values, but the header has "
+                        f"{len(names)} columns")
+        for column, cell in enumerate(cells):
+            try:
+                data[k, column] = float(cell)
+            except ValueError:
+                raise error(f"{path}, line {line}, column {column + 1} ({names[column]}): "
+                            f"{cell.strip()!r} is not a number") from None
+    if not len(data):
+        raise error(f"{path}, line {header_line}: no data rows after the header")
+    return CSVTable(tuple(names), units, data, np.array([n for n, _ in numbered[1:]]))
+
+
+def read_metadata(csv_path: str | Path, *, error=ResultFileError) -> dict | None:
+    """The metadata Result.to_csv writes beside a CSV (metadata_path), or None if there is
+    none; `error(message)` naming the file if it is there but not quadfmu's."""
+    meta_file = metadata_path(csv_path)
+    if not meta_file.is_file():
+        return None
+    try:
+        meta = json.loads(meta_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise error(f"{meta_file}: cannot read the metadata: {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != METADATA_FORMAT:
+        raise error(f"{meta_file}: not quadfmu result metadata")
+    return meta
+
+
 def read_csv(path: str | Path) -> Result:
     """A Result from a CSV written by `Result.to_csv`, `quadfmu simulate --output` or
-    `fmpy simulate --output-file`, with the metadata file when there is one."""
-    from quadfmu.inputs import read_numeric_csv
-
+    `fmpy simulate --output-file` (read_table's rules), with the metadata file when there
+    is one. Units the header gives win over the metadata's and the variable table's."""
     path = Path(path)
-
-    def error(p, message, *, line=None, column=None, column_name=None):
-        where = str(p)
-        if line is not None:
-            where += f", line {line}"
-        if column is not None:
-            where += f", column {column}" + (f" ({column_name})" if column_name else "")
-        return ResultFileError(f"{where}: {message}")
-
-    names, data, _ = read_numeric_csv(path, error=error)
-    if names[0] != "time":
-        raise ResultFileError(f"{path}, line 1: the first column must be 'time'")
-    if len(set(names)) != len(names):
-        raise ResultFileError(f"{path}, line 1: a column name appears twice")
-    values = {name: data[:, j] for j, name in enumerate(names) if j > 0}
-
-    meta_file = metadata_path(path)
-    if meta_file.is_file():
-        try:
-            meta = json.loads(meta_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise ResultFileError(f"{meta_file}: cannot read the metadata: {exc}") from None
-        if not isinstance(meta, dict) or meta.get("format") != METADATA_FORMAT:
-            raise ResultFileError(f"{meta_file}: not quadfmu result metadata")
-        fmu = FMUIdentity(**meta["fmu"]) if meta["fmu"] else None
-        return Result(data[:, 0], values, units=meta["units"], parameters=meta["parameters"],
-                      parameter_set=meta["parameter_set"], fmu=fmu, settings=meta["settings"])
-    return Result(data[:, 0], values, units=_table_units(names[1:]),
+    table = read_table(path)
+    values = {name: table.data[:, j] for j, name in enumerate(table.names) if j > 0}
+    meta = read_metadata(path)
+    if meta is not None:
+        fmu = FMUIdentity(**meta["fmu"]) if meta.get("fmu") else None
+        return Result(table.data[:, 0], values, units={**meta.get("units", {}), **table.units},
+                      parameters=meta.get("parameters", {}),
+                      parameter_set=meta.get("parameter_set"), fmu=fmu,
+                      settings=meta.get("settings", {}))
+    return Result(table.data[:, 0], values,
+                  units={**_table_units(table.names[1:]), **table.units},
                   settings={"source": f"CSV {path} (no metadata)"})
 
 

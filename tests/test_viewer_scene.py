@@ -595,7 +595,8 @@ def test_read_csv_takes_the_runs_parameters_from_its_metadata(tmp_path, case2):
     names = ["time", "X", "Y", "Z", "qw", "qx", "qy", "qz"]
     np.savetxt(path, np.column_stack([case2[n] for n in names]), delimiter=",",
                header=",".join(names), comments="", fmt="%.17g")
-    (tmp_path / "run.csv.json").write_text(json.dumps({"parameters": {"l": 0.4, "b": 2e-5}}))
+    (tmp_path / "run.csv.json").write_text(json.dumps({"format": "quadfmu-result/1",
+                                                       "parameters": {"l": 0.4, "b": 2e-5}}))
     t = read_csv(path, parameters=PARAMS)
     assert t.parameters["l"] == 0.4 and t.parameters["m"] == PARAMS["m"]
 

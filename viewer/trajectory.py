@@ -11,10 +11,6 @@ and derives no rotor speeds.
 
 from __future__ import annotations
 
-import csv
-import json
-import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +20,7 @@ import numpy as np
 import quadfmu
 from quadfmu.errors import TrajectoryError
 from quadfmu.paper import CASES
+from quadfmu.result import read_metadata, read_table
 from quadfmu.simulation import output_names
 
 from .frames import quaternion_from_euler
@@ -196,70 +193,34 @@ def parameters_from(mapping) -> dict[str, float]:
     return out
 
 
-_HEADER = re.compile(r"^\s*(?P<name>[^\[\]]+?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
-
-
 def read_csv(path: str | Path, *, parameters: Mapping | None = None) -> Trajectory:
-    """The CSV `quadfmu simulate` (or `fmpy simulate`) writes: a header row naming the
-    columns ("time" and output names, optionally with a unit in brackets, e.g. "phi [deg]"),
-    then one row of numbers per communication point. Lines starting with '#' are skipped.
-    Angles given in degrees are converted to radians."""
+    """The CSV `quadfmu simulate` (or `fmpy simulate`) writes, read by quadfmu's one reader
+    of it (quadfmu.result.read_table: a header row naming the columns, "time" first and
+    output names, optionally with a unit in brackets, e.g. "phi [deg]"; then one row of
+    numbers per communication point; blank lines and lines starting with '#' skipped), with
+    the metadata beside it (NAME.csv.json) for units and parameters. Angles given in
+    degrees are converted to radians; a drawn value that is not finite is refused."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise TrajectoryError(f"cannot read {path}: {exc.strerror}") from None
-    rows = [r for r in csv.reader(line for line in text.splitlines() if not line.startswith("#"))]
-    rows = [r for r in rows if r]
-    if len(rows) < 2:
-        raise TrajectoryError(f"{path}: needs a header row and at least one data row")
-    names, units = [], []
-    for cell in rows[0]:
-        match = _HEADER.match(cell)
-        names.append(match.group("name") if match else cell.strip())
-        units.append((match.group("unit") or "").strip() if match else "")
-    if "time" not in names:
-        raise TrajectoryError(f"{path}: no 'time' column in the header")
-    data = np.empty((len(rows) - 1, len(names)))
-    for line_no, row in enumerate(rows[1:], start=2):
-        if len(row) != len(names):
-            raise TrajectoryError(
-                f"{path}, line {line_no}: {len(row)} values, the header has {len(names)}"
-            )
-        for col, cell in enumerate(row):
-            try:
-                data[line_no - 2, col] = value = float(cell)
-            except ValueError:
-                value = None
-            if value is None or (names[col] in DRAWN | {"time"} and not math.isfinite(value)):
-                raise TrajectoryError(
-                    f"{path}, line {line_no}, column {col + 1} ({names[col]}): "
-                    f"not a {'finite ' if value is not None else ''}number: {cell!r}"
-                ) from None
-    sidecar = _sidecar(path)
-    sidecar_units = sidecar.get("units", {}) if isinstance(sidecar.get("units"), dict) else {}
+    table = read_table(path, error=TrajectoryError)
+    meta = read_metadata(path, error=TrajectoryError) or {}
+    units = {**meta.get("units", {}), **table.units}
+    for column, name in enumerate(table.names):
+        if name in DRAWN | {"time"}:
+            bad = np.flatnonzero(~np.isfinite(table.data[:, column]))
+            if bad.size:
+                row = int(bad[0])
+                raise TrajectoryError(f"{table.where(path, row, column)}: not a finite "
+                                      f"number: {str(table.data[row, column])!r}")
     columns = {}
-    for col, (name, unit) in enumerate(zip(names, units, strict=True)):
-        values = data[:, col]
-        unit = unit or str(sidecar_units.get(name, ""))
-        if unit.lower() in ("deg", "degree", "degrees"):
+    for column, name in enumerate(table.names):
+        values = table.data[:, column]
+        if str(units.get(name, "")).lower() in ("deg", "degree", "degrees"):
             values = np.radians(values)
         columns[name] = values
     time = columns.pop("time")
     params = parameters_from(parameters or {})
-    params.update(parameters_from(sidecar.get("parameters") or {}))
+    params.update(parameters_from(meta.get("parameters") or {}))
     return Trajectory(time, columns, params, label=path.name)
-
-
-def _sidecar(csv_path: Path) -> dict:
-    """The metadata `quadfmu simulate` writes beside its CSV (NAME.csv.json), if any:
-    the units and the parameters the run used."""
-    path = csv_path.with_name(csv_path.name + ".json")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
 
 
 def load_parameter_set(name_or_path: str | Path = "paper") -> dict[str, float]:
