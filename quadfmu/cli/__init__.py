@@ -86,8 +86,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = Parser(
         prog="quadfmu",
         formatter_class=Formatter,
-        description="The '+' quadcopter of Benić, Piljek and Kotarski (2016) as an FMI 2.0 "
-                    "co-simulation FMU: build it, simulate it, reproduce the paper.",
+        description="The '+' quadcopter of Benić, Piljek and Kotarski (2016) as FMI 2.0 and "
+                    "3.0 FMUs, with its controller, sensors and estimator: build them, "
+                    "simulate them, reproduce the paper.",
         epilog="examples:\n"
                "  quadfmu paper --out paper-out          # the paper's Figures 5-14 + report\n"
                "  quadfmu simulate --case 2 --output run.csv\n"

@@ -18,8 +18,9 @@ def add_parser(sub, help: str):
     p = sub.add_parser(
         "build", help=help,
         formatter_class=Formatter,
-        description="Build the Quadcopter FMI 2.0 FMU from fmu_src/ (python build_fmu.py "
-                    "builds everything). --out DIR writes every FMU there is (FMI 2.0 and, "
+        description="Build the Quadcopter FMU (FMI 2.0, co-simulation and model exchange) "
+                    "from fmu_src/ (python build_fmu.py builds every FMU). --out DIR writes "
+                    "every FMU there is (FMI 2.0 and, "
                     "under fmi3/, FMI 3.0) into DIR: built for "
                     "this machine in a source checkout, copied from the package when quadfmu "
                     "was installed from a wheel (which carries them, built when it was).",
