@@ -8,6 +8,7 @@ from pathlib import Path
 from quadfmu.cli.options import (
     Formatter,
     UsageError,
+    add_quiet_option,
     existing_parent,
     output_dir,
     progress_printer,
@@ -35,7 +36,7 @@ def add_parser(sub, help: str):
     where.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="write every FMU into DIR (made if missing): Quadcopter.fmu, ...")
     p.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_quiet_option(p)
     p.set_defaults(run=_run_build)
 
 

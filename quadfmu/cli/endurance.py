@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from quadfmu.cli.options import Formatter, ensure_fmu, name_value, progress_printer, seconds
+from quadfmu.cli.options import (
+    Formatter,
+    add_fmu_option,
+    add_quiet_option,
+    ensure_fmu,
+    name_value,
+    progress_printer,
+    seconds,
+)
 
 
 def add_parser(sub, help: str):
@@ -30,8 +36,8 @@ def add_parser(sub, help: str):
                         "capacity=3000 (mAh)")
     p.add_argument("--step", type=seconds, default=0.1, metavar="H",
                    help="communication step, s (default 0.1)")
-    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_fmu_option(p)
+    add_quiet_option(p)
     p.set_defaults(run=_run_endurance)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadfmu.cli.options import Formatter, progress_printer
+from quadfmu.cli.options import Formatter, add_quiet_option, progress_printer
 
 
 def add_parser(sub, help: str):
@@ -22,7 +22,7 @@ def add_parser(sub, help: str):
     p.add_argument("--name", default="Quadcopter",
                    help="the model: Quadcopter (default), QuadController, QuadClosedLoop, "
                         "QuadSensors, QuadEstimator")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_quiet_option(p)
     p.set_defaults(run=_run_fmu_path)
 
 

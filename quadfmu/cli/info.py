@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from quadfmu.cli.options import Formatter, ensure_fmu, progress_printer
+from quadfmu.cli.options import (
+    Formatter,
+    add_fmu_option,
+    add_quiet_option,
+    ensure_fmu,
+    progress_printer,
+)
 
 
 def add_parser(sub, help: str):
@@ -18,8 +22,8 @@ def add_parser(sub, help: str):
                "  quadfmu info --fmu /tmp/Quadcopter.fmu\n"
                "  quadfmu info | less\n",
     )
-    p.add_argument("--fmu", type=Path, help="the FMU to describe (default: dist/Quadcopter.fmu)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_fmu_option(p, what="describe")
+    add_quiet_option(p)
     p.set_defaults(run=_run_info)
 
 

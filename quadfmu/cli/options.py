@@ -34,6 +34,17 @@ class Formatter(argparse.RawDescriptionHelpFormatter):
     pass
 
 
+def add_fmu_option(parser, *, what: str = "run") -> None:
+    """--fmu: the FMU a command runs (or describes), ensure_fmu's default if not given."""
+    parser.add_argument("--fmu", type=Path,
+                        help=f"the FMU to {what} (default: dist/Quadcopter.fmu)")
+
+
+def add_quiet_option(parser) -> None:
+    """--quiet: no progress on stderr (progress_printer)."""
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+
+
 def progress_printer(args):
     """A function printing `quadfmu: <message>` to stderr, or doing nothing with --quiet."""
     if getattr(args, "quiet", False):

@@ -10,6 +10,8 @@ from quadfmu.cli.options import (
     EXIT_FAILED,
     Formatter,
     UsageError,
+    add_fmu_option,
+    add_quiet_option,
     ensure_fmu,
     progress_printer,
 )
@@ -37,8 +39,8 @@ def add_parser(sub, help: str):
                    help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
     p.add_argument("--check", action="store_true",
                    help="exit with status 1 when a fit is missed inside its window")
-    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_fmu_option(p)
+    add_quiet_option(p)
     p.set_defaults(run=_run_paper)
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 from quadfmu.cli.options import (
     Formatter,
     UsageError,
+    add_fmu_option,
+    add_quiet_option,
     ensure_fmu,
     existing_parent,
     import_viewer,
@@ -79,8 +81,8 @@ def add_parser(sub, help: str):
                    help="write position, attitude, controls and rotor-speed plots as PNG")
     p.add_argument("--rrd", type=Path, metavar="PATH",
                    help="write a rerun recording (needs the viewer extra)")
-    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_fmu_option(p)
+    add_quiet_option(p)
     p.set_defaults(run=_run_simulate)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from quadfmu.cli.options import (
     Formatter,
     UsageError,
+    add_quiet_option,
     existing_parent,
     import_viewer,
     name_value,
@@ -42,7 +43,7 @@ def add_parser(sub, help: str):
                    help="write the result to this CSV ('-' for stdout)")
     p.add_argument("--rrd", type=Path, metavar="PATH",
                    help="write a rerun recording (needs the viewer extra)")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_quiet_option(p)
     p.set_defaults(run=_run_system)
 
 

@@ -26,7 +26,7 @@ then, in ArduCopter's folder (docs/sitl.md):
 
 
 def add_parser(sub, help: str) -> argparse.ArgumentParser:
-    from quadfmu.cli.options import Formatter, name_value
+    from quadfmu.cli.options import Formatter, add_fmu_option, add_quiet_option, name_value
 
     p = sub.add_parser(
         "sitl", help=help,
@@ -62,10 +62,10 @@ def add_parser(sub, help: str) -> argparse.ArgumentParser:
                    help="show the flight live in the browser (needs the viewer extra)")
     p.add_argument("--view-port", type=int, default=8080, metavar="PORT",
                    help="the viewer's port (default 8080)")
-    p.add_argument("--fmu", type=Path, help="the FMU to run (default: dist/Quadcopter.fmu)")
+    add_fmu_option(p)
     p.add_argument("--parm-path", action="store_true",
                    help="print the path of the shipped ArduPilot parameter file and exit")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
