@@ -94,3 +94,12 @@ def test_no_module_of_the_cli_is_over_500_lines():
 
 
 COMMANDS_LISTED = COMMANDS  # the order `quadfmu --help` lists them in (the snapshot)
+
+
+def test_sitl_view_reaches_the_viewer_through_the_shared_helper():
+    # Before issue 22 sitl imported cli's private _import_viewer and called it without
+    # needed_by: `quadfmu sitl --view` ended in a TypeError ("internal error").
+    pytest.importorskip("viser", reason="the viewer extra")
+    from quadfmu.sitl import command
+
+    assert command._viewer().__name__ == "viewer.sitl_view"
