@@ -31,10 +31,10 @@ import os
 import time
 
 from quadfmu.paper import CASES
-from viewer import app
-from viewer.playback import Player
-from viewer.scene import QuadScene
-from viewer.trajectory import Trajectory, load_parameter_set, simulate_run
+from quadfmu.viewer import app
+from quadfmu.viewer.playback import Player
+from quadfmu.viewer.scene import QuadScene
+from quadfmu.viewer.trajectory import Trajectory, load_parameter_set, simulate_run
 
 CHROMIUM = "/usr/bin/chromium"
 

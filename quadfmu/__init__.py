@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 
+from quadfmu import _checkout_viewer
 from quadfmu.errors import (
     FMUError,
     InputFileError,
@@ -27,6 +28,8 @@ from quadfmu.errors import (
     RpmError,
     UnknownNameError,
 )
+
+_checkout_viewer.install()  # quadfmu.viewer from a checkout's viewer/ folder (see there)
 
 # name -> (module, its name there), imported on first use.
 _LAZY = {

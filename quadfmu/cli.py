@@ -12,10 +12,11 @@ Bad input ends in one line on stderr, ``quadfmu: error: ...``, and exit status 2
 that fails (the FMU refuses, the build fails, a file cannot be written) exits with 1.
 Progress goes to stderr, results to stdout or files.
 
-The viewer is another package (viewer/), reached only through three names, imported when
-used: ``viewer.cli.add_view_arguments(parser)`` defines the arguments of `quadfmu view`,
-``viewer.cli.run_view(args, result_loader)`` runs it, and ``viewer.rerun_export.write_rrd
-(result, path)`` writes `simulate --rrd`. `result_loader` is `load_result` below.
+The viewer is another package (the folder viewer/, installed as quadfmu.viewer), reached
+only through three names, imported when used: ``quadfmu.viewer.cli.add_view_arguments
+(parser)`` defines the arguments of `quadfmu view`, ``quadfmu.viewer.cli.run_view(args,
+result_loader)`` runs it, and ``quadfmu.viewer.rerun_export.write_rrd(result, path)`` writes
+`simulate --rrd`. `result_loader` is `load_result` below.
 """
 
 from __future__ import annotations
@@ -372,7 +373,8 @@ def _run_simulate(args) -> int:
         _existing_parent("--output", Path(args.output))
     if args.rrd:
         _existing_parent("--rrd", args.rrd)
-        _import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+        # Before the run, not after.
+        _import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
     fmu_path = _ensure_fmu(args, progress)
     steps = args.stop_time / args.step
     if steps > 20_000:
@@ -431,10 +433,10 @@ def _print_summary(result) -> None:
 
 
 def _write_rrd(result, path: Path) -> None:
-    module = _import_viewer("viewer.rerun_export", needed_by="--rrd")
+    module = _import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
     write_rrd = getattr(module, "write_rrd", None)
     if write_rrd is None:
-        raise extras.ExtraMissingError("viewer", "viewer.rerun_export has no "
+        raise extras.ExtraMissingError("viewer", "quadfmu.viewer.rerun_export has no "
                                        "write_rrd(result, path)", needed_by="--rrd")
     write_rrd(result, path)
 
@@ -485,7 +487,8 @@ def _run_system(args) -> int:
         _existing_parent("--output", Path(args.output))
     if args.rrd:
         _existing_parent("--rrd", args.rrd)
-        _import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+        # Before the run, not after.
+        _import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
     started = time.perf_counter()
     result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
                         start_values=start_values)
@@ -704,8 +707,8 @@ def _add_sweep(sub, *, load: bool):
         if args.rrd is not None and not args.trajectories and args.spec is None:
             raise UsageError("--rrd draws the kept trajectories: add --trajectories")
         if args.rrd is not None:  # before the sweep flies, not after
-            fans = _import_viewer("viewer.sweep_view", needed_by="--rrd")
-            module = _import_viewer("viewer.rerun_export", needed_by="--rrd")
+            fans = _import_viewer("quadfmu.viewer.sweep_view", needed_by="--rrd")
+            module = _import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
         code = run_sweep_command(args)
         if code == 0 and args.rrd is not None:
             args.rrd.parent.mkdir(parents=True, exist_ok=True)
@@ -742,17 +745,17 @@ def _add_view(sub, *, load: bool):
                               "the run\n")
     if not load:
         return
-    module = _import_viewer("viewer.cli", needed_by="quadfmu view")
+    module = _import_viewer("quadfmu.viewer.cli", needed_by="quadfmu view")
     add_arguments = getattr(module, "add_view_arguments", None)
     run_view = getattr(module, "run_view", None)
     if add_arguments is None or run_view is None:
         raise extras.ExtraMissingError(
-            "viewer", "viewer.cli lacks add_view_arguments(parser) or "
+            "viewer", "quadfmu.viewer.cli lacks add_view_arguments(parser) or "
             "run_view(args, result_loader)", needed_by="quadfmu view")
     add_arguments(p)
 
     def run(args):
-        # The viewer's modules import viser and rerun when they run, not with viewer.cli.
+        # The viewer's modules import viser and rerun when they run, not with its cli.
         extras.require("viewer", *extras.MODULES["viewer"], needed_by="quadfmu view")
         return run_view(args, load_result) or 0
 

@@ -228,11 +228,22 @@ def test_fmu_refusal_gives_one_line_with_the_fmus_message_and_exit_1(tmp_path):
 
 
 def _fake_viewer(root: Path, cli: str, rerun_export: str) -> dict:
-    package = root / "viewer"
+    package = root / "fake_viewer"
     package.mkdir(parents=True)
     (package / "__init__.py").write_text("")
     (package / "cli.py").write_text(textwrap.dedent(cli))
     (package / "rerun_export.py").write_text(textwrap.dedent(rerun_export))
+    # The fake stands in for quadfmu.viewer: a sitecustomize on the PYTHONPATH puts it in
+    # sys.modules at start-up, where an import looks before any finder (quadfmu's own
+    # finds the checkout's viewer/ folder).
+    (root / "sitecustomize.py").write_text(textwrap.dedent(f"""
+        import importlib.util, sys
+        spec = importlib.util.spec_from_file_location(
+            "quadfmu.viewer", {str(package / "__init__.py")!r},
+            submodule_search_locations=[{str(package)!r}])
+        sys.modules[spec.name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(sys.modules[spec.name])
+        """))
     # The fake first; then the PYTHONPATH the session has (the worktree's quadfmu).
     path = os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])])
     return {**os.environ, "PYTHONPATH": path}

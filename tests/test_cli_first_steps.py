@@ -308,7 +308,7 @@ def test_view_export_of_a_csv_with_a_nan_names_its_column_and_row(tmp_path):
 def test_a_result_with_a_nan_in_its_pose_is_not_drawn():
     import numpy as np
 
-    from viewer.trajectory import Trajectory, TrajectoryError
+    from quadfmu.viewer.trajectory import Trajectory, TrajectoryError
 
     z = np.array([0.0, 1.0, np.inf, np.nan])
     with pytest.raises(TrajectoryError, match=r"'Z' is inf at sample 3 \(t = 0.2 s\) and 1 "):

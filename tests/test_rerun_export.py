@@ -16,9 +16,9 @@ rr = pytest.importorskip("rerun", reason="rerun-sdk is in the 'viewer' extra")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from quadfmu.paper import CASES  # noqa: E402
-from viewer import rerun_export  # noqa: E402
-from viewer.frames import wxyz_to_xyzw  # noqa: E402
-from viewer.trajectory import load_parameter_set, read_csv, simulate_run  # noqa: E402
+from quadfmu.viewer import rerun_export  # noqa: E402
+from quadfmu.viewer.frames import wxyz_to_xyzw  # noqa: E402
+from quadfmu.viewer.trajectory import load_parameter_set, read_csv, simulate_run  # noqa: E402
 
 PARAMS = load_parameter_set("paper")
 NS_PER_S = 1_000_000_000
@@ -290,7 +290,7 @@ def test_a_comparison_records_one_vehicle_per_run_and_overlays_their_series(tmp_
 
 def test_a_sweep_recording_has_one_transform_stream_per_kept_trajectory(tmp_path, sweep_of_50):
     from quadfmu.sweep import read_summary, read_trajectories
-    from viewer.sweep_view import colour_map, load_fan
+    from quadfmu.viewer.sweep_view import colour_map, load_fan
 
     fan = load_fan(sweep_of_50)
     path = rerun_export.write_fan_rrd(fan, tmp_path / "fan.rrd")

@@ -318,7 +318,7 @@ def test_parm_file_sets_the_frame_with_the_papers_spins():
 
 def test_the_live_view_shows_the_vehicle_where_the_bridge_has_it(plant):
     pytest.importorskip("viser")
-    from viewer.sitl_view import LiveView
+    from quadfmu.viewer.sitl_view import LiveView
 
     view = LiveView(plant.parameters, port=0)
     try:

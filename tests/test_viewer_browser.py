@@ -29,14 +29,14 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is in t
 PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with rerun-sdk and matplotlib")
 
 from quadfmu.paper import CASES  # noqa: E402
-from viewer import app  # noqa: E402
-from viewer import live as live_module  # noqa: E402
-from viewer.frames import CCW, CW, SPIN_COLOURS  # noqa: E402
-from viewer.live import CLOSED_LOOP, OPEN_LOOP, LiveFlight  # noqa: E402
-from viewer.playback import Player  # noqa: E402
-from viewer.scene import TRAIL_COLOUR, QuadScene  # noqa: E402
-from viewer.series import run_colour  # noqa: E402
-from viewer.trajectory import load_parameter_set, simulate_run  # noqa: E402
+from quadfmu.viewer import app  # noqa: E402
+from quadfmu.viewer import live as live_module  # noqa: E402
+from quadfmu.viewer.frames import CCW, CW, SPIN_COLOURS  # noqa: E402
+from quadfmu.viewer.live import CLOSED_LOOP, OPEN_LOOP, LiveFlight  # noqa: E402
+from quadfmu.viewer.playback import Player  # noqa: E402
+from quadfmu.viewer.scene import TRAIL_COLOUR, QuadScene  # noqa: E402
+from quadfmu.viewer.series import run_colour  # noqa: E402
+from quadfmu.viewer.trajectory import load_parameter_set, simulate_run  # noqa: E402
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = [
@@ -497,7 +497,7 @@ def test_two_runs_show_two_vehicles_in_their_colours_with_a_legend(case2, fmu_pa
 
 def test_a_sweep_of_50_trajectories_draws_50_trails_and_a_colour_bar(sweep_of_50, page,
                                                                      tmp_path):
-    from viewer.sweep_view import colour_map, load_fan
+    from quadfmu.viewer.sweep_view import colour_map, load_fan
 
     fan = load_fan(sweep_of_50)
     stop = threading.Event()

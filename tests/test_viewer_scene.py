@@ -25,9 +25,9 @@ from quadfmu import reference  # noqa: E402
 from quadfmu.control import controls_from_omega_squared  # noqa: E402
 from quadfmu.errors import OptionError  # noqa: E402
 from quadfmu.paper import CASES  # noqa: E402
-from viewer import app  # noqa: E402
-from viewer.cli import add_view_arguments, run_view  # noqa: E402
-from viewer.frames import (  # noqa: E402
+from quadfmu.viewer import app  # noqa: E402
+from quadfmu.viewer.cli import add_view_arguments, run_view  # noqa: E402
+from quadfmu.viewer.frames import (  # noqa: E402
     CCW,
     CW,
     ROTORS,
@@ -36,9 +36,9 @@ from viewer.frames import (  # noqa: E402
     rotate,
     rotor_positions_B,
 )
-from viewer.live import LiveFlight  # noqa: E402
-from viewer.playback import Player  # noqa: E402
-from viewer.scene import (  # noqa: E402
+from quadfmu.viewer.live import LiveFlight  # noqa: E402
+from quadfmu.viewer.playback import Player  # noqa: E402
+from quadfmu.viewer.scene import (  # noqa: E402
     ARM_COLOUR,
     MAX_PATH_POINTS,
     NODES_PER_VEHICLE,
@@ -50,7 +50,7 @@ from viewer.scene import (  # noqa: E402
     rotor_thrusts,
     spin_arcs,
 )
-from viewer.trajectory import (  # noqa: E402
+from quadfmu.viewer.trajectory import (  # noqa: E402
     Trajectory,
     TrajectoryError,
     from_result,
@@ -630,9 +630,10 @@ def _read_url(proc, timeout=PATIENCE) -> str:
 
 @pytest.mark.parametrize(
     ("command", "source"),
-    [(("viewer",), ("--case", "2")), (("viewer",), ("--live",)),
+    [(("quadfmu.viewer",), ("--case", "2")), (("quadfmu.viewer",), ("--live",)),
      (("quadfmu", "view"), ("--case", "2"))],
-    ids=["python -m viewer --case", "python -m viewer --live", "quadfmu view --case"],
+    ids=["python -m quadfmu.viewer --case", "python -m quadfmu.viewer --live",
+         "quadfmu view --case"],
 )
 def test_view_command_serves_on_loopback_and_stops_on_sigint(command, source):
     import urllib.request
@@ -705,8 +706,8 @@ def _encode(message) -> bytes:
 
 def test_readouts_show_the_battery_only_for_a_run_on_throttles():
     import quadfmu
-    from viewer.scene import readout_markdown
-    from viewer.trajectory import from_result
+    from quadfmu.viewer.scene import readout_markdown
+    from quadfmu.viewer.trajectory import from_result
 
     def last(result):
         return {n: float(v[-1]) for n, v in from_result(result).values.items()}

@@ -281,6 +281,16 @@ def test_wheel_is_tagged_for_its_platform_and_carries_every_artefact_for_it(whee
                 [CPU_X86_64, CPU_ARM64]), name
 
 
+def test_wheel_installs_quadfmu_alone_with_the_viewer_folder_inside_it(wheels):
+    # The folder viewer/ goes in as quadfmu/viewer/: nothing of a generic name (`viewer`)
+    # lands in site-packages beside quadfmu.
+    with zipfile.ZipFile(wheels[HOST]) as zf:
+        names = zf.namelist()
+    assert {n.split("/")[0] for n in names} == {"quadfmu", "quadfmu-0.1.0.dist-info"}
+    inside = {n.removeprefix("quadfmu/viewer/") for n in names if n.startswith("quadfmu/viewer/")}
+    assert inside == {p.name for p in (ROOT / "viewer").glob("*.py")}
+
+
 @pytest.mark.parametrize("tag", ["manylinux2014_x86_64", "manylinux2014_aarch64"])
 def test_auditwheel_finds_linux_wheel_consistent_with_manylinux2014(wheels, tag):
     auditwheel = Path(sys.executable).parent / "auditwheel"

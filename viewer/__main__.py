@@ -1,4 +1,4 @@
-"""`python -m viewer`: the viewer's command line on its own (see viewer.cli)."""
+"""`python -m quadfmu.viewer`: the viewer's command line on its own (see its cli)."""
 
 import sys
 

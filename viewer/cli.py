@@ -1,4 +1,4 @@
-"""`quadfmu view` and `python -m viewer`: the command line over the viewer.
+"""`quadfmu view` and `python -m quadfmu.viewer`: the command line over the viewer.
 
 The quadfmu CLI wires its `view` command with
 
@@ -8,20 +8,20 @@ The quadfmu CLI wires its `view` command with
 
 where `result_loader(case) -> result` runs a Table 1 case through the quadfmu API (any
 result `trajectory.from_result` takes). Without a loader the viewer calls quadfmu.simulate
-itself. `python -m viewer` is the same command on its own.
+itself. `python -m quadfmu.viewer` is the same command on its own.
 
 Examples:
-    python -m viewer --case 2                  play case 2 of Table 1
-    python -m viewer run.csv --speed 0.5       play a CSV written by `quadfmu simulate`
-    python -m viewer --live                    fly the FMU live from the browser (mode:
-                                               open loop, or closed loop by LQR or PID)
-    python -m viewer --live --case 3           ... starting from case 3's rotor speeds
-    python -m viewer --case 4 --export run.html   a page that plays the run, no Python
-    python -m viewer body.csv hybrid.csv       compare runs: one scene, one timeline,
-                                               their curves overlaid (CSVs and --case mix)
-    python -m viewer --case 2 --case 3 --export cmp.rrd   the comparison as a rerun file
-    python -m viewer --sweep runs/mass         a sweep's kept trajectories as a fan of
-                                               trails coloured by its first varied input
+    python -m quadfmu.viewer --case 2                  play case 2 of Table 1
+    python -m quadfmu.viewer run.csv --speed 0.5       play a CSV written by `quadfmu simulate`
+    python -m quadfmu.viewer --live                    fly the FMU live from the browser (mode:
+                                                       open loop, or closed loop by LQR or PID)
+    python -m quadfmu.viewer --live --case 3           ... starting from case 3's rotor speeds
+    python -m quadfmu.viewer --case 4 --export run.html   a page that plays the run, no Python
+    python -m quadfmu.viewer body.csv hybrid.csv       compare runs: one scene, one timeline,
+                                                       their curves overlaid (CSVs and --case mix)
+    python -m quadfmu.viewer --case 2 --case 3 --export cmp.rrd   the comparison as a rerun file
+    python -m quadfmu.viewer --sweep runs/mass         a sweep's kept trajectories as a fan of
+                                                       trails coloured by its first varied input
 """
 
 from __future__ import annotations
@@ -313,7 +313,7 @@ def run_view(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         allow_abbrev=False,
-        prog="python -m viewer",
+        prog=f"python -m {__package__}",
         description="Show a quadfmu run in the browser (viser), or fly the FMU live.",
         epilog="Examples:" + __doc__.split("Examples:", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -144,7 +144,7 @@ def _stop_on_sigterm(bridge):
 def _viewer():
     from quadfmu.cli import _import_viewer
 
-    return _import_viewer("viewer.sitl_view")
+    return _import_viewer("quadfmu.viewer.sitl_view")
 
 
 def _summary(bridge, progress) -> None:
