@@ -37,19 +37,11 @@ from quadfmu.viewer.frames import (  # noqa: E402
     rotor_positions_B,
 )
 from quadfmu.viewer.live import LiveFlight  # noqa: E402
+from quadfmu.viewer.meshes import body_mesh, spin_arcs  # noqa: E402
 from quadfmu.viewer.playback import Player  # noqa: E402
-from quadfmu.viewer.scene import (  # noqa: E402
-    ARM_COLOUR,
-    MAX_PATH_POINTS,
-    NODES_PER_VEHICLE,
-    TRAIL_CHUNK,
-    GrowingTrail,
-    QuadScene,
-    Trail,
-    body_mesh,
-    rotor_thrusts,
-    spin_arcs,
-)
+from quadfmu.viewer.scene import ARM_COLOUR, NODES_PER_VEHICLE, QuadScene  # noqa: E402
+from quadfmu.viewer.thrust import rotor_thrusts  # noqa: E402
+from quadfmu.viewer.trails import MAX_PATH_POINTS, TRAIL_CHUNK, GrowingTrail, Trail  # noqa: E402
 from quadfmu.viewer.trajectory import (  # noqa: E402
     Trajectory,
     TrajectoryError,
@@ -706,7 +698,7 @@ def _encode(message) -> bytes:
 
 def test_readouts_show_the_battery_only_for_a_run_on_throttles():
     import quadfmu
-    from quadfmu.viewer.scene import readout_markdown
+    from quadfmu.viewer.readouts import readout_markdown
     from quadfmu.viewer.trajectory import from_result
 
     def last(result):

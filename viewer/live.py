@@ -43,8 +43,10 @@ from quadfmu.stepper import Stepper
 
 from .closed_loop import CONTROLLERS, SETPOINT_SPEED, YAW_RATE, ClosedLoop, vehicle_parameters
 from .plots import Plots
-from .scene import GrowingTrail, QuadScene, Readouts, add_view_controls
+from .readouts import Readouts
+from .scene import QuadScene, add_view_controls
 from .series import SETPOINTS
+from .trails import GrowingTrail
 from .trajectory import CONTROLS, RPM, Trajectory
 
 DRAW_RATE = 30.0  # frames per second sent to the browsers

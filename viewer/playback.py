@@ -17,7 +17,8 @@ import numpy as np
 import viser
 
 from .plots import Plots
-from .scene import QuadScene, Readouts, add_view_controls
+from .readouts import Readouts
+from .scene import QuadScene, add_view_controls
 from .trajectory import Trajectory
 
 FRAME_RATE = 30.0  # frames per second sent to the browsers

@@ -49,8 +49,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .frames import PLUS, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
-from .scene import ACTUAL_RPM, rotor_thrusts
 from .series import COMPONENT_COLOURS, GROUPS, Group, run_colour, unique_names
+from .thrust import ACTUAL_RPM, rotor_thrusts
 from .trajectory import POSITION, QUATERNION, RPM, Trajectory, from_result, load_parameter_set
 
 APPLICATION_ID = "quadfmu"

@@ -14,7 +14,9 @@ from collections.abc import Mapping
 import numpy as np
 
 from .app import announce, start_server, stop_server
-from .scene import GrowingTrail, QuadScene, Readouts
+from .readouts import Readouts
+from .scene import QuadScene
+from .trails import GrowingTrail
 
 DRAW_RATE = 30.0  # frames per second sent to the browsers
 SAMPLE_PERIOD = 0.02  # s of simulated time between trail points

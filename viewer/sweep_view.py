@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .series import hex_colour
+from .trails import trail_segments
 from .trajectory import POSITION, TrajectoryError
 
 COLOUR_MAP = "viridis"  # perceptually uniform, readable by the colour-blind
@@ -106,8 +107,6 @@ def thinned(points: np.ndarray, limit: int = MAX_FAN_POINTS) -> np.ndarray:
 
 def draw_fan(server, fan: Fan) -> list:
     """One thin trail per run under /sweep, each in its run's colour; returns the nodes."""
-    from .scene import trail_segments
-
     nodes = []
     with server.atomic():
         for run, points, colour in zip(fan.runs, fan.positions, fan.colours, strict=True):
