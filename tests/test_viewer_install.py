@@ -62,6 +62,21 @@ def test_a_plain_checkout_imports_its_viewer_folder_as_quadfmu_viewer(tmp_path):
     assert out.strip() == str(ROOT / "viewer" / "series.py")
 
 
+def test_an_installed_quadfmu_takes_its_own_viewer_not_a_folder_beside_it(tmp_path):
+    # site-packages as a wheel leaves it, beside another project's `viewer` package and a
+    # stray pyproject.toml: quadfmu.viewer is the one inside quadfmu.
+    site = tmp_path / "site"
+    shutil.copytree(ROOT / "quadfmu", site / "quadfmu",
+                    ignore=shutil.ignore_patterns("__pycache__", "_artefacts"))
+    shutil.copytree(ROOT / "viewer", site / "quadfmu" / "viewer",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (site / "viewer").mkdir()
+    (site / "viewer" / "__init__.py").write_text("raise ImportError('another project')\n")
+    (site / "pyproject.toml").write_text('[project]\nname = "quadfmu"\n')
+    out = _checkout_python("import quadfmu.viewer as v; print(v.__file__)", site, tmp_path)
+    assert out.strip() == str(site / "quadfmu" / "viewer" / "__init__.py")
+
+
 def fresh_venv(folder: Path) -> Path:
     """A new venv reaching this one's site-packages through a plain path line (so none of
     its .pth files, this environment's own editable install among them, runs there)."""
