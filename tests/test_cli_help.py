@@ -20,7 +20,7 @@ def _main(entry: str):
     if entry == "quadfmu":
         from quadfmu.cli import main
     elif entry == "viewer":
-        from viewer.cli import main
+        from quadfmu.viewer.cli import main
     else:
         from quadfmu.sweep.cli import main
     return main
@@ -29,7 +29,7 @@ def _main(entry: str):
 # (snapshot file, entry point, argv)
 CASES = [("quadfmu.txt", "quadfmu", ["--help"]),
          *((f"quadfmu-{c}.txt", "quadfmu", [c, "--help"]) for c in COMMANDS),
-         ("python-m-viewer.txt", "viewer", ["--help"]),
+         ("python-m-quadfmu.viewer.txt", "viewer", ["--help"]),
          ("python-m-quadfmu.sweep.txt", "sweep", ["--help"])]
 
 
@@ -102,4 +102,4 @@ def test_sitl_view_reaches_the_viewer_through_the_shared_helper():
     pytest.importorskip("viser", reason="the viewer extra")
     from quadfmu.sitl import command
 
-    assert command._viewer().__name__ == "viewer.sitl_view"
+    assert command._viewer().__name__ == "quadfmu.viewer.sitl_view"

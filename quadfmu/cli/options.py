@@ -107,9 +107,9 @@ def import_viewer(module: str, *, needed_by: str):
 
 def write_rrd(result, path: Path) -> None:
     """`--rrd`: the run as a rerun recording, by the viewer's write_rrd(result, path)."""
-    module = import_viewer("viewer.rerun_export", needed_by="--rrd")
+    module = import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
     write = getattr(module, "write_rrd", None)
     if write is None:
-        raise extras.missing("viewer", "viewer.rerun_export has no write_rrd(result, path)",
+        raise extras.missing("viewer", "quadfmu.viewer.rerun_export has no write_rrd(result, path)",
                              needed_by="--rrd")
     write(result, path)

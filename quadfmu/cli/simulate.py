@@ -117,7 +117,7 @@ def _run_simulate(args) -> int:
         existing_parent("--output", Path(args.output))
     if args.rrd:
         existing_parent("--rrd", args.rrd)
-        import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+        import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")  # before the run, not after
     fmu_path = ensure_fmu(args, progress)
     steps = args.stop_time / args.step
     if steps > 20_000:

@@ -32,8 +32,8 @@ def add_parser(sub, help: str):
         if args.rrd is not None and not args.trajectories and args.spec is None:
             raise UsageError("--rrd draws the kept trajectories: add --trajectories")
         if args.rrd is not None:  # before the sweep flies, not after
-            fans = import_viewer("viewer.sweep_view", needed_by="--rrd")
-            module = import_viewer("viewer.rerun_export", needed_by="--rrd")
+            fans = import_viewer("quadfmu.viewer.sweep_view", needed_by="--rrd")
+            module = import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
         code = run_sweep_command(args)
         if code == 0 and args.rrd is not None:
             args.rrd.parent.mkdir(parents=True, exist_ok=True)

@@ -61,7 +61,7 @@ def _run_system(args) -> int:
         existing_parent("--output", Path(args.output))
     if args.rrd:
         existing_parent("--rrd", args.rrd)
-        import_viewer("viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+        import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")  # before the run, not after
     started = time.perf_counter()
     result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
                         start_values=start_values)

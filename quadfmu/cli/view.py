@@ -1,7 +1,8 @@
-"""`quadfmu view`: the viewer (viewer/, the viewer extra), reached only through three names,
-imported when the command is given: ``viewer.cli.add_view_arguments(parser)`` defines its
-arguments, ``viewer.cli.run_view(args, result_loader)`` runs it (`result_loader` is
-`load_result` below), and ``viewer.rerun_export.write_rrd(result, path)`` writes `--rrd`
+"""`quadfmu view`: the viewer (the folder viewer/, installed as quadfmu.viewer; the viewer
+extra), reached only through three names, imported when the command is given:
+``quadfmu.viewer.cli.add_view_arguments(parser)`` defines its arguments,
+``quadfmu.viewer.cli.run_view(args, result_loader)`` runs it (`result_loader` is `load_result`
+below), and ``quadfmu.viewer.rerun_export.write_rrd(result, path)`` writes `--rrd`
 (quadfmu.cli.options.write_rrd)."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from quadfmu.cli.options import Formatter, UsageError, import_viewer
 
 
 def add_parser(sub, help: str):
-    description = "Show a run in the 3-D viewer (the viewer/ package, `viewer` extra)."
+    description = "Show a run in the 3-D viewer (quadfmu.viewer, the `viewer` extra)."
     p = sub.add_parser("view", help=help,
                        formatter_class=Formatter, description=description,
                        epilog="examples:\n"
@@ -22,17 +23,17 @@ def add_parser(sub, help: str):
                               "browser\n"
                               "  quadfmu view --case 4 --export run.html   a page that plays "
                               "the run\n")
-    module = import_viewer("viewer.cli", needed_by="quadfmu view")
+    module = import_viewer("quadfmu.viewer.cli", needed_by="quadfmu view")
     add_arguments = getattr(module, "add_view_arguments", None)
     run_view = getattr(module, "run_view", None)
     if add_arguments is None or run_view is None:
         raise extras.missing(
-            "viewer", "viewer.cli lacks add_view_arguments(parser) or "
+            "viewer", "quadfmu.viewer.cli lacks add_view_arguments(parser) or "
             "run_view(args, result_loader)", needed_by="quadfmu view")
     add_arguments(p)
 
     def run(args):
-        # The viewer's modules import viser and rerun when they run, not with viewer.cli.
+        # The viewer's modules import viser and rerun when they run, not with its cli.
         extras.require("viewer", *extras.MODULES["viewer"], needed_by="quadfmu view")
         return run_view(args, load_result) or 0
 

@@ -144,7 +144,7 @@ def _stop_on_sigterm(bridge):
 def _viewer():
     from quadfmu.cli.options import import_viewer
 
-    return import_viewer("viewer.sitl_view", needed_by="quadfmu sitl --view")
+    return import_viewer("quadfmu.viewer.sitl_view", needed_by="quadfmu sitl --view")
 
 
 def _summary(bridge, progress) -> None:
