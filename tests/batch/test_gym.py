@@ -126,7 +126,7 @@ def test_learnt_kind_of_controller_holds_hover_and_earns_more_than_doing_nothing
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "examples" / "learn_hover_cem.py"
+    path = Path(__file__).resolve().parents[2] / "examples" / "learn_hover_cem.py"
     spec = importlib.util.spec_from_file_location("learn_hover_cem", path)
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)

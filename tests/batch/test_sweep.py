@@ -33,7 +33,7 @@ from quadfmu.sweep import (
     spec_from_args,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def chunk_files(out: Path) -> list[Path]:

@@ -19,7 +19,7 @@ from fmpy.util import read_csv as fmpy_read_csv
 
 from quadfmu.paper import CASES
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def quadfmu(*args, cwd, env=None, timeout=120):

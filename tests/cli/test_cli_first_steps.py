@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from test_cli import quadfmu
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 
 
 def one_error_line(run, status: int) -> str:

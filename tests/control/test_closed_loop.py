@@ -1,6 +1,6 @@
 """QuadClosedLoop.fmu: the quadcopter and its controller composed in C, one co-simulation
 FMU that fmpy simulates on its own. Its controller's sample clock, and the trajectory it
-shares with quadfmu.simulate, are tests/test_closed_loop_clock.py's."""
+shares with quadfmu.simulate, are tests/control/test_closed_loop_clock.py's."""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ HOVER_RPM = 3760.0  # the paper set's hover speed (Table 1, case 1)
 MAX_RPM = math.sqrt(2.0) * HOVER_RPM  # the controllers' default rotor limit
 HOVER = Setpoint(Z=1.0)  # 1 m up: still clear of the ground once the FMU has one
 STEP = 0.01  # s, the communication step the controllers are designed for
-EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py"))
+EXAMPLES = sorted((Path(__file__).resolve().parents[2] / "examples").glob("*.py"))
 
 
 def _fly(controller, setpoint, initial, stop_time):

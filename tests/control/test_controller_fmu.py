@@ -6,39 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 from fmpy.validation import validate_fmu
+from fmu_driver import fmi2_slave
 
 import build_fmu
 import quadfmu
 from quadfmu.control import LQR, CascadedPID, Setpoint, fmu_parameter_defaults
 from quadfmu.system import RPM_NAMES, STATE_NAMES
-
-
-def _slave(path, name, logs=None):
-    md = read_model_description(path)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-
-    def logger(env, instance, status, category, message):
-        if logs is not None:
-            logs.append(message.decode())
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    fmu.instantiate(callbacks=callbacks)
-    fmu._keep = callbacks
-    return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
 
 def test_controller_fmu_validates(controller_fmu_path):
@@ -74,8 +50,8 @@ def test_coupled_by_name_the_loop_equals_quadfmu_simulate(fmu_path, controller_f
     """Outputs set as inputs before the controller's outputs are read (the controller's
     direct feedthrough): no delay, the loop of quadfmu.simulate, from hover to X = Z = 1 m."""
     h, n = 0.01, 800
-    q, qv = _slave(fmu_path, "quad")
-    c, cv = _slave(controller_fmu_path, "ctrl")
+    q, qv = fmi2_slave(fmu_path, "quad")
+    c, cv = fmi2_slave(controller_fmu_path, "ctrl")
     for s in (q, c):
         s.setupExperiment(startTime=0.0)
     q.setInteger([qv["formulation"]], [2])
@@ -104,7 +80,7 @@ def test_coupled_by_name_the_loop_equals_quadfmu_simulate(fmu_path, controller_f
 
 def _refusal(controller_fmu_path, act):
     logs: list[str] = []
-    c, cv = _slave(controller_fmu_path, "ctrl", logs)
+    c, cv = fmi2_slave(controller_fmu_path, "ctrl", logs)
     c.setupExperiment(startTime=0.0)
     with pytest.raises(FMICallException):
         act(c, cv)
@@ -150,7 +126,7 @@ def test_wrong_call_order_is_refused(controller_fmu_path):
 
 def test_vehicle_parameters_redesign_the_gain(controller_fmu_path):
     """A heavier vehicle: the FMU's rotor speeds are those of quadfmu.control for it."""
-    c, cv = _slave(controller_fmu_path, "ctrl")
+    c, cv = fmi2_slave(controller_fmu_path, "ctrl")
     c.setupExperiment(startTime=0.0)
     c.setReal([cv["m"], cv["Ixx"]], [1.4, 0.02])
     c.setReal([cv["Z_ref"], cv["psi_ref"]], [1.0, 0.5])

@@ -1,41 +1,19 @@
-"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/ctrl_fuzz.py) in
+"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/support/ctrl_fuzz.py) in
 a subprocess: no sequence of calls crashes or hangs them, legal calls succeed, illegal ones
 fail, outputs are finite. All as built; the controller also built with AddressSanitizer and
 UBSan."""
 
 from __future__ import annotations
 
-import os
-import re
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
+from ctrl_fuzz import fuzz
 from harness import SANITIZERS, sanitizer_runtimes
 
 import build_fmu
 
-FUZZ = Path(__file__).with_name("ctrl_fuzz.py")
 TABLES = {"QuadController": build_fmu.CONTROLLER_TOML,
           "QuadClosedLoop": build_fmu.CLOSED_LOOP_TOML,
           "QuadSensors": build_fmu.SENSORS_TOML}
-
-
-def fuzz(fmu_path, examples, table, env=None):
-    out = subprocess.run([sys.executable, str(FUZZ), str(fmu_path), str(examples), str(table)],
-                         capture_output=True, text=True, timeout=600, cwd=FUZZ.parent,
-                         env={**os.environ, **(env or {})})
-    # A negative return code is a signal (a crash); hypothesis prints the failing sequence.
-    assert out.returncode == 0, f"exit {out.returncode}:\n{out.stdout[-3000:]}{out.stderr[-5000:]}"
-    assert f"examples: {examples}" in out.stdout
-    legal = {name: int(n) for name, n in re.findall(r"^(fmi2[\w ]+): (\d+) legal", out.stdout,
-                                                    re.M)}
-    # The sequences went deep: initialised, stepped, read, saved states, terminated (each in
-    # more than one example in 25 on average; a fuzzer stuck before initialisation reaches none).
-    for name in ("fmi2 exit", "fmi2DoStep", "fmi2GetReal", "fmi2getFMUstate", "fmi2 terminate"):
-        assert legal.get(name, 0) > examples // 25, (name, legal)
-    return legal
 
 
 @pytest.mark.parametrize("model", sorted(TABLES))

@@ -11,7 +11,7 @@ import math
 import fmpy
 import numpy as np
 import pytest
-from test_controller_fmu import _slave
+from fmu_driver import fmi2_slave
 
 import quadfmu
 from quadfmu.control import LQR, CruiseSpeeds, Setpoint
@@ -93,7 +93,7 @@ def test_python_lqr_flies_any_setpoint_change_with_bounded_tilt_and_speed(case):
 
 
 # The FMUs fly the same law (the C core equals the Python one to rounding in
-# tests/test_controller_core.py); here the far and combined cases, each FMU once.
+# tests/control/test_controller_core.py); here the far and combined cases, each FMU once.
 FMU_CASES = [c for c in CASES if c[1][3] != 0.0 or c[0][1] != 0.0] + \
     [((0.0, 0.0, 1.0, 0.0), (-20.0, 0.0, 1.0, 0.0))]
 
@@ -105,8 +105,8 @@ def test_controller_fmu_flies_any_setpoint_change_as_quadfmu_control_does(
     controller's inputs before its outputs are read (quadfmu.simulate's loop)."""
     start, goal = case
     n = round(_flight_time(start, goal) / H)
-    q, qv = _slave(fmu_path, "quad")
-    c, cv = _slave(controller_fmu_path, "ctrl")
+    q, qv = fmi2_slave(fmu_path, "quad")
+    c, cv = fmi2_slave(controller_fmu_path, "ctrl")
     for s in (q, c):
         s.setupExperiment(startTime=0.0)
     q.setInteger([qv["formulation"]], [2])

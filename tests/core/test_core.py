@@ -11,7 +11,7 @@ from harness import CORE_FLAGS, build_core_test
 
 from quadfmu import fmu as fmu_module
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ compares the difference, which is the term alone, with the term written out here
 definition in docs (drag, wind, external force and torque, ground effect, rotor lag) or from
 the FMU's own outputs (the motors and the battery, docs/motors-and-battery.md). The paper's
 part of the derivative cancels in the difference; quadfmu.reference holds it elsewhere.
-tests/test_mutants.py breaks each term and checks that this file fails.
+tests/core/test_mutants.py breaks each term and checks that this file fails.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 from harness import build_core_test
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 # What build_fmu.py reads besides fmu_src/ (its ROOT is the copy's top level): the parameter
 # sets and helpers of the package, the conventions it puts in the FMU's documentation.
@@ -31,14 +31,14 @@ BUILD_INPUTS = ("build_fmu.py", "quadfmu", "docs/conventions.md")
 
 # The fast FMU tests the mutants run against (about 7 s in all on an idle machine; a killed
 # mutant stops at its first failure, so the quickest files come first).
-KILL_SUITE = ("tests/test_fmu_state.py", "tests/test_fmu_model_exchange.py",
-              "tests/test_fmu_simulation.py")
+KILL_SUITE = ("tests/fmu/test_fmu_state.py", "tests/fmu/test_fmu_model_exchange.py",
+              "tests/fmu/test_fmu_simulation.py")
 # The extension terms' own tests (about 4 s on an idle machine), which the mutants of
 # EXTENSION_MUTANTS run instead: each of those breaks one term beyond the paper, which the
 # paper's tests above and test_core.c do not exercise. Their FMUs are built at -O0 (a third
 # of the compile time): the same source and, with -ffp-contract=off, the same arithmetic,
 # and the tests compare with closed forms to 1e-12, not bit for bit.
-EXTENSION_SUITE = ("tests/test_extension_terms.py",)
+EXTENSION_SUITE = ("tests/core/test_extension_terms.py",)
 EXTENSION_CFLAGS = "-O0"
 
 
@@ -169,7 +169,7 @@ def test_every_mutant_snippet_occurs_exactly_once(mutant):
         assert text.count(original) == 1, (
             f"mutant {mutant.name!r}: fmu_src/{mutant.file} holds {original!r} "
             f"{text.count(original)} times, not once; the code moved: update this mutant "
-            "in tests/test_mutants.py to make the same break in the new code")
+            "in tests/core/test_mutants.py to make the same break in the new code")
 
 
 @pytest.fixture(scope="module")

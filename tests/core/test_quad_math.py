@@ -3,8 +3,8 @@ library use instead of the C runtime's so that Windows (wine's UCRT) and Linux (
 same bits. Checked against mpmath at 200 bits on seeded random and adversarial arguments, and
 built for Windows and run under wine against the Linux build.
 
-    python tests/test_quad_math.py [N]          # the accuracy table, N arguments per set
-    python tests/test_quad_math.py --libm [N]   # how often glibc's and wine's functions differ"""
+    python tests/core/test_quad_math.py [N]          # the accuracy table, N arguments per set
+    python tests/core/test_quad_math.py --libm [N]   # how often glibc and wine's own differ"""
 from __future__ import annotations
 
 import ctypes
@@ -18,14 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import fmu_module, require, run, wine_command  # noqa: E402
+from harness import fmu_module, require, run, wine_command
 
 mpmath = pytest.importorskip("mpmath")
 import quad_math_tables  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HEADER = ROOT / "fmu_src" / "quad_math.h"
 LIBRARY_SOURCE = ROOT / "tests" / "c" / "quad_math_lib.c"
 BITS_SOURCE = ROOT / "tests" / "c" / "quad_math_bits.c"
@@ -190,7 +188,7 @@ def hypot_sets(n: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 # The bound the analysis gives: an error of ~2^-66 of the result before the final rounding,
-# i.e. 0.5 ulp + 2^-13 ulp. Measured (python tests/test_quad_math.py 100000): at most
+# i.e. 0.5 ulp + 2^-13 ulp. Measured (python tests/core/test_quad_math.py 100000): at most
 # 0.499998 ulp, every one of the 2 million results correctly rounded.
 MAX_ULP = 0.5001
 N = 6000
@@ -333,7 +331,7 @@ def test_sin_cos_and_hypot_of_zeros_infinities_and_nan(qm):
 
 
 def test_the_headers_constants_are_mpmaths():
-    """Every hex constant of quad_math.h's tables, against tests/quad_math_tables.py."""
+    """Every hex constant of quad_math.h's tables, against tests/support/quad_math_tables.py."""
     text = HEADER.read_text()
     tables = quad_math_tables.constants()
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-PROBE = Path(__file__).with_name("fmu_probe.py")
+PROBE = Path(__file__).parents[1] / "support" / "fmu_probe.py"
 ERROR = 3
 
 # scenario -> words the FMU's error message must contain (None: no instance to log with)

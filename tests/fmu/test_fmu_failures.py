@@ -1,4 +1,4 @@
-"""Every fmi2 call that can fail, made to fail (tests/fmu_failures.py, in a subprocess): the
+"""Every fmi2 call that can fail, made to fail (tests/support/fmu_failures.py, in a subprocess): the
 status the standard asks for and a log message that says why. Bad values and call order are
 tested by test_fmu_bad_input.py and test_fmu_fuzz.py as well."""
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).with_name("fmu_failures.py")
+SCRIPT = Path(__file__).parents[1] / "support" / "fmu_failures.py"
 ERROR, DISCARD = 3, 2
 
 # case -> (status, words the message must hold); status "refused": fmi2Instantiate gave NULL

@@ -1,4 +1,4 @@
-"""Fuzzing the fmi2 and fmi3 call sequences (tests/fmu_fuzz.py, tests/fmu3_fuzz.py) in a
+"""Fuzzing the fmi2 and fmi3 call sequences (tests/support/fmu_fuzz.py, fmu3_fuzz.py) in a
 subprocess: no sequence of calls crashes or hangs the FMU, legal calls succeed and illegal ones
 return fmi2Error or fmi3Error. Once against each FMU as built, once against the build with
 AddressSanitizer and UBSan."""
@@ -15,7 +15,7 @@ from harness import SANITIZERS, sanitizer_runtimes
 
 from quadfmu import fmu as fmu_module
 
-FUZZ = Path(__file__).with_name("fmu_fuzz.py")
+FUZZ = Path(__file__).parents[1] / "support" / "fmu_fuzz.py"
 # Enough to reach every function in every phase of both interfaces many times (the run
 # prints the count of legal and illegal calls per function); QUADFMU_FUZZ_EXAMPLES raises it.
 EXAMPLES = int(os.environ.get("QUADFMU_FUZZ_EXAMPLES", "500"))
@@ -57,7 +57,7 @@ def test_no_call_sequence_trips_the_sanitizers(tmp_path):
         "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
 
 
-FUZZ3 = Path(__file__).with_name("fmu3_fuzz.py")
+FUZZ3 = Path(__file__).parents[1] / "support" / "fmu3_fuzz.py"
 # As for fmi2: every function in every phase of both interfaces many times (the run prints
 # the counts), with fewer sequences since one FMI 3.0 run also covers the shared glue.
 EXAMPLES3 = int(os.environ.get("QUADFMU_FUZZ3_EXAMPLES", "200"))

@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 
 from quadfmu import fmu as fmu_module
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

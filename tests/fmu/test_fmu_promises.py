@@ -2,7 +2,7 @@
 breaks of issue 23 (docs/fmu-robustness.md): steps too long to count, FMU states patched to
 what no setter would accept, values the model description allows that overflow the model,
 reads after a refused initialisation. Each test asks the FMI 2.0 and 3.0 FMUs that share the
-code (fmu_src/fmu_glue.c) alike, through tests/fmu_any.py.
+code (fmu_src/fmu_glue.c) alike, through tests/support/fmu_any.py.
 """
 
 from __future__ import annotations

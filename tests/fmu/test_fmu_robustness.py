@@ -35,7 +35,7 @@ from harness import (
 
 from quadfmu import fmu as fmu_module
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 POSE = ["X", "Y", "Z", "phi", "theta", "psi"]
 
 
@@ -97,8 +97,8 @@ def test_fmu_tests_pass_against_the_sanitized_build(sanitized_fmu):
            "ASAN_OPTIONS": SANITIZER_ENV["ASAN_OPTIONS"].replace("detect_leaks=1",
                                                                  "detect_leaks=0"),
            "QUADFMU_FMU": str(sanitized_fmu)}
-    tests = ["tests/test_fmu_state.py", "tests/test_fmu_bad_input.py",
-             "tests/test_fmu_model_exchange.py"]
+    tests = ["tests/fmu/test_fmu_state.py", "tests/fmu/test_fmu_bad_input.py",
+             "tests/fmu/test_fmu_model_exchange.py"]
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                           *tests], capture_output=True, text=True, timeout=600, cwd=ROOT,
                          env={**os.environ, **env})

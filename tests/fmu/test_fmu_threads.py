@@ -21,7 +21,7 @@ import pytest
 from fmu_any import unpacked
 from harness import C_FLAGS, assert_harness_passed, fmi_headers, require, run
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "tests" / "c" / "threads_harness.c"
 CASES = [("fmu_path", "cs"), ("fmu_path", "me"), ("fmu3_path", "cs"), ("fmu3_path", "me"),
          ("controller_fmu_path", "cs"), ("controller_fmu3_path", "cs"),

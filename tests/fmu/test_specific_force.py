@@ -1,7 +1,7 @@
 """The plant's specific force ax_B ay_B az_B: what an ideal accelerometer at the centre of
 gravity reads, f_B = R^T (xi_ddot - g_E), held against quadfmu.reference.specific_force (the
 independent oracle) in both formulations, FMI 2.0 and 3.0. The batch path's outputs are the
-FMU's bit for bit (tests/test_lanes.py compares every one of OUTPUT_NAMES, these among them).
+FMU's bit for bit (tests/batch/test_lanes.py compares every one of OUTPUT_NAMES, these among them).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """The estimator's core (fmu_src/ekf_core.c) alone, compiled without FMI and driven through
-tests/c/ekf_harness.c by the synthetic flight and sensors of tests/ekf_synthetic.py, whose
+tests/c/ekf_harness.c by the synthetic flight and sensors of tests/support/ekf_synthetic.py, whose
 error processes are the filter's own model: consistent over 50 seeds, better than the raw
 fix, through a GNSS outage, past an outlier, with the latency compensated, and with
 non-finite samples rejected and counted. Against QuadSensors.fmu in the closed loop:
-tests/test_gnc_system.py."""
+tests/gnc/test_gnc_system.py."""
 
 from __future__ import annotations
 

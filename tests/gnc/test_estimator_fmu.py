@@ -1,7 +1,7 @@
 """QuadEstimator.fmu through fmpy: its interface read back against estimator.toml, the filter
 it runs bit for bit the core's (tests/c/ekf_harness.c) in FMI 2.0 and 3.0, bad input refused
 with the variable named, FMU states, wrong call order, many instances and threads; and no
-call sequence (tests/ctrl_fuzz.py) crashes it or makes an output non-finite."""
+call sequence (tests/support/ctrl_fuzz.py) crashes it or makes an output non-finite."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import threading
 
 import numpy as np
 import pytest
+from ctrl_fuzz import fuzz
 from ekf_core_binding import PARAM_FIELDS, Core, params, table_defaults
 from ekf_synthetic import FIELD, sensors, truth
 from fmpy import extract, read_model_description
@@ -16,8 +17,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
-from test_controller_fmu import _slave
-from test_controller_robustness import fuzz
+from fmu_driver import fmi2_slave
 
 import build_fmu
 from quadfmu.system import STATE_NAMES
@@ -32,7 +32,7 @@ COMPARED = [*STATE_NAMES, "qw", "qx", "qy", "qz", "gyro_bias_x", "accel_bias_y",
 
 @pytest.fixture(scope="module")
 def flight():
-    """4 s of the synthetic flight's sensor outputs (tests/ekf_synthetic.py) at 1 kHz."""
+    """4 s of the synthetic flight's sensor outputs (tests/support/ekf_synthetic.py) at 1 kHz."""
     values = {**table_defaults(), **FIELD_PARAMS}
     tr = truth(4.0, values["imu_rate"], values["g"])
     F, inclination, _ = FIELD
@@ -90,7 +90,7 @@ def test_estimator_interface_matches_its_table(estimator_fmu_path):
 
 
 def test_fmu_runs_the_core_bit_for_bit(estimator_fmu_path, flight, tmp_path):
-    fmu, vr = _slave(estimator_fmu_path, "bits")
+    fmu, vr = fmi2_slave(estimator_fmu_path, "bits")
     start(fmu, vr)
     got = drive(fmu, vr, flight, 1e-3)
     fmu.terminate()
@@ -113,7 +113,7 @@ def test_fmi3_fmu_equals_fmi2_and_a_long_step_holds_the_inputs(estimator_fmu_pat
                                                                 estimator_fmu3_path, flight):
     """FMI 3.0 and 2.0 give the same bits; at a 10 ms step the filter runs 10 predictions per
     step with the inputs held (the sub-step count of imu_rate)."""
-    fmu2, vr = _slave(estimator_fmu_path, "two")
+    fmu2, vr = fmi2_slave(estimator_fmu_path, "two")
     start(fmu2, vr)
     two = drive(fmu2, vr, flight, 0.01)
     fmu2.freeInstance()
@@ -140,7 +140,7 @@ def test_fmi3_fmu_equals_fmi2_and_a_long_step_holds_the_inputs(estimator_fmu_pat
 
 def _refused(fmu_path, act):
     logs = []
-    fmu, vr = _slave(fmu_path, "bad", logs)
+    fmu, vr = fmi2_slave(fmu_path, "bad", logs)
     try:
         with pytest.raises(FMICallException):
             act(fmu, vr)
@@ -175,7 +175,7 @@ def test_step_before_initialisation_is_refused(estimator_fmu_path):
 def test_fmu_state_restores_the_whole_filter(estimator_fmu_path, flight):
     """Saved at 2 s (the latency's history, the covariance, the counters included), the rest
     of the flight from it gives the same bits, also through a serialised state."""
-    fmu, vr = _slave(estimator_fmu_path, "state")
+    fmu, vr = fmi2_slave(estimator_fmu_path, "state")
     start(fmu, vr)
     drive(fmu, vr, flight[:2000], 1e-3)
     saved = fmu.getFMUstate()
@@ -201,7 +201,7 @@ def drive_from(fmu, vr, rows, k0):
 
 
 def test_garbage_fmu_state_is_refused(estimator_fmu_path):
-    fmu, vr = _slave(estimator_fmu_path, "garbage")
+    fmu, vr = fmi2_slave(estimator_fmu_path, "garbage")
     start(fmu, vr)
     blob = bytearray(fmu.serializeFMUstate(fmu.getFMUstate()))
     # The bytes of a NaN where the filter's memory is (past the header and the variables):

@@ -1,7 +1,7 @@
 """QuadGNC.ssp: the plant, QuadSensors.fmu, QuadEstimator.fmu and QuadController.fmu, the loop
 closed on the estimate, flown as a user does (quadfmu.system.run, the CLI, libcosim, fmpy):
 a minute of the default take-off with the default sensors, and the 1 N gust of the hover
-system's test. The estimator's consistency over 50 seeds is tests/test_estimator_core.py's
+system's test. The estimator's consistency over 50 seeds is tests/gnc/test_estimator_core.py's
 (its core fed by synthetic sensors: 50 closed loops of a minute would cost 10 minutes)."""
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ def test_tilt_error_stays_within_two_of_the_filters_own_sigma(minute):
 
 
 def test_the_loop_on_the_estimate_comes_back_from_the_1_N_gust(gnc_ssp_path):
-    """The hover system's push (tests/test_system.py): 1 N along X_E for 0.5 s, here at 20 s,
+    """The hover system's push (tests/cosim/test_system.py): 1 N along X_E for 0.5 s, here at 20 s,
     after the take-off settled; back within 0.5 m of the setpoint, and within 5 cm of where
     it held before, 5 s after the push's end."""
     def push(t):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_sensors import defaults
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
           "-fPIC", "-shared"]
 
@@ -107,7 +107,7 @@ def noise_and_walk(allantools, t, adev, n_data, rate):
 
 def test_the_allan_deviation_of_two_hours_recovers_noise_and_random_walk(core):
     """Measured over seeds 1-4 and 2026 (30 axis records): N within 0.3 %, K within 13 % of
-    the table's (python tests/test_sensors_statistics.py-style fit; the gyroscope's K is the
+    the table's (python tests/gnc/test_sensors_statistics.py-style fit; the gyroscope's K is the
     hardest: its random walk rises above the white noise only after 15 s)."""
     allantools = pytest.importorskip("allantools")
     rate, every = 1000.0, 10

@@ -50,7 +50,7 @@ from harness import (
 
 from quadfmu import fmu as fmu_module
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 BATCH_HARNESS = ROOT / "tests" / "c" / "batch_harness.c"
 COMPILERS = ("cc", "gcc", "clang", "c99", "zig", "tcc")
 # The wheel this machine installs (CI: Linux x86_64).

@@ -1,7 +1,7 @@
 """`quadfmu sitl` without ArduPilot: hand-made servo packets, the frames, the rotors.
 
 The bridge is driven through Bridge.handle (what the UDP loop calls for each datagram) and,
-once, as the command over UDP. tests/test_sitl_ardupilot.py flies the real ArduCopter.
+once, as the command over UDP. tests/sitl/test_sitl_ardupilot.py flies the real ArduCopter.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import numpy as np
 from quadfmu.control import fmu_parameter_defaults
 from quadfmu.linearization import vehicle
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
           "-fPIC", "-shared"]
 STATES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")

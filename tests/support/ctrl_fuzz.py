@@ -1,7 +1,7 @@
 """Fuzzing QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu (run in a subprocess by
-tests/test_controller_robustness.py, so that a crash is a signal, not a dead test session).
+tests/control/test_controller_robustness.py, so that a crash is a signal, not a dead test session).
 
-    python tests/ctrl_fuzz.py FMU EXAMPLES TABLE
+    python tests/support/ctrl_fuzz.py FMU EXAMPLES TABLE
 
 Each example instantiates the FMU and plays a random sequence of calls: values set in and
 out of range (NaN, infinities, the variables' bounds and beyond), in any phase, steps of
@@ -14,6 +14,9 @@ the end it prints the number of examples and of legal calls per function.
 from __future__ import annotations
 
 import math
+import os
+import re
+import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
@@ -24,12 +27,31 @@ from fmpy.fmi2 import FMU2Slave
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+FUZZ = Path(__file__).resolve()
 INSTANTIATED, INIT, STEPPING, TERMINATED, ERROR = "instantiated", "init", "step", "term", "err"
 LEGAL: Counter = Counter()
 
 
+def fuzz(fmu_path, examples, table, env=None):
+    """Runs this script on `fmu_path` in a subprocess (a crash is a signal, not a dead test
+    session) and asserts that it passed and went deep; returns the legal calls per function."""
+    out = subprocess.run([sys.executable, str(FUZZ), str(fmu_path), str(examples), str(table)],
+                         capture_output=True, text=True, timeout=600, cwd=FUZZ.parent,
+                         env={**os.environ, **(env or {})})
+    # A negative return code is a signal (a crash); hypothesis prints the failing sequence.
+    assert out.returncode == 0, f"exit {out.returncode}:\n{out.stdout[-3000:]}{out.stderr[-5000:]}"
+    assert f"examples: {examples}" in out.stdout
+    legal = {name: int(n) for name, n in re.findall(r"^(fmi2[\w ]+): (\d+) legal", out.stdout,
+                                                    re.M)}
+    # The sequences went deep: initialised, stepped, read, saved states, terminated (each in
+    # more than one example in 25 on average; a fuzzer stuck before initialisation reaches none).
+    for name in ("fmi2 exit", "fmi2DoStep", "fmi2GetReal", "fmi2getFMUstate", "fmi2 terminate"):
+        assert legal.get(name, 0) > examples // 25, (name, legal)
+    return legal
+
+
 def main(path: str, examples: int, table: str) -> None:
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
     import build_fmu
 
     # The bounds the glue enforces: the table's (modelDescription.xml has no exclusive min).

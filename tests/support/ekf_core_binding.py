@@ -1,6 +1,6 @@
 """ctypes view of the estimator core (fmu_src/ekf_core.h), compiled without FMI with
 tests/c/ekf_harness.c, which flies a whole record in one call: for the tests that drive the
-filter with synthetic sensors (tests/ekf_synthetic.py) over many seeds."""
+filter with synthetic sensors (tests/support/ekf_synthetic.py) over many seeds."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 
 import build_fmu
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
           "-fPIC", "-shared"]
 N = 20          # EKF_N
@@ -94,7 +94,7 @@ class Core:
         self.lib = ctypes.CDLL(str(lib))
         self.lib.ekf_harness_memory_size.restype = ctypes.c_long
         assert self.lib.ekf_harness_memory_size() == ctypes.sizeof(State), \
-            "tests/ekf_core_binding.py's State is not ekf_core.h's EkfState"
+            "tests/support/ekf_core_binding.py's State is not ekf_core.h's EkfState"
         self.lib.ekf_harness_run.argtypes = [
             ctypes.POINTER(Params), ctypes.c_double, ctypes.c_long, ctypes.c_double,
             ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p]

@@ -1,9 +1,9 @@
 """Property-based fuzzing of the fmi3 call sequence and its arguments (hypothesis, stateful),
-as tests/fmu_fuzz.py does for fmi2.
+as tests/support/fmu_fuzz.py does for fmi2.
 
-    python tests/fmu3_fuzz.py FMU [EXAMPLES]
+    python tests/support/fmu3_fuzz.py FMU [EXAMPLES]
 
-Run in a subprocess by tests/test_fmu_fuzz.py. A hypothesis state machine drives one FMI 3.0
+Run in a subprocess by tests/fmu/test_fmu_fuzz.py. A hypothesis state machine drives one FMI 3.0
 instance, Model Exchange or co-simulation, with any call in any order and good and bad
 arguments, including calls made from inside the intermediate-update callback. It models the
 FMI 3.0 state machines (the phases and which call each allows) and the FMU's documented

@@ -1,6 +1,6 @@
 """One driver over fmpy for any of the five FMUs, FMI 2.0 or 3.0, co-simulation or Model
 Exchange, whose calls answer whether the FMU returned OK instead of raising: the tests of
-tests/test_fmu_promises.py ask every FMU the same questions and look at the status and the
+tests/fmu/test_fmu_promises.py ask every FMU the same questions and look at the status and the
 values together (an OK with a value that is not finite is what they catch).
 """
 

@@ -153,3 +153,24 @@ class Slave(Instance):
 
     def raw_do_step(self, t, h):
         return self.raw("fmi2DoStep", self.c, ctypes.c_double(t), ctypes.c_double(h), 1)
+
+
+def fmi2_slave(path, name, logs=None):
+    """Any FMI 2.0 co-simulation FMU instantiated through fmpy, its log messages appended to
+    `logs` if given; returns the slave and its value references by name (the controller,
+    estimator and closed-loop tests share it)."""
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+
+    def logger(env, instance, status, category, message):
+        if logs is not None:
+            logs.append(message.decode())
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=callbacks)
+    fmu._keep = callbacks
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}

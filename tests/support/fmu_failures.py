@@ -1,9 +1,9 @@
 """Makes each fmi2 call fail that can, one case each, and prints what happened as JSON lines.
 
-    python tests/fmu_failures.py FMU [CASE ...]
+    python tests/support/fmu_failures.py FMU [CASE ...]
 
-Run in a subprocess by tests/test_fmu_failures.py (a crash fails the cases instead of the
-test run). Covers the failure paths that tests/fmu_probe.py (bad values, co-simulation) and
+Run in a subprocess by tests/fmu/test_fmu_failures.py (a crash fails the cases instead of the
+test run). Covers the failure paths that tests/support/fmu_probe.py (bad values, co-simulation) and
 the fuzzer (call order) do not name one by one: allocation failures, NULL pointers, foreign
 FMU states, the Model Exchange argument checks.
 """

@@ -1,8 +1,8 @@
 """Property-based fuzzing of the fmi2 call sequence and its arguments (hypothesis, stateful).
 
-    python tests/fmu_fuzz.py FMU [EXAMPLES]
+    python tests/support/fmu_fuzz.py FMU [EXAMPLES]
 
-Run in a subprocess by tests/test_fmu_fuzz.py, so that a crash or a hang of the FMU fails a
+Run in a subprocess by tests/fmu/test_fmu_fuzz.py, so that a crash or a hang of the FMU fails a
 test instead of the test run. A hypothesis state machine drives one instance, Model
 Exchange or co-simulation, with any call in any order and with good and bad arguments. It
 models the FMI 2.0 state machines (the phases and which call each allows, Test-FMUs' and the

@@ -1,8 +1,8 @@
 """Runs one bad-input scenario against the FMU and prints what happened as JSON.
 
-    python tests/fmu_probe.py dist/Quadcopter.fmu negative_rpm
+    python tests/support/fmu_probe.py dist/Quadcopter.fmu negative_rpm
 
-Run in a subprocess by tests/test_fmu_bad_input.py, so that a crash of the FMU is seen as
+Run in a subprocess by tests/fmu/test_fmu_bad_input.py, so that a crash of the FMU is seen as
 a failed test rather than taking the test run down. Each scenario makes one bad call; the
 harness then checks that every output is still finite and that restoring the FMU state
 saved before the bad call lets the simulation go on exactly as if nothing had happened.

@@ -21,7 +21,7 @@ from fmpy import read_model_description
 
 from quadfmu import fmu as fmu_module
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 HARNESS = ROOT / "tests" / "c" / "fmu_harness.c"
 HARNESS3 = ROOT / "tests" / "c" / "fmu3_harness.c"  # the same for FMI 3.0
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", "-g"]

@@ -1,9 +1,9 @@
 """The constants of fmu_src/quad_math.h, computed with mpmath: each value as the double nearest
 it (hi) and the double nearest what is left (lo), so hi + lo carries ~107 bits.
 
-    python tests/quad_math_tables.py    # prints the C tables the header holds
+    python tests/support/quad_math_tables.py    # prints the C tables the header holds
 
-tests/test_quad_math.py checks the header's constants against these."""
+tests/core/test_quad_math.py checks the header's constants against these."""
 from __future__ import annotations
 
 import mpmath

@@ -194,7 +194,7 @@ def test_quadfmu_simulate_rrd_matches_its_csv(tmp_path):
     import sys
     from pathlib import Path
 
-    repo = Path(__file__).resolve().parent.parent
+    repo = Path(__file__).resolve().parents[2]
     csv_path, rrd_path = tmp_path / "run.csv", tmp_path / "r.rrd"
     done = subprocess.run(
         [sys.executable, "-m", "quadfmu", "simulate", "--case", "4", "--output", str(csv_path),

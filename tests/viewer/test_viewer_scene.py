@@ -59,7 +59,7 @@ from viewer.trajectory import (  # noqa: E402
     simulate_run,
 )
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 PARAMS = load_parameter_set("paper")
 # The bound on a wait for a condition (a server up, a message, a client), s: each holds
 # within a second on a quiet machine; two minutes means a bug, not a busy machine (at load
