@@ -1,20 +1,96 @@
-"""Shared fixtures: the FMUs built from the current sources once for the whole session."""
+"""Shared fixtures: the FMUs built from the current sources once for the whole run.
+
+Under pytest-xdist every worker is a session of its own; the builds are deterministic, so the
+first worker to need one builds it under a file lock in the run's shared temp dir and the
+others wait for it and use the same file (one build per run, not one per worker)."""
 
 from __future__ import annotations
+
+import fcntl
+import os
+from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 from quadfmu.fmu import ensure_fmu, ensure_fmu3
 
 
+def _run_dir(factory: pytest.TempPathFactory) -> Path:
+    """The temp dir the whole run shares: an xdist worker's base temp is <run>/popen-gwN."""
+    base = factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextmanager
+def _run_lock(factory: pytest.TempPathFactory, name: str):
+    """An exclusive lock, `name`, over every worker of this run (released if a worker dies)."""
+    with open(_run_dir(factory) / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def pytest_sessionstart(session):
     """Build the FMUs (FMI 2.0 and 3.0) and the batch library once, before any test, so that
-    no test (a CLI run in a subprocess, say) sees a build happen in the middle of it."""
+    no test (a CLI run in a subprocess, say) sees a build happen in the middle of it. The
+    xdist controller gets here before it starts the workers, which then find them fresh."""
     from quadfmu.batch import ensure_library
 
-    ensure_fmu()
-    ensure_fmu3()
-    ensure_library()
+    with _run_lock(session.config._tmp_path_factory, "dist"):
+        ensure_fmu()
+        ensure_fmu3()
+        ensure_library()
+
+
+@pytest.fixture(scope="session")
+def built_once(tmp_path_factory):
+    """built_once(name, make): the directory `make(directory)` filled, once per run whichever
+    worker asks first (the others wait on the lock and reuse it)."""
+
+    def get(name, make):
+        where = _run_dir(tmp_path_factory) / "built" / name
+        with _run_lock(tmp_path_factory, f"built-{name}"):
+            if not (where / ".done").exists():
+                where.mkdir(parents=True, exist_ok=True)
+                make(where)
+                (where / ".done").touch()
+        return where
+
+    return get
+
+
+# fixture -> (model, its table's name in build_fmu, FMI version): each built the same way.
+BUILT_FMUS = {
+    "controller_fmu_path": ("QuadController", "CONTROLLER_TOML", "2.0"),
+    "controller_fmu3_path": ("QuadController", "CONTROLLER_TOML", "3.0"),
+    "closed_loop_fmu_path": ("QuadClosedLoop", "CLOSED_LOOP_TOML", "2.0"),
+    "estimator_fmu_path": ("QuadEstimator", "ESTIMATOR_TOML", "2.0"),
+    "estimator_fmu3_path": ("QuadEstimator", "ESTIMATOR_TOML", "3.0"),
+    "sensors_fmu_path": ("QuadSensors", "SENSORS_TOML", "2.0"),
+    "sensors_fmu3_path": ("QuadSensors", "SENSORS_TOML", "3.0"),
+}
+
+
+def _built_fmu_fixture(name, model, table, fmi_version):
+    def fixture(built_once):
+        import build_fmu
+
+        def make(where):
+            build_fmu.build(where / f"{model}.fmu", model_toml=getattr(build_fmu, table),
+                            fmi_version=fmi_version)
+
+        return built_once(f"{model}-{fmi_version}", make) / f"{model}.fmu"
+
+    fixture.__doc__ = (f"{model}.fmu (FMI {fmi_version}) built from the current sources, "
+                       "once per run.")
+    return pytest.fixture(scope="session", name=name)(fixture)
+
+
+for name, spec in BUILT_FMUS.items():
+    globals()[name] = _built_fmu_fixture(name, *spec)
 
 
 @pytest.fixture(scope="session")
@@ -24,21 +100,9 @@ def fmu_path():
 
 
 @pytest.fixture(scope="session")
-def controller_fmu_path(tmp_path_factory):
-    """QuadController.fmu built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("controller") / "QuadController.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CONTROLLER_TOML)
-
-
-@pytest.fixture(scope="session")
-def controller_fmu3_path(tmp_path_factory):
-    """QuadController.fmu for FMI 3.0, built from the current sources once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("controller3") / "QuadController.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CONTROLLER_TOML, fmi_version="3.0")
+def fmu3_path():
+    """dist/fmi3/Quadcopter.fmu, the FMI 3.0 FMU, rebuilt first if it is missing or stale."""
+    return ensure_fmu3()
 
 
 @pytest.fixture(scope="session")
@@ -53,65 +117,35 @@ def hover_ssp_path(tmp_path_factory, fmu_path, controller_fmu_path):
 
 
 @pytest.fixture(scope="session")
-def fmu3_path():
-    """dist/fmi3/Quadcopter.fmu, the FMI 3.0 FMU, rebuilt first if it is missing or stale."""
-    return ensure_fmu3()
-
-
-@pytest.fixture(scope="session")
-def closed_loop_fmu_path(tmp_path_factory):
-    """QuadClosedLoop.fmu built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("closed_loop") / "QuadClosedLoop.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CLOSED_LOOP_TOML)
-
-
-@pytest.fixture(scope="session")
-def sweep_of_50(tmp_path_factory):
+def sweep_of_50(built_once):
     """A sweep of 50 case-2 flights over 3 s with their trajectories kept (every 5th point),
     the initial yaw psi0 drawn from [-0.6, 0.6] rad: case 2 rolls toward -Y_B, so the paths
-    fan out. Shared by the viewer's browser and rerun tests."""
+    fan out. Shared by the viewer's browser and rerun tests (run once per run: the draws are
+    seeded, so every worker would make the same)."""
     from quadfmu.sweep import SweepSpec, run_sweep
 
-    out = tmp_path_factory.mktemp("sweep") / "yaw"
-    spec = SweepSpec(vary=["psi0=-0.6:0.6"], samples=50, cases=[2], stop_time=3.0,
-                     trajectories=True, trajectory_every=5)
-    run_sweep(spec, out=out, progress=False)
-    return out
+    def make(where):
+        spec = SweepSpec(vary=["psi0=-0.6:0.6"], samples=50, cases=[2], stop_time=3.0,
+                         trajectories=True, trajectory_every=5)
+        run_sweep(spec, out=where / "yaw", progress=False)
+
+    return built_once("sweep_of_50", make) / "yaw"
 
 
-@pytest.fixture(scope="session")
-def estimator_fmu_path(tmp_path_factory):
-    """QuadEstimator.fmu (FMI 2.0) built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("estimator") / "QuadEstimator.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML)
-
-
-@pytest.fixture(scope="session")
-def estimator_fmu3_path(tmp_path_factory):
-    """QuadEstimator.fmu in FMI 3.0, built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("estimator3") / "QuadEstimator.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML, fmi_version="3.0")
+# Modules whose tests are slow one by one and share no costly module fixture: their tests
+# are spread over the workers singly instead of running as one group.
+SPREAD = set()
+# The groups that take longest, started first so that no worker is left with one at the end
+# (from `pytest --durations`; the rest follow in collection order).
+LONGEST_FIRST = []
 
 
-@pytest.fixture(scope="session")
-def sensors_fmu_path(tmp_path_factory):
-    """QuadSensors.fmu (FMI 2.0) built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("sensors") / "QuadSensors.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML)
-
-
-@pytest.fixture(scope="session")
-def sensors_fmu3_path(tmp_path_factory):
-    """QuadSensors.fmu in FMI 3.0, built from the current sources, once per session."""
-    import build_fmu
-
-    out = tmp_path_factory.mktemp("sensors3") / "QuadSensors.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML, fmi_version="3.0")
+def pytest_collection_modifyitems(config, items):
+    """Under `--dist loadgroup` each test module is one group (its module fixtures are set
+    up once, as without xdist), unless the module is in SPREAD or a test names its own
+    group (the tests that must not share the machine with each other)."""
+    for item in items:
+        if item.path.stem not in SPREAD and not any(item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))
