@@ -23,18 +23,8 @@ from binary_formats import (
 )
 from fmpy import extract, simulate_fmu
 from fmpy.validation import validate_fmu
-from harness import (
-    assert_harness_passed,
-    build_host_harness,
-    build_windows_harness,
-    extract_binary,
-    harness_args,
-    parse_outputs,
-    require,
-    require_zig,
-    run,
-    wine_command,
-)
+from harness import extract_binary, require, require_zig
+from platforms import all_platforms_fmu, fmi_functions, life_cycle_on_windows_and_linux, zip_member
 
 from quadfmu import fmu as fmu_module
 
@@ -48,19 +38,12 @@ START = {"n1": 3759.0, "n3": 3761.0, "n2": 3762.0, "Z": 1.0, "r": 0.3, "Xdot": 0
 
 
 def fmi2_functions() -> set[str]:
-    build = fmu_module._build_module()
-    return set(build.FMI2_CS_FUNCTIONS) | set(build.FMI2_ME_FUNCTIONS)
+    return fmi_functions("2.0")
 
 
 @pytest.fixture(scope="module")
 def all_fmu(tmp_path_factory):
-    require_zig()
-    return fmu_module.build(tmp_path_factory.mktemp("all") / "Quadcopter.fmu", platforms="all")
-
-
-def read(fmu_path, name) -> bytes:
-    with zipfile.ZipFile(fmu_path) as zf:
-        return zf.read(name)
+    return all_platforms_fmu(tmp_path_factory.mktemp("all"), "2.0")
 
 
 def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
@@ -72,7 +55,7 @@ def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
 
 
 def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):
-    elf = read_elf(read(all_fmu, "binaries/linux64/Quadcopter.so"))
+    elf = read_elf(zip_member(all_fmu, "binaries/linux64/Quadcopter.so"))
     assert (elf.machine, elf.type) == (62, 3)  # x86-64, ET_DYN
     assert fmi2_functions() <= elf.exports
     assert not any(name.startswith("quad_") for name in elf.exports)
@@ -82,7 +65,7 @@ def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):
 
 
 def test_win64_is_a_dll_exporting_exactly_the_fmi2_api(all_fmu):
-    pe = read_pe(read(all_fmu, "binaries/win64/Quadcopter.dll"))
+    pe = read_pe(zip_member(all_fmu, "binaries/win64/Quadcopter.dll"))
     assert pe.machine == 0x8664 and pe.is_dll
     assert pe.exports == fmi2_functions()
     # Only Windows' own libraries: the C runtime (UCRT) and the kernel, no MinGW DLLs.
@@ -91,7 +74,7 @@ def test_win64_is_a_dll_exporting_exactly_the_fmi2_api(all_fmu):
 
 
 def test_darwin64_is_one_universal_library_for_x86_64_and_arm64(all_fmu):
-    data = read(all_fmu, "binaries/darwin64/Quadcopter.dylib")
+    data = zip_member(all_fmu, "binaries/darwin64/Quadcopter.dylib")
     assert kind(data) == "macho-universal"
     slices = read_universal(data)
     assert sorted(cpu for cpu, *_ in slices) == sorted([CPU_X86_64, CPU_ARM64])
@@ -126,19 +109,9 @@ def test_zig_linux64_binary_computes_what_the_host_build_does(all_fmu, fmu_path)
 
 
 def test_win64_dll_runs_a_full_life_cycle_under_wine(all_fmu, tmp_path):
-    wine = wine_command()
-    require(wine is not None, "wine", "apt-get install wine64")
-    dll = extract_binary(all_fmu, "win64", tmp_path)
-    exe = build_windows_harness(tmp_path / "fmu_harness.exe")
-    out = run([*wine, str(exe), str(dll), *harness_args(all_fmu)],
-              env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    assert_harness_passed(out.stdout)
-    native = run([str(build_host_harness(tmp_path / "fmu_harness")),
-                  str(extract_binary(all_fmu, "linux64", tmp_path)),
-                  *harness_args(all_fmu)])
-    assert native.returncode == 0, native.stdout[-3000:]
-    on_windows, on_linux = parse_outputs(out.stdout), parse_outputs(native.stdout)
+    on_windows, on_linux = life_cycle_on_windows_and_linux(
+        (extract_binary(all_fmu, "win64", tmp_path), all_fmu),
+        (extract_binary(all_fmu, "linux64", tmp_path), all_fmu), tmp_path)
     assert on_windows.keys() == on_linux.keys() and len(on_linux) == 46
     # The same code under two C runtimes (wine's UCRT, glibc): bit for bit, since its sin,
     # cos and atan2 are quad_math.h's, not the C runtime's (which differ in the last bit).

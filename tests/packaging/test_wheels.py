@@ -27,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import platforms
 import pytest
 from binary_formats import (
     CPU_ARM64,
@@ -37,16 +38,8 @@ from binary_formats import (
     read_pe,
     read_universal,
 )
-from harness import (
-    assert_harness_passed,
-    build_host_harness,
-    build_windows_harness,
-    harness_args,
-    parse_outputs,
-    require,
-    require_zig,
-    wine_command,
-)
+from harness import require, require_zig, wine_command
+from platforms import life_cycle_on_windows_and_linux
 
 from quadfmu import fmu as fmu_module
 
@@ -427,20 +420,17 @@ def test_windows_wheel_fmu_and_batch_library_under_wine_equal_linux_bit_for_bit(
     win, linux = tmp_path / "win", tmp_path / "linux"
     win.mkdir()
     linux.mkdir()
-    wine_env = {**os.environ, "WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"}
+    wine_env = {**os.environ, **platforms.wine_env(tmp_path)}
 
     # The FMU: tests/c/fmu_harness.c's full life cycle, its outputs printed exactly (%.17g).
     win_fmu = _member(wheels["win_amd64"], "Quadcopter.fmu", win)
     linux_fmu = _member(wheels[HOST], "Quadcopter.fmu", linux)
-    exe = build_windows_harness(win / "fmu_harness.exe")
-    on_windows = run([*wine, exe, _fmu_binary(win_fmu, win), *harness_args(win_fmu)],
-                     env=wine_env).stdout
-    on_linux = run([build_host_harness(linux / "fmu_harness"), _fmu_binary(linux_fmu, linux),
-                    *harness_args(linux_fmu)]).stdout
-    assert_harness_passed(on_windows)
+    on_windows, on_linux = life_cycle_on_windows_and_linux(
+        (_fmu_binary(win_fmu, win), win_fmu), (_fmu_binary(linux_fmu, linux), linux_fmu),
+        tmp_path)
     # The same code on the UCRT's (wine's) libm and on glibc's: seen identical, as today's
     # win64 DLL is; bit for bit is the claim.
-    assert parse_outputs(on_windows) == parse_outputs(on_linux) != {}
+    assert on_windows == on_linux != {}
 
     # The batch library: the same vehicles through batch_harness.c, each lane integrator.
     inputs = tmp_path / "batch.in"

@@ -22,8 +22,7 @@ from fmpy import read_model_description
 from quadfmu import fmu as fmu_module
 
 ROOT = Path(__file__).resolve().parents[2]
-HARNESS = ROOT / "tests" / "c" / "fmu_harness.c"
-HARNESS3 = ROOT / "tests" / "c" / "fmu3_harness.c"  # the same for FMI 3.0
+HARNESS = ROOT / "tests" / "c" / "fmu_harness.c"  # FMI 2.0, or 3.0 with -DFMI_VERSION=3
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", "-g"]
 SANITIZERS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
               "-fno-omit-frame-pointer", "-g"]
@@ -95,11 +94,17 @@ def extract_binary(fmu_path: Path, platform: str, into: Path) -> Path:
     return into / name
 
 
-def build_host_harness(out: Path, *, sanitize: bool = False, source: Path = HARNESS) -> Path:
+def version_flags(fmi_version: str) -> list[str]:
+    """The -D that compiles tests/c/fmu_harness.c for `fmi_version` ("2.0" or "3.0")."""
+    return [f"-DFMI_VERSION={fmi_version.split('.')[0]}"]
+
+
+def build_host_harness(out: Path, *, sanitize: bool = False, source: Path = HARNESS,
+                       fmi_version: str = "2.0") -> Path:
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required to build the FMU and its tests"
-    cmd = [cc, *C_FLAGS, *(SANITIZERS if sanitize else []), "-isystem", str(fmi_headers()),
-           str(source), "-o", str(out), "-ldl", "-lm"]
+    cmd = [cc, *C_FLAGS, *version_flags(fmi_version), *(SANITIZERS if sanitize else []),
+           "-isystem", str(fmi_headers()), str(source), "-o", str(out), "-ldl", "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return out
 
@@ -119,12 +124,13 @@ def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
     return out
 
 
-def build_windows_harness(out: Path, source: Path = HARNESS) -> Path:
+def build_windows_harness(out: Path, source: Path = HARNESS, fmi_version: str = "2.0") -> Path:
     """The harness as a Windows executable, cross-compiled with zig (cached like the FMU's
     own Windows build: the first one builds zig's C runtime for executables)."""
     build = fmu_module._build_module()
     cmd = [*build.zig_cc(), "-target", "x86_64-windows-gnu", *C_FLAGS, "-ffp-contract=off",
-           "-isystem", str(fmi_headers()), str(source), "-o", str(out)]
+           *version_flags(fmi_version), "-isystem", str(fmi_headers()), str(source), "-o",
+           str(out)]
     subprocess.run(cmd, check=True, capture_output=True, text=True, env=build.zig_environment(),
                    cwd=out.parent)
     return out
