@@ -7,7 +7,6 @@ others wait for it and use the same file (one build per run, not one per worker)
 from __future__ import annotations
 
 import fcntl
-import os
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -16,16 +15,18 @@ import pytest
 from quadfmu.fmu import ensure_fmu, ensure_fmu3
 
 
-def _run_dir(factory: pytest.TempPathFactory) -> Path:
-    """The temp dir the whole run shares: an xdist worker's base temp is <run>/popen-gwN."""
-    base = factory.getbasetemp()
-    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+def _run_dir(config: pytest.Config) -> Path:
+    """The temp dir the whole run shares: an xdist worker's base temp is <run>/popen-gwN.
+    (A worker is told by its workerinput, not by the environment, which a pytest run in a
+    test's subprocess inherits.)"""
+    base = config._tmp_path_factory.getbasetemp()
+    return base.parent if hasattr(config, "workerinput") else base
 
 
 @contextmanager
-def _run_lock(factory: pytest.TempPathFactory, name: str):
+def _run_lock(config: pytest.Config, name: str):
     """An exclusive lock, `name`, over every worker of this run (released if a worker dies)."""
-    with open(_run_dir(factory) / f"{name}.lock", "w") as lock:
+    with open(_run_dir(config) / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             yield
@@ -39,20 +40,20 @@ def pytest_sessionstart(session):
     xdist controller gets here before it starts the workers, which then find them fresh."""
     from quadfmu.batch import ensure_library
 
-    with _run_lock(session.config._tmp_path_factory, "dist"):
+    with _run_lock(session.config, "dist"):
         ensure_fmu()
         ensure_fmu3()
         ensure_library()
 
 
 @pytest.fixture(scope="session")
-def built_once(tmp_path_factory):
+def built_once(pytestconfig):
     """built_once(name, make): the directory `make(directory)` filled, once per run whichever
     worker asks first (the others wait on the lock and reuse it)."""
 
     def get(name, make):
-        where = _run_dir(tmp_path_factory) / "built" / name
-        with _run_lock(tmp_path_factory, f"built-{name}"):
+        where = _run_dir(pytestconfig) / "built" / name
+        with _run_lock(pytestconfig, f"built-{name}"):
             if not (where / ".done").exists():
                 where.mkdir(parents=True, exist_ok=True)
                 make(where)
@@ -132,20 +133,36 @@ def sweep_of_50(built_once):
     return built_once("sweep_of_50", make) / "yaw"
 
 
+# ---- how the tests are spread over the xdist workers (--dist loadgroup) -----------------
+
 # Modules whose tests are slow one by one and share no costly module fixture: their tests
 # are spread over the workers singly instead of running as one group.
-SPREAD = set()
-# The groups that take longest, started first so that no worker is left with one at the end
-# (from `pytest --durations`; the rest follow in collection order).
-LONGEST_FIRST = []
+SPREAD = {"test_fmu_fuzz", "test_mutants"}
+# Modules that must not run beside each other: the real ArduPilot flights (fixed ports, and
+# a speed they assert only with a core to spare, see their load check) and the headless
+# browser (wall-clock pacing of the playback). One worker runs them one after the other.
+ALONE = {"test_sitl_ardupilot": "alone", "test_viewer_browser": "alone"}
+# The groups that take longest, started first so that no worker is left with a long one at
+# the end (from `pytest --durations`); the rest follow in collection order.
+LONGEST_FIRST = ["test_wheels", "alone", "test_fmu_platforms", "test_fmi3_platforms",
+                 "test_fmu_robustness", "test_paper_report"]
+
+
+def _group(item) -> str | None:
+    """The xdist group of a test: its own mark, else ALONE's, else its module's (so module
+    fixtures are set up once, as without xdist), none for a module in SPREAD."""
+    marks = [m.args[0] if m.args else m.kwargs.get("name") for m in
+             item.iter_markers("xdist_group")]
+    if marks:
+        return marks[0]
+    stem = item.path.stem
+    return ALONE.get(stem, None if stem in SPREAD else stem)
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under `--dist loadgroup` each test module is one group (its module fixtures are set
-    up once, as without xdist), unless the module is in SPREAD or a test names its own
-    group (the tests that must not share the machine with each other)."""
     for item in items:
-        if item.path.stem not in SPREAD and not any(item.iter_markers("xdist_group")):
-            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+        group = _group(item)
+        if group is not None and not any(item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group(group))
     rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))
+    items.sort(key=lambda item: rank.get(_group(item), len(rank)))

@@ -211,8 +211,9 @@ def _kill_suite_fails(tree: Path, suite: tuple[str, ...] = KILL_SUITE,
                     "--no-batch", f"--extra-cflags={cflags}"],
                    check=True, capture_output=True, text=True)
     env = {**os.environ, "QUADFMU_FMU": str(fmu)}
-    out = subprocess.run(
-        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *suite],
+    out = subprocess.run(  # -n 0: one process, as this test is already one worker of the run
+        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "0",
+         *suite],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     if out.returncode == 0:
         return None

@@ -1,4 +1,4 @@
-"""Fuzzing the fmi2 and fmi3 call sequences (tests/support/fmu_fuzz.py, fmu3_fuzz.py) in a
+"""Fuzzing the fmi2 and fmi3 call sequences (tests/support/fmu_fuzz.py, either version) in a
 subprocess: no sequence of calls crashes or hangs the FMU, legal calls succeed and illegal ones
 return fmi2Error or fmi3Error. Once against each FMU as built, once against the build with
 AddressSanitizer and UBSan."""
@@ -11,37 +11,52 @@ import subprocess
 import sys
 from pathlib import Path
 
+from fmpy import read_model_description
 from harness import SANITIZERS, sanitizer_runtimes
 
 from quadfmu import fmu as fmu_module
 
-FUZZ = Path(__file__).parents[1] / "support" / "fmu_fuzz.py"
+FUZZ = Path(__file__).parents[1] / "support" / "fmu_fuzz.py"  # either version
 # Enough to reach every function in every phase of both interfaces many times (the run
 # prints the count of legal and illegal calls per function); QUADFMU_FUZZ_EXAMPLES raises it.
 EXAMPLES = int(os.environ.get("QUADFMU_FUZZ_EXAMPLES", "500"))
-
+# As for fmi2: every function in every phase of both interfaces many times (the run prints
+# the counts), with fewer sequences since one FMI 3.0 run also covers the shared glue.
+EXAMPLES3 = int(os.environ.get("QUADFMU_FUZZ3_EXAMPLES", "200"))
 
 # Functions each run must have called legally more than 10 times: the sequences went deep,
 # stepping, integrating and terminating, rather than failing early every time.
-DEEP = ("fmi2DoStep", "fmi2SetContinuousStates", "fmi2GetDerivatives",
-        "fmi2ExitInitializationMode", "fmi2Terminate")
+DEEP = {"fmi2": ("fmi2DoStep", "fmi2SetContinuousStates", "fmi2GetDerivatives",
+                 "fmi2ExitInitializationMode", "fmi2Terminate"),
+        "fmi3": ("fmi3DoStep", "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
+                 "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3UpdateDiscreteStates")}
+# What FMI 3.0 adds: the intermediate updates read outputs and returned early.
+FEATURES = {"fmi2": (), "fmi3": ("intermediate reads", "early returns")}
 
 
 def fuzz(fmu_path, examples, env=None):
     """Runs the fuzzer, checks that it ran `examples` sequences without a crash and went
-    deep (DEEP), and returns the count of legal calls per function."""
+    deep (DEEP, FEATURES), and returns the count of legal calls per function."""
+    fmi = "fmi3" if read_model_description(str(fmu_path)).fmiVersion.startswith("3") else "fmi2"
     out = subprocess.run([sys.executable, str(FUZZ), str(fmu_path), str(examples)],
                          capture_output=True, text=True, timeout=600, cwd=FUZZ.parent,
                          env={**os.environ, **(env or {})})
     # A negative return code is a signal (a crash); hypothesis prints the failing sequence.
     assert out.returncode == 0, f"exit {out.returncode}:\n{out.stdout[-3000:]}{out.stderr[-5000:]}"
-    found = re.search(r"examples: (\d+), fmi2 calls: (\d+)", out.stdout)
+    found = re.search(rf"examples: (\d+), {fmi} calls: (\d+)", out.stdout)
     assert found and int(found.group(1)) >= examples, out.stdout[-2000:]
     legal = {name: int(n) for name, n in
-             re.findall(r"^(fmi2\w+): (\d+) legal", out.stdout, re.M)}
-    for name in DEEP:
+             re.findall(rf"^({fmi}\w+): (\d+) legal", out.stdout, re.M)}
+    for name in DEEP[fmi]:
         assert legal.get(name, 0) > 10, (name, legal.get(name), out.stdout[-2000:])
+    for feature in FEATURES[fmi]:
+        count = re.search(rf"^{feature}: (\d+)", out.stdout, re.M)
+        assert count and int(count.group(1)) > 10, (feature, out.stdout[-2000:])
     return legal
+
+
+SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+                 "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
 
 
 def test_no_call_sequence_breaks_the_fmu(fmu_path):
@@ -51,47 +66,15 @@ def test_no_call_sequence_breaks_the_fmu(fmu_path):
 def test_no_call_sequence_trips_the_sanitizers(tmp_path):
     runtimes = sanitizer_runtimes()
     sanitized = fmu_module.build(tmp_path / "Quadcopter.fmu", extra_cflags=SANITIZERS)
-    fuzz(sanitized, EXAMPLES, env={
-        "LD_PRELOAD": " ".join(runtimes),
-        "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
-        "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
-
-
-FUZZ3 = Path(__file__).parents[1] / "support" / "fmu3_fuzz.py"
-# As for fmi2: every function in every phase of both interfaces many times (the run prints
-# the counts), with fewer sequences since one FMI 3.0 run also covers the shared glue.
-EXAMPLES3 = int(os.environ.get("QUADFMU_FUZZ3_EXAMPLES", "200"))
-DEEP3 = ("fmi3DoStep", "fmi3SetContinuousStates", "fmi3GetContinuousStateDerivatives",
-         "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3UpdateDiscreteStates")
-
-
-def fuzz3(fmu_path, examples, env=None):
-    """fuzz for fmi3: also the intermediate updates read outputs and returned early."""
-    out = subprocess.run([sys.executable, str(FUZZ3), str(fmu_path), str(examples)],
-                         capture_output=True, text=True, timeout=600, cwd=FUZZ3.parent,
-                         env={**os.environ, **(env or {})})
-    assert out.returncode == 0, f"exit {out.returncode}:\n{out.stdout[-3000:]}{out.stderr[-5000:]}"
-    found = re.search(r"examples: (\d+), fmi3 calls: (\d+)", out.stdout)
-    assert found and int(found.group(1)) >= examples, out.stdout[-2000:]
-    legal = {name: int(n) for name, n in
-             re.findall(r"^(fmi3\w+): (\d+) legal", out.stdout, re.M)}
-    for name in DEEP3:
-        assert legal.get(name, 0) > 10, (name, legal.get(name), out.stdout[-2000:])
-    for feature in ("intermediate reads", "early returns"):
-        count = re.search(rf"^{feature}: (\d+)", out.stdout, re.M)
-        assert count and int(count.group(1)) > 10, (feature, out.stdout[-2000:])
-    return legal
+    fuzz(sanitized, EXAMPLES, env={"LD_PRELOAD": " ".join(runtimes), **SANITIZER_ENV})
 
 
 def test_no_fmi3_call_sequence_breaks_the_fmu(fmu3_path):
-    fuzz3(fmu3_path, EXAMPLES3)
+    fuzz(fmu3_path, EXAMPLES3)
 
 
 def test_no_fmi3_call_sequence_trips_the_sanitizers(tmp_path):
     runtimes = sanitizer_runtimes()
     sanitized = fmu_module.build(tmp_path / "Quadcopter.fmu", extra_cflags=SANITIZERS,
                                  fmi_version="3.0")
-    fuzz3(sanitized, EXAMPLES3, env={
-        "LD_PRELOAD": " ".join(runtimes),
-        "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
-        "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})
+    fuzz(sanitized, EXAMPLES3, env={"LD_PRELOAD": " ".join(runtimes), **SANITIZER_ENV})

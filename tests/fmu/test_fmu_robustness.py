@@ -99,8 +99,9 @@ def test_fmu_tests_pass_against_the_sanitized_build(sanitized_fmu):
            "QUADFMU_FMU": str(sanitized_fmu)}
     tests = ["tests/fmu/test_fmu_state.py", "tests/fmu/test_fmu_bad_input.py",
              "tests/fmu/test_fmu_model_exchange.py"]
+    # -n 0: one process, as this test is already one worker of the run.
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                          *tests], capture_output=True, text=True, timeout=600, cwd=ROOT,
+                          "-n", "0", *tests], capture_output=True, text=True, timeout=600, cwd=ROOT,
                          env={**os.environ, **env})
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
     assert " passed" in out.stdout and "failed" not in out.stdout

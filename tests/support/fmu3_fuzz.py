@@ -1,7 +1,7 @@
-"""Property-based fuzzing of the fmi3 call sequence and its arguments (hypothesis, stateful),
-as tests/support/fmu_fuzz.py does for fmi2.
+"""The FMI 3.0 state machine of the fuzzer tests/support/fmu_fuzz.py, which plays it against
+an FMI 3.0 FMU as it plays its own against an FMI 2.0 one:
 
-    python tests/support/fmu3_fuzz.py FMU [EXAMPLES]
+    python tests/support/fmu_fuzz.py FMU [EXAMPLES]
 
 Run in a subprocess by tests/fmu/test_fmu_fuzz.py. A hypothesis state machine drives one FMI 3.0
 instance, Model Exchange or co-simulation, with any call in any order and good and bad
@@ -17,7 +17,6 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-import sys
 import tempfile
 
 from fmpy import extract, read_model_description
@@ -28,11 +27,11 @@ from fmu_fuzz import (
     EXACT_OUTPUTS,
     GOOD_RPM,
     NX,
+    OUTCOMES,
     PARAMS,
     READ,
     valid_value,
 )
-from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import (
     RuleBasedStateMachine,
@@ -40,7 +39,6 @@ from hypothesis.stateful import (
     invariant,
     precondition,
     rule,
-    run_state_machine_as_test,
 )
 
 OK, ERROR = 0, 3
@@ -77,7 +75,6 @@ UNSUPPORTED = {"fmi3EnterStepMode": (), "fmi3EnterConfigurationMode": (),
                "fmi3GetOutputDerivatives": (None, 0, None, None, 0),
                "fmi3GetNumberOfVariableDependencies": (1, None)}
 
-OUTCOMES: dict[str, list[int]] = {}
 # What the intermediate updates did over the run: reads of the required outputs, early returns.
 FEATURES = {"intermediate reads": 0, "early returns": 0}
 INSTANTIATED, INIT, STEP, TERMINATED, FAILED, EVENT, CONT = (
@@ -496,28 +493,3 @@ class Fmi3Calls(RuleBasedStateMachine):
     @invariant()
     def library_answers(self):
         assert self.library.dll.fmi3GetVersion() == b"3.0"
-
-
-def main(fmu_path, examples):
-    Fmi3Calls.library = Library(fmu_path)
-    stats = {"examples": 0, "calls": 0}
-    original_teardown = Fmi3Calls.teardown
-
-    def counting_teardown(self):
-        stats["examples"] += 1
-        stats["calls"] += self.calls
-        original_teardown(self)
-
-    Fmi3Calls.teardown = counting_teardown
-    run_state_machine_as_test(Fmi3Calls, settings=settings(
-        max_examples=examples, stateful_step_count=40, deadline=None, derandomize=True,
-        database=None, suppress_health_check=list(HealthCheck)))
-    for name, (legal, illegal) in sorted(OUTCOMES.items()):
-        print(f"{name}: {legal} legal, {illegal} illegal")
-    for name, count in FEATURES.items():
-        print(f"{name}: {count}")
-    print(f"examples: {stats['examples']}, fmi3 calls: {stats['calls']}")
-
-
-if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 200)

@@ -1,4 +1,5 @@
-"""Property-based fuzzing of the fmi2 call sequence and its arguments (hypothesis, stateful).
+"""Property-based fuzzing of the FMI call sequence and its arguments (hypothesis, stateful),
+for an FMI 2.0 FMU or (with the state machine of tests/support/fmu3_fuzz.py) an FMI 3.0 one:
 
     python tests/support/fmu_fuzz.py FMU [EXAMPLES]
 
@@ -19,6 +20,7 @@ import ctypes
 import math
 import sys
 
+from fmpy import read_model_description
 from fmpy.fmi2 import fmi2EventInfo
 from fmu_driver import Slave
 from fmu_me_driver import Model
@@ -502,24 +504,42 @@ class FmuCalls(RuleBasedStateMachine):
             assert self.inst.fmu._functions["fmi2GetVersion"]() == b"2.0"
 
 
-def main(fmu_path, examples):
-    FmuCalls.fmu_path = fmu_path
+def run(machine, examples, fmi, features=None):
+    """Plays `examples` sequences of `machine` and prints the legal and illegal calls per
+    function, the `features` counted, and "examples: N, fmiN calls: M"."""
     stats = {"examples": 0, "calls": 0}
-    original_teardown = FmuCalls.teardown
+    original_teardown = machine.teardown
 
     def counting_teardown(self):
         stats["examples"] += 1
         stats["calls"] += self.calls
         original_teardown(self)
 
-    FmuCalls.teardown = counting_teardown
-    run_state_machine_as_test(FmuCalls, settings=settings(
+    machine.teardown = counting_teardown
+    run_state_machine_as_test(machine, settings=settings(
         max_examples=examples, stateful_step_count=40, deadline=None, derandomize=True,
         database=None, suppress_health_check=list(HealthCheck)))
     for name, (legal, illegal) in sorted(OUTCOMES.items()):
         print(f"{name}: {legal} legal, {illegal} illegal")
-    print(f"examples: {stats['examples']}, fmi2 calls: {stats['calls']}")
+    for name, count in (features or {}).items():
+        print(f"{name}: {count}")
+    print(f"examples: {stats['examples']}, {fmi} calls: {stats['calls']}")
+
+
+def main(fmu_path, examples=None):
+    """Fuzzes the FMU at `fmu_path` with the state machine of its FMI version."""
+    if read_model_description(fmu_path).fmiVersion.startswith("3"):
+        import fmu3_fuzz
+
+        fmu3_fuzz.Fmi3Calls.library = fmu3_fuzz.Library(fmu_path)
+        run(fmu3_fuzz.Fmi3Calls, examples or 200, "fmi3", fmu3_fuzz.FEATURES)
+    else:
+        FmuCalls.fmu_path = fmu_path
+        run(FmuCalls, examples or 300, "fmi2")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 300)
+    # As the module fmu_fuzz, the one fmu3_fuzz imports, so that both count in one OUTCOMES.
+    import fmu_fuzz
+
+    fmu_fuzz.main(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else None)
