@@ -3,7 +3,7 @@ those of main 52a7279 (before the issue-22 redesign).
 
 The snapshots in tests/data/golden/ were taken from that commit with
 
-    QUADFMU_GOLDEN_WRITE=1 python -m pytest tests/test_golden.py
+    QUADFMU_GOLDEN_WRITE=1 python -m pytest tests/project/test_golden.py
 
 which writes them instead of comparing (do that again only for a change that means to change
 the FMUs or their results, and say so in the commit). The test uses public names only
