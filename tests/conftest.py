@@ -107,6 +107,20 @@ def fmu3_path():
 
 
 @pytest.fixture(scope="session")
+def sanitized_fmu_path(built_once):
+    """Quadcopter.fmu (FMI 2.0) with the core and the glue built with ASan and UBSan (any
+    report aborts), once per run: the fuzzer and the memory tests both run it."""
+    from harness import SANITIZERS
+
+    from quadfmu import fmu as fmu_module
+
+    def make(where):
+        fmu_module.build(where / "Quadcopter.fmu", extra_cflags=SANITIZERS)
+
+    return built_once("Quadcopter-2.0-sanitized", make) / "Quadcopter.fmu"
+
+
+@pytest.fixture(scope="session")
 def hover_ssp_path(tmp_path_factory, fmu_path, controller_fmu_path):
     """QuadHover.ssp around the two FMUs, with X_ref = 1 m added to the take-off to 1 m."""
     from quadfmu import system

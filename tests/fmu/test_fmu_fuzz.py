@@ -63,10 +63,9 @@ def test_no_call_sequence_breaks_the_fmu(fmu_path):
     fuzz(fmu_path, EXAMPLES)
 
 
-def test_no_call_sequence_trips_the_sanitizers(tmp_path):
+def test_no_call_sequence_trips_the_sanitizers(sanitized_fmu_path):
     runtimes = sanitizer_runtimes()
-    sanitized = fmu_module.build(tmp_path / "Quadcopter.fmu", extra_cflags=SANITIZERS)
-    fuzz(sanitized, EXAMPLES, env={"LD_PRELOAD": " ".join(runtimes), **SANITIZER_ENV})
+    fuzz(sanitized_fmu_path, EXAMPLES, env={"LD_PRELOAD": " ".join(runtimes), **SANITIZER_ENV})
 
 
 def test_no_fmi3_call_sequence_breaks_the_fmu(fmu3_path):

@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 from fmu_driver import Slave
 from harness import (
-    SANITIZERS,
     assert_harness_passed,
     build_host_harness,
     extract_binary,
@@ -32,8 +31,6 @@ from harness import (
     run,
     sanitizer_runtimes,
 )
-
-from quadfmu import fmu as fmu_module
 
 ROOT = Path(__file__).resolve().parents[2]
 POSE = ["X", "Y", "Z", "phi", "theta", "psi"]
@@ -60,10 +57,9 @@ def test_valgrind_finds_no_error_and_no_leak_in_a_full_life_cycle(fmu_path, tmp_
 
 
 @pytest.fixture(scope="module")
-def sanitized_fmu(tmp_path_factory):
+def sanitized_fmu(sanitized_fmu_path):
     """The FMU with the core and the glue built with ASan and UBSan; any report aborts."""
-    return fmu_module.build(tmp_path_factory.mktemp("asan") / "Quadcopter.fmu",
-                            extra_cflags=SANITIZERS)
+    return sanitized_fmu_path
 
 
 SANITIZER_ENV = {
@@ -218,7 +214,7 @@ print(h.hexdigest())
 @pytest.mark.parametrize("formulation", [1, 2])
 def test_results_are_bit_identical_across_processes_and_instances(fmu_path, formulation):
     names = POSE + ["Xdot", "Ydot", "Zdot", "p", "q", "r", "qw", "qx", "qy", "qz"]
-    code = DETERMINISM.format(tests=str(ROOT / "tests"), fmu=str(fmu_path),
+    code = DETERMINISM.format(tests=str(ROOT / "tests" / "support"), fmu=str(fmu_path),
                               formulation=formulation, names=names)
     digests = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                               check=True, timeout=120).stdout.strip() for _ in range(2)}
