@@ -1,0 +1,36 @@
+"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/support/ctrl_fuzz.py) in
+a subprocess: no sequence of calls crashes or hangs them, legal calls succeed, illegal ones
+fail, outputs are finite. All as built; the controller also built with AddressSanitizer and
+UBSan."""
+
+from __future__ import annotations
+
+import pytest
+from ctrl_fuzz import fuzz
+from harness import SANITIZERS, sanitizer_runtimes
+
+import build_fmu
+
+TABLES = {"QuadController": build_fmu.CONTROLLER_TOML,
+          "QuadClosedLoop": build_fmu.CLOSED_LOOP_TOML,
+          "QuadSensors": build_fmu.SENSORS_TOML}
+
+
+@pytest.mark.parametrize("model", sorted(TABLES))
+def test_no_call_sequence_breaks_the_fmu(request, model):
+    fixture = {"QuadController": "controller_fmu_path", "QuadClosedLoop": "closed_loop_fmu_path",
+               "QuadSensors": "sensors_fmu_path"}
+    fuzz(request.getfixturevalue(fixture[model]), 120, TABLES[model])
+
+
+# The controller FMU only: its core and the glue are all the C of the closed loop but its
+# binding and the quadcopter's core, whose sanitized build the quadcopter's tests fuzz (an
+# ASan build of the closed loop costs 45 s on the loaded 2-core machine).
+@pytest.mark.parametrize("model", ["QuadController"])
+def test_no_call_sequence_trips_the_sanitizers(tmp_path, model):
+    runtimes = sanitizer_runtimes()
+    fmu = build_fmu.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],
+                          extra_cflags=SANITIZERS)
+    fuzz(fmu, 120, TABLES[model], env={"LD_PRELOAD": " ".join(runtimes),
+                        "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+                        "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"})

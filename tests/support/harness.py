@@ -1,0 +1,151 @@
+"""Building and running tests/c/fmu_harness.c, the C importer that the memory checkers and
+wine run, and tests/c/test_core.c, the core alone; and the tools those tests need.
+
+A missing tool skips its test on a developer's machine with the command that installs it,
+and fails it under CI (CI=true), where .ci/run installs everything: a green CI must not
+hide a run that never happened.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+
+from quadfmu import fmu as fmu_module
+
+ROOT = Path(__file__).resolve().parents[2]
+HARNESS = ROOT / "tests" / "c" / "fmu_harness.c"  # FMI 2.0, or 3.0 with -DFMI_VERSION=3
+C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", "-g"]
+SANITIZERS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+              "-fno-omit-frame-pointer", "-g"]
+
+
+def assert_harness_passed(stdout: str) -> None:
+    """The harness's summary line says "N passed, 0 failed" exactly, with N > 0 (a
+    substring test for "0 failed" would also accept "10 failed")."""
+    summary = re.findall(r"^(\d+) passed, (\d+) failed$", stdout, re.MULTILINE)
+    assert summary, f"no 'N passed, N failed' line in the harness output: {stdout[-500:]}"
+    passed, failed = map(int, summary[-1])
+    assert failed == 0 and passed > 0, summary[-1]
+
+
+def require(available: bool, what: str, install: str) -> None:
+    if available:
+        return
+    message = f"{what} is not available: {install}"
+    if os.environ.get("CI"):
+        pytest.fail(message)
+    pytest.skip(message)
+
+
+def require_zig() -> None:
+    require(importlib.util.find_spec("ziglang") is not None, "zig (the ziglang package)",
+            "pip install ziglang")
+
+
+def sanitizer_runtimes() -> list[str]:
+    """The compiler's libasan and libubsan, to preload into a Python host of a sanitized
+    FMU; the test is skipped (failed under CI) without them."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
+                               text=True, check=True).stdout.strip()
+                for name in ("libasan.so", "libubsan.so")]
+    require(all(Path(r).is_file() for r in runtimes), "the sanitizer runtimes",
+            "apt-get install gcc (libasan, libubsan)")
+    return runtimes
+
+
+def wine_command() -> list[str] | None:
+    """Debian's wine64 package installs its loader outside PATH."""
+    for candidate in ("wine64", "/usr/lib/wine/wine64", "wine"):
+        found = shutil.which(candidate)
+        if found:
+            return [found]
+    return None
+
+
+def fmi_headers() -> Path:
+    return fmu_module._build_module().fmi_headers_dir()
+
+
+def guid(fmu_path: Path) -> str:
+    return read_model_description(str(fmu_path)).guid
+
+
+def harness_args(fmu_path: Path, repeat: int = 1) -> list[str]:
+    """GUID, REPEAT and NX for the harness, from the FMU's model description."""
+    md = read_model_description(str(fmu_path))
+    return [md.guid, str(repeat), str(md.numberOfContinuousStates)]
+
+
+def extract_binary(fmu_path: Path, platform: str, into: Path) -> Path:
+    """The binary of an FMI 2.0 platform (linux64) or FMI 3.0 platform tuple (x86_64-linux)."""
+    name = f"binaries/{platform}/Quadcopter{fmu_module._build_module().library_suffix(platform)}"
+    with zipfile.ZipFile(fmu_path) as zf:
+        zf.extract(name, into)
+    return into / name
+
+
+def version_flags(fmi_version: str) -> list[str]:
+    """The -D that compiles tests/c/fmu_harness.c for `fmi_version` ("2.0" or "3.0")."""
+    return [f"-DFMI_VERSION={fmi_version.split('.')[0]}"]
+
+
+def build_host_harness(out: Path, *, sanitize: bool = False, source: Path = HARNESS,
+                       fmi_version: str = "2.0") -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is required to build the FMU and its tests"
+    cmd = [cc, *C_FLAGS, *version_flags(fmi_version), *(SANITIZERS if sanitize else []),
+           "-isystem", str(fmi_headers()), str(source), "-o", str(out), "-ldl", "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return out
+
+
+# The C core test: the FMU's arithmetic flags (no fused multiply-add) and warnings, no FMI.
+CORE_TEST = ROOT / "tests" / "c" / "test_core.c"
+CORE_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off"]
+
+
+def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
+    """tests/c/test_core.c linked with the core in `sources` (fmu_src/, or a mutated copy)."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is required to build the FMU and its tests"
+    subprocess.run([cc, *CORE_FLAGS, "-I", str(sources), str(CORE_TEST),
+                    str(sources / "quad_model.c"), "-o", str(out), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return out
+
+
+def build_windows_harness(out: Path, source: Path = HARNESS, fmi_version: str = "2.0") -> Path:
+    """The harness as a Windows executable, cross-compiled with zig (cached like the FMU's
+    own Windows build: the first one builds zig's C runtime for executables)."""
+    build = fmu_module._build_module()
+    cmd = [*build.zig_cc(), "-target", "x86_64-windows-gnu", *C_FLAGS, "-ffp-contract=off",
+           *version_flags(fmi_version), "-isystem", str(fmi_headers()), str(source), "-o",
+           str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True, env=build.zig_environment(),
+                   cwd=out.parent)
+    return out
+
+
+def parse_outputs(text: str) -> dict[str, float]:
+    """The "cs VR VALUE" and "me VR VALUE" lines of a harness run."""
+    values = {}
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] in ("cs", "me"):
+            values[f"{parts[0]} {parts[1]}"] = float(parts[2])
+    return values
+
+
+def run(cmd: list[str], *, env: dict | None = None, timeout: float = 300):
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
