@@ -32,7 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu import fmu as fmu_module
+from quadfmu.checks import positive_number as positive_option
 from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
+from quadfmu.vehicle import STATE_NAMES
 
 # The parameters of a vehicle (every FMU parameter but the settings), in the order of
 # quad_batch_run's params rows, and the pose that sets its initial state, in the order of
@@ -41,8 +43,7 @@ PARAMETER_NAMES = fmu_module.core_parameter_names()
 INITIAL_NAMES = fmu_module.pose_names()
 # The fields of QuadOutputs (fmu_src/quad_model.h), in order; a test checks them against
 # the FMU's outputs by name.
-OUTPUT_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
-                "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
+OUTPUT_NAMES = (*STATE_NAMES, "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
                 "n1_actual", "n2_actual", "n3_actual", "n4_actual",
                 "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt",
                 "ax_B", "ay_B", "az_B")
@@ -231,19 +232,6 @@ def _per_vehicle(name: str, value, n: int) -> np.ndarray:
         raise OptionError(f"{name} must be a scalar or an array of {n} values, "
                           f"got shape {arr.shape}")
     return arr
-
-
-def positive_option(name: str, value) -> float:
-    """`value` as a float if it is a positive finite number, else OptionError naming it."""
-    if isinstance(value, bool):
-        raise OptionError(f"{name} = {value!r} is not a number")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise OptionError(f"{name} = {value!r} is not a number") from None
-    if not (math.isfinite(number) and number > 0):
-        raise OptionError(f"{name} = {value!r} must be a positive finite number")
-    return number
 
 
 @dataclass(frozen=True)

@@ -34,11 +34,15 @@ import scipy.linalg
 from quadfmu import reference
 from quadfmu.errors import OptionError
 from quadfmu.inputs import check_controller_output
-from quadfmu.linearization import RPM_PER_RAD_S, hover_omega, linearize, vehicle
+from quadfmu.linearization import linearize
 from quadfmu.motors import Throttled as Throttled  # input_mode 2: see the module docstring
-
-# The measured state, read from the FMU's outputs in this order (the hybrid state).
-STATE_NAMES = reference.STATE_NAMES["hybrid"]
+from quadfmu.vehicle import LAYOUTS as LAYOUTS
+from quadfmu.vehicle import RPM_PER_RAD_S, hover_omega, vehicle
+from quadfmu.vehicle import STATE_NAMES as STATE_NAMES  # the measured state, in this order
+from quadfmu.vehicle import X_ARM as X_ARM
+from quadfmu.vehicle import controls_from_omega_squared as controls_from_omega_squared
+from quadfmu.vehicle import layout_of as layout_of
+from quadfmu.vehicle import omega_squared_from_controls as omega_squared_from_controls
 
 # Largest rotor speed a controller commands unless told otherwise, as a multiple of the
 # hover speed: √2 gives a thrust-to-weight ratio of 2, a common (modest) figure for a
@@ -69,30 +73,7 @@ class Setpoint:
         return np.array([self.X, self.Y, self.Z])
 
 
-# ---- the mixer and the measured state -----------------------------------------------------
-
-
-# Rotor layouts the mixer knows, by the FMU's `configuration` (1 '+', 2 'X'): the paper's
-# '+' frame with rotors on the body axes, and the 'X' frame with them at 45° between the
-# axes (fmu_src/quad_physics.h phys_mix).
-LAYOUTS = {"+": 1, "X": 2}
-# The X frame's lever arm of each rotor about the body axes, as a fraction of l: 1/√2
-# (fmu_src/quad_physics.h writes the same constant).
-X_ARM = 0.70710678118654752440
-
-
-def layout_of(configuration) -> str:
-    """The layout ('+' or 'X') of an FMU `configuration` value (1 or 2)."""
-    for name, value in LAYOUTS.items():
-        if configuration == value:
-            return name
-    raise OptionError(f"configuration must be 1 ('+') or 2 ('X'), not {configuration!r}")
-
-
-def _check_layout(layout: str) -> str:
-    if layout not in LAYOUTS:
-        raise OptionError(f"layout must be '+' or 'X', not {layout!r}")
-    return layout
+# ---- the mixer's limits and the measured state (the mixer: quadfmu.vehicle) ---------------
 
 
 def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None,
@@ -113,63 +94,6 @@ def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None,
     omega_max = _max_rpm(P, max_rpm) / RPM_PER_RAD_S
     omega_sq = omega_squared_from_controls(U, P, layout=layout)
     return np.sqrt(np.clip(omega_sq, 0.0, omega_max**2)) * RPM_PER_RAD_S
-
-
-def omega_squared_from_controls(U, params="paper", *, layout: str = "+") -> np.ndarray:
-    """The squared rotor speeds ω1²..ω4² (rad²/s²) of `rpm_from_controls`, before the clip.
-
-    Layout '+' solves eqs. (16), (18)-(20). Layout 'X' solves the FMU's X-frame mixer,
-    U2 = a·(ω1² + ω4² − ω2² − ω3²), U3 = a·(ω3² + ω4² − ω1² − ω2²) with a = b·l/√2 (U1 and
-    U4 as in '+'); its four rows are orthogonal, so the inverse is their transpose::
-
-        ω1² = U1/(4b) + U2/(4a) − U3/(4a) − U4/(4d)
-        ω2² = U1/(4b) − U2/(4a) − U3/(4a) + U4/(4d)
-        ω3² = U1/(4b) − U2/(4a) + U3/(4a) − U4/(4d)
-        ω4² = U1/(4b) + U2/(4a) + U3/(4a) + U4/(4d)
-    """
-    P = vehicle(params)
-    U = np.asarray(U, dtype=float)
-    b, bl, d = P.b, P.b * P.l, P.d
-    U1, U2, U3, U4 = U[..., 0], U[..., 1], U[..., 2], U[..., 3]
-    if _check_layout(layout) == "X":
-        a4 = 4.0 * bl * X_ARM
-        return np.stack(
-            [
-                U1 / (4 * b) + U2 / a4 - U3 / a4 - U4 / (4 * d),
-                U1 / (4 * b) - U2 / a4 - U3 / a4 + U4 / (4 * d),
-                U1 / (4 * b) - U2 / a4 + U3 / a4 - U4 / (4 * d),
-                U1 / (4 * b) + U2 / a4 + U3 / a4 + U4 / (4 * d),
-            ],
-            axis=-1,
-        )
-    return np.stack(
-        [
-            U1 / (4 * b) - U3 / (2 * bl) - U4 / (4 * d),
-            U1 / (4 * b) - U2 / (2 * bl) + U4 / (4 * d),
-            U1 / (4 * b) + U3 / (2 * bl) - U4 / (4 * d),
-            U1 / (4 * b) + U2 / (2 * bl) + U4 / (4 * d),
-        ],
-        axis=-1,
-    )
-
-
-def controls_from_omega_squared(omega_sq, params="paper", *, layout: str = "+") -> np.ndarray:
-    """U1..U4 of squared rotor speeds ω1²..ω4² (rad²/s²): the FMU's mixer (phys_mix in
-    fmu_src/quad_physics.h) for layout '+' (eqs. 16, 18-20) or 'X', the forward map that
-    `omega_squared_from_controls` inverts."""
-    P = vehicle(params)
-    w2 = np.asarray(omega_sq, dtype=float)
-    w1, w2_, w3, w4 = w2[..., 0], w2[..., 1], w2[..., 2], w2[..., 3]
-    U1 = P.b * (w1 + w2_ + w3 + w4)
-    U4 = P.d * (-w1 + w2_ - w3 + w4)
-    if _check_layout(layout) == "X":
-        arm = P.b * P.l * X_ARM
-        U2 = arm * ((w1 + w4) - (w2_ + w3))
-        U3 = arm * ((w3 + w4) - (w1 + w2_))
-    else:
-        U2 = P.b * P.l * (w4 - w2_)
-        U3 = P.b * P.l * (w3 - w1)
-    return np.stack([U1, U2, U3, U4], axis=-1)
 
 
 def limit_yaw(U, params="paper", *, max_rpm: float | None = None,
@@ -520,9 +444,8 @@ def fmu_parameter_defaults() -> dict[str, float]:
     QuadController.fmu's parameters (fmu_src/controller.toml's "control" start values), so
     that the FMU and this module fly the same controller by default."""
     w, G = LQRWeights(), PIDGains()
-    states = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
     deviations = (*w.position, *w.attitude, *w.velocity, *w.rates)
-    values = {f"lqr_dev_{name}": dev for name, dev in zip(states, deviations, strict=True)}
+    values = {f"lqr_dev_{name}": dev for name, dev in zip(STATE_NAMES, deviations, strict=True)}
     values.update({f"lqr_dev_U{k}": a for k, a in enumerate(w.accelerations, start=1)})
     for loop, gains in (("xy", G.horizontal), ("z", G.vertical)):
         for name in ("kp", "kd", "ki", "integral_limit", "integral_zone"):

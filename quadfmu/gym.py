@@ -47,6 +47,7 @@ from gymnasium.vector.utils import batch_space
 
 from quadfmu import batch as batch_module
 from quadfmu.batch import run_batch
+from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError
 from quadfmu.parameters import hover_rpm
 
@@ -155,8 +156,7 @@ class _Hover:
             "autoreset": 1.0 if autoreset else 0.0,
         }
         for name in ("start_position", "start_velocity", "start_angle", "start_rate"):
-            if not (np.isfinite(config[name]) and config[name] >= 0):
-                raise OptionError(f"{name} = {config[name]!r} must be a finite number >= 0")
+            positive_number(name, config[name], allow_zero=True)
         path = str(batch_module.ensure_library(library))
         self.lib = _gym_library(path)
         self.isa = batch_module._isa_index(self.lib, isa)

@@ -82,14 +82,17 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from quadfmu import reference
 from quadfmu.errors import OptionError, UnknownNameError
+from quadfmu.vehicle import FORMULATIONS as FORMULATIONS
+from quadfmu.vehicle import RPM_PER_RAD_S as RPM_PER_RAD_S
+from quadfmu.vehicle import hover_omega as hover_omega
+from quadfmu.vehicle import mixer_matrix as mixer_matrix
+from quadfmu.vehicle import vehicle as vehicle
 
-FORMULATIONS = ("hybrid", "body")
 INPUT_KINDS = ("rpm", "U")
 
 INPUT_NAMES = {"rpm": ("n1", "n2", "n3", "n4"), "U": ("U1", "U2", "U3", "U4")}
@@ -104,9 +107,6 @@ SIGMA = np.array([-1.0, 1.0, -1.0, 1.0])
 
 # κ of h = κ·Jtp·Ω for each gyro_form (module docstring).
 GYRO_SIGN = {1: -1.0, 2: 1.0}
-
-RPM_PER_RAD_S = 30.0 / math.pi
-
 
 @dataclass(frozen=True)
 class LinearModel:
@@ -132,38 +132,6 @@ class LinearModel:
             if name in names:
                 return names.index(name)
         raise UnknownNameError("state or input", name, (*self.states, *self.inputs))
-
-
-def vehicle(params) -> reference.Parameters:
-    """quadfmu.reference.Parameters from a set name ("paper"), a TOML path, a
-    ParameterSet, a mapping of the nine vehicle parameters, or Parameters itself."""
-    from quadfmu import parameters as parameter_sets
-
-    if isinstance(params, reference.Parameters):
-        return params
-    if isinstance(params, str | Path | parameter_sets.ParameterSet):
-        # The paper's model of the vehicle: a set's motor, battery and other extension
-        # values are not in it (gyro_form is, when a set gives it).
-        values = parameter_sets.load(params).values()
-        return reference.Parameters.from_dict(
-            {k: v for k, v in values.items()
-             if k in reference.PARAMETER_UNITS or k == "gyro_form"})
-    if isinstance(params, Mapping):
-        return reference.Parameters.from_dict(params)
-    raise OptionError(
-        f"params must be a parameter-set name or path, a ParameterSet, a mapping or "
-        f"quadfmu.reference.Parameters, not {type(params).__name__}"
-    )
-
-
-def mixer_matrix(P: reference.Parameters) -> np.ndarray:
-    """M of U = M·ω², the rows of eqs. (16), (18)-(20) (the last four rows of eq. 22's E_B)."""
-    return reference.movement_matrix(P)[2:]
-
-
-def hover_omega(P: reference.Parameters) -> float:
-    """ω0 with m·g = 4·b·ω0² (eq. 16), rad/s."""
-    return math.sqrt(P.m * P.g / (4.0 * P.b))
 
 
 def hover_state(formulation: str = "hybrid", trim: Mapping[str, float] | None = None):

@@ -36,6 +36,7 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
+from quadfmu.checks import positive_number
 from quadfmu.errors import ParameterSetError, ParameterValueError, UnknownNameError
 
 PARAMETER_SET_DIR = Path(__file__).resolve().parent / "parameter_sets"
@@ -258,13 +259,23 @@ def check_parameter_value(name: str, value) -> float:
     return number
 
 
+def hover_omega(vehicle) -> float:
+    """ω0 with m·g = 4·b·ω0² (eq. 16), rad/s: the speed at which four equal rotors carry
+    the weight, of a mapping of the parameters or of quadfmu.reference.Parameters."""
+    if isinstance(vehicle, Mapping):
+        m, g, b = vehicle["m"], vehicle["g"], vehicle["b"]
+    else:
+        m, g, b = vehicle.m, vehicle.g, vehicle.b
+    return math.sqrt(m * g / (4.0 * b))
+
+
 def hover_rpm(parameters: Mapping[str, float]) -> float:
-    """The rotor speed n at which four equal rotors carry the weight, m·g = 4·b·ω² with
-    ω = n·π/30 (eq. 16), in rpm."""
-    m, g, b = parameters["m"], parameters["g"], parameters["b"]
+    """The rotor speed n at which four equal rotors carry the weight (`hover_omega`) with
+    ω = n·π/30, in rpm."""
+    b = parameters["b"]
     if b <= 0:
         raise ParameterValueError(f"no hover rotor speed: thrust factor b = {b:g} N.s2")
-    return math.sqrt(m * g / (4.0 * b)) * 30.0 / math.pi
+    return hover_omega(parameters) * 30.0 / math.pi
 
 
 def thrust_factor(C_T: float, rho: float, radius: float) -> float:
@@ -291,6 +302,4 @@ def rotor_coefficients(C_T_propeller: float, C_P_propeller: float) -> tuple[floa
 
 
 def _positive(name: str, value: float, *, allow_zero: bool = False) -> None:
-    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ParameterValueError(f"{name} = {value!r} must be a finite number {bound}")
+    positive_number(name, value, error=ParameterValueError, allow_zero=allow_zero)

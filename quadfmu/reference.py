@@ -44,7 +44,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import solve_ivp
+
+from quadfmu.checks import positive_number
 
 PARAMETER_UNITS = {
     "m": "kg",
@@ -600,10 +601,7 @@ def _check_choice(what, value, choices):
 
 
 def _positive_finite(what, value) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{what} must be positive and finite, got {value!r}")
-    return value
+    return positive_number(what, value, error=ValueError, unit="s")
 
 
 def number_of_substeps(step: float, internal_step: float) -> int:
@@ -688,6 +686,8 @@ def simulate(
         if method == "rk4":
             states[k + 1] = rk4(f, states[k], h, n_sub)
         else:
+            from scipy.integrate import solve_ivp  # scipy only for this method
+
             solution = solve_ivp(
                 lambda t, x: f(x),
                 (k * step, (k + 1) * step),

@@ -26,11 +26,11 @@ import numpy as np
 
 from quadfmu import inputs
 from quadfmu import parameters as parameter_sets
+from quadfmu.checks import positive_number
 from quadfmu.errors import FMUError, OptionError, ParameterValueError, UnknownNameError
 from quadfmu.fmu import ensure_fmu, variable_table
 from quadfmu.result import FMUIdentity, Result
-
-FORMULATIONS = {"body": 1, "hybrid": 2}
+from quadfmu.vehicle import FORMULATIONS
 
 # More communication points than this is almost certainly a mistake (a step in µs over
 # minutes) and would fill memory; say so instead.
@@ -291,15 +291,7 @@ def _split_start_values(start_values, parameters, initial) -> tuple[dict, dict]:
 
 
 def _positive_time(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise OptionError(f"{name} must be a number of seconds, not {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise OptionError(f"{name} must be a number of seconds, not {value!r}") from None
-    if not math.isfinite(number) or number <= 0:
-        raise OptionError(f"{name} must be a positive, finite number of seconds, not {value!r}")
-    return number
+    return positive_number(name, value, unit="s")
 
 
 @lru_cache(maxsize=1)

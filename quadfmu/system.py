@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError, UnknownNameError
 from quadfmu.fmu import FMUFileError, archive_damage, fmu_damage
+from quadfmu.vehicle import STATE_NAMES
 
-STATE_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
 RPM_NAMES = ("n1", "n2", "n3", "n4")
 QUAD, CONTROLLER = "quadcopter", "controller"
 NS = 1_000_000_000  # libcosim counts time in nanoseconds
@@ -258,8 +259,7 @@ def check_components(start_values: Mapping[str, Mapping[str, float]] | None,
 
 
 def _check_times(stop_time: float, step: float) -> int:
-    if not (np.isfinite(step) and step > 0):
-        raise OptionError(f"step = {step!r} must be a positive number of seconds")
+    step = positive_number("step", step, unit="s")
     n = round(stop_time / step)
     if n < 1 or abs(stop_time / step - n) > 1e-9:
         raise OptionError(f"stop_time {stop_time} is not a whole number of steps {step}")

@@ -38,7 +38,7 @@ def test_stepper_resets_to_its_start_and_checks_its_rotor_speeds(fmu_path):
             s.do_step((3760, 3760, -5, 3760))
         with pytest.raises(quadfmu.OptionError, match="four rotor speeds"):
             s.do_step((3760, 3760))
-    with pytest.raises(quadfmu.OptionError, match="^step must be a positive"):
+    with pytest.raises(quadfmu.OptionError, match=r"^step = 0.0 must be a finite number > 0 \(s\)"):
         Stepper(step=0.0, fmu=fmu_path)
 
 

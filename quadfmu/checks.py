@@ -1,0 +1,29 @@
+"""The value checks every module shares, with one message form: the input's name, the value
+as given, what it must be ("step = -0.01 must be a finite number > 0 (s)").
+
+This module sits on the lowest floor (it imports errors alone), so the model, the FMU
+runner, the batch core and the CLI all check a number the same way.
+"""
+
+from __future__ import annotations
+
+import math
+
+from quadfmu.errors import OptionError
+
+
+def positive_number(name: str, value, *, error: type[Exception] = OptionError,
+                    allow_zero: bool = False, unit: str = "") -> float:
+    """`value` as a float if it is a finite number > 0 (>= 0 with allow_zero), else `error`
+    naming it; `unit` ("s", "m/s") goes in the message. A bool is not a number here."""
+    suffix = f" ({unit})" if unit else ""
+    if isinstance(value, bool):
+        raise error(f"{name} = {value!r} is not a number")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name} = {value!r} is not a number") from None
+    if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise error(f"{name} = {value!r} must be a finite number {bound}{suffix}")
+    return number
