@@ -37,49 +37,38 @@ Three formulations share one state layout, owned by `pack_state` and
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from quadfmu import vehicle
 from quadfmu.checks import positive_number
+from quadfmu.rotations import (  # noqa: F401 - the kinematics, importable here as before
+    _cross,
+    euler_from_rotation,
+    euler_rate_matrix,
+    quaternion_from_rotation,
+    rotation_from_quaternion,
+    rotation_matrix,
+    skew,
+    wrap_angle,
+)
+from quadfmu.vehicle import GYRO_FORMS, PARAMETER_UNITS, Parameters, _as_parameters  # noqa: F401
 
-PARAMETER_UNITS = {
-    "m": "kg",
-    "g": "m/s2",
-    "l": "m",
-    "Ixx": "kg.m2",
-    "Iyy": "kg.m2",
-    "Izz": "kg.m2",
-    "b": "N.s2",
-    "d": "N.m.s2",
-    "Jtp": "kg.m2",
-}
-
-FORMULATIONS = ("body", "hybrid", "rotation")
+# The FMU's two formulations and a third of the reference's own (the module docstring).
+FORMULATIONS = (*vehicle.FORMULATIONS, "rotation")
 
 # The rotor spins that eq. (20) implies: rotor k's yaw torque on the body is the reaction
 # −s_k·d·ω_k² to the air's drag on its propeller, and eq. (20) gives −d·ω² for rotors 1, 3.
 ROTOR_SPIN = (1.0, -1.0, 1.0, -1.0)
 
-# gyro_form: 1 = the gyroscopic torque of the rotors spinning as ROTOR_SPIN says (the
-# default), 2 = eq. (14) as printed, which is that of the opposite spins.
-GYRO_FORMS = (1, 2)
 METHODS = ("rk4", "solve_ivp")
 
 OUTPUT_NAMES = tuple(
     "time X Y Z phi theta psi u v w Xdot Ydot Zdot p q r U1 U2 U3 U4 qw qx qy qz".split()
 )
 
-# Below this value of cos θ the Euler angles are taken to be at gimbal lock
-# (θ = ±90°): the entries of R that determine φ and ψ separately are then of
-# the size of the rounding in R itself (about 1e-16 for an R built from angles,
-# up to about 1e-13 for one integrated over a flight), so φ is set to 0 and
-# the whole rotation about the vertical goes into ψ (docs/conventions.md).
-GIMBAL_LOCK_COS = 1e-12
 
 # Relative slack when turning step / internal_step into a number of RK4
 # sub-steps, so that a ratio that is an integer up to rounding (0.001 / 0.001,
@@ -91,88 +80,7 @@ _SUBSTEP_SLACK = 1e-9
 _STOP_TIME_SLACK = 1e-9
 
 
-# --------------------------------------------------------------------------
-# Parameters
-# --------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Parameters:
-    """Vehicle parameters in SI units (eqs. 9, 16-21, 14); see PARAMETER_UNITS."""
-
-    m: float
-    g: float
-    l: float  # noqa: E741  (the paper's symbol for the arm length)
-    Ixx: float
-    Iyy: float
-    Izz: float
-    b: float
-    d: float
-    Jtp: float
-    gyro_form: int = 1
-
-    def __post_init__(self):
-        if self.gyro_form not in GYRO_FORMS or isinstance(self.gyro_form, bool):
-            raise ValueError(f"parameter gyro_form must be 1 or 2, got {self.gyro_form!r}")
-        object.__setattr__(self, "gyro_form", int(self.gyro_form))
-        for name in PARAMETER_UNITS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise TypeError(f"parameter {name} must be a real number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"parameter {name} must be finite, got {value!r}")
-            # Zero switches a term off (Jtp: no gyroscopic torque; b, d, g: no
-            # thrust, drag torque or gravity, as the FMU allows); m, l and the
-            # moments of inertia divide or set a lever and must be positive.
-            if value < 0 or (value == 0 and name not in ("Jtp", "b", "d", "g")):
-                raise ValueError(f"parameter {name} must be positive, got {value!r}")
-            object.__setattr__(self, name, float(value))
-
-    @classmethod
-    def from_dict(cls, values: Mapping[str, float]) -> Parameters:
-        """Build from a mapping with exactly the keys of PARAMETER_UNITS, and optionally
-        gyro_form (default 1)."""
-        missing = sorted(set(PARAMETER_UNITS) - set(values))
-        unknown = sorted(set(values) - set(PARAMETER_UNITS) - {"gyro_form"})
-        if missing or unknown:
-            raise ValueError(f"parameters: missing {missing}, unknown {unknown}")
-        form = {"gyro_form": values["gyro_form"]} if "gyro_form" in values else {}
-        return cls(**{name: values[name] for name in PARAMETER_UNITS}, **form)
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> Parameters:
-        """Read a parameter-set file (quadfmu/parameter_sets/*.toml).
-
-        Each entry of its [parameters] table is an inline table with at least
-        `value` and `unit`; the unit must be the one in PARAMETER_UNITS.
-        """
-        import tomllib
-
-        with open(path, "rb") as stream:
-            table = tomllib.load(stream)["parameters"]
-        values = {}
-        for name, entry in table.items():
-            expected = PARAMETER_UNITS.get(name)
-            if expected is not None and entry["unit"] != expected:
-                raise ValueError(
-                    f"{path}: {name} has unit {entry['unit']!r}, expected {expected!r}"
-                )
-            values[name] = entry["value"]
-        return cls.from_dict(values)
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
-
-
-def _as_parameters(params: Parameters | Mapping[str, float]) -> Parameters:
-    if isinstance(params, Parameters):
-        return params
-    return Parameters.from_dict(params)
-
-
-# --------------------------------------------------------------------------
-# Inputs: rotor speeds, controls and the movement vector
-# --------------------------------------------------------------------------
+# ---- Inputs: rotor speeds, controls and the movement vector ------------------------------
 
 
 def omega_from_rpm(n):
@@ -245,64 +153,7 @@ def inputs_from_rpm(n, params) -> Inputs:
     return Inputs(float(U1), float(U2), float(U3), float(U4), float(gyro_residual(omega)), h)
 
 
-# --------------------------------------------------------------------------
-# Kinematics
-# --------------------------------------------------------------------------
-
-
-def _matrix(rows) -> np.ndarray:
-    """3x3 matrix from nested rows of scalars or equally shaped arrays, as (..., 3, 3)."""
-    M = np.array(rows, dtype=float)
-    return np.moveaxis(M, (0, 1), (-2, -1)) if M.ndim > 2 else M
-
-
-def rotation_matrix(phi, theta, psi) -> np.ndarray:
-    """Rotation matrix R of eq. (7), R = Rz(ψ)·Ry(θ)·Rx(φ): B-frame -> E-frame.
-
-    Angles in rad; array arguments give shape (..., 3, 3).
-    """
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
-    return _matrix(
-        [
-            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-            [-st, ct * sf, ct * cf],
-        ]
-    )
-
-
-def euler_rate_matrix(phi, theta) -> np.ndarray:
-    """Transformation matrix T of eq. (8): η̇ = T·ω^B. Singular at θ = ±90°."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, tt = np.cos(theta), np.tan(theta)
-    zero, one = np.zeros_like(cf), np.ones_like(cf)
-    return _matrix(
-        [
-            [one, sf * tt, cf * tt],
-            [zero, cf, -sf],
-            [zero, sf / ct, cf / ct],
-        ]
-    )
-
-
-def skew(a) -> np.ndarray:
-    """Skew matrix S(a) with S(a)·x = a × x (used in Ṙ = R·S(ω^B))."""
-    a1, a2, a3 = a
-    return np.array([[0.0, -a3, a2], [a3, 0.0, -a1], [-a2, a1, 0.0]])
-
-
-def _cross(a, b) -> np.ndarray:
-    """a × b for two 3-vectors (np.cross is slow for single small vectors)."""
-    a1, a2, a3 = a
-    b1, b2, b3 = b
-    return np.array([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1])
-
-
-# --------------------------------------------------------------------------
-# Forces and torques
-# --------------------------------------------------------------------------
+# ---- Forces and torques ------------------------------------------------------------------
 
 
 def gravity_earth(params) -> np.ndarray:
@@ -358,9 +209,7 @@ def angular_acceleration(omega_B, inputs: Inputs, P: Parameters) -> np.ndarray:
     return torque / inertia
 
 
-# --------------------------------------------------------------------------
-# State layout and the three formulations
-# --------------------------------------------------------------------------
+# ---- State layout and the three formulations ---------------------------------------------
 
 
 class State(NamedTuple):
@@ -374,7 +223,7 @@ class State(NamedTuple):
 
 STATE_NAMES = {
     "body": tuple("X Y Z phi theta psi u v w p q r".split()),
-    "hybrid": tuple("X Y Z phi theta psi Xdot Ydot Zdot p q r".split()),
+    "hybrid": vehicle.STATE_NAMES,
     "rotation": tuple("X Y Z R11 R12 R13 R21 R22 R23 R31 R32 R33 u v w p q r".split()),
 }
 
@@ -465,96 +314,7 @@ def specific_force(formulation: str, x, inputs: Inputs, params) -> np.ndarray:
     return R.T @ (xi_ddot - np.array([0.0, 0.0, -P.g]))
 
 
-# --------------------------------------------------------------------------
-# Attitude conversions
-# --------------------------------------------------------------------------
-
-
-def wrap_angle(a):
-    """Wrap angles (rad) into (−π, π]; values already inside are returned unchanged."""
-    a = np.asarray(a, dtype=float)
-    inside = (a > -np.pi) & (a <= np.pi)
-    return np.where(inside, a, np.pi - np.mod(np.pi - a, 2.0 * np.pi))
-
-
-def euler_from_rotation(R):
-    """(phi, theta, psi) in rad of the Z-Y-X rotation R (eq. 7), shape (..., 3, 3).
-
-    θ ∈ [−π/2, π/2], φ and ψ ∈ (−π, π]. Where cos θ < GIMBAL_LOCK_COS only ψ ∓ φ
-    is defined: φ = 0 is reported and ψ carries the rotation about the vertical.
-    """
-    R = np.asarray(R, dtype=float)
-    cos_theta = np.hypot(R[..., 0, 0], R[..., 1, 0])
-    theta = np.arctan2(-R[..., 2, 0], cos_theta)
-    locked = cos_theta < GIMBAL_LOCK_COS
-    phi = np.where(locked, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
-    # At θ = ±90° with φ = 0, R[0, 1] = −sin ψ and R[1, 1] = cos ψ.
-    psi = np.where(
-        locked,
-        np.arctan2(-R[..., 0, 1], R[..., 1, 1]),
-        np.arctan2(R[..., 1, 0], R[..., 0, 0]),
-    )
-    return wrap_angle(phi), theta, wrap_angle(psi)
-
-
-def quaternion_from_rotation(R) -> np.ndarray:
-    """Scalar-first unit quaternion (qw, qx, qy, qz) of R, shape (..., 4), qw >= 0.
-
-    Shepperd's method: the largest of the four squared components is taken
-    from the diagonal, the others from off-diagonal sums, which keeps the
-    result accurate for every rotation. A quaternion with qw = 0 exactly is
-    made unique by making its first non-zero component positive.
-    """
-    R = np.asarray(R, dtype=float)
-    r00, r01, r02 = R[..., 0, 0], R[..., 0, 1], R[..., 0, 2]
-    r10, r11, r12 = R[..., 1, 0], R[..., 1, 1], R[..., 1, 2]
-    r20, r21, r22 = R[..., 2, 0], R[..., 2, 1], R[..., 2, 2]
-    trace = r00 + r11 + r22
-    choice = np.argmax(np.stack([trace, r00, r11, r22], axis=-1), axis=-1)
-
-    def from_pivot(four_squared, a, b, c):
-        # four_squared = 4·(pivot component)²; a, b, c = 4·pivot·(other components)
-        s = 0.5 / np.sqrt(np.maximum(four_squared, np.finfo(float).tiny))
-        return 0.25 / s, a * s, b * s, c * s
-
-    # One candidate per pivot, each reordered to (w, x, y, z); candidates whose
-    # pivot is not the largest may be inaccurate and are discarded below.
-    w0, x0, y0, z0 = from_pivot(1 + trace, r21 - r12, r02 - r20, r10 - r01)
-    x1, w1, y1, z1 = from_pivot(1 + r00 - r11 - r22, r21 - r12, r01 + r10, r02 + r20)
-    y2, w2, x2, z2 = from_pivot(1 - r00 + r11 - r22, r02 - r20, r01 + r10, r12 + r21)
-    z3, w3, x3, y3 = from_pivot(1 - r00 - r11 + r22, r10 - r01, r02 + r20, r12 + r21)
-    candidates = np.stack(
-        [
-            np.stack([w0, x0, y0, z0], axis=-1),
-            np.stack([w1, x1, y1, z1], axis=-1),
-            np.stack([w2, x2, y2, z2], axis=-1),
-            np.stack([w3, x3, y3, z3], axis=-1),
-        ],
-        axis=-2,
-    )
-    q = np.take_along_axis(candidates, choice[..., None, None], axis=-2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    first_nonzero = np.argmax(q != 0.0, axis=-1)
-    sign = np.sign(np.take_along_axis(q, first_nonzero[..., None], axis=-1))
-    return q * sign
-
-
-def rotation_from_quaternion(q) -> np.ndarray:
-    """Rotation matrix of a scalar-first unit quaternion (qw, qx, qy, qz), shape (..., 3, 3)."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return _matrix(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-# --------------------------------------------------------------------------
-# Simulation
-# --------------------------------------------------------------------------
+# ---- Simulation --------------------------------------------------------------------------
 
 _POSE = ("X", "Y", "Z", "phi", "theta", "psi")
 _BODY_VELOCITY = ("u", "v", "w")

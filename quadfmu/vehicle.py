@@ -10,19 +10,20 @@ are tested against.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from quadfmu import parameters as parameter_sets
-from quadfmu import reference
 from quadfmu.errors import OptionError
 from quadfmu.parameters import hover_omega as hover_omega
 
 # The measured state, read from the FMU's outputs in this order: the hybrid state of
-# eq. (27), X Y Z phi theta psi Xdot Ydot Zdot p q r.
-STATE_NAMES = reference.STATE_NAMES["hybrid"]
+# eq. (27) (quadfmu.reference.STATE_NAMES gives all three formulations' layouts).
+STATE_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
 
 # The formulations the FMU integrates, by its `formulation` parameter: the body frame of
 # eq. (24) and the hybrid frame of eq. (27) (the reference model adds a third of its own).
@@ -31,20 +32,112 @@ FORMULATIONS = {"body": 1, "hybrid": 2}
 RPM_PER_RAD_S = 30.0 / math.pi
 
 
-def vehicle(params) -> reference.Parameters:
+PARAMETER_UNITS = {
+    "m": "kg",
+    "g": "m/s2",
+    "l": "m",
+    "Ixx": "kg.m2",
+    "Iyy": "kg.m2",
+    "Izz": "kg.m2",
+    "b": "N.s2",
+    "d": "N.m.s2",
+    "Jtp": "kg.m2",
+}
+
+
+# gyro_form: 1 = the gyroscopic torque of the rotors spinning as ROTOR_SPIN says (the
+# default), 2 = eq. (14) as printed, which is that of the opposite spins.
+GYRO_FORMS = (1, 2)
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Vehicle parameters in SI units (eqs. 9, 16-21, 14); see PARAMETER_UNITS."""
+
+    m: float
+    g: float
+    l: float  # noqa: E741  (the paper's symbol for the arm length)
+    Ixx: float
+    Iyy: float
+    Izz: float
+    b: float
+    d: float
+    Jtp: float
+    gyro_form: int = 1
+
+    def __post_init__(self):
+        if self.gyro_form not in GYRO_FORMS or isinstance(self.gyro_form, bool):
+            raise ValueError(f"parameter gyro_form must be 1 or 2, got {self.gyro_form!r}")
+        object.__setattr__(self, "gyro_form", int(self.gyro_form))
+        for name in PARAMETER_UNITS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise TypeError(f"parameter {name} must be a real number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"parameter {name} must be finite, got {value!r}")
+            # Zero switches a term off (Jtp: no gyroscopic torque; b, d, g: no
+            # thrust, drag torque or gravity, as the FMU allows); m, l and the
+            # moments of inertia divide or set a lever and must be positive.
+            if value < 0 or (value == 0 and name not in ("Jtp", "b", "d", "g")):
+                raise ValueError(f"parameter {name} must be positive, got {value!r}")
+            object.__setattr__(self, name, float(value))
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, float]) -> Parameters:
+        """Build from a mapping with exactly the keys of PARAMETER_UNITS, and optionally
+        gyro_form (default 1)."""
+        missing = sorted(set(PARAMETER_UNITS) - set(values))
+        unknown = sorted(set(values) - set(PARAMETER_UNITS) - {"gyro_form"})
+        if missing or unknown:
+            raise ValueError(f"parameters: missing {missing}, unknown {unknown}")
+        form = {"gyro_form": values["gyro_form"]} if "gyro_form" in values else {}
+        return cls(**{name: values[name] for name in PARAMETER_UNITS}, **form)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Parameters:
+        """Read a parameter-set file (quadfmu/parameter_sets/*.toml).
+
+        Each entry of its [parameters] table is an inline table with at least
+        `value` and `unit`; the unit must be the one in PARAMETER_UNITS.
+        """
+        import tomllib
+
+        with open(path, "rb") as stream:
+            table = tomllib.load(stream)["parameters"]
+        values = {}
+        for name, entry in table.items():
+            expected = PARAMETER_UNITS.get(name)
+            if expected is not None and entry["unit"] != expected:
+                raise ValueError(
+                    f"{path}: {name} has unit {entry['unit']!r}, expected {expected!r}"
+                )
+            values[name] = entry["value"]
+        return cls.from_dict(values)
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def _as_parameters(params: Parameters | Mapping[str, float]) -> Parameters:
+    if isinstance(params, Parameters):
+        return params
+    return Parameters.from_dict(params)
+
+
+def vehicle(params) -> Parameters:
     """quadfmu.reference.Parameters from a set name ("paper"), a TOML path, a
     ParameterSet, a mapping of the nine vehicle parameters, or Parameters itself."""
-    if isinstance(params, reference.Parameters):
+    if isinstance(params, Parameters):
         return params
     if isinstance(params, str | Path | parameter_sets.ParameterSet):
         # The paper's model of the vehicle: a set's motor, battery and other extension
         # values are not in it (gyro_form is, when a set gives it).
         values = parameter_sets.load(params).values()
-        return reference.Parameters.from_dict(
+        return Parameters.from_dict(
             {k: v for k, v in values.items()
-             if k in reference.PARAMETER_UNITS or k == "gyro_form"})
+             if k in PARAMETER_UNITS or k == "gyro_form"})
     if isinstance(params, Mapping):
-        return reference.Parameters.from_dict(params)
+        return Parameters.from_dict(params)
     raise OptionError(
         f"params must be a parameter-set name or path, a ParameterSet, a mapping or "
         f"quadfmu.reference.Parameters, not {type(params).__name__}"
@@ -77,7 +170,7 @@ def _check_layout(layout: str) -> str:
     return layout
 
 
-def mixer_matrix(P: reference.Parameters) -> np.ndarray:
+def mixer_matrix(P: Parameters) -> np.ndarray:
     """M of U = M·ω² for the '+' layout, the rows of eqs. (16), (18)-(20) (the last four rows
     of eq. 22's E_B)."""
     b, bl, d = P.b, P.b * P.l, P.d
