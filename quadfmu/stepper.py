@@ -20,7 +20,7 @@ import contextlib
 from collections.abc import Mapping
 from pathlib import Path
 
-from quadfmu import inputs, simulation
+from quadfmu import inputs, instance, simulation
 from quadfmu import parameters as parameter_sets
 from quadfmu.errors import FMUError, OptionError
 from quadfmu.fmu import ensure_fmu
@@ -55,17 +55,17 @@ class Stepper:
         self.input_names = plan.input_names
         self._start = {**plan.start_values,
                        **dict(zip(self.input_names, plan.schedule.rpm, strict=True))}
-        self.model = simulation._load_model(ensure_fmu(fmu))
+        self.model = instance._load_model(ensure_fmu(fmu))
         self.output_names = simulation.output_names()
         vr = self.model.value_references
         self._input_refs = [vr[n] for n in self.input_names]
         self._output_refs = [vr[n] for n in self.output_names]
-        self._instance = simulation._Instance(self.model).__enter__()
+        self._instance = instance._Instance(self.model).__enter__()
         self._rpm = tuple(plan.schedule.rpm)
         self._initialize()
 
     def _initialize(self) -> None:
-        simulation._initialize(self._instance, self._start, start_time=0.0)
+        instance._initialize(self._instance, self._start, start_time=0.0)
         self.k = 0
 
     @property
@@ -88,7 +88,7 @@ class Stepper:
     def outputs(self) -> dict[str, float]:
         """Every output of the FMU at t_k, by name."""
         fmu = self._instance.fmu
-        get = fmu.getFloat64 if simulation._is_fmi3(self._instance) else fmu.getReal
+        get = fmu.getFloat64 if instance._is_fmi3(self._instance) else fmu.getReal
         values = get(self._output_refs)
         return dict(zip(self.output_names, values, strict=True))
 
@@ -108,7 +108,7 @@ class Stepper:
             rpm = tuple(float(value) for value in rpm)
         fmu = self._instance.fmu
         with self._calls():
-            (fmu.setFloat64 if simulation._is_fmi3(self._instance) else fmu.setReal)(
+            (fmu.setFloat64 if instance._is_fmi3(self._instance) else fmu.setReal)(
                 self._input_refs, list(rpm))
             fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=self.step)
         self.k += 1
