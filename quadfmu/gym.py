@@ -47,6 +47,8 @@ from gymnasium.vector.utils import batch_space
 
 from quadfmu import batch as batch_module
 from quadfmu.batch import run_batch
+from quadfmu.batch.library import _isa_index, _load
+from quadfmu.batch.rows import _formulations, _parameter_rows
 from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError
 from quadfmu.parameters import hover_rpm
@@ -71,7 +73,7 @@ _f64_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 
 @lru_cache(maxsize=4)
 def _gym_library(path: str):
-    lib = batch_module._load(path)
+    lib = _load(path)
     lib.quad_gym_layout.restype = ctypes.c_int
     lib.quad_gym_layout.argtypes = [ctypes.POINTER(ctypes.c_int)] * 2
     n_cfg, n_obs = ctypes.c_int(), ctypes.c_int()
@@ -122,8 +124,8 @@ class _Hover:
             raise OptionError(f"reward_weights: unknown {sorted(unknown)[0]!r}; "
                               f"use {', '.join(REWARD_WEIGHTS)}")
         # The batch path's own checks of parameters and formulation, for one vehicle.
-        par, used = batch_module._parameter_rows(params, param_set, 1)
-        form = batch_module._formulations(formulation, 1)
+        par, used = _parameter_rows(params, param_set, 1)
+        form = _formulations(formulation, 1)
         n_hover = hover_rpm({k: used[k][0] for k in ("m", "g", "b")})
         hover_input = n_hover if used["input_mode"][0] == 1 else _hover_throttle(
             n_hover, {k: v[0] for k, v in used.items()}, library)
@@ -159,7 +161,7 @@ class _Hover:
             positive_number(name, config[name], allow_zero=True)
         path = str(batch_module.ensure_library(library))
         self.lib = _gym_library(path)
-        self.isa = batch_module._isa_index(self.lib, isa)
+        self.isa = _isa_index(self.lib, isa)
         self.isa_name = self.lib.quad_batch_isa_name(self.isa).decode()
         self.n = int(n)
         self.dt = physics_steps * config["internal_step"]

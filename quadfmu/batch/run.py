@@ -20,129 +20,38 @@ Inputs are checked here, with the ranges of fmu_src/model.toml; the C loop only 
 
 from __future__ import annotations
 
-import ctypes
-import math
 import os
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from quadfmu import fmu as fmu_module
-from quadfmu.checks import positive_number as positive_option
-from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
-from quadfmu.vehicle import STATE_NAMES
-
-# The parameters of a vehicle (every FMU parameter but the settings), in the order of
-# quad_batch_run's params rows, and the pose that sets its initial state, in the order of
-# its initial rows: both read from fmu_src/model.toml, as quad_parameters.h is generated.
-PARAMETER_NAMES = fmu_module.core_parameter_names()
-INITIAL_NAMES = fmu_module.pose_names()
-# The fields of QuadOutputs (fmu_src/quad_model.h), in order; a test checks them against
-# the FMU's outputs by name.
-OUTPUT_NAMES = (*STATE_NAMES, "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
-                "n1_actual", "n2_actual", "n3_actual", "n4_actual",
-                "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt",
-                "ax_B", "ay_B", "az_B")
-
-_double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
-_int_p = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
-# C's long: 64 bits on Linux and macOS, 32 on Windows, where numpy's default integer (np.int_)
-# is 64 bits since numpy 2. The library's long arrays are made of this type.
-_C_LONG = np.dtype(ctypes.c_long)
-_long_p = np.ctypeslib.ndpointer(dtype=_C_LONG, flags="C_CONTIGUOUS")
-
-
-class BatchLibraryError(RuntimeError):
-    """The batch library is missing, stale beyond rebuilding, or does not match this code."""
-
-
-def ensure_library(path: Path | str | None = None) -> Path:
-    """The batch library: ``path`` as given, else the installed one, else the checkout's,
-    rebuilt when it is missing or older than its sources."""
-    if path is not None:
-        return Path(path)
-    return fmu_module.batch_library()
-
-
-def loaded_library(path: Path | str | None = None):
-    """The batch library of ensure_library(path), loaded. The default one is looked up (and
-    built if stale) once per process: once loaded, the dynamic loader hands back the same
-    code for its path, whatever a rebuild writes there, and the look-up stats every source
-    file, a millisecond per run_batch."""
-    if path is not None:
-        return _load(str(Path(path)))
-    return _default_library()
-
-
-@lru_cache(maxsize=1)
-def _default_library():
-    return _load(str(ensure_library()))
-
-
-# Per input row of quad_batch_run: the rotor speeds, then the disturbances (quad_batch.c's
-# QUAD_NIN); each disturbance is a 3-vector.
-DISTURBANCE_NAMES = ("wind_E", "F_E", "M_B")
-N_INPUTS = 4 + 3 * len(DISTURBANCE_NAMES)
-# quad_batch_run's `shared` flags (quad_batch.c's QUAD_SHARED_*): one row for every vehicle.
-SHARED_PARAMS, SHARED_INITIAL, SHARED_INPUTS = 1, 2, 4
-# stop_reason codes (quad_batch.c).
-STOP_REASONS = ("none", "not finite", "tilt", "box")
-
-
-@lru_cache(maxsize=4)
-def _load(path: str):
-    lib = ctypes.CDLL(path)
-    lib.quad_batch_layout.restype = ctypes.c_int
-    lib.quad_batch_layout.argtypes = [ctypes.POINTER(ctypes.c_int)] * 4
-    sizes = [ctypes.c_int() for _ in range(4)]
-    lib.quad_batch_layout(*map(ctypes.byref, sizes))
-    if [s.value for s in sizes] != [len(PARAMETER_NAMES), len(INITIAL_NAMES),
-                                    len(OUTPUT_NAMES), N_INPUTS]:
-        raise BatchLibraryError(f"{path} has a different layout than quadfmu.batch: rebuild it")
-    lib.quad_batch_isa_count.restype = ctypes.c_int
-    lib.quad_batch_isa_name.restype = ctypes.c_char_p
-    lib.quad_batch_isa_name.argtypes = [ctypes.c_int]
-    lib.quad_batch_isa_supported.restype = ctypes.c_int
-    lib.quad_batch_isa_supported.argtypes = [ctypes.c_int]
-    lib.quad_batch_keys.restype = None
-    lib.quad_batch_keys.argtypes = [ctypes.c_long, _double_p, _int_p, _double_p, ctypes.c_long,
-                                    ctypes.c_int, _long_p]
-    lib.quad_batch_run.restype = None
-    lib.quad_batch_run.argtypes = [
-        _long_p, _long_p, ctypes.c_long, ctypes.c_long, ctypes.c_double, ctypes.c_double,
-        _double_p, _int_p, _double_p, _double_p, ctypes.c_long, ctypes.c_int, ctypes.c_long,
-        _double_p,
-        ctypes.c_long, _int_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, _double_p,
-        _long_p, _int_p, ctypes.c_int,
-    ]
-    return lib
-
-
-def available_isas(library: Path | str | None = None) -> list[tuple[str, bool]]:
-    """The lane integrators of the batch library, narrowest first: (name, this CPU runs it)."""
-    lib = loaded_library(library)
-    return [(lib.quad_batch_isa_name(i).decode(), bool(lib.quad_batch_isa_supported(i)))
-            for i in range(lib.quad_batch_isa_count())]
-
-
-def _isa_index(lib, isa: str | None) -> int:
-    """The integrator to run: the widest this CPU runs, or the one whose name starts with
-    `isa` ("baseline", "avx2", "avx512")."""
-    names = [lib.quad_batch_isa_name(i).decode() for i in range(lib.quad_batch_isa_count())]
-    runs = [bool(lib.quad_batch_isa_supported(i)) for i in range(len(names))]
-    if isa is None:
-        return max(i for i, ok in enumerate(runs) if ok)
-    for i, name in enumerate(names):
-        if name.split()[0] == isa:
-            if not runs[i]:
-                raise OptionError(f"isa = {isa!r}: this CPU does not run {name}")
-            return i
-    raise OptionError(f"isa = {isa!r} is not one of this library's: "
-                      f"{', '.join(n.split()[0] for n in names)}")
+from quadfmu.batch.library import (
+    _C_LONG,
+    DISTURBANCE_NAMES,
+    OUTPUT_NAMES,
+    SHARED_INITIAL,
+    SHARED_INPUTS,
+    SHARED_PARAMS,
+    STOP_REASONS,
+    _isa_index,
+    loaded_library,
+)
+from quadfmu.batch.rows import (
+    _check_range,
+    _formulations,
+    _initial_rows,
+    _input_rows,
+    _limits,
+    _parameter_rows,
+    _rotor_inputs,
+    _rows,
+    _vehicle_count,
+)
+from quadfmu.checks import positive_number
+from quadfmu.errors import OptionError, UnknownNameError
 
 
 @dataclass(frozen=True)
@@ -189,51 +98,6 @@ def _output_index(name: str) -> int:
         raise UnknownNameError("output", name, OUTPUT_NAMES) from None
 
 
-def parameter_defaults(param_set: str = "paper") -> dict[str, float]:
-    """Every batch parameter: the set's values over the table's defaults (the extensions
-    beyond the paper, which a set may leave out, off)."""
-    from quadfmu import parameters as parameter_sets
-
-    rows = _table_rows()
-    base = {name: float(rows[name]["start"]) for name in PARAMETER_NAMES}
-    base.update(parameter_sets.load(param_set).values())
-    return base
-
-
-def _table_rows() -> dict[str, dict]:
-    return {v["name"]: v for v in fmu_module.variable_table()["variable"]}
-
-
-def _check_range(kind: str, name: str, values: np.ndarray, row: dict, error=ParameterValueError):
-    bad = ~np.isfinite(values)
-    low, high = row.get("min"), row.get("max")
-    if low is not None:
-        bad |= (values <= low) if row.get("min_exclusive") else (values < low)
-    if high is not None:
-        bad |= values > high
-    if np.any(bad):
-        index = np.unravel_index(int(np.argmax(bad)), values.shape)
-        where = f"[{', '.join(map(str, index))}]" if values.ndim else ""
-        limits = []
-        if low is not None:
-            limits.append(f"{'>' if row.get('min_exclusive') else '>='} {low:g}")
-        if high is not None:
-            limits.append(f"<= {high:g}")
-        unit = f" {row['unit']}" if row.get("unit") else ""
-        rule = " and ".join(["finite", *limits]) + unit
-        raise error(f"{kind} {name}{where} = {float(values[index])!r} must be {rule}")
-
-
-def _per_vehicle(name: str, value, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        return np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise OptionError(f"{name} must be a scalar or an array of {n} values, "
-                          f"got shape {arr.shape}")
-    return arr
-
-
 @dataclass(frozen=True)
 class _Timing:
     n_steps: int
@@ -252,9 +116,9 @@ MAX_SUBSTEPS_PER_STEP = 100_000_000
 
 
 def _timing(stop_time, step, internal_step, record_every) -> _Timing:
-    stop_time = positive_option("stop_time", stop_time)
-    step = positive_option("step", step)
-    internal_step = positive_option("internal_step", internal_step)
+    stop_time = positive_number("stop_time", stop_time)
+    step = positive_number("step", step)
+    internal_step = positive_number("internal_step", internal_step)
     if step / internal_step > MAX_SUBSTEPS_PER_STEP:
         raise OptionError(f"step = {step:g} s would need {step / internal_step:.15g} RK4 "
                           f"sub-steps of internal_step = {internal_step:g} s (at most "
@@ -268,49 +132,6 @@ def _timing(stop_time, step, internal_step, record_every) -> _Timing:
     return _Timing(n_steps, step, internal_step, int(record_every))
 
 
-def _rows(kind: str, value, width: int, error=OptionError) -> np.ndarray:
-    """An input given as (width,), (N, width) or (N, K, width), as (N or 1, K, width)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 1:
-        arr = arr[None, None, :]
-    elif arr.ndim == 2:
-        arr = arr[:, None, :]
-    if arr.ndim != 3 or arr.shape[2] != width:
-        raise error(f"{kind} must have {width} values per vehicle and row: shape ({width},), "
-                    f"(N, {width}) or (N, K, {width}), got {np.shape(value)}")
-    return arr
-
-
-def _vehicle_count(arrays, params, initial, formulation) -> int:
-    sizes = {a.shape[0] for a in arrays} - {1}
-    for source in (params or {}), (initial or {}):
-        sizes |= {np.size(v) for v in source.values()} - {1}
-    sizes |= {np.size(formulation)} - {1}
-    if len(sizes) > 1:
-        raise OptionError(f"inputs disagree on the number of vehicles: {sorted(sizes)}")
-    return sizes.pop() if sizes else 1
-
-
-def _input_rows(rpm: np.ndarray, disturbances: dict[str, np.ndarray], n: int) -> np.ndarray:
-    """(n or 1, K, N_INPUTS): every input broadcast to the vehicles and the K rows of the
-    longest; one vehicle's rows when every input is the same for all (quad_batch_run's
-    `shared`)."""
-    parts = [rpm, *(disturbances.get(name) for name in DISTURBANCE_NAMES)]
-    counts = {a.shape[1] for a in parts if a is not None} - {1}
-    if len(counts) > 1:
-        raise OptionError(f"rpm and disturbance schedules disagree on their rows: "
-                          f"{sorted(counts)}")
-    k = counts.pop() if counts else 1
-    m = n if any(a is not None and a.shape[0] > 1 for a in parts) else 1
-    rows = np.zeros((m, k, N_INPUTS))  # absent disturbances: zero
-    at = 0
-    for a, width in zip(parts, (4, 3, 3, 3), strict=True):
-        if a is not None:
-            rows[:, :, at:at + width] = np.broadcast_to(a, (m, k, width))
-        at += width
-    return rows
-
-
 def _hold(n_rows: int, timing: _Timing, rpm_interval) -> int:
     """Steps each input row holds."""
     if rpm_interval is None:
@@ -319,71 +140,12 @@ def _hold(n_rows: int, timing: _Timing, rpm_interval) -> int:
             raise OptionError(f"{n_rows} input rows do not divide {timing.n_steps} steps: "
                               "give rpm_interval")
         return hold
-    interval = positive_option("rpm_interval", rpm_interval)
+    interval = positive_number("rpm_interval", rpm_interval)
     hold = round(interval / timing.step)
     if hold < 1 or abs(hold * timing.step - interval) > 1e-9 * max(1.0, interval):
         raise OptionError(f"rpm_interval = {interval:g} s is not a whole number of "
                           f"steps of {timing.step:g} s")
     return hold
-
-
-def _parameter_rows(params, param_set: str, n: int) -> tuple[np.ndarray, dict]:
-    """(n or 1, parameters): one row when no parameter differs between vehicles
-    (quad_batch_run's `shared`), and name -> the n vehicles' values."""
-    rows = _table_rows()
-    base = parameter_defaults(param_set)
-    params = params or {}
-    unknown = set(params) - set(PARAMETER_NAMES)
-    if unknown:
-        raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)
-    m = n if any(np.ndim(v) > 0 for v in params.values()) else 1
-    # The set's values (checked when it was read) in every row, then the columns given.
-    par = np.empty((m, len(PARAMETER_NAMES)))
-    par[:] = [base[name] for name in PARAMETER_NAMES]
-    for j, name in enumerate(PARAMETER_NAMES):
-        if name in params:
-            column = _per_vehicle(name, params[name], m)
-            _check_range("parameter", name, column, rows[name])
-            par[:, j] = column
-    return par, {name: np.broadcast_to(par[:, j], (n,)) for j, name in enumerate(PARAMETER_NAMES)}
-
-
-def _initial_rows(initial, n: int) -> np.ndarray:
-    """(n or 1, initial values): one row when no value differs between vehicles."""
-    initial = initial or {}
-    unknown = set(initial) - set(INITIAL_NAMES)
-    if unknown:
-        raise UnknownNameError("initial value", sorted(unknown)[0], INITIAL_NAMES)
-    m = n if any(np.ndim(v) > 0 for v in initial.values()) else 1
-    init = np.zeros((m, len(INITIAL_NAMES)))
-    for j, name in enumerate(INITIAL_NAMES):
-        if name in initial:
-            column = _per_vehicle(name, initial[name], m)
-            _check_range("initial value", name, column, {})
-            init[:, j] = column
-    return init
-
-
-def _formulations(formulation, n: int) -> np.ndarray:
-    form = np.asarray(formulation)
-    if form.ndim == 0:
-        form = np.full(n, form)
-    if form.shape != (n,) or not np.all(np.isin(form, (1, 2))):
-        raise OptionError(f"formulation must be 1 or 2 (or an array of them), got {formulation!r}")
-    return np.ascontiguousarray(form, dtype=np.intc)
-
-
-def _limits(stop_tilt, stop_box) -> np.ndarray:
-    """quad_batch_run's limits: tilt [rad] (inf: none), then the box's low and high corners."""
-    tilt = math.inf if stop_tilt is None else positive_option("stop_tilt", stop_tilt)
-    low, high = np.full(3, -np.inf), np.full(3, np.inf)
-    if stop_box is not None:
-        box = np.asarray(stop_box, dtype=float)
-        if box.shape != (3, 2) or np.isnan(box).any() or np.any(box[:, 0] >= box[:, 1]):
-            raise OptionError(f"stop_box = {stop_box!r} must be ((X_min, X_max), (Y_min, "
-                              "Y_max), (Z_min, Z_max)) [m] with each min < max")
-        low, high = box[:, 0], box[:, 1]
-    return np.concatenate([[tilt], low, high])
 
 
 @dataclass(frozen=True)
@@ -509,28 +271,6 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
     if failures:
         raise failures[0]
     return records, final, stop_step, stop_reason
-
-
-def _rotor_inputs(rpm, throttle, params):
-    """The four inputs of the vehicles' input mode as rows, checked, and the parameters with
-    input_mode 2 when they are throttles (the C core reads the same columns either way)."""
-    mode = np.asarray((params or {}).get("input_mode", 2 if throttle is not None else 1))
-    if throttle is not None:
-        if rpm is not None:
-            raise OptionError("give rotor speeds (rpm) or throttles (throttle), not both")
-        if np.any(mode != 2):
-            raise OptionError("throttles drive input_mode 2; params set another input_mode")
-        rows = _rows("throttle", throttle, 4, error=RpmError)
-        _check_range("throttle", "throttle", rows, _table_rows()["throttle1"],
-                     error=RpmError)
-        return rows, {**(params or {}), "input_mode": 2}
-    if rpm is None:
-        raise RpmError("no rotor speeds given: pass rpm (or throttle for input_mode 2)")
-    if np.any(mode == 2):
-        raise OptionError("input_mode = 2 takes throttles: pass throttle=..., not rpm")
-    rows = _rows("rpm", rpm, 4, error=RpmError)
-    _check_range("rpm", "n", rows, _table_rows()["n1"], error=RpmError)
-    return rows, params
 
 
 def run_batch(
