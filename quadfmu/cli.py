@@ -592,7 +592,7 @@ def _add_endurance(sub):
 
 def _run_endurance(args) -> int:
     from quadfmu import parameters
-    from quadfmu.motors import endurance
+    from quadfmu.endurance import endurance
 
     parameters.load(args.param_set)  # a wrong name fails before the build
     fmu_path = _ensure_fmu(args, _progress(args))

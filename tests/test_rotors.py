@@ -287,7 +287,7 @@ def test_controllers_fly_input_mode_2_through_the_inverse_motor_model(controller
 
 def test_hover_endurance_of_the_f450_draws_the_whole_pack():
     from quadfmu import parameters
-    from quadfmu.motors import endurance
+    from quadfmu.endurance import endurance
 
     e = endurance("f450", step=0.5)
     values = parameters.load("f450").values()
