@@ -37,11 +37,17 @@ import viser
 
 import quadfmu
 from quadfmu.control import Setpoint, layout_of, omega_squared_from_controls
+from quadfmu.control.closed_loop import (
+    CONTROLLERS,
+    SETPOINT_SPEED,
+    YAW_RATE,
+    ClosedLoop,
+    vehicle_parameters,
+)
 from quadfmu.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
 from quadfmu.paper import CASES
 from quadfmu.stepper import Stepper
 
-from .closed_loop import CONTROLLERS, SETPOINT_SPEED, YAW_RATE, ClosedLoop, vehicle_parameters
 from .plots import Plots
 from .scene import GrowingTrail, QuadScene, Readouts, add_view_controls
 from .series import SETPOINTS
