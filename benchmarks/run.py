@@ -24,9 +24,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from quadfmu import paper, reference  # noqa: E402
 from quadfmu.batch import OUTPUT_NAMES, run_batch  # noqa: E402
 from quadfmu.fmu import PAPER_SET, ensure_fmu  # noqa: E402
+from quadfmu.model import paper, reference  # noqa: E402
 
 CASE_2 = paper.CASES[2]
 TARGETS = {
@@ -335,7 +335,6 @@ def vector_env_row(row, quick: bool, widest: str) -> None:
     batch core flying the same vehicles for the same time, taking turns."""
     try:
         import gymnasium
-
         import quadfmu.gym  # noqa: F401
     except ImportError:
         row("vector env (QuadHover-v0)", "not installed", "pip install -e '.[gym]'")
@@ -378,7 +377,7 @@ def fmu_share(repeats: int) -> tuple[float, float]:
     the floor that per-call cost sets for any Python driver of the FMU."""
     inside = best_of(lambda: run_batch(rpm=CASE_2, stop_time=10.0, step=1e-3), repeats)
 
-    from quadfmu import simulation
+    from quadfmu.fmu import simulation
 
     def loop():
         model = simulation._load_model(ensure_fmu())

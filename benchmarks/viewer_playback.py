@@ -30,7 +30,7 @@ import argparse
 import os
 import time
 
-from quadfmu.paper import CASES
+from quadfmu.model.paper import CASES
 from viewer import app
 from viewer.playback import Player
 from viewer.scene import QuadScene

@@ -7,6 +7,11 @@
 See quadfmu.simulation.simulate for the options and quadfmu.inputs for the forms of
 rotor-speed input (constants, tables, fmpy input files, arrays, a callable controller).
 
+The package is grouped by concern, imports running only downwards (docs/architecture.md):
+errors, files, checks < model < fmu, batch < control < report, sweep, sitl < cli. The
+module paths from before the grouping (quadfmu.reference, quadfmu.simulation, ...) still
+import: `_MOVED` below hands out the moved module itself under its old name.
+
 The names below are imported when first used (PEP 562), not with the package: the
 `quadfmu` command imports this package, and `quadfmu --help` must not wait for scipy,
 matplotlib and fmpy, which simulate and linearize bring in.
@@ -15,6 +20,9 @@ matplotlib and fmpy, which simulate and linearize bring in.
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys
 
 from quadfmu.errors import (
     FMUError,
@@ -33,19 +41,66 @@ _LAZY = {
     "FMUBuildError": ("quadfmu.fmu", "FMUBuildError"),
     "build": ("quadfmu.fmu", "build"),
     "ensure_fmu": ("quadfmu.fmu", "ensure_fmu"),
-    "linearize": ("quadfmu.linearization", "linearize"),
-    "ParameterSet": ("quadfmu.parameters", "ParameterSet"),
-    "drag_factor": ("quadfmu.parameters", "drag_factor"),
-    "hover_rpm": ("quadfmu.parameters", "hover_rpm"),
-    "rotor_coefficients": ("quadfmu.parameters", "rotor_coefficients"),
-    "thrust_factor": ("quadfmu.parameters", "thrust_factor"),
-    "parameter_sets": ("quadfmu.parameters", "available"),
-    "load_parameter_set": ("quadfmu.parameters", "load"),
-    "FMUIdentity": ("quadfmu.result", "FMUIdentity"),
-    "Result": ("quadfmu.result", "Result"),
-    "read_csv": ("quadfmu.result", "read_csv"),
-    "simulate": ("quadfmu.simulation", "simulate"),
+    "linearize": ("quadfmu.model.linearization", "linearize"),
+    "ParameterSet": ("quadfmu.model.parameters", "ParameterSet"),
+    "drag_factor": ("quadfmu.model.parameters", "drag_factor"),
+    "hover_rpm": ("quadfmu.model.parameters", "hover_rpm"),
+    "rotor_coefficients": ("quadfmu.model.parameters", "rotor_coefficients"),
+    "thrust_factor": ("quadfmu.model.parameters", "thrust_factor"),
+    "parameter_sets": ("quadfmu.model.parameters", "available"),
+    "load_parameter_set": ("quadfmu.model.parameters", "load"),
+    "FMUIdentity": ("quadfmu.fmu.result", "FMUIdentity"),
+    "Result": ("quadfmu.fmu.result", "Result"),
+    "read_csv": ("quadfmu.fmu.result", "read_csv"),
+    "simulate": ("quadfmu.fmu.simulation", "simulate"),
 }
+
+# The old module paths (those the README, docs/ and examples/ name, and every other flat
+# module of before the grouping) -> where each module lives now. One table: a new move adds a
+# row here, and tests/test_layout.py imports every path the docs name.
+_MOVED = {
+    "quadfmu.paper": "quadfmu.model.paper",
+    "quadfmu.parameters": "quadfmu.model.parameters",
+    "quadfmu.reference": "quadfmu.model.reference",
+    "quadfmu.linearization": "quadfmu.model.linearization",
+    "quadfmu.motors": "quadfmu.model.motors",
+    "quadfmu.sensors": "quadfmu.model.sensors",
+    "quadfmu.inputs": "quadfmu.fmu.inputs",
+    "quadfmu.result": "quadfmu.fmu.result",
+    "quadfmu.simulation": "quadfmu.fmu.simulation",
+    "quadfmu.stepper": "quadfmu.fmu.stepper",
+    "quadfmu.system": "quadfmu.fmu.system",
+    "quadfmu.gym": "quadfmu.batch.gym",
+    "quadfmu.plots": "quadfmu.report.plots",
+    "quadfmu.calibration": "quadfmu.report.calibration",
+}
+
+
+class _MovedModule(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Imports an old path of `_MOVED` as the module at its new path: the same object, so
+    `quadfmu.reference is quadfmu.model.reference`, and `python -m quadfmu.calibration` runs
+    the new module's code (runpy asks the loader for it)."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname not in _MOVED:
+            return None
+        home = importlib.util.find_spec(_MOVED[fullname])
+        return importlib.util.spec_from_loader(fullname, self, origin=home.origin)
+
+    def create_module(self, spec):
+        module = importlib.import_module(_MOVED[spec.name])
+        spec.loader_state = module.__spec__  # the import system sets the alias's spec on it
+        return module
+
+    def exec_module(self, module):
+        module.__spec__ = module.__spec__.loader_state  # ... which it trades back here
+
+    def get_code(self, fullname):
+        return importlib.util.find_spec(_MOVED[fullname]).loader.get_code(_MOVED[fullname])
+
+
+if not any(isinstance(finder, _MovedModule) for finder in sys.meta_path):
+    sys.meta_path.insert(0, _MovedModule())
 
 __all__ = [  # noqa: F822 - the lazy names are found by __getattr__
     "FMUBuildError", "FMUError", "FMUIdentity", "InputFileError", "OptionError",

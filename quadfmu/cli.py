@@ -117,10 +117,10 @@ def load_result(source=None, /, **options):
     if isinstance(source, int) and not isinstance(source, bool):
         options["case"] = source
     elif source is not None:
-        from quadfmu.result import read_csv
+        from quadfmu.fmu.result import read_csv
 
         return read_csv(source)
-    from quadfmu.simulation import simulate
+    from quadfmu.fmu.simulation import simulate
 
     case = options.pop("case", None)
     if case is not None:
@@ -130,7 +130,7 @@ def load_result(source=None, /, **options):
 
 
 def _case_rpm(case) -> tuple[float, ...]:
-    from quadfmu import paper
+    from quadfmu.model import paper
 
     try:
         return paper.CASES[int(case)]
@@ -276,7 +276,7 @@ def _add_simulate(sub, *, load: bool):
     if not load:  # `quadfmu --help` lists it without importing the paper's tables (numpy)
         sub.add_parser("simulate", help=SIMULATE_HELP)
         return
-    from quadfmu import paper
+    from quadfmu.model import paper
 
     cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
                       for c, rpm in paper.CASES.items())
@@ -342,8 +342,8 @@ def _add_simulate(sub, *, load: bool):
 
 
 def _run_simulate(args) -> int:
-    from quadfmu import paper
-    from quadfmu.simulation import check, simulate
+    from quadfmu.fmu.simulation import check, simulate
+    from quadfmu.model import paper
 
     progress = _progress(args)
     if args.hold and args.input_file is None:
@@ -395,7 +395,7 @@ def _deliver(result, args, progress, elapsed: float) -> None:
         result.to_csv(out)
         progress(f"wrote {out} ({len(result)} rows) and {out.name}.json in {elapsed:.2f} s")
     if getattr(args, "plot", None):
-        from quadfmu.plots import write_run_figures
+        from quadfmu.report.plots import write_run_figures
 
         paths = write_run_figures(result, args.plot)
         progress(f"wrote {len(paths)} plots to {args.plot}")
@@ -472,7 +472,7 @@ def _add_system(sub):
 
 
 def _run_system(args) -> int:
-    from quadfmu import system
+    from quadfmu.fmu import system
 
     progress = _progress(args)
     start_values: dict[str, dict[str, float]] = {}
@@ -525,8 +525,8 @@ def _add_paper(sub):
 
 
 def _run_paper(args) -> int:
-    from quadfmu import parameters
-    from quadfmu.report import write_report
+    from quadfmu.model import parameters
+    from quadfmu.report.report import write_report
 
     progress = _progress(args)
     started = time.perf_counter()
@@ -591,8 +591,8 @@ def _add_endurance(sub):
 
 
 def _run_endurance(args) -> int:
-    from quadfmu import parameters
-    from quadfmu.endurance import endurance
+    from quadfmu.fmu.endurance import endurance
+    from quadfmu.model import parameters
 
     parameters.load(args.param_set)  # a wrong name fails before the build
     fmu_path = _ensure_fmu(args, _progress(args))
@@ -620,7 +620,7 @@ def _add_info(sub):
 def _run_info(args) -> int:
     from fmpy import read_model_description
 
-    from quadfmu import parameters
+    from quadfmu.model import parameters
 
     path = _ensure_fmu(args, _progress(args))
     md = read_model_description(str(path), validate=False)

@@ -44,7 +44,7 @@ def controller_fmu3_path(tmp_path_factory):
 @pytest.fixture(scope="session")
 def hover_ssp_path(tmp_path_factory, fmu_path, controller_fmu_path):
     """QuadHover.ssp around the two FMUs, with X_ref = 1 m added to the take-off to 1 m."""
-    from quadfmu import system
+    from quadfmu.fmu import system
 
     out = tmp_path_factory.mktemp("ssp") / "QuadHover.ssp"
     params = {system.QUAD: {"formulation": 2}, system.CONTROLLER: {"X_ref": 1.0, "Z_ref": 1.0}}

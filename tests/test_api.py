@@ -13,8 +13,8 @@ from fmpy.util import read_csv as fmpy_read_csv
 from fmpy.util import write_csv as fmpy_write_csv
 
 import quadfmu
-from quadfmu import inputs, simulation
-from quadfmu.paper import CASES, HOVER_RPM
+from quadfmu.fmu import inputs, simulation
+from quadfmu.model.paper import CASES, HOVER_RPM
 
 STOP, STEP = 5.0, 0.01
 CASE2 = CASES[2]

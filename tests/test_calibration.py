@@ -9,8 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from quadfmu import calibration, paper
-from quadfmu import reference as ref
+from quadfmu.model import paper
+from quadfmu.model import reference as ref
+from quadfmu.report import calibration
 
 PAPER_SET = ref.Parameters.from_toml(calibration.PARAMETER_SET_PATH)
 

@@ -17,7 +17,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv as fmpy_read_csv
 
-from quadfmu.paper import CASES
+from quadfmu.model.paper import CASES
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -43,8 +43,8 @@ def test_system_set_on_an_unknown_component_is_refused_with_the_names_there_are(
 
 def test_libcosim_start_values_on_an_unknown_component_are_refused(hover_ssp_path):
     pytest.importorskip("libcosimpy")
-    from quadfmu import system
     from quadfmu.errors import UnknownNameError
+    from quadfmu.fmu import system
 
     with pytest.raises(UnknownNameError, match="unknown component 'ctrl'"):
         system.run_libcosim(hover_ssp_path, stop_time=0.01, start_values={"ctrl": {"X_ref": 1}})
@@ -99,8 +99,7 @@ def test_a_damaged_file_gives_one_line_naming_it_and_exit_2_in_every_command(
 
 
 def test_libcosim_is_given_no_damaged_ssp(tmp_path):
-    from quadfmu import system
-    from quadfmu.fmu import FMUFileError
+    from quadfmu.fmu import FMUFileError, system
 
     bogus = tmp_path / "bogus.ssp"
     bogus.write_text("not an SSP")
@@ -232,7 +231,8 @@ def test_a_write_failure_names_the_users_file_and_exits_1(tmp_path, args, named)
 
 def test_an_interrupted_paper_run_leaves_nothing_half_written_and_says_so(
         tmp_path, monkeypatch, capsys, fmu_path):
-    from quadfmu import cli, report
+    from quadfmu import cli
+    from quadfmu.report import report
 
     drawn = []
     draw = report.paper_figure

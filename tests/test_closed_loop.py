@@ -15,7 +15,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 import build_fmu
-from quadfmu import system
+from quadfmu.fmu import system
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,6 @@ import pytest
 import scipy.linalg
 
 import quadfmu
-from quadfmu import reference
 from quadfmu.control import (
     LQR,
     CascadedPID,
@@ -28,7 +27,8 @@ from quadfmu.control import (
     rpm_from_controls,
 )
 from quadfmu.errors import OptionError
-from quadfmu.linearization import vehicle
+from quadfmu.model import reference
+from quadfmu.model.linearization import vehicle
 
 PAPER = vehicle("paper")
 HOVER_RPM = 3760.0  # the paper set's hover speed (Table 1, case 1)

@@ -126,7 +126,7 @@ def test_pid_matches_quadfmu_control_over_a_sequence(core, vehicle_set):
 def test_wrap_angle_matches_reference(core):
     import ctypes
 
-    from quadfmu.reference import wrap_angle
+    from quadfmu.model.reference import wrap_angle
 
     core.ctrl_wrap_angle.restype = ctypes.c_double
     core.ctrl_wrap_angle.argtypes = [ctypes.c_double]

@@ -20,7 +20,7 @@ from fmpy.validation import validate_fmu
 import build_fmu
 import quadfmu
 from quadfmu.control import LQR, CascadedPID, Setpoint, fmu_parameter_defaults
-from quadfmu.system import RPM_NAMES, STATE_NAMES
+from quadfmu.fmu.system import RPM_NAMES, STATE_NAMES
 
 
 def _slave(path, name, logs=None):

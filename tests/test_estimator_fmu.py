@@ -20,7 +20,7 @@ from test_controller_fmu import _slave
 from test_controller_robustness import fuzz
 
 import build_fmu
-from quadfmu.system import STATE_NAMES
+from quadfmu.fmu.system import STATE_NAMES
 
 INPUTS = ["imu_ax", "imu_ay", "imu_az", "imu_gx", "imu_gy", "imu_gz", "baro_alt", "mag_x",
           "mag_y", "mag_z", "gps_X", "gps_Y", "gps_Z", "gps_Xdot", "gps_Ydot", "gps_Zdot",

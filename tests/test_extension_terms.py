@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from fmu_driver import Slave
 
-from quadfmu import parameters, reference
+from quadfmu.model import parameters, reference
 
 PAPER = parameters.load("paper").values()
 RPM = math.pi / 30  # rad/s per rpm

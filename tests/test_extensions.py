@@ -11,7 +11,7 @@ import pytest
 from fmu_driver import Slave
 
 from quadfmu import fmu as fmu_module
-from quadfmu import parameters
+from quadfmu.model import parameters
 
 PAPER = parameters.load("paper").values()
 M, G, B, L = PAPER["m"], PAPER["g"], PAPER["b"], PAPER["l"]

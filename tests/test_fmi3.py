@@ -521,7 +521,7 @@ def test_cli_info_and_simulate_take_the_fmi3_fmu(fmu3_path, tmp_path):
 
 
 def test_stepper_steps_the_fmi3_fmu_as_the_fmi2_one(fmu_path, fmu3_path):
-    from quadfmu.stepper import Stepper
+    from quadfmu.fmu.stepper import Stepper
 
     hover = (3760.0,) * 4
     with Stepper(rpm=hover, fmu=fmu_path) as two, Stepper(rpm=hover, fmu=fmu3_path) as three:

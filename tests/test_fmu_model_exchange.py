@@ -14,8 +14,8 @@ from fmpy import simulate_fmu
 from fmu_driver import Slave
 from fmu_me_driver import NX, Model
 
-from quadfmu import paper, reference
 from quadfmu.fmu import PAPER_SET
+from quadfmu.model import paper, reference
 
 POSE = ("X", "Y", "Z", "phi", "theta", "psi")
 RATES_AND_VELOCITIES = ("Xdot", "Ydot", "Zdot", "p", "q", "r", "u", "v", "w")

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from fmu_driver import Slave
 
-from quadfmu import paper, reference
 from quadfmu.fmu import PAPER_SET
+from quadfmu.model import paper, reference
 
 PARAMS = reference.Parameters.from_toml(PAPER_SET)
 POSE = ("X", "Y", "Z", "phi", "theta", "psi")

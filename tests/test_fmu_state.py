@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from fmu_driver import Slave
 
-from quadfmu import reference
 from quadfmu.fmu import PAPER_SET
+from quadfmu.model import reference
 
 NAMES = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
          "qw", "qx", "qy", "qz"]

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from quadfmu import system
+from quadfmu.fmu import system
 
 STEP = system.GNC_STEP  # the IMU's 1 kHz: the estimator predicts with every sample
 ESTIMATE = ["X", "Y", "Z", "psi", "qw", "qx", "qy", "qz", "var_att_x", "var_att_y"]

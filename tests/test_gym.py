@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import quadfmu.gym as qgym
+import quadfmu.batch.gym as qgym
 from quadfmu.batch import run_batch
 from quadfmu.errors import OptionError
 
@@ -167,7 +167,7 @@ def test_rewards_are_the_documented_formula_of_the_observations_and_clipped_acti
     """reward = 1 - w_p |e_p| - w_v |xi_dot| - w_w |omega_B| - w_a |a|^2 of the observation
     returned (float32, summed in double) and the action clipped to [-1, 1], evaluated here in
     the C code's order: exact equality, for 13 vehicles (a full block and a partial one)."""
-    from quadfmu.gym import REWARD_WEIGHTS
+    from quadfmu.batch.gym import REWARD_WEIGHTS
 
     envs = gymnasium.make_vec("QuadHover-v0", num_envs=13, vectorization_mode="vector_entry_point")
     envs.reset(seed=5)

@@ -19,8 +19,8 @@ from harness import require
 from lxml import etree
 
 import quadfmu
-from quadfmu import system
 from quadfmu.control import LQR, Setpoint
+from quadfmu.fmu import system
 
 H, STOP = 0.01, 3.0
 SETPOINT = {"X_ref": 1.0, "Z_ref": 1.0}

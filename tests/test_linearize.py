@@ -11,9 +11,9 @@ import pytest
 import scipy.linalg
 
 import quadfmu
-from quadfmu import reference
 from quadfmu.errors import OptionError, UnknownNameError
-from quadfmu.linearization import RPM_PER_RAD_S, jacobians, mixer_matrix, vehicle
+from quadfmu.model import reference
+from quadfmu.model.linearization import RPM_PER_RAD_S, jacobians, mixer_matrix, vehicle
 
 PAPER = vehicle("paper")
 CASES = [(f, u) for f in ("hybrid", "body") for u in ("rpm", "U")]

@@ -16,7 +16,7 @@ from test_controller_fmu import _slave
 import quadfmu
 from quadfmu.control import LQR, CruiseSpeeds, Setpoint
 from quadfmu.errors import OptionError
-from quadfmu.system import RPM_NAMES, STATE_NAMES
+from quadfmu.fmu.system import RPM_NAMES, STATE_NAMES
 
 H = 0.01  # the controller's 100 Hz communication step
 CRUISE = CruiseSpeeds()

@@ -12,8 +12,8 @@ from html.parser import HTMLParser
 import numpy as np
 import pytest
 
-from quadfmu import paper
-from quadfmu.report import CASE_STYLES, FIT_STYLE, figure_file, paper_figure, run_cases
+from quadfmu.model import paper
+from quadfmu.report.report import CASE_STYLES, FIT_STYLE, figure_file, paper_figure, run_cases
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 FIGURES = [number for number, _, _ in paper.FIGURES]
@@ -115,7 +115,7 @@ def test_figures_hold_four_cases_in_the_papers_styles_and_the_fit_dotted(results
 
 
 def test_every_case_shows_where_cases_coincide(results):
-    from quadfmu.report import coinciding_cases
+    from quadfmu.report.report import coinciding_cases
 
     groups = {}
     for number in FIGURES:

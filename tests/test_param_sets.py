@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import quadfmu
-from quadfmu import parameters
+from quadfmu.model import parameters
 
 SETS = parameters.available()
 

@@ -8,15 +8,15 @@ solutions and to scipy at tight tolerance.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from quadfmu import paper
-from quadfmu import reference as ref
+from quadfmu.model import paper
+from quadfmu.model import reference as ref
+from quadfmu.model.parameters import PARAMETER_SET_DIR
 
-PAPER_SET = ref.Parameters.from_toml(Path(ref.__file__).with_name("parameter_sets") / "paper.toml")
+PAPER_SET = ref.Parameters.from_toml(PARAMETER_SET_DIR / "paper.toml")
 
 # Rounding of double-precision products and sums of order-one numbers: a few
 # units in the last place of 1.

@@ -15,7 +15,7 @@ import pytest
 rr = pytest.importorskip("rerun", reason="rerun-sdk is in the 'viewer' extra")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from quadfmu.paper import CASES  # noqa: E402
+from quadfmu.model.paper import CASES  # noqa: E402
 from viewer import rerun_export  # noqa: E402
 from viewer.frames import wxyz_to_xyzw  # noqa: E402
 from viewer.trajectory import load_parameter_set, read_csv, simulate_run  # noqa: E402

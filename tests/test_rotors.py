@@ -9,8 +9,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmu_driver import Slave
 
-from quadfmu import parameters
-from quadfmu import reference as ref
+from quadfmu.model import parameters
+from quadfmu.model import reference as ref
 
 PAPER = parameters.load("paper").values()
 W = math.pi / 30  # rad/s per rpm
@@ -239,8 +239,8 @@ def test_simulate_with_throttles_equals_the_batch_path_bit_for_bit():
 
 def test_throttles_outside_0_1_fail_before_the_fmu_is_touched(monkeypatch):
     import quadfmu
-    from quadfmu import simulation
     from quadfmu.errors import OptionError
+    from quadfmu.fmu import simulation
 
     def no_fmu(*args, **kwargs):
         raise AssertionError("the FMU was touched")
@@ -260,7 +260,7 @@ def test_throttles_outside_0_1_fail_before_the_fmu_is_touched(monkeypatch):
 
 def test_inverse_motor_model_undoes_the_fmus_steady_state():
     import quadfmu
-    from quadfmu.motors import throttle_for_speed
+    from quadfmu.model.motors import throttle_for_speed
 
     throttle = [0.3, 0.45, 0.6, 0.75]
     r = quadfmu.simulate(throttle=throttle, parameter_set="f450", stop_time=0.1,
@@ -286,8 +286,8 @@ def test_controllers_fly_input_mode_2_through_the_inverse_motor_model(controller
 
 
 def test_hover_endurance_of_the_f450_draws_the_whole_pack():
-    from quadfmu import parameters
-    from quadfmu.endurance import endurance
+    from quadfmu.fmu.endurance import endurance
+    from quadfmu.model import parameters
 
     e = endurance("f450", step=0.5)
     values = parameters.load("f450").values()
@@ -336,7 +336,7 @@ def test_batch_path_flies_each_gyro_form_bit_for_bit_with_the_fmu(fmu_path, gyro
 
 @pytest.mark.parametrize("gyro_form", [1, 2])
 def test_linearisation_follows_the_gyro_form(gyro_form):
-    from quadfmu.linearization import jacobians
+    from quadfmu.model.linearization import jacobians
 
     P = ref.Parameters.from_dict({**{k: PAPER[k] for k in ref.PARAMETER_UNITS},
                                   "gyro_form": gyro_form})

@@ -16,8 +16,8 @@ from fmpy.validation import validate_fmu
 from fmu_driver import Slave, unpacked
 
 import build_fmu
-from quadfmu import reference as ref
-from quadfmu import sensors
+from quadfmu.model import reference as ref
+from quadfmu.model import sensors
 
 TRUTH = ("X", "Y", "Z", "Xdot", "Ydot", "Zdot", "p", "q", "r", "qw", "qx", "qy", "qz",
          "ax_B", "ay_B", "az_B")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadfmu.result import read_csv
+from quadfmu.fmu.result import read_csv
 from quadfmu.sitl import frames, protocol
 from quadfmu.sitl.bridge import Bridge
 from quadfmu.sitl.plant import Plant
@@ -154,7 +154,7 @@ def test_e_to_ned_and_back():
 
 
 def test_attitude_in_ned_is_p_r_c_both_ways():
-    from quadfmu.reference import (
+    from quadfmu.model.reference import (
         quaternion_from_rotation,
         rotation_from_quaternion,
         rotation_matrix,
@@ -211,7 +211,7 @@ def test_accel_body_is_the_specific_force_of_the_motion_flown(formulation):
         p.close()
     h = 1.0 / RATE
     v = np.array([r["velocity"] for r in replies])
-    from quadfmu.reference import rotation_from_quaternion
+    from quadfmu.model.reference import rotation_from_quaternion
 
     worst = 0.0
     for k in range(300, 899, 37):

@@ -47,7 +47,7 @@ class Track:
     """A flight's truth (the bridge's recording, NED) beside ArduPilot's estimate."""
 
     def __init__(self, flight) -> None:
-        from quadfmu.result import read_csv
+        from quadfmu.fmu.result import read_csv
 
         r = read_csv(flight.csv)
         self.flight = flight

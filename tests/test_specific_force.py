@@ -6,20 +6,18 @@ FMU's bit for bit (tests/test_lanes.py compares every one of OUTPUT_NAMES, these
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from fmu_driver import Slave
 from test_fmi3 import Fmi3
 
-from quadfmu import parameters as parameter_sets
-from quadfmu import reference as ref
+from quadfmu.model import parameters as parameter_sets
+from quadfmu.model import reference as ref
 
 FORCE = ("ax_B", "ay_B", "az_B")
 POSE = ("phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "u", "v", "w", "p", "q", "r")
 STEP = 0.01
-PAPER_TOML = Path(ref.__file__).parent / "parameter_sets" / "paper.toml"
+PAPER_TOML = parameter_sets.PARAMETER_SET_DIR / "paper.toml"
 
 
 def _paper() -> ref.Parameters:

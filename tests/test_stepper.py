@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import quadfmu
-from quadfmu.paper import CASES
-from quadfmu.stepper import Stepper
+from quadfmu.fmu.stepper import Stepper
+from quadfmu.model.paper import CASES
 
 
 def test_stepper_flies_as_simulate_does_bit_for_bit(fmu_path):

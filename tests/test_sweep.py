@@ -17,10 +17,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from quadfmu import parameters
 from quadfmu.batch import run_batch
 from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
-from quadfmu.paper import CASES
+from quadfmu.model import parameters
+from quadfmu.model.paper import CASES
 from quadfmu.sweep import (
     SweepDirectoryError,
     SweepSpec,

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import quadfmu
-from quadfmu import system
 from quadfmu.control import LQR, CascadedPID, Setpoint
+from quadfmu.fmu import system
 
 pytest.importorskip("libcosimpy.CosimExecution")
 
@@ -130,7 +130,7 @@ def test_cli_system_writes_the_csv_of_simulate(hover_ssp_path, tmp_path):
     import subprocess
     import sys
 
-    from quadfmu.result import read_csv
+    from quadfmu.fmu.result import read_csv
 
     out = tmp_path / "run.csv"
     done = subprocess.run([sys.executable, "-m", "quadfmu", "system", str(hover_ssp_path),

@@ -28,7 +28,7 @@ pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is in the 'dev' extra")
 PIL = pytest.importorskip("PIL.Image", reason="Pillow comes with rerun-sdk and matplotlib")
 
-from quadfmu.paper import CASES  # noqa: E402
+from quadfmu.model.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer import live as live_module  # noqa: E402
 from viewer.frames import CCW, CW, SPIN_COLOURS  # noqa: E402

@@ -17,7 +17,7 @@ pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 
 from quadfmu.control import Setpoint  # noqa: E402
 from quadfmu.control.closed_loop import SETPOINT_SPEED, YAW_RATE, ClosedLoop  # noqa: E402
-from quadfmu.paper import CASES  # noqa: E402
+from quadfmu.model.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer.live import CLOSED_LOOP, OPEN_LOOP, LiveFlight  # noqa: E402
 from viewer.scene import QuadScene  # noqa: E402

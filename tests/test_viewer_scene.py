@@ -21,10 +21,10 @@ import pytest
 
 viser = pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 
-from quadfmu import reference  # noqa: E402
 from quadfmu.control import controls_from_omega_squared  # noqa: E402
 from quadfmu.errors import OptionError  # noqa: E402
-from quadfmu.paper import CASES  # noqa: E402
+from quadfmu.model import reference  # noqa: E402
+from quadfmu.model.paper import CASES  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer.cli import add_view_arguments, run_view  # noqa: E402
 from viewer.frames import (  # noqa: E402

@@ -223,7 +223,7 @@ def test_sdist_carries_the_build_code_and_sources_and_no_binaries(sdist):
         names = {Path(*Path(n).parts[1:]).as_posix() for n in tar.getnames()}
     c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").iterdir()}
     assert {"build_fmu.py", "setup.py", "pyproject.toml", "docs/conventions.md",
-            "quadfmu/fmu.py", *c_sources} <= names
+            "quadfmu/fmu/__init__.py", *c_sources} <= names
     built = {n for n in names if n.endswith((".so", ".dll", ".dylib", ".fmu", ".ssp"))}
     assert not built and not any(fmu_module.ARTEFACTS in n for n in names)
 
@@ -380,7 +380,8 @@ def _fmu_binary(fmu: Path, into: Path) -> Path:
 def _batch_input(path: Path) -> dict:
     """Twelve vehicles of Table 1's four cases, both formulations and three masses, 2 s at
     10 ms, written as batch_harness.c reads them; returns what run_batch takes for the same."""
-    from quadfmu import batch, paper
+    from quadfmu import batch
+    from quadfmu.model import paper
 
     rpm = np.array([paper.CASES[1 + k % 4] for k in range(12)], dtype=float)
     m = np.repeat([0.95, 1.0, 1.05], 4)

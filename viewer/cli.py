@@ -34,7 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from quadfmu.errors import QuadFMUError
-from quadfmu.paper import CASES
+from quadfmu.model.paper import CASES
 
 from .trajectory import (
     Trajectory,

@@ -16,8 +16,8 @@ import io
 
 import numpy as np
 
-from quadfmu import paper
-from quadfmu.plots import new_figure
+from quadfmu.model import paper
+from quadfmu.report.plots import new_figure
 
 from .plots import CURSOR_JS, group_curves
 from .series import GROUPS, hex_colour

@@ -44,9 +44,9 @@ from quadfmu.control.closed_loop import (
     ClosedLoop,
     vehicle_parameters,
 )
-from quadfmu.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
-from quadfmu.paper import CASES
-from quadfmu.stepper import Stepper
+from quadfmu.fmu.stepper import Stepper
+from quadfmu.model.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
+from quadfmu.model.paper import CASES
 
 from .plots import Plots
 from .scene import GrowingTrail, QuadScene, Readouts, add_view_controls

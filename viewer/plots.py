@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
-from quadfmu import paper
+from quadfmu.model import paper
 
 from .series import COMPONENT_COLOURS, GROUPS, SETPOINTS, Group, hex_colour, run_colour
 from .trajectory import Trajectory, paper_case

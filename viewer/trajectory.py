@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 import quadfmu
-from quadfmu.paper import CASES
-from quadfmu.simulation import output_names
+from quadfmu.fmu.simulation import output_names
+from quadfmu.model.paper import CASES
 
 from .frames import quaternion_from_euler
 

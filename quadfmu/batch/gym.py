@@ -51,7 +51,7 @@ from quadfmu.batch.library import _isa_index, _load
 from quadfmu.batch.rows import _formulations, _parameter_rows
 from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError
-from quadfmu.parameters import hover_rpm
+from quadfmu.model.parameters import hover_rpm
 
 ENV_ID = "QuadHover-v0"
 
@@ -195,7 +195,7 @@ def _hover_throttle(n_hover: float, values: dict, library) -> float:
     """The throttle that holds n_hover in steady state at the pack voltage it loads the pack
     to at the start: quadfmu.motors' inverse motor model at the V_batt the batch core reports
     for the settled start, twice (the voltage barely moves between the two)."""
-    from quadfmu.motors import throttle_for_speed
+    from quadfmu.model.motors import throttle_for_speed
 
     throttle = 0.5
     for _ in range(2):
@@ -278,8 +278,8 @@ class QuadHoverEnv(gymnasium.Env):
 def register_envs() -> None:
     """Registers QuadHover-v0 with gymnasium (idempotent)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="quadfmu.gym:QuadHoverEnv",
-                           vector_entry_point="quadfmu.gym:QuadHoverVectorEnv")
+        gymnasium.register(id=ENV_ID, entry_point="quadfmu.batch.gym:QuadHoverEnv",
+                           vector_entry_point="quadfmu.batch.gym:QuadHoverVectorEnv")
 
 
 register_envs()

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadfmu import fmu as fmu_module
 from quadfmu.errors import OptionError
-from quadfmu.vehicle import STATE_NAMES
+from quadfmu.model.vehicle import STATE_NAMES
 
 # The parameters of a vehicle (every FMU parameter but the settings), in the order of
 # quad_batch_run's params rows, and the pose that sets its initial state, in the order of

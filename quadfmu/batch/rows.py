@@ -22,7 +22,7 @@ from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNa
 def parameter_defaults(param_set: str = "paper") -> dict[str, float]:
     """Every batch parameter: the set's values over the table's defaults (the extensions
     beyond the paper, which a set may leave out, off)."""
-    from quadfmu import parameters as parameter_sets
+    from quadfmu.model import parameters as parameter_sets
 
     rows = _table_rows()
     base = {name: float(rows[name]["start"]) for name in PARAMETER_NAMES}

@@ -38,14 +38,14 @@ from quadfmu.control.shared import limit_yaw as limit_yaw
 from quadfmu.control.shared import measured_state as measured_state
 from quadfmu.control.shared import rpm_from_controls as rpm_from_controls
 from quadfmu.control.shared import wrap_angle as wrap_angle
-from quadfmu.linearization import linearize as linearize
-from quadfmu.motors import Throttled as Throttled  # input_mode 2: see the module docstring
-from quadfmu.vehicle import LAYOUTS as LAYOUTS
-from quadfmu.vehicle import RPM_PER_RAD_S as RPM_PER_RAD_S
-from quadfmu.vehicle import STATE_NAMES as STATE_NAMES  # the measured state, in this order
-from quadfmu.vehicle import X_ARM as X_ARM
-from quadfmu.vehicle import controls_from_omega_squared as controls_from_omega_squared
-from quadfmu.vehicle import hover_omega as hover_omega
-from quadfmu.vehicle import layout_of as layout_of
-from quadfmu.vehicle import omega_squared_from_controls as omega_squared_from_controls
-from quadfmu.vehicle import vehicle as vehicle
+from quadfmu.model.linearization import linearize as linearize
+from quadfmu.model.motors import Throttled as Throttled  # input_mode 2: see the module docstring
+from quadfmu.model.vehicle import LAYOUTS as LAYOUTS
+from quadfmu.model.vehicle import RPM_PER_RAD_S as RPM_PER_RAD_S
+from quadfmu.model.vehicle import STATE_NAMES as STATE_NAMES  # the measured state, in this order
+from quadfmu.model.vehicle import X_ARM as X_ARM
+from quadfmu.model.vehicle import controls_from_omega_squared as controls_from_omega_squared
+from quadfmu.model.vehicle import hover_omega as hover_omega
+from quadfmu.model.vehicle import layout_of as layout_of
+from quadfmu.model.vehicle import omega_squared_from_controls as omega_squared_from_controls
+from quadfmu.model.vehicle import vehicle as vehicle

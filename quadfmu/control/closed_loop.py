@@ -28,10 +28,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from quadfmu import reference
 from quadfmu.control.lqr import LQR
 from quadfmu.control.pid import CascadedPID
 from quadfmu.control.shared import Setpoint, wrap_angle
+from quadfmu.model import reference
 
 CONTROLLERS = ("LQR", "PID")  # the first is the default
 

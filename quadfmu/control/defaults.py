@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from quadfmu.control.lqr import CruiseSpeeds, LQRWeights
 from quadfmu.control.pid import PIDGains
-from quadfmu.vehicle import STATE_NAMES
+from quadfmu.model.vehicle import STATE_NAMES
 
 
 def fmu_parameter_defaults() -> dict[str, float]:

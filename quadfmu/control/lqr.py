@@ -13,8 +13,8 @@ import scipy.linalg
 
 from quadfmu.control.shared import Setpoint, _Controller, measured_state, wrap_angle
 from quadfmu.errors import OptionError
-from quadfmu.linearization import linearize
-from quadfmu.vehicle import vehicle
+from quadfmu.model.linearization import linearize
+from quadfmu.model.vehicle import vehicle
 
 
 @dataclass(frozen=True)

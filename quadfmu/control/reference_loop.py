@@ -6,10 +6,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from quadfmu import reference
 from quadfmu.errors import OptionError
-from quadfmu.inputs import check_controller_output
-from quadfmu.vehicle import vehicle
+from quadfmu.fmu.inputs import check_controller_output
+from quadfmu.model import reference
+from quadfmu.model.vehicle import vehicle
 
 
 def closed_loop_reference(

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfmu import reference
 from quadfmu.errors import OptionError
-from quadfmu.vehicle import (
+from quadfmu.model import reference
+from quadfmu.model.vehicle import (
     RPM_PER_RAD_S,
     STATE_NAMES,
     hover_omega,

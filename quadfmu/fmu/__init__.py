@@ -24,10 +24,10 @@ from xml.etree import ElementTree
 
 from quadfmu.errors import QuadFMUError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]  # quadfmu/fmu/__init__.py -> the checkout
 FMU_SRC = REPO_ROOT / "fmu_src"
 BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
-PAPER_SET = Path(__file__).resolve().parent / "parameter_sets" / "paper.toml"
+PAPER_SET = Path(__file__).resolve().parents[1] / "parameter_sets" / "paper.toml"
 DIST = REPO_ROOT / "dist"
 DEFAULT_FMU = DIST / "Quadcopter.fmu"
 # The folder inside the package a wheel's build fills (setup.py's ARTEFACTS), and its list.

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfmu import parameters as parameter_sets
 from quadfmu.errors import OptionError
-from quadfmu.motors import InverseMotor, motor_values
-from quadfmu.simulation import check, simulate
+from quadfmu.fmu.simulation import check, simulate
+from quadfmu.model import parameters as parameter_sets
+from quadfmu.model.motors import InverseMotor, motor_values
 
 # The usual rule for LiPo packs: land with a fifth of the charge left, which keeps the cells
 # above about 3.7 V at rest and spares them.

@@ -15,10 +15,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from quadfmu import inputs
 from quadfmu.errors import FMUError
-from quadfmu.fmu import variable_table
-from quadfmu.result import FMUIdentity
+from quadfmu.fmu import inputs, variable_table
+from quadfmu.fmu.result import FMUIdentity
 
 # The FMU's log categories that report refusals; logCalls (every call) stays off.
 _QUIET_CATEGORIES = ["logCalls"]

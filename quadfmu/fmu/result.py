@@ -171,7 +171,7 @@ def metadata_path(csv_path: str | Path) -> Path:
 def read_csv(path: str | Path) -> Result:
     """A Result from a CSV written by `Result.to_csv`, `quadfmu simulate --output` or
     `fmpy simulate --output-file`, with the metadata file when there is one."""
-    from quadfmu.inputs import read_numeric_csv
+    from quadfmu.fmu.inputs import read_numeric_csv
 
     path = Path(path)
 

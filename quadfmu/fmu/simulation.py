@@ -20,12 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmu import inputs
-from quadfmu import parameters as parameter_sets
 from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError, ParameterValueError, UnknownNameError
-from quadfmu.fmu import ensure_fmu
-from quadfmu.instance import (  # noqa: F401 - sitl.plant reaches _raw_functions, _is_fmi3 here
+from quadfmu.fmu import ensure_fmu, inputs
+from quadfmu.fmu.instance import (  # noqa: F401 - sitl.plant reaches _raw_functions, _is_fmi3 here
     _all_outputs,
     _initial_names,
     _Instance,
@@ -36,8 +34,9 @@ from quadfmu.instance import (  # noqa: F401 - sitl.plant reaches _raw_functions
     _run_fmpy,
     _run_steps,
 )
-from quadfmu.result import Result
-from quadfmu.vehicle import FORMULATIONS
+from quadfmu.fmu.result import Result
+from quadfmu.model import parameters as parameter_sets
+from quadfmu.model.vehicle import FORMULATIONS
 
 # More communication points than this is almost certainly a mistake (a step in µs over
 # minutes) and would fill memory; say so instead.

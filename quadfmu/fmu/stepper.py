@@ -3,7 +3,7 @@
 `simulate` runs a whole experiment and returns its table; a caller that decides each
 step as it goes (the live viewer, an interactive session) holds a Stepper instead::
 
-    from quadfmu.stepper import Stepper
+    from quadfmu.fmu.stepper import Stepper
     with Stepper(step=0.01, parameter_set="paper") as s:
         s.outputs()["Z"]                        # at t_0 = 0
         s.do_step((3760, 3759, 3760, 3761))     # the outputs at t_1 = h
@@ -20,10 +20,9 @@ import contextlib
 from collections.abc import Mapping
 from pathlib import Path
 
-from quadfmu import inputs, instance, simulation
-from quadfmu import parameters as parameter_sets
 from quadfmu.errors import FMUError, OptionError
-from quadfmu.fmu import ensure_fmu
+from quadfmu.fmu import ensure_fmu, inputs, instance, simulation
+from quadfmu.model import parameters as parameter_sets
 
 
 class Stepper:

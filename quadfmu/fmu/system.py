@@ -1,6 +1,6 @@
 """The quadcopter and its controller as a system: QuadHover.ssp, and running it.
 
-    from quadfmu import system
+    from quadfmu.fmu import system
     system.write_hover_ssp("dist/QuadHover.ssp")              # SSP 1.0, both FMUs inside
     rows = system.run_libcosim("dist/QuadHover.ssp", stop_time=10.0, step=0.01)
 
@@ -27,7 +27,7 @@ import numpy as np
 from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError, UnknownNameError
 from quadfmu.fmu import FMUFileError, archive_damage, fmu_damage
-from quadfmu.vehicle import STATE_NAMES
+from quadfmu.model.vehicle import STATE_NAMES
 
 RPM_NAMES = ("n1", "n2", "n3", "n4")
 QUAD, CONTROLLER = "quadcopter", "controller"
@@ -366,7 +366,7 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from quadfmu.result import FMUIdentity, Result
+    from quadfmu.fmu.result import FMUIdentity, Result
 
     ssp = check_ssp(ssp)
     n = _check_times(stop_time, step)

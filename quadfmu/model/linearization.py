@@ -85,13 +85,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfmu import reference
 from quadfmu.errors import OptionError, UnknownNameError
-from quadfmu.vehicle import FORMULATIONS as FORMULATIONS
-from quadfmu.vehicle import RPM_PER_RAD_S as RPM_PER_RAD_S
-from quadfmu.vehicle import hover_omega as hover_omega
-from quadfmu.vehicle import mixer_matrix as mixer_matrix
-from quadfmu.vehicle import vehicle as vehicle
+from quadfmu.model import reference
+from quadfmu.model.vehicle import FORMULATIONS as FORMULATIONS
+from quadfmu.model.vehicle import RPM_PER_RAD_S as RPM_PER_RAD_S
+from quadfmu.model.vehicle import hover_omega as hover_omega
+from quadfmu.model.vehicle import mixer_matrix as mixer_matrix
+from quadfmu.model.vehicle import vehicle as vehicle
 
 INPUT_KINDS = ("rpm", "U")
 

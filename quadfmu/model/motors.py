@@ -16,7 +16,7 @@ with K_v in rad/s per volt (the datasheet's rpm/V times π/30).
 
     import quadfmu
     from quadfmu.control import LQR, Setpoint
-    from quadfmu.motors import Throttled
+    from quadfmu.model.motors import Throttled
     ctrl = Throttled(LQR("f450", setpoint=Setpoint(Z=1.0)), "f450")
     result = quadfmu.simulate(throttle=ctrl, parameter_set="f450", stop_time=5.0,
                               initial={"Z": 1.0})
@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfmu import parameters as parameter_sets
 from quadfmu.errors import OptionError
+from quadfmu.model import parameters as parameter_sets
 
 # What the inverse model reads from a parameter set, with the table's defaults under it.
 MOTOR_PARAMETERS = ("d", "Kv", "R_m", "i_0")

@@ -39,7 +39,7 @@ from pathlib import Path
 from quadfmu.checks import positive_number
 from quadfmu.errors import ParameterSetError, ParameterValueError, UnknownNameError
 
-PARAMETER_SET_DIR = Path(__file__).resolve().parent / "parameter_sets"
+PARAMETER_SET_DIR = Path(__file__).resolve().parents[1] / "parameter_sets"  # quadfmu/parameter_sets
 
 
 ORIGINS = ("measured", "derived", "calibrated", "chosen", "guessed")

@@ -42,9 +42,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quadfmu import vehicle
 from quadfmu.checks import positive_number
-from quadfmu.rotations import (  # noqa: F401 - the kinematics, importable here as before
+from quadfmu.model import vehicle
+from quadfmu.model.rotations import (  # noqa: F401 - the kinematics, importable here as before
     _cross,
     euler_from_rotation,
     euler_rate_matrix,
@@ -54,7 +54,7 @@ from quadfmu.rotations import (  # noqa: F401 - the kinematics, importable here 
     skew,
     wrap_angle,
 )
-from quadfmu.vehicle import GYRO_FORMS, PARAMETER_UNITS, Parameters, _as_parameters  # noqa: F401
+from quadfmu.model.vehicle import GYRO_FORMS, PARAMETER_UNITS, Parameters, _as_parameters  # noqa: F401
 
 # The FMU's two formulations and a third of the reference's own (the module docstring).
 FORMULATIONS = (*vehicle.FORMULATIONS, "rotation")

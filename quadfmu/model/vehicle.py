@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmu import parameters as parameter_sets
 from quadfmu.errors import OptionError
-from quadfmu.parameters import hover_omega as hover_omega
+from quadfmu.model import parameters as parameter_sets
+from quadfmu.model.parameters import hover_omega as hover_omega
 
 # The measured state, read from the FMU's outputs in this order: the hybrid state of
 # eq. (27) (quadfmu.reference.STATE_NAMES gives all three formulations' layouts).

@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from quadfmu import paper
-from quadfmu import reference as ref
-from quadfmu.result import write_text_atomically
+from quadfmu.fmu.result import write_text_atomically
+from quadfmu.model import paper
+from quadfmu.model import reference as ref
 
-PARAMETER_SET_PATH = Path(__file__).with_name("parameter_sets") / "paper.toml"
+PARAMETER_SET_PATH = Path(__file__).resolve().parents[1] / "parameter_sets" / "paper.toml"
 
 # Simulation settings of the calibration: RK4 at 1 ms inside a 10 ms
 # communication step, over the 5 s the figures show.

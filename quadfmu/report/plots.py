@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu.files import atomic_write, make_directory
-from quadfmu.result import Result
+from quadfmu.fmu.result import Result
 
 ANGLES = ("phi", "theta", "psi")
 

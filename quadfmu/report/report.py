@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmu import paper
 from quadfmu.files import FileWriteError, make_directory
-from quadfmu.plots import display_values, new_figure, save_png
-from quadfmu.result import Result, write_text_atomically
-from quadfmu.simulation import simulate
+from quadfmu.fmu.result import Result, write_text_atomically
+from quadfmu.fmu.simulation import simulate
+from quadfmu.model import paper
+from quadfmu.report.plots import display_values, new_figure, save_png
 
 STOP_TIME = 5.0  # s, the span of the paper's figures
 STEP = 0.01  # s, communication step: t = 1..5 s are communication points
@@ -325,7 +325,7 @@ def _context(results: Mapping[int, Result]) -> dict:
 
 
 def _parameter_units() -> dict[str, str]:
-    from quadfmu.parameters import fmu_parameters
+    from quadfmu.model.parameters import fmu_parameters
 
     return {name: row.get("unit", "") for name, row in fmu_parameters().items()}
 

@@ -94,7 +94,7 @@ def run(args) -> int:
             cli._existing_parent(option, path)
     record = None
     if args.outputs:
-        from quadfmu.simulation import _output_names
+        from quadfmu.fmu.simulation import _output_names
 
         record = _output_names([n.strip() for n in args.outputs.split(",") if n.strip()])
     fmu_path = cli._ensure_fmu(args, progress)
@@ -160,7 +160,7 @@ def _summary(bridge, progress) -> None:
 
 
 def _result(bridge, args):
-    from quadfmu.result import Result
+    from quadfmu.fmu.result import Result
 
     plant = bridge.plant
     time_, values = bridge.recording()

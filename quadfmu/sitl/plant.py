@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmu import simulation
 from quadfmu.errors import FMUError, OptionError
-from quadfmu.stepper import Stepper
+from quadfmu.fmu import simulation
+from quadfmu.fmu.stepper import Stepper
 
 # What the bridge sets unless told otherwise (--param overrides each), and why:
 SITL_DEFAULTS = {

@@ -8,9 +8,9 @@ import zlib
 import numpy as np
 import pandas as pd
 
-from quadfmu import parameters as parameter_sets
 from quadfmu.batch import OUTPUT_NAMES, PARAMETER_NAMES, parameter_defaults
 from quadfmu.errors import ParameterValueError
+from quadfmu.model import parameters as parameter_sets
 from quadfmu.sweep.chunk import ChunkTask, recorded_outputs
 from quadfmu.sweep.rules import INITIAL_INPUTS
 from quadfmu.sweep.spec import SweepSpec

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfmu import parameters as parameter_sets
 from quadfmu.batch import OUTPUT_NAMES, PARAMETER_NAMES, positive_option
 from quadfmu.errors import OptionError, RpmError, UnknownNameError
-from quadfmu.paper import CASES
-from quadfmu.simulation import formulation_number
+from quadfmu.fmu.simulation import formulation_number
+from quadfmu.model import parameters as parameter_sets
+from quadfmu.model.paper import CASES
 from quadfmu.sweep.rules import Vary, _check_input_name, _number
 
 
