@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfmu.checks import finite_number
 from quadfmu.errors import InputFileError, OptionError, RpmError, UnknownNameError
 from quadfmu.fmu import variable_table
 
@@ -160,13 +161,8 @@ def schedule(rpm, *, interpolation: str = "linear") -> Schedule:
 def check_rpm(name: str, value, where: str = "") -> float:
     """`value` as a float if it is a valid rotor speed, else RpmError naming it; `where`
     ("at t = 1 s", "in row 3") says where the value came from."""
+    number = finite_number(name, value, error=RpmError, where=where, unit="rpm")
     where = f" {where}" if where else ""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise RpmError(f"{name} = {value!r}{where} is not a number") from None
-    if not math.isfinite(number):
-        raise RpmError(f"{name} = {number}{where} is not a finite number of rpm")
     if not RPM_MIN <= number <= RPM_MAX:
         raise RpmError(
             f"{name} = {number:g} rpm{where} is out of range: rotor speeds must be in "

@@ -13,14 +13,13 @@ communication step in a loop of ours over `FMU2Slave`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from quadfmu.checks import positive_number
+from quadfmu.checks import finite_number, positive_number
 from quadfmu.errors import OptionError, ParameterValueError, UnknownNameError
 from quadfmu.fmu import ensure_fmu, inputs
 from quadfmu.fmu.instance import (  # noqa: F401 - sitl.plant reaches _raw_functions, _is_fmi3 here
@@ -359,11 +358,5 @@ def _start_values(parameter_set, overrides, formulation, initial) -> tuple[dict,
     for key, value in (initial or {}).items():
         if key not in _initial_names():
             raise UnknownNameError("initial condition", key, _initial_names())
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise ParameterValueError(f"initial {key} = {value!r} is not a number") from None
-        if not math.isfinite(number):
-            raise ParameterValueError(f"initial {key} = {number} is not a finite number")
-        values[key] = number
+        values[key] = finite_number(f"initial {key}", value, error=ParameterValueError)
     return values, name

@@ -85,6 +85,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadfmu.checks import finite_number
 from quadfmu.errors import OptionError, UnknownNameError
 from quadfmu.model import reference
 from quadfmu.model.vehicle import FORMULATIONS as FORMULATIONS
@@ -143,10 +144,7 @@ def hover_state(formulation: str = "hybrid", trim: Mapping[str, float] | None = 
             raise UnknownNameError("trim value", name, TRIM_NAMES)
     values = {}
     for name, value in trim.items():
-        number = float(value)
-        if not math.isfinite(number):
-            raise OptionError(f"trim {name} = {value!r} is not a finite number")
-        values[name] = number
+        values[name] = finite_number(f"trim {name}", value)
     return reference.initial_state(formulation, values)
 
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
-from quadfmu.checks import positive_number
+from quadfmu.checks import finite_number, positive_number
 from quadfmu.errors import ParameterSetError, ParameterValueError, UnknownNameError
 
 PARAMETER_SET_DIR = Path(__file__).resolve().parents[1] / "parameter_sets"  # quadfmu/parameter_sets
@@ -237,14 +237,7 @@ def check_parameter_value(name: str, value) -> float:
     if name not in rows:
         raise UnknownNameError("parameter", name, rows)
     row = rows[name]
-    if isinstance(value, bool):
-        raise ParameterValueError(f"parameter {name} = {value!r} is not a number")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ParameterValueError(f"parameter {name} = {value!r} is not a number") from None
-    if not math.isfinite(number):
-        raise ParameterValueError(f"parameter {name} = {number} is not a finite number")
+    number = finite_number(f"parameter {name}", value, error=ParameterValueError)
     if row["type"] == "Integer" and number != int(number):
         raise ParameterValueError(f"parameter {name} = {value!r} must be an integer")
     unit = f" {row['unit']}" if row.get("unit") else ""
