@@ -45,6 +45,7 @@ import numpy as np
 from quadfmu.checks import positive_number
 from quadfmu.model import vehicle
 from quadfmu.model.rotations import (  # noqa: F401 - the kinematics, importable here as before
+    GIMBAL_LOCK_COS,
     _cross,
     euler_from_rotation,
     euler_rate_matrix,
