@@ -13,6 +13,9 @@ from quadfmu.batch.library import INITIAL_NAMES as INITIAL_NAMES
 from quadfmu.batch.library import N_INPUTS as N_INPUTS
 from quadfmu.batch.library import OUTPUT_NAMES as OUTPUT_NAMES
 from quadfmu.batch.library import PARAMETER_NAMES as PARAMETER_NAMES
+from quadfmu.batch.library import SHARED_INITIAL as SHARED_INITIAL
+from quadfmu.batch.library import SHARED_INPUTS as SHARED_INPUTS
+from quadfmu.batch.library import SHARED_PARAMS as SHARED_PARAMS
 from quadfmu.batch.library import STOP_REASONS as STOP_REASONS
 from quadfmu.batch.library import BatchLibraryError as BatchLibraryError
 from quadfmu.batch.library import available_isas as available_isas
