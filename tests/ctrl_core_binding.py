@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu.control import fmu_parameter_defaults
-from quadfmu.model.linearization import vehicle
+from quadfmu.model.vehicle import vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",

@@ -28,7 +28,7 @@ from quadfmu.control import (
 )
 from quadfmu.errors import OptionError
 from quadfmu.model import reference
-from quadfmu.model.linearization import vehicle
+from quadfmu.model.vehicle import vehicle
 
 PAPER = vehicle("paper")
 HOVER_RPM = 3760.0  # the paper set's hover speed (Table 1, case 1)

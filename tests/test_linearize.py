@@ -13,7 +13,8 @@ import scipy.linalg
 import quadfmu
 from quadfmu.errors import OptionError, UnknownNameError
 from quadfmu.model import reference
-from quadfmu.model.linearization import RPM_PER_RAD_S, jacobians, mixer_matrix, vehicle
+from quadfmu.model.linearization import jacobians
+from quadfmu.model.vehicle import RPM_PER_RAD_S, mixer_matrix, vehicle
 
 PAPER = vehicle("paper")
 CASES = [(f, u) for f in ("hybrid", "body") for u in ("rpm", "U")]

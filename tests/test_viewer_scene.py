@@ -21,10 +21,10 @@ import pytest
 
 viser = pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 
-from quadfmu.control import controls_from_omega_squared  # noqa: E402
 from quadfmu.errors import OptionError  # noqa: E402
 from quadfmu.model import reference  # noqa: E402
 from quadfmu.model.paper import CASES  # noqa: E402
+from quadfmu.model.vehicle import controls_from_omega_squared  # noqa: E402
 from viewer import app  # noqa: E402
 from viewer.cli import add_view_arguments, run_view  # noqa: E402
 from viewer.frames import (  # noqa: E402
@@ -448,7 +448,7 @@ def test_live_mixer_slider_sets_rotor_speeds_by_the_paper(server, fmu_path):
 
 
 def test_live_mixer_sliders_fly_an_x_frame_through_its_own_mixer(server, fmu_path):
-    from quadfmu.control import controls_from_omega_squared
+    from quadfmu.model.vehicle import controls_from_omega_squared
 
     x_frame = {**PARAMS, "configuration": 2}
     scene = QuadScene(server, parameters=x_frame)

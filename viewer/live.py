@@ -36,7 +36,7 @@ import numpy as np
 import viser
 
 import quadfmu
-from quadfmu.control import Setpoint, layout_of, omega_squared_from_controls
+from quadfmu.control import Setpoint
 from quadfmu.control.closed_loop import (
     CONTROLLERS,
     SETPOINT_SPEED,
@@ -45,8 +45,14 @@ from quadfmu.control.closed_loop import (
     vehicle_parameters,
 )
 from quadfmu.fmu.stepper import Stepper
-from quadfmu.model.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
 from quadfmu.model.paper import CASES
+from quadfmu.model.vehicle import (
+    RPM_PER_RAD_S,
+    layout_of,
+    mixer_matrix,
+    omega_squared_from_controls,
+    vehicle,
+)
 
 from .plots import Plots
 from .scene import GrowingTrail, QuadScene, Readouts, add_view_controls

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
-from quadfmu.model.linearization import RPM_PER_RAD_S
+from quadfmu.model.vehicle import RPM_PER_RAD_S
 
 from .frames import (
     CCW,
