@@ -22,8 +22,8 @@ import time
 
 import gymnasium
 import numpy as np
-import quadfmu.gym  # noqa: F401  (registers QuadHover-v0)
 
+import quadfmu.gym  # noqa: F401  (registers QuadHover-v0)
 from quadfmu.control import rpm_from_controls, vehicle
 
 GUST = ((1.0, 0.0, 0.0), 1.0, 0.5)  # F_E [N], from 1 s for 0.5 s: examples/hover_lqr.py's
