@@ -335,6 +335,7 @@ def vector_env_row(row, quick: bool, widest: str) -> None:
     batch core flying the same vehicles for the same time, taking turns."""
     try:
         import gymnasium
+
         import quadfmu.gym  # noqa: F401
     except ImportError:
         row("vector env (QuadHover-v0)", "not installed", "pip install -e '.[gym]'")
