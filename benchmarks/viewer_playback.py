@@ -30,7 +30,7 @@ import argparse
 import os
 import time
 
-from quadfmu.paper import CASES
+from quadfmu.model.paper import CASES
 from quadfmu.viewer import app
 from quadfmu.viewer.playback import Player
 from quadfmu.viewer.scene import QuadScene

@@ -36,12 +36,24 @@ import numpy as np
 import viser
 
 import quadfmu
-from quadfmu.control import Setpoint, layout_of, omega_squared_from_controls
-from quadfmu.linearization import RPM_PER_RAD_S, mixer_matrix, vehicle
-from quadfmu.paper import CASES
-from quadfmu.stepper import Stepper
+from quadfmu.control import Setpoint
+from quadfmu.control.closed_loop import (
+    CONTROLLERS,
+    SETPOINT_SPEED,
+    YAW_RATE,
+    ClosedLoop,
+    vehicle_parameters,
+)
+from quadfmu.fmu.stepper import Stepper
+from quadfmu.model.paper import CASES
+from quadfmu.model.vehicle import (
+    RPM_PER_RAD_S,
+    layout_of,
+    mixer_matrix,
+    omega_squared_from_controls,
+    vehicle,
+)
 
-from .closed_loop import CONTROLLERS, SETPOINT_SPEED, YAW_RATE, ClosedLoop, vehicle_parameters
 from .history import History
 from .plots import Plots
 from .readouts import Readouts

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from quadfmu.linearization import RPM_PER_RAD_S
+from quadfmu.model.vehicle import RPM_PER_RAD_S
 
 from .trajectory import RPM
 

@@ -19,9 +19,9 @@ import numpy as np
 
 import quadfmu
 from quadfmu.errors import TrajectoryError
-from quadfmu.paper import CASES
-from quadfmu.result import read_metadata, read_table
-from quadfmu.simulation import output_names
+from quadfmu.fmu.result import read_metadata, read_table
+from quadfmu.fmu.simulation import output_names
+from quadfmu.model.paper import CASES
 
 from .frames import quaternion_from_euler
 

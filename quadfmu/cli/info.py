@@ -30,7 +30,7 @@ def add_parser(sub, help: str):
 def _run_info(args) -> int:
     from fmpy import read_model_description
 
-    from quadfmu import parameters
+    from quadfmu.model import parameters
 
     path = ensure_fmu(args, progress_printer(args))
     md = read_model_description(str(path), validate=False)

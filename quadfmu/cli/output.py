@@ -24,7 +24,7 @@ def deliver(result, args, progress, elapsed: float) -> None:
         result.to_csv(out)
         progress(f"wrote {out} ({len(result)} rows) and {out.name}.json in {elapsed:.2f} s")
     if getattr(args, "plot", None):
-        from quadfmu.plots import write_run_figures
+        from quadfmu.report.plots import write_run_figures
 
         paths = write_run_figures(result, args.plot)
         progress(f"wrote {len(paths)} plots to {args.plot}")

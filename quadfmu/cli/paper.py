@@ -45,8 +45,8 @@ def add_parser(sub, help: str):
 
 
 def _run_paper(args) -> int:
-    from quadfmu import parameters
-    from quadfmu.report import write_report
+    from quadfmu.model import parameters
+    from quadfmu.report.report import write_report
 
     progress = progress_printer(args)
     started = time.perf_counter()

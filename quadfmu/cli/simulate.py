@@ -21,7 +21,7 @@ from quadfmu.cli.output import deliver
 
 
 def add_parser(sub, help: str):
-    from quadfmu import paper  # numpy: only when the command is given, not for --help
+    from quadfmu.model import paper  # numpy: only when the command is given, not for --help
 
     cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
                       for c, rpm in paper.CASES.items())
@@ -87,8 +87,8 @@ def add_parser(sub, help: str):
 
 
 def _run_simulate(args) -> int:
-    from quadfmu import paper
-    from quadfmu.simulation import check, simulate
+    from quadfmu.model import paper
+    from quadfmu.fmu.simulation import check, simulate
 
     progress = progress_printer(args)
     if args.hold and args.input_file is None:

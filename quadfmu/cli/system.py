@@ -48,7 +48,7 @@ def add_parser(sub, help: str):
 
 
 def _run_system(args) -> int:
-    from quadfmu import system
+    from quadfmu.fmu import system
 
     progress = progress_printer(args)
     start_values: dict[str, dict[str, float]] = {}

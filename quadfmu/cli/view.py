@@ -49,10 +49,10 @@ def load_result(source=None, /, **options):
     if isinstance(source, int) and not isinstance(source, bool):
         options["case"] = source
     elif source is not None:
-        from quadfmu.result import read_csv
+        from quadfmu.fmu.result import read_csv
 
         return read_csv(source)
-    from quadfmu.simulation import simulate
+    from quadfmu.fmu.simulation import simulate
 
     case = options.pop("case", None)
     if case is not None:
@@ -62,7 +62,7 @@ def load_result(source=None, /, **options):
 
 
 def _case_rpm(case) -> tuple[float, ...]:
-    from quadfmu import paper
+    from quadfmu.model import paper
 
     try:
         return paper.CASES[int(case)]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-SNAPSHOTS = Path(__file__).parent / "data" / "cli_help"
+SNAPSHOTS = Path(__file__).parents[1] / "data" / "cli_help"
 COMMANDS = ("build", "fmu-path", "simulate", "system", "paper", "info", "endurance", "sweep",
             "view", "sitl")
 

@@ -14,7 +14,7 @@ from fmu_driver import fmi2_slave
 import build_fmu
 import quadfmu
 from quadfmu.control import LQR, CascadedPID, Setpoint, fmu_parameter_defaults
-from quadfmu.system import RPM_NAMES, STATE_NAMES
+from quadfmu.fmu.system import RPM_NAMES, STATE_NAMES
 
 
 def test_controller_fmu_validates(controller_fmu_path):

@@ -13,8 +13,8 @@ from fmpy.util import read_csv as fmpy_read_csv
 from fmpy.util import write_csv as fmpy_write_csv
 
 import quadfmu
-from quadfmu import inputs, simulation
-from quadfmu.paper import CASES, HOVER_RPM
+from quadfmu.fmu import inputs, simulation
+from quadfmu.model.paper import CASES, HOVER_RPM
 
 STOP, STEP = 5.0, 0.01
 CASE2 = CASES[2]
@@ -262,12 +262,12 @@ BAD_OPTIONS = [
     ({"outputs": ["phii"]}, quadfmu.UnknownNameError, "unknown output 'phii'; did you mean 'phi'"),
     ({"initial": {"z": 1.0}}, quadfmu.UnknownNameError, "did you mean 'Z'"),
     ({"parameter_set": "os5"}, quadfmu.UnknownNameError, "did you mean 'os4'"),
-    ({"stop_time": 0.0}, quadfmu.OptionError, "stop_time must be a positive"),
-    ({"stop_time": -1.0}, quadfmu.OptionError, "stop_time must be a positive"),
-    ({"stop_time": math.inf}, quadfmu.OptionError, "stop_time must be a positive"),
-    ({"stop_time": math.nan}, quadfmu.OptionError, "stop_time must be a positive"),
-    ({"step": 0.0}, quadfmu.OptionError, "step must be a positive"),
-    ({"step": -0.01}, quadfmu.OptionError, "step must be a positive"),
+    ({"stop_time": 0.0}, quadfmu.OptionError, "stop_time = 0.0 must be a finite number > 0"),
+    ({"stop_time": -1.0}, quadfmu.OptionError, "stop_time = -1.0 must be a finite number > 0"),
+    ({"stop_time": math.inf}, quadfmu.OptionError, "stop_time = inf must be a finite number > 0"),
+    ({"stop_time": math.nan}, quadfmu.OptionError, "stop_time = nan must be a finite number > 0"),
+    ({"step": 0.0}, quadfmu.OptionError, "^step = 0.0 must be a finite number > 0"),
+    ({"step": -0.01}, quadfmu.OptionError, "^step = -0.01 must be a finite number > 0"),
     ({"step": 10.0}, quadfmu.OptionError, "longer than stop_time"),
     ({"parameters": {"m": 0.0}}, quadfmu.ParameterValueError, "m = 0 kg must be > 0"),
     ({"parameters": {"Ixx": math.nan}}, quadfmu.ParameterValueError, "not a finite number"),

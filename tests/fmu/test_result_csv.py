@@ -17,7 +17,7 @@ import quadfmu
 from quadfmu.errors import ResultFileError, TrajectoryError
 
 pytest.importorskip("viser", reason="the viewer is the 'viewer' extra")
-from viewer.trajectory import read_csv as viewer_read_csv  # noqa: E402
+from quadfmu.viewer.trajectory import read_csv as viewer_read_csv  # noqa: E402
 
 POSE = '"time","X","Y","Z","phi","theta","psi"'
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import quadfmu
-from quadfmu.paper import CASES
-from quadfmu.stepper import Stepper
+from quadfmu.fmu.stepper import Stepper
+from quadfmu.model.paper import CASES
 
 
 def test_stepper_flies_as_simulate_does_bit_for_bit(fmu_path):
@@ -38,7 +38,7 @@ def test_stepper_resets_to_its_start_and_checks_its_rotor_speeds(fmu_path):
             s.do_step((3760, 3760, -5, 3760))
         with pytest.raises(quadfmu.OptionError, match="four rotor speeds"):
             s.do_step((3760, 3760))
-    with pytest.raises(quadfmu.OptionError, match="^step must be a positive"):
+    with pytest.raises(quadfmu.OptionError, match=r"^step = 0.0 must be a finite number > 0 \(s\)"):
         Stepper(step=0.0, fmu=fmu_path)
 
 

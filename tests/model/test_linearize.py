@@ -11,9 +11,10 @@ import pytest
 import scipy.linalg
 
 import quadfmu
-from quadfmu import reference
 from quadfmu.errors import OptionError, UnknownNameError
-from quadfmu.linearization import RPM_PER_RAD_S, jacobians, mixer_matrix, vehicle
+from quadfmu.model import reference
+from quadfmu.model.linearization import jacobians
+from quadfmu.model.vehicle import RPM_PER_RAD_S, mixer_matrix, vehicle
 
 PAPER = vehicle("paper")
 CASES = [(f, u) for f in ("hybrid", "body") for u in ("rpm", "U")]

@@ -13,7 +13,7 @@ import sysconfig
 import tomllib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 # A fresh venv and an editable install (pip, no network, nothing compiled) take seconds; the
 # bound is for a machine under load.
 TIMEOUT = 300

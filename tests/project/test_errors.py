@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import quadfmu
-import viewer
+import quadfmu.viewer as viewer
 from quadfmu import errors
 
 

@@ -59,7 +59,7 @@ def test_a_write_that_fails_half_way_leaves_the_old_file(tmp_path):
 
 def test_write_text_atomically_replaces_a_file_with_the_umasks_mode(tmp_path, umask_027):
     # What calibration.py --write (parameter_sets/paper.toml) and report.py write with.
-    from quadfmu import calibration, report
+    from quadfmu.report import calibration, report
 
     assert calibration.write_text_atomically is files.write_text_atomically
     assert report.write_text_atomically is files.write_text_atomically
@@ -72,7 +72,7 @@ def test_write_text_atomically_replaces_a_file_with_the_umasks_mode(tmp_path, um
 
 
 def test_a_result_csv_and_its_metadata_get_the_umasks_mode(tmp_path, umask_027):
-    from quadfmu.result import Result, read_csv
+    from quadfmu.fmu.result import Result, read_csv
 
     result = Result(np.array([0.0, 0.5]), {"Z": np.array([0.0, -1.25])}, units={"Z": "m"})
     out = result.to_csv(tmp_path / "run.csv") or tmp_path / "run.csv"
@@ -86,7 +86,7 @@ def test_a_png_gets_the_umasks_mode(tmp_path, umask_027):
     pytest.importorskip("matplotlib")
     from matplotlib.figure import Figure
 
-    from quadfmu.plots import save_png
+    from quadfmu.report.plots import save_png
 
     figure = Figure()
     figure.subplots().plot([0, 1], [0, 1])
@@ -98,7 +98,7 @@ def test_a_png_gets_the_umasks_mode(tmp_path, umask_027):
 def test_an_ssp_gets_the_umasks_mode_and_a_failed_one_leaves_the_old(
         tmp_path, fmu_path, controller_fmu_path, umask_027, monkeypatch):
     pytest.importorskip("pyssp_standard")
-    from quadfmu import system
+    from quadfmu.fmu import system
 
     target = tmp_path / "QuadHover.ssp"
     system.write_hover_ssp(target, quadcopter_fmu=fmu_path, controller_fmu=controller_fmu_path)
@@ -120,7 +120,7 @@ def test_an_ssp_gets_the_umasks_mode_and_a_failed_one_leaves_the_old(
 def test_a_rerun_recording_gets_the_umasks_mode_and_a_failed_one_leaves_the_old(
         tmp_path, umask_027, monkeypatch):
     pytest.importorskip("rerun", reason="rerun is in the 'viewer' extra")
-    from viewer import rerun_export
+    from quadfmu.viewer import rerun_export
 
     t = np.linspace(0.0, 0.1, 11)
     run = {"time": t, "X": t, "Y": 0 * t, "Z": -t, "phi": 0 * t, "theta": 0 * t,

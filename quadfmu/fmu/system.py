@@ -1,6 +1,6 @@
 """The quadcopter and its controller as a system: QuadHover.ssp, and running it.
 
-    from quadfmu import system
+    from quadfmu.fmu import system
     system.write_hover_ssp("dist/QuadHover.ssp")              # SSP 1.0, both FMUs inside
     rows = system.run_libcosim("dist/QuadHover.ssp", stop_time=10.0, step=0.01)
 
@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfmu.checks import positive_number
 from quadfmu.errors import OptionError, UnknownNameError
 from quadfmu.files import atomic_write
 from quadfmu.fmu import FMUFileError, archive_damage, fmu_damage
+from quadfmu.model.vehicle import STATE_NAMES
 
-STATE_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r")
 RPM_NAMES = ("n1", "n2", "n3", "n4")
 QUAD, CONTROLLER = "quadcopter", "controller"
 NS = 1_000_000_000  # libcosim counts time in nanoseconds
@@ -256,8 +257,7 @@ def check_components(start_values: Mapping[str, Mapping[str, float]] | None,
 
 
 def _check_times(stop_time: float, step: float) -> int:
-    if not (np.isfinite(step) and step > 0):
-        raise OptionError(f"step = {step!r} must be a positive number of seconds")
+    step = positive_number("step", step, unit="s")
     n = round(stop_time / step)
     if n < 1 or abs(stop_time / step - n) > 1e-9:
         raise OptionError(f"stop_time {stop_time} is not a whole number of steps {step}")
@@ -364,7 +364,7 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from quadfmu.result import FMUIdentity, Result
+    from quadfmu.fmu.result import FMUIdentity, Result
 
     ssp = check_ssp(ssp)
     n = _check_times(stop_time, step)
