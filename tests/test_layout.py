@@ -120,7 +120,7 @@ def test_python_dash_m_runs_a_moved_module_through_its_old_path():
 # package's own module quadfmu.fmu (where the build put the FMUs and the variable table)
 # sits below the model, whose parameter sets read their rows from that table.
 FLOORS = [
-    ("quadfmu", "quadfmu.errors", "quadfmu.files", "quadfmu.checks"),
+    ("quadfmu", "quadfmu._checkout_viewer", "quadfmu.errors", "quadfmu.files", "quadfmu.checks"),
     ("quadfmu.fmu",),
     ("quadfmu.model.**",),
     ("quadfmu.fmu.*", "quadfmu.batch.**"),
@@ -128,9 +128,8 @@ FLOORS = [
     ("quadfmu.report.**", "quadfmu.sweep.**", "quadfmu.sitl.**"),
     ("quadfmu.cli.**", "quadfmu.extras", "quadfmu.__main__"),
 ]
-# Known, and owned elsewhere in issue 22: the sitl command still borrows two helpers from
-# cli.py, which pkgb's quadfmu/cli/ package ends.
-PENDING = {("quadfmu.sitl.command", "quadfmu.cli")}
+# Upward imports known and accepted (none today; an entry that no longer imports fails).
+PENDING: set[tuple[str, str]] = set()
 
 
 def _on(module: str, pattern: str) -> bool:
@@ -215,5 +214,4 @@ def test_no_import_circle():
 def test_no_module_is_over_500_lines():
     long = {p.relative_to(ROOT).as_posix(): n for p in PACKAGE.rglob("*.py")
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > 500}
-    # cli.py is being split into quadfmu/cli/ (issue 22, pkgb).
-    assert set(long) <= {"quadfmu/cli.py"}, long
+    assert not long, long

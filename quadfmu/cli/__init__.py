@@ -63,7 +63,7 @@ COMMANDS = (
             "quadfmu.cli.sweep"),
     Command("view", "show a run in the 3-D viewer (the viewer extra)", "quadfmu.cli.view"),
     Command("sitl", "be ArduPilot's JSON physics backend (software in the loop)",
-            "quadfmu.sitl.command"),
+            "quadfmu.cli.sitl"),
 )
 
 

@@ -42,8 +42,8 @@ def add_parser(sub, help: str):
 
 
 def _run_endurance(args) -> int:
-    from quadfmu.model import parameters
     from quadfmu.fmu.endurance import endurance
+    from quadfmu.model import parameters
 
     parameters.load(args.param_set)  # a wrong name fails before the build
     fmu_path = ensure_fmu(args, progress_printer(args))

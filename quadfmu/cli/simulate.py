@@ -87,8 +87,8 @@ def add_parser(sub, help: str):
 
 
 def _run_simulate(args) -> int:
-    from quadfmu.model import paper
     from quadfmu.fmu.simulation import check, simulate
+    from quadfmu.model import paper
 
     progress = progress_printer(args)
     if args.hold and args.input_file is None:

@@ -70,13 +70,10 @@ def add_parser(sub, help: str) -> argparse.ArgumentParser:
     return p
 
 
-def parm_path() -> Path:
-    """The ArduPilot parameter file shipped for the f450 set."""
-    return Path(__file__).with_name("f450.parm")
-
-
 def run(args) -> int:
     if args.parm_path:
+        from quadfmu.sitl import parm_path
+
         print(parm_path())
         return 0
     from quadfmu.cli.options import ensure_fmu, existing_parent, progress_printer, write_rrd

@@ -5,7 +5,15 @@
   servo drives which rotor;
 - plant.py: the FMU stepped one frame at a time;
 - bridge.py: the UDP loop in lock-step, its counters and recordings;
-- command.py: `quadfmu sitl`; f450.parm: ArduCopter's parameters for the f450 set.
+- f450.parm: ArduCopter's parameters for the f450 set (parm_path below).
 
-Importing this package imports none of them.
+The command line, `quadfmu sitl`, is quadfmu/cli/sitl.py. Importing this package imports none
+of the modules above.
 """
+
+from pathlib import Path
+
+
+def parm_path() -> Path:
+    """The ArduPilot parameter file shipped for the f450 set."""
+    return Path(__file__).with_name("f450.parm")

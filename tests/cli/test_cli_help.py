@@ -100,6 +100,6 @@ def test_sitl_view_reaches_the_viewer_through_the_shared_helper():
     # Before issue 22 sitl imported cli's private _import_viewer and called it without
     # needed_by: `quadfmu sitl --view` ended in a TypeError ("internal error").
     pytest.importorskip("viser", reason="the viewer extra")
-    from quadfmu.sitl import command
+    from quadfmu.cli import sitl as command
 
     assert command._viewer().__name__ == "quadfmu.viewer.sitl_view"

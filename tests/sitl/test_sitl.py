@@ -305,7 +305,7 @@ def test_sitl_command_refuses_a_bad_port():
 
 
 def test_parm_file_sets_the_frame_with_the_papers_spins():
-    from quadfmu.sitl.command import parm_path
+    from quadfmu.sitl import parm_path
 
     values = {}
     for line in parm_path().read_text().splitlines():

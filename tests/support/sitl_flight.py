@@ -58,7 +58,7 @@ TEST_PARAMETERS = "LOG_BACKEND_TYPE 0\nLAND_SPEED 150\n"
 
 def defaults(binary: Path, workdir: Path) -> list[Path]:
     """ArduPilot's copter.parm next to the binary, the f450 file quadfmu ships, the tests'."""
-    from quadfmu.sitl.command import parm_path
+    from quadfmu.sitl import parm_path
 
     mine = workdir / "tests.parm"
     mine.write_text(TEST_PARAMETERS)
