@@ -1,26 +1,16 @@
 """Live flight: the FMU stepping in real time inside the server, flown from the GUI.
 
-A quadfmu.stepper.Stepper runs the co-simulation FMU; a background thread steps it every
-communication step h at wall-clock pace (times `speed`). Time is t_k = k·h, never
-accumulated. The GUI's "mode" chooses who sets the rotor speeds:
+A quadfmu.fmu.stepper.Stepper runs the co-simulation FMU; a background thread steps it every
+communication step h at wall-clock pace (times `speed`), at t_k = k·h, never accumulated.
+The GUI's "mode" chooses who sets the rotor speeds:
 
-- open loop: the user, with the n1..n4 sliders or the U1..U4 mixer, which turns controls
-  into rotor speeds by the FMU's mixer solved for ω² (quadfmu.control's, the one the
-  controllers use: the paper's eqs. for the '+' frame, its own for the 'X' frame), so a
-  user can set a pure roll, pitch or yaw torque and watch the paper's four basic
-  movements; the U sliders then show the FMU's own U1..U4;
-- closed loop: a controller of quadfmu.control (LQR or cascaded PID), called at every
-  t_k with the FMU's outputs there, flying to the position X, Y, Z and yaw ψ the setpoint
-  sliders give (viewer.closed_loop: the setpoint moves toward them at a bounded speed,
-  and a vehicle caught far from hover is braked first). The rotor and mixer sliders are
-  disabled and show the controller's commands.
+- open loop: the user, with the n1..n4 sliders or the U1..U4 mixer (quadfmu.model.vehicle's,
+  solved for ω²), so a pure roll, pitch or yaw torque shows the paper's basic movements;
+- closed loop: an LQR or cascaded PID (quadfmu.control.closed_loop) flies to the setpoint
+  sliders' X, Y, Z and ψ; the rotor and mixer sliders show its commands.
 
-Switching is bumpless: into closed loop the setpoint starts where the vehicle is and the
-controller is reset; back into open loop the rotors keep the controller's last command
-until the user moves a slider. `step_once` advances the flight by one step whatever the
-wall clock says, so tests fly it faster than real time.
-
-All connected browsers share one flight: the GUI and scene live on the server.
+Switching is bumpless. `step_once` advances one step whatever the wall clock says, so tests
+fly faster than real time. All browsers share one flight, kept on the server.
 """
 
 from __future__ import annotations

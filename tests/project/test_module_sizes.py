@@ -1,15 +1,14 @@
 """The house rule of STYLE.md and issue 22: no Python module of the package, the viewer or the
-build over 500 lines, no C file of fmu_src/ over 700, so that each reads as one concept."""
+build over 500 lines, no C file (source or header) of fmu_src/ over 700, so that each reads as
+one concept."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[2]
-LIMITS = {"quadfmu": ("*.py", 500), "viewer": ("*.py", 500), "fmu_build": ("*.py", 500),
-          "fmu_src": ("*.c", 700)}
+LIMITS = {"quadfmu": (("*.py",), 500), "viewer": (("*.py",), 500),
+          "fmu_build": (("*.py",), 500), "fmu_src": (("*.c", "*.h"), 700)}
 
 
 def lines(path: Path) -> int:
@@ -19,8 +18,8 @@ def lines(path: Path) -> int:
 
 def over_the_limit() -> list[str]:
     found = []
-    for folder, (pattern, limit) in LIMITS.items():
-        for path in sorted((ROOT / folder).rglob(pattern)):
+    for folder, (patterns, limit) in LIMITS.items():
+        for path in sorted(p for pattern in patterns for p in (ROOT / folder).rglob(pattern)):
             if (n := lines(path)) > limit:
                 found.append(f"{path.relative_to(ROOT)}: {n} lines > {limit}")
     return found
@@ -32,6 +31,5 @@ def test_the_size_check_sees_the_sources():
     assert sum(1 for _ in (ROOT / "fmu_src").rglob("*.c")) > 3
 
 
-@pytest.mark.xfail(strict=False, reason="issue 22 in progress")
 def test_no_module_is_over_its_size_limit():
     assert over_the_limit() == []

@@ -16,7 +16,7 @@ import pytest
 
 import quadfmu
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "quadfmu"
 
 # ---- the documented paths ------------------------------------------------------------------
@@ -209,9 +209,3 @@ def test_no_import_circle():
     for module in sorted(edges):
         if module not in state:
             walk(module, [module])
-
-
-def test_no_module_is_over_500_lines():
-    long = {p.relative_to(ROOT).as_posix(): n for p in PACKAGE.rglob("*.py")
-            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 500}
-    assert not long, long
