@@ -1,10 +1,11 @@
 """The wheel's build step: setuptools packages quadfmu as usual, and while it does, build_py
-compiles the C sources and renders the model descriptions with build_fmu.py's own code
-(build_fmu.build_all: every FMU the build makes, the batch library and the variable tables)
-into quadfmu/_artefacts/, where quadfmu finds them at run time through importlib.resources.
+compiles the C sources and renders the model descriptions with the build package fmu_build
+(fmu_build.build_all: every FMU the build makes, the batch library and the variable tables,
+and quadfmu.system's SSPs over the FMUs) into quadfmu/_artefacts/, where quadfmu finds them
+at run time through importlib.resources.
 
 Why a setuptools hook rather than scikit-build-core or meson-python: the build is already
-Python (build_fmu.py renders modelDescription.xml and the C headers from fmu_src/model.toml,
+Python (fmu_build renders modelDescription.xml and the C headers from the tables in fmu_src/,
 zips the FMU deterministically, cross-compiles with zig from PyPI); CMake or meson would
 only call it, and bring their own compiler detection, which is what a machine without a C
 compiler lacks. setuptools runs the same code that ``python build_fmu.py`` runs.
@@ -24,7 +25,6 @@ the checkout builds dist/ on first use, as before.
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import sys
 from pathlib import Path
@@ -37,15 +37,11 @@ from setuptools.errors import SetupError
 ROOT = Path(__file__).resolve().parent
 # Inside the package; quadfmu.fmu.ARTEFACTS names the same folder.
 ARTEFACTS = "_artefacts"
+# The build package and quadfmu (for its SSPs) from the source tree the sdist carries, imported
+# by their names as everywhere else.
+sys.path.insert(0, str(ROOT))
 
-
-def _build_fmu():
-    """build_fmu.py from the source tree (the sdist carries it), loaded by its path."""
-    spec = importlib.util.spec_from_file_location("quadfmu_build_fmu", ROOT / "build_fmu.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+import fmu_build  # noqa: E402
 
 
 class BuildPyWithArtefacts(build_py):
@@ -55,16 +51,17 @@ class BuildPyWithArtefacts(build_py):
         super().run()
         if self.editable_mode:
             return
-        build_fmu = _build_fmu()
         platform_name, cc = getattr(self.distribution, "quadfmu_target", (None, None))
         if platform_name is None:  # build_py on its own: this machine, with zig
-            platform_name = build_fmu.host_wheel_platform()
+            platform_name = fmu_build.host_wheel_platform()
         out = Path(self.build_lib) / "quadfmu" / ARTEFACTS
         # build/lib is kept between builds: no other platform's library may stay in it.
         shutil.rmtree(out, ignore_errors=True)
+        from quadfmu.system import ssp_artefacts
+
         try:
-            build_fmu.build_all(out, platform_name, cc=cc, quiet=False)
-        except build_fmu.BuildError as exc:
+            fmu_build.build_all(out, platform_name, cc=cc, systems=ssp_artefacts(), quiet=False)
+        except fmu_build.BuildError as exc:
             raise SetupError(f"quadfmu: {exc}") from None
 
 
@@ -85,7 +82,6 @@ class PlatformWheel(bdist_wheel):
     def finalize_options(self):
         supplied = self.plat_name is not None
         super().finalize_options()
-        build_fmu = _build_fmu()
         if self.cc:
             if supplied:
                 raise SetupError(f"quadfmu: --cc {self.cc} builds for this machine only; "
@@ -94,12 +90,12 @@ class PlatformWheel(bdist_wheel):
             self.distribution.quadfmu_target = ("host", self.cc)
             return
         try:
-            tag = self.plat_name if supplied else build_fmu.host_wheel_platform()
-        except build_fmu.BuildError as exc:
+            tag = self.plat_name if supplied else fmu_build.host_wheel_platform()
+        except fmu_build.BuildError as exc:
             raise SetupError(f"quadfmu: {exc}") from None
-        if tag not in build_fmu.WHEEL_PLATFORMS:
+        if tag not in fmu_build.WHEEL_PLATFORMS:
             raise SetupError(f"quadfmu: --plat-name {tag}: a wheel is built for one of "
-                             + ", ".join(build_fmu.WHEEL_PLATFORMS)
+                             + ", ".join(fmu_build.WHEEL_PLATFORMS)
                              + " (or with --cc, for this machine)")
         self.quadfmu_tag = tag
         self.distribution.quadfmu_target = (tag, None)

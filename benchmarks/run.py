@@ -265,15 +265,15 @@ def counted_rk4_flops(isa: str) -> int:
     import subprocess
     import tempfile
 
-    import build_fmu
+    import fmu_build
 
-    flags = [*build_fmu.CFLAGS, *build_fmu.LANE_CFLAGS, *build_fmu.GCC_LANE_CFLAGS]
+    flags = [*fmu_build.CFLAGS, *fmu_build.LANE_CFLAGS, *fmu_build.GCC_LANE_CFLAGS]
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [build_fmu.LANE_SOURCE, *build_fmu.BATCH_HEADERS]:
-            shutil.copyfile(build_fmu.FMU_SRC / name, Path(tmp) / name)
+        for name in [fmu_build.LANE_SOURCE, *fmu_build.BATCH_HEADERS]:
+            shutil.copyfile(fmu_build.FMU_SRC / name, Path(tmp) / name)
         (Path(tmp) / "quad_parameters.h").write_text(
-            build_fmu.render_parameters_header(build_fmu.load_spec()))
+            fmu_build.render_parameters_header(fmu_build.load_spec()))
         (Path(tmp) / "count.c").write_text(
             '#include "quad_lanes.c"\n'
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"

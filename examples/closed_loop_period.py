@@ -26,7 +26,7 @@ import scipy.linalg
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import build_fmu  # noqa: E402
+import fmu_build  # noqa: E402
 from quadfmu.control import LQR  # noqa: E402
 from quadfmu.fmu import fmu_path  # noqa: E402
 
@@ -48,12 +48,12 @@ def sampled_lqr_radius(period: float) -> float:
 def unbounded_build(folder: Path) -> Path:
     """QuadClosedLoop.fmu with controller_period's bound raised to 1 s, to fly past it."""
     table = folder / "closedloop.toml"
-    text = build_fmu.CLOSED_LOOP_TOML.read_text(encoding="utf-8")
+    text = fmu_build.CLOSED_LOOP_TOML.read_text(encoding="utf-8")
     table.write_text(text.replace("max = 0.1\n", "max = 1.0\n"), encoding="utf-8")
     for name in ("model.toml", "controller.toml"):
-        (folder / name).write_text((build_fmu.FMU_SRC / name).read_text(encoding="utf-8"),
+        (folder / name).write_text((fmu_build.FMU_SRC / name).read_text(encoding="utf-8"),
                                    encoding="utf-8")
-    return build_fmu.build(folder / "QuadClosedLoop.fmu", model_toml=table)
+    return fmu_build.build(folder / "QuadClosedLoop.fmu", model_toml=table)
 
 
 def main() -> None:

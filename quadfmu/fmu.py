@@ -2,16 +2,17 @@
 
 An installed wheel carries them inside the package, in quadfmu/_artefacts/ (found through
 importlib.resources), with a manifest.json that lists them: the wheel's build (setup.py)
-made them with build_fmu.py's code, and nothing is built at run time. A source checkout
-(pip install -e .) has no such folder: there ``build_fmu.py`` at the repository's top level
-builds them into dist/, and the package rebuilds one when it is missing or older than any of
-its sources, so a user who edits the C code or the variable table never runs a stale binary.
+made them with the build package fmu_build, and nothing is built at run time. A source
+checkout (pip install -e .) has no such folder: there ``fmu_build`` at the repository's top
+level (imported with the checkout on sys.path) builds them into dist/, and the package
+rebuilds one when it is missing or older than any of its sources, so a user who edits the C
+code or the variable table never runs a stale binary.
 """
 
 from __future__ import annotations
 
+import importlib
 import importlib.resources
-import importlib.util
 import json
 import os
 import shutil
@@ -27,6 +28,7 @@ from quadfmu.errors import QuadFMUError
 REPO_ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO_ROOT / "fmu_src"
 BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
+BUILD_PACKAGE = REPO_ROOT / "fmu_build"
 PAPER_SET = Path(__file__).resolve().parent / "parameter_sets" / "paper.toml"
 DIST = REPO_ROOT / "dist"
 DEFAULT_FMU = DIST / "Quadcopter.fmu"
@@ -54,9 +56,11 @@ class ArtefactNotFoundError(QuadFMUError, LookupError):
 
 
 def source_files() -> list[Path]:
-    """Every file the FMU is built from."""
-    files = sorted(p for p in FMU_SRC.iterdir() if p.is_file())
-    return [*files, BUILD_SCRIPT, PAPER_SET, REPO_ROOT / "docs" / "conventions.md"]
+    """Every file the FMU is built from: fmu_src/, the build's code, the paper's set and the
+    conventions every FMU's documentation carries."""
+    files = sorted(p for p in FMU_SRC.rglob("*") if p.is_file())
+    return [*files, BUILD_SCRIPT, *sorted(BUILD_PACKAGE.glob("*.py")), PAPER_SET,
+            REPO_ROOT / "docs" / "conventions.md"]
 
 
 def is_stale(fmu: Path) -> bool:
@@ -68,20 +72,27 @@ def is_stale(fmu: Path) -> bool:
 
 @lru_cache(maxsize=1)
 def _build_module():
-    if not BUILD_SCRIPT.is_file():
+    """The build package fmu_build of this checkout, imported by its name with the checkout
+    on sys.path (as setup.py and the tests import it: one module, one BuildError)."""
+    if not (BUILD_PACKAGE / "__init__.py").is_file():
         raise FMUBuildError(
-            f"{BUILD_SCRIPT} not found: quadfmu builds its FMU from a source checkout "
+            f"{BUILD_PACKAGE} not found: quadfmu builds its FMU from a source checkout "
             "(pip install -e .)"
         )
-    spec = importlib.util.spec_from_file_location("quadfmu_build_fmu", BUILD_SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    if str(REPO_ROOT) not in sys.path:
+        sys.path.append(str(REPO_ROOT))
+    return importlib.import_module("fmu_build")
+
+
+def _systems() -> list:
+    """The SSPs a build puts beside the FMUs: quadfmu.system's (the build writes none)."""
+    from quadfmu.system import ssp_artefacts
+
+    return ssp_artefacts()
 
 
 def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
-    """Builds the FMU (see build_fmu.build) and returns its path."""
+    """Builds the FMU (see fmu_build.build) and returns its path."""
     module = _build_module()
     try:
         return module.build(output, **kwargs)
@@ -90,16 +101,16 @@ def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
 
 
 def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
-    """Builds every artefact for this machine into out_dir (see build_fmu.build_all)."""
+    """Builds every artefact for this machine into out_dir (see fmu_build.build_all)."""
     module = _build_module()
     try:
-        return module.build_all(out_dir, "host", **kwargs)
+        return module.build_all(out_dir, "host", systems=_systems(), **kwargs)
     except module.BuildError as exc:
         raise FMUBuildError(str(exc)) from None
 
 
 def build_batch_library(output: Path | str | None = None, **kwargs) -> Path:
-    """Builds the batch library (see build_fmu.build_batch_library; default:
+    """Builds the batch library (see fmu_build.build_batch_library; default:
     default_batch_library()) and returns its path."""
     module = _build_module()
     try:
@@ -139,15 +150,15 @@ def artefact_list() -> list[dict[str, str]]:
 
 def _table_stamps() -> tuple:
     """What a checkout's artefact list is derived from, by name and modification time: the
-    variable tables and build_fmu.py. Reading the tables takes ~60 ms, which every batch run
+    variable tables and the build's code. Reading the tables takes ~60 ms, which every batch run
     paid before its flight; this lets the list be kept while they are unchanged."""
-    files = [BUILD_SCRIPT, *sorted(FMU_SRC.glob("*.toml"))]
+    files = [BUILD_SCRIPT, *sorted(BUILD_PACKAGE.glob("*.py")), *sorted(FMU_SRC.rglob("*.toml"))]
     return tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists())
 
 
 @lru_cache(maxsize=1)
 def _checkout_artefacts(stamps: tuple) -> list[dict[str, str]]:
-    return [item.describe() for item in _build_module().artefacts("host")]
+    return [item.describe() for item in _build_module().artefacts("host", systems=_systems())]
 
 
 def fmu_versions() -> dict[str, list[str]]:
@@ -187,7 +198,8 @@ def _artefact(kind: str, model: str, fmi_version: str,
         if progress is not None:
             progress(f"building {path} ({reason})")
         module = _build_module()
-        (item,) = [a for a in module.artefacts("host") if a.path == relative]
+        (item,) = [a for a in module.artefacts("host", systems=_systems())
+                   if a.path == relative]
         path.parent.mkdir(parents=True, exist_ok=True)
         try:
             item.make(path)
@@ -293,7 +305,7 @@ def ensure_fmu3(*, progress: Callable[[str], object] | None = None) -> Path:
 @lru_cache(maxsize=1)
 def variable_table() -> dict:
     """The quadcopter's variable table (fmu_src/model.toml) with every start value resolved
-    (parameters from the paper set), and build_fmu's derived lists under "derived": read
+    (parameters from the paper set), and the build's derived lists under "derived": read
     from the installed package's tables/, or built from the checkout's fmu_src/."""
     folder = installed_dir()
     if folder is None:
@@ -305,11 +317,11 @@ def variable_table() -> dict:
 
 def core_parameter_names() -> tuple[str, ...]:
     """The parameters that are fields of the core's QuadParams, in the table's order (that
-    of the batch library's parameter rows; build_fmu.core_parameters)."""
+    of the batch library's parameter rows; fmu_build.core_parameters)."""
     return tuple(variable_table()["derived"]["core_parameters"])
 
 
 def pose_names() -> tuple[str, ...]:
     """The outputs whose start values set the initial state, in the table's order (that of
-    the batch library's initial rows; build_fmu.pose_names)."""
+    the batch library's initial rows; fmu_build.pose_names)."""
     return tuple(variable_table()["derived"]["pose_names"])

@@ -95,6 +95,23 @@ def write_gnc_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLike,
                       GNC_PARAMETERS if parameters is None else parameters, stop_time, step)
 
 
+def ssp_artefacts() -> list[tuple[str, str, Callable[[Path], Path]]]:
+    """The systems a build puts beside the FMI 2.0 FMUs of its folder (fmu_build's
+    ``systems``: the build itself writes no SSP): (file name, system name, write it at a
+    path)."""
+    def hover(path: Path) -> Path:
+        return write_hover_ssp(path, quadcopter_fmu=path.parent / "Quadcopter.fmu",
+                               controller_fmu=path.parent / "QuadController.fmu")
+
+    def gnc(path: Path) -> Path:
+        return write_gnc_ssp(path, quadcopter_fmu=path.parent / "Quadcopter.fmu",
+                             sensors_fmu=path.parent / "QuadSensors.fmu",
+                             estimator_fmu=path.parent / "QuadEstimator.fmu",
+                             controller_fmu=path.parent / "QuadController.fmu")
+
+    return [("QuadHover.ssp", "QuadHover", hover), ("QuadGNC.ssp", "QuadGNC", gnc)]
+
+
 def _write_ssp(path, name, fmus, ports, connections, parameters, stop_time, step):
     """An SSP 1.0 archive of co-simulation FMUs (component -> FMU path) with the connectors
     `ports` (component -> (inputs, outputs)), the connections (from, output, to, input),

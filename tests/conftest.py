@@ -26,19 +26,19 @@ def fmu_path():
 @pytest.fixture(scope="session")
 def controller_fmu_path(tmp_path_factory):
     """QuadController.fmu built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("controller") / "QuadController.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CONTROLLER_TOML)
+    return fmu_build.build(out, model_toml=fmu_build.CONTROLLER_TOML)
 
 
 @pytest.fixture(scope="session")
 def controller_fmu3_path(tmp_path_factory):
     """QuadController.fmu for FMI 3.0, built from the current sources once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("controller3") / "QuadController.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CONTROLLER_TOML, fmi_version="3.0")
+    return fmu_build.build(out, model_toml=fmu_build.CONTROLLER_TOML, fmi_version="3.0")
 
 
 @pytest.fixture(scope="session")
@@ -61,10 +61,10 @@ def fmu3_path():
 @pytest.fixture(scope="session")
 def closed_loop_fmu_path(tmp_path_factory):
     """QuadClosedLoop.fmu built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("closed_loop") / "QuadClosedLoop.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.CLOSED_LOOP_TOML)
+    return fmu_build.build(out, model_toml=fmu_build.CLOSED_LOOP_TOML)
 
 
 @pytest.fixture(scope="session")
@@ -84,34 +84,34 @@ def sweep_of_50(tmp_path_factory):
 @pytest.fixture(scope="session")
 def estimator_fmu_path(tmp_path_factory):
     """QuadEstimator.fmu (FMI 2.0) built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("estimator") / "QuadEstimator.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML)
+    return fmu_build.build(out, model_toml=fmu_build.ESTIMATOR_TOML)
 
 
 @pytest.fixture(scope="session")
 def estimator_fmu3_path(tmp_path_factory):
     """QuadEstimator.fmu in FMI 3.0, built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("estimator3") / "QuadEstimator.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.ESTIMATOR_TOML, fmi_version="3.0")
+    return fmu_build.build(out, model_toml=fmu_build.ESTIMATOR_TOML, fmi_version="3.0")
 
 
 @pytest.fixture(scope="session")
 def sensors_fmu_path(tmp_path_factory):
     """QuadSensors.fmu (FMI 2.0) built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("sensors") / "QuadSensors.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML)
+    return fmu_build.build(out, model_toml=fmu_build.SENSORS_TOML)
 
 
 @pytest.fixture(scope="session")
 def sensors_fmu3_path(tmp_path_factory):
     """QuadSensors.fmu in FMI 3.0, built from the current sources, once per session."""
-    import build_fmu
+    import fmu_build
 
     out = tmp_path_factory.mktemp("sensors3") / "QuadSensors.fmu"
-    return build_fmu.build(out, model_toml=build_fmu.SENSORS_TOML, fmi_version="3.0")
+    return fmu_build.build(out, model_toml=fmu_build.SENSORS_TOML, fmi_version="3.0")

@@ -30,10 +30,10 @@ LEGAL: Counter = Counter()
 
 def main(path: str, examples: int, table: str) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    import build_fmu
+    import fmu_build
 
     # The bounds the glue enforces: the table's (modelDescription.xml has no exclusive min).
-    exclusive = {v["name"] for v in build_fmu.load_spec(Path(table))["variable"]
+    exclusive = {v["name"] for v in fmu_build.load_spec(Path(table))["variable"]
                  if v.get("min_exclusive", False)}
     md = read_model_description(path)
     unzipped = extract(path)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-import build_fmu
+import fmu_build
 
 ROOT = Path(__file__).resolve().parent.parent
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
@@ -68,7 +68,7 @@ class State(ctypes.Structure):
 
 def table_defaults() -> dict[str, float]:
     """estimator.toml's parameter defaults, by name (the FMU's)."""
-    spec = build_fmu.load_spec(build_fmu.FMU_SRC / "estimator.toml")
+    spec = fmu_build.load_spec(fmu_build.FMU_SRC / "estimator.toml")
     return {v["name"]: float(v["start"]) for v in spec["variable"]
             if v["causality"] == "parameter"}
 

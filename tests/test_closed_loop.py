@@ -14,7 +14,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-import build_fmu
+import fmu_build
 from quadfmu import system
 
 
@@ -31,7 +31,7 @@ def test_closed_loop_fmu_validates_and_has_the_composed_interface(closed_loop_fm
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     assert inputs == {"X_ref", "Y_ref", "Z_ref", "psi_ref", "Fx_E", "Fy_E", "Fz_E",
                       "wind_x_E", "wind_y_E", "wind_z_E", "Mx_B", "My_B", "Mz_B"}
-    quad = read_model_description(build_fmu.DEFAULT_OUTPUT) if build_fmu.DEFAULT_OUTPUT.exists() \
+    quad = read_model_description(fmu_build.DEFAULT_OUTPUT) if fmu_build.DEFAULT_OUTPUT.exists() \
         else None
     outputs = {v.name for v in md.modelVariables if v.causality == "output"}
     assert {*system.STATE_NAMES, *system.RPM_NAMES, "U1", "qw"} <= outputs

@@ -17,7 +17,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
-import build_fmu
+import fmu_build
 import quadfmu
 from quadfmu.control import LQR, CascadedPID, Setpoint, fmu_parameter_defaults
 from quadfmu.system import RPM_NAMES, STATE_NAMES
@@ -46,7 +46,7 @@ def test_controller_fmu_validates(controller_fmu_path):
 
 
 def test_controller_interface_matches_its_table(controller_fmu_path):
-    spec = build_fmu.load_spec(build_fmu.CONTROLLER_TOML)
+    spec = fmu_build.load_spec(fmu_build.CONTROLLER_TOML)
     md = read_model_description(controller_fmu_path)
     assert md.modelExchange is None and md.coSimulation.modelIdentifier == "QuadController"
     got = {v.name: v for v in md.modelVariables}

@@ -14,12 +14,12 @@ from pathlib import Path
 import pytest
 from harness import SANITIZERS, sanitizer_runtimes
 
-import build_fmu
+import fmu_build
 
 FUZZ = Path(__file__).with_name("ctrl_fuzz.py")
-TABLES = {"QuadController": build_fmu.CONTROLLER_TOML,
-          "QuadClosedLoop": build_fmu.CLOSED_LOOP_TOML,
-          "QuadSensors": build_fmu.SENSORS_TOML}
+TABLES = {"QuadController": fmu_build.CONTROLLER_TOML,
+          "QuadClosedLoop": fmu_build.CLOSED_LOOP_TOML,
+          "QuadSensors": fmu_build.SENSORS_TOML}
 
 
 def fuzz(fmu_path, examples, table, env=None):
@@ -51,7 +51,7 @@ def test_no_call_sequence_breaks_the_fmu(request, model):
 @pytest.mark.parametrize("model", ["QuadController"])
 def test_no_call_sequence_trips_the_sanitizers(tmp_path, model):
     runtimes = sanitizer_runtimes()
-    fmu = build_fmu.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],
+    fmu = fmu_build.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],
                           extra_cflags=SANITIZERS)
     fuzz(fmu, 120, TABLES[model], env={"LD_PRELOAD": " ".join(runtimes),
                         "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",

@@ -4,6 +4,8 @@ stop on their own (tilt, box) while the rest of their block flies on."""
 
 from __future__ import annotations
 
+import platform
+
 import numpy as np
 import pytest
 from fmu_driver import Slave
@@ -240,7 +242,7 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
 
     build = fmu_module._build_module()
     cc = build.find_compiler()
-    if not build._compiler_is_gcc([cc]) or build.platform.machine().lower() not in (
+    if not build.compiler_is_gcc([cc]) or platform.machine().lower() not in (
             "x86_64", "amd64"):
         pytest.skip("the report read here is GCC's, for x86-64")
     source = (build.FMU_SRC / "quad_lanes.c").read_text(encoding="utf-8")
@@ -252,7 +254,7 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
         build.render_parameters_header(build.load_spec()))
     # Without identical code folding: kinds whose code is the same (the 'X' frame without a
     # rotor lag is the paper's model) keep a copy, and a report, each.
-    flags = [*build._lane_builds(True, True, False)[isa], "-fno-ipa-icf"]
+    flags = [*build.lane_builds(True, True, False)[isa], "-fno-ipa-icf"]
     out = subprocess.run([cc, *build.CFLAGS, *flags, "-I", ".", "-c", "quad_lanes.c", "-o",
                           "lanes.o", "-fopt-info-vec-optimized"], cwd=tmp_path,
                          capture_output=True, text=True, check=True)

@@ -255,7 +255,7 @@ def test_wheel_is_tagged_for_its_platform_and_carries_every_artefact_for_it(whee
         data = members[f"quadfmu/{fmu_module.ARTEFACTS}/{entry['path']}"]
         if entry["kind"] == "fmu":
             # This platform's binaries alone: FMI 2.0's folder, or FMI 3.0's platform tuples.
-            folders = [folder for folder, _ in build._binaries(build.parse_platforms(tag),
+            folders = [folder for folder, _ in build.binary_folders(build.parse_platforms(tag),
                                                                entry["fmi_version"])]
             with zipfile.ZipFile(io.BytesIO(data)) as fmu:
                 binaries = sorted(n for n in fmu.namelist() if n.startswith("binaries/"))

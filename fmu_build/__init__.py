@@ -1,0 +1,100 @@
+"""The build of the FMUs, the batch library and the tables an installed package reads, from
+fmu_src/: one module per job. ``python build_fmu.py`` is its command; quadfmu (quadfmu.fmu),
+setup.py and the tests import it as ``fmu_build`` with the source tree on sys.path. It
+imports nothing of quadfmu, so it runs before the package's dependencies are installed.
+
+    tables      the variable tables, read, checked and resolved
+    headers     the C headers rendered from a table
+    xml_fmi2    xml_fmi3    docs_html    png     the files inside an FMU
+    fmus        one FMU: its sources, GUID, rendered files, binaries, the zip
+    batch       the batch library (the core without FMI, lane loops per instruction set)
+    compilers   the host compiler, zig, the flags, fmpy's FMI headers
+    platforms   FMI 2.0 folders, FMI 3.0 tuples, zig targets, wheel platforms
+    macho       the universal Mach-O writer
+    exports     the functions each FMU binary exports
+    artefacts   every artefact for one platform into one folder, with its manifest
+    files       the one atomic write (quadfmu.files re-exports it)
+    paths       the source tree's default paths
+"""
+
+from fmu_build.artefacts import FMI_FOLDERS, MANIFEST, Artefact, artefacts, build_all
+from fmu_build.batch import (
+    BATCH_HEADERS,
+    BATCH_SOURCES,
+    GYM_SOURCE,
+    LANE_SOURCE,
+    build_batch_library,
+    compiler_is_gcc,
+    lane_builds,
+)
+from fmu_build.compilers import (
+    CFLAGS,
+    GCC_LANE_CFLAGS,
+    LANE_CFLAGS,
+    compile_binary,
+    compile_library,
+    find_compiler,
+    fmi_headers_dir,
+    zig_cc,
+    zig_environment,
+)
+from fmu_build.errors import BuildError
+from fmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIONS
+from fmu_build.fmus import FMI_VERSIONS, build
+from fmu_build.headers import render_header, render_parameters_header
+from fmu_build.paths import (
+    CLOSED_LOOP_OUTPUT,
+    CLOSED_LOOP_TOML,
+    CONTROLLER_OUTPUT,
+    CONTROLLER_TOML,
+    DEFAULT_OUTPUT,
+    DEFAULT_OUTPUT_FMI3,
+    ESTIMATOR_OUTPUT,
+    ESTIMATOR_TOML,
+    FMU_SRC,
+    MODEL_TOML,
+    PAPER_SET,
+    ROOT,
+    SENSORS_TOML,
+)
+from fmu_build.platforms import (
+    SUFFIXES,
+    WHEEL_PLATFORMS,
+    ZIG_TARGETS,
+    batch_library_name,
+    binary_folders,
+    cross_batch_library_name,
+    host_wheel_platform,
+    library_suffix,
+    parse_platforms,
+    platform_dir,
+)
+from fmu_build.tables import (
+    c_name,
+    core_parameters,
+    load_spec,
+    model_tables,
+    pose_names,
+    runtime_table,
+    state_names,
+    write_table,
+)
+from fmu_build.xml_fmi2 import render_model_description
+from fmu_build.xml_fmi3 import render_model_description_fmi3
+
+__all__ = [
+    "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",
+    "CONTROLLER_OUTPUT", "CONTROLLER_TOML", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
+    "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "FMI2_CS_FUNCTIONS", "FMI2_ME_FUNCTIONS",
+    "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC", "GCC_LANE_CFLAGS", "GYM_SOURCE",
+    "LANE_CFLAGS", "LANE_SOURCE",
+    "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT", "SENSORS_TOML", "SUFFIXES",
+    "WHEEL_PLATFORMS", "ZIG_TARGETS", "Artefact", "BuildError", "artefacts",
+    "batch_library_name", "binary_folders", "build", "build_all", "build_batch_library",
+    "c_name", "compile_binary", "compile_library", "compiler_is_gcc", "core_parameters",
+    "cross_batch_library_name", "find_compiler", "fmi_headers_dir", "host_wheel_platform",
+    "lane_builds", "library_suffix", "load_spec", "model_tables", "parse_platforms",
+    "platform_dir", "pose_names", "render_header", "render_model_description",
+    "render_model_description_fmi3", "render_parameters_header", "runtime_table",
+    "state_names", "write_table", "zig_cc", "zig_environment",
+]

@@ -1,0 +1,174 @@
+"""The C headers a table is rendered into: the glue's variables header and the core's
+parameter list (QUAD_PARAMS_FIELDS, shared with the batch library)."""
+
+from __future__ import annotations
+
+from fmu_build.tables import c_double, c_name, core_parameters, pose_names, snapshot_states
+
+# ---- rendering ---------------------------------------------------------------------------
+
+
+# The C types of quad_variables.h, one entry per table row.
+_HEADER_TYPES = """\
+typedef enum { QUAD_CAUSALITY_PARAMETER, QUAD_CAUSALITY_INPUT, QUAD_CAUSALITY_OUTPUT,\
+ QUAD_CAUSALITY_LOCAL } QuadCausality;
+typedef enum { QUAD_INITIAL_NONE, QUAD_INITIAL_EXACT, QUAD_INITIAL_CALCULATED } QuadInitial;
+
+typedef struct {
+    unsigned int vr;
+    const char *name;
+    const char *unit;
+    QuadCausality causality;
+    QuadInitial initial;
+    double start;
+    int has_min, min_exclusive, has_max;
+    double min, max;
+} QuadRealVariable;
+
+typedef struct {
+    unsigned int vr;
+    const char *name;
+    QuadCausality causality;
+    QuadInitial initial;
+    int start, min, max;
+} QuadIntegerVariable;
+"""
+
+
+def _c_enum(members: list[str], count: str) -> list[str]:
+    return ["enum {", *[f"    {m}," for m in members], f"    {count}", "};", ""]
+
+
+def _header_log_categories(cats: list[list[str]]) -> list[str]:
+    """logStatusError -> QUAD_LOG_STATUS_ERROR, and the names in that order."""
+    members = ["QUAD_LOG_" + "".join("_" + ch if ch.isupper() else ch.upper()
+                                     for ch in name[3:])[1:] for name, _ in cats]
+    return [
+        *_c_enum(members, "QUAD_NUM_LOG_CATEGORIES"),
+        "static const char *const QUAD_LOG_CATEGORY_NAMES[QUAD_NUM_LOG_CATEGORIES] = {",
+        *[f'    "{name}",' for name, _ in cats],
+        "};",
+        "",
+    ]
+
+
+def _causality(v: dict) -> str:
+    return "QUAD_CAUSALITY_" + v["causality"].upper()
+
+
+def _initial(v: dict) -> str:
+    return "QUAD_INITIAL_" + v.get("initial", "none").upper()
+
+
+def _header_tables(reals: list[dict], ints: list[dict]) -> list[str]:
+    """QUAD_REALS and QUAD_INTEGERS: each variable's row, indexed by QR_ and QI_."""
+    out = ["static const QuadRealVariable QUAD_REALS[QUAD_NUM_REALS] = {"]
+    for v in reals:
+        out.append(
+            f'    {{{v["vr"]}u, "{v["name"]}", "{v.get("unit", "")}", {_causality(v)}, '
+            f"{_initial(v)}, {c_double(v.get('start', 0.0))}, {int('min' in v)}, "
+            f"{int(v.get('min_exclusive', False))}, {int('max' in v)}, "
+            f"{c_double(v.get('min', 0.0))}, {c_double(v.get('max', 0.0))}}},"
+        )
+    out += ["};", "", "static const QuadIntegerVariable QUAD_INTEGERS[QUAD_NUM_INTEGERS] = {"]
+    for v in ints:
+        out.append(
+            f'    {{{v["vr"]}u, "{v["name"]}", {_causality(v)}, {_initial(v)}, '
+            f'{int(v.get("start", 0))}, {int(v["min"])}, {int(v["max"])}}},'
+        )
+    out += ["};", ""]
+    return out
+
+
+def _header_lookup(kind: str, group: list[dict], prefix: str) -> list[str]:
+    """quad_real_index / quad_integer_index: a value reference's index, -1 if unknown."""
+    return [
+        f"/* Index into QUAD_{kind.upper()}S of a value reference, -1 if unknown. */",
+        f"static inline int quad_{kind}_index(unsigned int vr)",
+        "{",
+        "    switch (vr) {",
+        *[f"    case {v['vr']}u: return {prefix}{c_name(v['name'])};" for v in group],
+        "    default: return -1;",
+        "    }",
+        "}",
+        "",
+    ]
+
+
+def _header_states(spec: dict) -> list[str]:
+    """Model Exchange's x and dx as indices into QUAD_REALS, and the states' nominals (a
+    model without continuous states: its discrete states, and no derivatives)."""
+    states = snapshot_states(spec)
+    rows = {v["name"]: v for v in spec["variable"]}
+    derivatives = [v["name"] for v in spec["variable"] if "derivative_of" in v]
+    out = [
+        "/* Model Exchange: the continuous states x and their derivatives, in the order of",
+        " * fmi2GetContinuousStates, as indices into QUAD_REALS. */",
+        f"#define QUAD_NUM_STATES {len(states)}",
+        "static const int QUAD_STATE_REALS[QUAD_NUM_STATES] = {",
+        *[f"    QR_{c_name(name)}," for name in states],
+        "};",
+        "/* The states' sizes (fmi2GetNominalsOfContinuousStates): the table's nominal, or 1. */",
+        "static const double QUAD_STATE_NOMINALS[QUAD_NUM_STATES] = {",
+        *[f"    {c_double(rows[name].get('nominal', 1.0))}," for name in states],
+        "};",
+    ]
+    if derivatives:
+        out += [
+            "static const int QUAD_DERIVATIVE_REALS[QUAD_NUM_STATES] = {",
+            *[f"    QR_{c_name(name)}," for name in derivatives],
+            "};",
+        ]
+    return [*out, ""]
+
+
+def render_header(spec: dict, guid: str) -> str:
+    """quad_variables.h: value references, names, ranges and start values for the glue."""
+    reals = [v for v in spec["variable"] if v["type"] == "Real"]
+    ints = [v for v in spec["variable"] if v["type"] == "Integer"]
+    out = [
+        "/* Generated by build_fmu.py from fmu_src/model.toml: do not edit. */",
+        "#ifndef QUAD_VARIABLES_H",
+        "#define QUAD_VARIABLES_H",
+        "",
+        f'#define QUAD_GUID "{guid}"',
+        "",
+        _HEADER_TYPES,
+        *_c_enum([f"QR_{c_name(v['name'])}" for v in reals], "QUAD_NUM_REALS"),
+        *_c_enum([f"QI_{c_name(v['name'])}" for v in ints], "QUAD_NUM_INTEGERS"),
+        *_header_log_categories(spec["model"]["log_categories"]),
+        *_header_tables(reals, ints),
+        *_header_lookup("real", reals, "QR_"),
+        *_header_lookup("integer", ints, "QI_"),
+        *_header_states(spec),
+        "#endif",
+        "",
+    ]
+    return "\n".join(out)
+
+
+def render_parameters_header(spec: dict) -> str:
+    """quad_parameters.h: the table's parameters as QuadParams fields, and the pose, for both
+    the FMI glue and the batch library (which includes no FMI and none of quad_variables.h)."""
+    fields = core_parameters(spec)
+    expand = [f"    {'REAL' if v['type'] == 'Real' else 'INTEGER'}({v['name']})" for v in fields]
+    return "\n".join([
+        "/* Generated by build_fmu.py from fmu_src/model.toml: do not edit. */",
+        "#ifndef QUAD_PARAMETERS_H",
+        "#define QUAD_PARAMETERS_H",
+        "",
+        "/* The table's parameters that are fields of QuadParams (quad_model.h), by the same",
+        " * names, in the table's order: REAL(name) for a Real row, INTEGER(name) for an Integer",
+        " * one. The FMI glue and the batch library expand it, so that a new parameter needs",
+        " * only its row in model.toml and its field in QuadParams. */",
+        "#define QUAD_PARAMS_FIELDS(REAL, INTEGER) \\",
+        *[line + " \\" for line in expand[:-1]],
+        expand[-1],
+        "",
+        "/* Positions in a batch library parameter row (quadfmu.batch.PARAMETER_NAMES). */",
+        *_c_enum([f"QP_{v['name']}" for v in fields], "QUAD_NUM_PARAMS"),
+        "/* Positions in a batch library initial-value row (quadfmu.batch.INITIAL_NAMES). */",
+        *_c_enum([f"QPOSE_{name}" for name in pose_names(spec)], "QUAD_NUM_POSE"),
+        "#endif",
+        "",
+    ])

@@ -1,0 +1,67 @@
+"""The build package fmu_build: one module identity, no import of quadfmu, and the controller's
+defaults in its table kept equal to quadfmu.control's."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import fmu_build
+from quadfmu import fmu as fmu_module
+from quadfmu.control import fmu_parameter_defaults
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_quadfmu_and_the_tests_share_one_build_module_and_one_build_error():
+    """quadfmu.fmu loads the build as the tests and setup.py do, by its name: an error the
+    build raises is the one class an importer catches (two loads gave two classes)."""
+    assert fmu_module._build_module() is fmu_build
+    assert fmu_build.tables.BuildError is fmu_build.BuildError is fmu_build.errors.BuildError
+
+
+def test_no_module_of_the_build_imports_quadfmu():
+    """Read off the source, every import statement of fmu_build/ and build_fmu.py's build
+    part: the dependency runs one way (the package calls the build)."""
+    for path in sorted((ROOT / "fmu_build").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([alias.name for alias in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n == "quadfmu" or n.startswith("quadfmu.") for n in names), path
+
+
+def test_every_table_renders_with_quadfmu_unimportable():
+    """What the build derives from every table (start values resolved, headers, both model
+    descriptions) with quadfmu made unimportable in a fresh interpreter: the build no longer
+    reaches into quadfmu.control for the controller's defaults."""
+    script = (
+        "import sys; sys.modules['quadfmu'] = None\n"
+        "import fmu_build\n"
+        "for table in fmu_build.model_tables():\n"
+        "    spec = fmu_build.load_spec(table)\n"
+        "    fmu_build.render_header(spec, '{0}')\n"
+        "    fmu_build.render_model_description(spec, '{0}')\n"
+        "    fmu_build.render_model_description_fmi3(spec, '{0}')\n"
+        "    print(spec['model']['model_identifier'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
+                         text=True, env={"PYTHONPATH": str(ROOT), "PATH": ""})
+    assert out.returncode == 0, out.stderr
+    assert set(out.stdout.split()) == {"Quadcopter", "QuadController", "QuadClosedLoop",
+                                       "QuadSensors", "QuadEstimator"}
+
+
+def test_the_controller_table_holds_quadfmu_controls_defaults():
+    """controller.toml carries the gains, weights and limits as numbers (the build imports no
+    quadfmu); recomputed from quadfmu.control they are the same, bit for bit, and every one
+    of them is a row: a default changed in one place only fails here."""
+    rows = {v["name"]: v for v in tomllib.loads(
+        fmu_build.CONTROLLER_TOML.read_text(encoding="utf-8"))["variable"]}
+    defaults = fmu_parameter_defaults()
+    assert defaults, "no defaults to compare"
+    for name, value in defaults.items():
+        assert name in rows, name
+        assert float(rows[name]["start"]) == value, name
