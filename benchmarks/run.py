@@ -271,7 +271,7 @@ def counted_rk4_flops(isa: str) -> int:
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
     with tempfile.TemporaryDirectory() as tmp:
         for name in [fmu_build.LANE_SOURCE, *fmu_build.BATCH_HEADERS]:
-            shutil.copyfile(fmu_build.FMU_SRC / name, Path(tmp) / name)
+            shutil.copyfile(fmu_build.batch_source(name), Path(tmp) / name)
         (Path(tmp) / "quad_parameters.h").write_text(
             fmu_build.render_parameters_header(fmu_build.load_spec()))
         (Path(tmp) / "count.c").write_text(

@@ -47,12 +47,14 @@ def sampled_lqr_radius(period: float) -> float:
 
 def unbounded_build(folder: Path) -> Path:
     """QuadClosedLoop.fmu with controller_period's bound raised to 1 s, to fly past it."""
-    table = folder / "closedloop.toml"
-    text = fmu_build.CLOSED_LOOP_TOML.read_text(encoding="utf-8")
+    tables = {}
+    for source in (fmu_build.CLOSED_LOOP_TOML, fmu_build.MODEL_TOML, fmu_build.CONTROLLER_TOML):
+        tables[source] = folder / source.parent.name / source.name  # the layout compose reads
+        tables[source].parent.mkdir(exist_ok=True)
+        tables[source].write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
+    table = tables[fmu_build.CLOSED_LOOP_TOML]
+    text = table.read_text(encoding="utf-8")
     table.write_text(text.replace("max = 0.1\n", "max = 1.0\n"), encoding="utf-8")
-    for name in ("model.toml", "controller.toml"):
-        (folder / name).write_text((fmu_build.FMU_SRC / name).read_text(encoding="utf-8"),
-                                   encoding="utf-8")
     return fmu_build.build(folder / "QuadClosedLoop.fmu", model_toml=table)
 
 

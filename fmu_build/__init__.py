@@ -23,6 +23,7 @@ from fmu_build.batch import (
     BATCH_SOURCES,
     GYM_SOURCE,
     LANE_SOURCE,
+    batch_source,
     build_batch_library,
     compiler_is_gcc,
     lane_builds,
@@ -43,15 +44,18 @@ from fmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIO
 from fmu_build.fmus import FMI_VERSIONS, build
 from fmu_build.headers import render_header, render_parameters_header
 from fmu_build.paths import (
+    BATCH,
     CLOSED_LOOP_OUTPUT,
     CLOSED_LOOP_TOML,
     CONTROLLER_OUTPUT,
     CONTROLLER_TOML,
+    CORE,
     DEFAULT_OUTPUT,
     DEFAULT_OUTPUT_FMI3,
     ESTIMATOR_OUTPUT,
     ESTIMATOR_TOML,
     FMU_SRC,
+    GLUE,
     MODEL_TOML,
     PAPER_SET,
     ROOT,
@@ -72,6 +76,7 @@ from fmu_build.platforms import (
 from fmu_build.tables import (
     c_name,
     core_parameters,
+    find_source,
     load_spec,
     model_tables,
     pose_names,
@@ -83,18 +88,17 @@ from fmu_build.xml_fmi2 import render_model_description
 from fmu_build.xml_fmi3 import render_model_description_fmi3
 
 __all__ = [
-    "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",
-    "CONTROLLER_OUTPUT", "CONTROLLER_TOML", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
+    "BATCH", "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",
+    "CONTROLLER_OUTPUT", "CONTROLLER_TOML", "CORE", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
     "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "FMI2_CS_FUNCTIONS", "FMI2_ME_FUNCTIONS",
-    "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC", "GCC_LANE_CFLAGS", "GYM_SOURCE",
-    "LANE_CFLAGS", "LANE_SOURCE",
-    "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT", "SENSORS_TOML", "SUFFIXES",
-    "WHEEL_PLATFORMS", "ZIG_TARGETS", "Artefact", "BuildError", "artefacts",
-    "batch_library_name", "binary_folders", "build", "build_all", "build_batch_library",
-    "c_name", "compile_binary", "compile_library", "compiler_is_gcc", "core_parameters",
-    "cross_batch_library_name", "find_compiler", "fmi_headers_dir", "host_wheel_platform",
-    "lane_builds", "library_suffix", "load_spec", "model_tables", "parse_platforms",
-    "platform_dir", "pose_names", "render_header", "render_model_description",
-    "render_model_description_fmi3", "render_parameters_header", "runtime_table",
-    "state_names", "write_table", "zig_cc", "zig_environment",
+    "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC", "GCC_LANE_CFLAGS", "GLUE",
+    "GYM_SOURCE", "LANE_CFLAGS", "LANE_SOURCE", "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT",
+    "SENSORS_TOML", "SUFFIXES", "WHEEL_PLATFORMS", "ZIG_TARGETS", "Artefact", "artefacts",
+    "batch_library_name", "batch_source", "binary_folders", "build", "build_all",
+    "build_batch_library", "BuildError", "c_name", "compile_binary", "compile_library",
+    "compiler_is_gcc", "core_parameters", "cross_batch_library_name", "find_compiler",
+    "find_source", "fmi_headers_dir", "host_wheel_platform", "lane_builds", "library_suffix",
+    "load_spec", "model_tables", "parse_platforms", "platform_dir", "pose_names", "render_header",
+    "render_model_description", "render_model_description_fmi3", "render_parameters_header",
+    "runtime_table", "state_names", "write_table", "zig_cc", "zig_environment"
 ]

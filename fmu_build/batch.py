@@ -21,9 +21,9 @@ from fmu_build.errors import BuildError
 from fmu_build.files import atomic_write
 from fmu_build.headers import render_parameters_header
 from fmu_build.macho import write_universal_macho
-from fmu_build.paths import DIST, FMU_SRC
+from fmu_build.paths import BATCH, CORE, DIST
 from fmu_build.platforms import batch_library_name
-from fmu_build.tables import load_spec
+from fmu_build.tables import find_source, load_spec
 
 # The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
 BATCH_SOURCES = ["quad_batch.c"]
@@ -35,6 +35,11 @@ BATCH_HEADERS = ["quad_model.h", "quad_physics.h", "quad_math.h", "quad_lanes.h"
 LANE_SOURCE = "quad_lanes.c"
 LANE_ISAS_X86 = {"baseline": ("x86-64", "x86_64"), "avx2": ("x86-64-v3", "x86_64_v3"),
                  "avx512": ("x86-64-v4", "x86_64_v4")}
+
+
+def batch_source(name: str) -> Path:
+    """A source of the batch library: in batch/, or the core's."""
+    return find_source(name, [BATCH, CORE])
 
 
 def compiler_is_gcc(cc: list[str]) -> bool:
@@ -77,7 +82,7 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
     spec = load_spec()
     with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
         for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, *BATCH_HEADERS]:
-            shutil.copyfile(FMU_SRC / name, Path(tmp) / name)
+            shutil.copyfile(batch_source(name), Path(tmp) / name)
         (Path(tmp) / "quad_parameters.h").write_text(render_parameters_header(spec),
                                                      encoding="utf-8")
 

@@ -18,7 +18,7 @@ from fmu_build.headers import render_header, render_parameters_header
 from fmu_build.paths import DEFAULT_OUTPUT, DEFAULT_OUTPUT_FMI3, FMU_SRC, MODEL_TOML, PAPER_SET
 from fmu_build.platforms import SUFFIXES, binary_folders, library_suffix, parse_platforms
 from fmu_build.png import render_icon_png
-from fmu_build.tables import fmu_sources, load_spec
+from fmu_build.tables import find_source, fmu_sources, include_dirs, load_spec
 from fmu_build.xml_fmi2 import render_model_description
 from fmu_build.xml_fmi3 import render_build_description, render_model_description_fmi3
 
@@ -71,11 +71,19 @@ def build(output: Path | str | None = None, *, cc: str | None = None,
     spec = load_spec(model_toml)
     model = spec["model"]
     c_files = fmu_sources(model, fmi_version)
-    sources = [FMU_SRC / name for name in c_files]
-    headers = [FMU_SRC / name for name in model["headers"] if (FMU_SRC / name).exists()]
-    # A model's binding to the glue goes into its sources as the fmu_model.h the glue includes.
-    glue_header = FMU_SRC / model.get("glue_model_header", "fmu_model.h")
-    digest = source_digest([model_toml, PAPER_SET, glue_header], sources + headers)
+    dirs = include_dirs(model_toml, model)
+    sources = []
+    for name in c_files:
+        path = find_source(name, dirs)
+        if path is None:
+            raise BuildError(f"{model_toml}: source {name!r} is in none of "
+                             + ", ".join(str(d.relative_to(FMU_SRC.parent)) for d in dirs))
+        sources.append(path)
+    # The model's binding to the glue (its fmu_model.h, found first in its own folder) and the
+    # headers its table names; the generated ones are written below.
+    headers = [path for name in dict.fromkeys(["fmu_model.h", *model["headers"]])
+               if (path := find_source(name, dirs)) is not None]
+    digest = source_digest([model_toml, PAPER_SET], sources + headers)
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
 
     with tempfile.TemporaryDirectory(prefix="quadfmu-build-") as tmp:
@@ -84,7 +92,6 @@ def build(output: Path | str | None = None, *, cc: str | None = None,
         src_out.mkdir(parents=True)
         for path in sources + headers:
             shutil.copyfile(path, src_out / path.name)
-        shutil.copyfile(glue_header, src_out / "fmu_model.h")
         (src_out / model.get("variables_header", "quad_variables.h")).write_text(
             render_header(spec, guid), encoding="utf-8")
         if "quad_parameters.h" in model["headers"]:

@@ -1,5 +1,5 @@
-"""Where the build reads from and writes to by default: the source tree's fmu_src/ (each
-model's table), the paper's parameter set, and dist/."""
+"""Where the build reads from and writes to by default: the source tree's fmu_src/ (a folder
+per model with its table, core/, glue/, batch/), the paper's parameter set, and dist/."""
 
 from __future__ import annotations
 
@@ -7,19 +7,24 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = ROOT / "fmu_src"
-MODEL_TOML = FMU_SRC / "model.toml"
+# The folders every model's sources are found in after its own: the core (no FMI) and the
+# glue; the batch library's, beside the core.
+CORE = FMU_SRC / "core"
+GLUE = FMU_SRC / "glue"
+BATCH = FMU_SRC / "batch"
+MODEL_TOML = FMU_SRC / "Quadcopter" / "model.toml"
 PAPER_SET = ROOT / "quadfmu" / "parameter_sets" / "paper.toml"
 CONVENTIONS = ROOT / "docs" / "conventions.md"  # carried in every FMU's documentation
 DIST = ROOT / "dist"
 DEFAULT_OUTPUT = DIST / "Quadcopter.fmu"
 # The second model on the same glue and table machinery: the controllers (docs/control.md).
-CONTROLLER_TOML = FMU_SRC / "controller.toml"
+CONTROLLER_TOML = FMU_SRC / "QuadController" / "controller.toml"
 CONTROLLER_OUTPUT = DIST / "QuadController.fmu"
-CLOSED_LOOP_TOML = FMU_SRC / "closedloop.toml"
+CLOSED_LOOP_TOML = FMU_SRC / "QuadClosedLoop" / "closedloop.toml"
 CLOSED_LOOP_OUTPUT = DIST / "QuadClosedLoop.fmu"
 # The estimator (docs/estimation.md): QuadSensors.fmu's outputs in, the estimated pose out.
-ESTIMATOR_TOML = FMU_SRC / "estimator.toml"
+ESTIMATOR_TOML = FMU_SRC / "QuadEstimator" / "estimator.toml"
 ESTIMATOR_OUTPUT = DIST / "QuadEstimator.fmu"
-SENSORS_TOML = FMU_SRC / "sensors.toml"
+SENSORS_TOML = FMU_SRC / "QuadSensors" / "sensors.toml"
 # The FMI 3.0 FMU: the same model identifier, so it lives in a folder of its own.
 DEFAULT_OUTPUT_FMI3 = DIST / "fmi3" / "Quadcopter.fmu"

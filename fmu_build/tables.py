@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fmu_build.errors import BuildError
 from fmu_build.files import atomic_write
-from fmu_build.paths import FMU_SRC, MODEL_TOML, PAPER_SET
+from fmu_build.paths import CORE, FMU_SRC, GLUE, MODEL_TOML, PAPER_SET
 
 
 def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dict:
@@ -176,10 +176,27 @@ def fmu_sources(model: dict, fmi_version: str) -> list[str]:
     return [*model["sources"], faces[fmi_version]]
 
 
+def include_dirs(model_toml: Path, model: dict) -> list[Path]:
+    """Where a model's sources are found, in this order (its include path): the table's folder,
+    the model's folder in fmu_src/ (its .c, its binding fmu_model.h; the same folder unless the
+    table is a changed copy elsewhere), the core, the glue, then the folders [model] include
+    names (the closed loop's two models, for their bindings)."""
+    own = FMU_SRC / model["model_identifier"]
+    return list(dict.fromkeys([model_toml.parent, own, CORE, GLUE,
+                               *(FMU_SRC / name for name in model.get("include", []))]))
+
+
+def find_source(name: str, dirs: list[Path]) -> Path | None:
+    """The first file ``name`` in ``dirs``; None if there is none (a generated header)."""
+    return next((d / name for d in dirs if (d / name).is_file()), None)
+
+
 def model_tables() -> list[Path]:
-    """The variable tables the build makes an FMU of: each fmu_src/*.toml with a [model]."""
-    return sorted(path for path in FMU_SRC.glob("*.toml")
-                  if "model" in tomllib.loads(path.read_text(encoding="utf-8")))
+    """The variable tables the build makes an FMU of: each fmu_src/<Model>/*.toml with a
+    [model], in the order of their file names (the manifest's order)."""
+    return sorted((path for path in FMU_SRC.glob("*/*.toml")
+                   if "model" in tomllib.loads(path.read_text(encoding="utf-8"))),
+                  key=lambda path: path.name)
 
 
 def fmi_versions(model: dict) -> list[str]:

@@ -49,7 +49,8 @@ def build(out_dir: Path) -> ctypes.CDLL:
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required to build the FMU and its tests"
     lib = out_dir / "libctrlcore.so"
-    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src"), str(ROOT / "fmu_src/ctrl_core.c"),
+    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src/core"),
+                    str(ROOT / "fmu_src/core/ctrl_core.c"),
                     "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
     core = ctypes.CDLL(str(lib))
     core.ctrl_design_lqr.argtypes = [ctypes.POINTER(Params), ctypes.c_double,

@@ -68,7 +68,7 @@ class State(ctypes.Structure):
 
 def table_defaults() -> dict[str, float]:
     """estimator.toml's parameter defaults, by name (the FMU's)."""
-    spec = fmu_build.load_spec(fmu_build.FMU_SRC / "estimator.toml")
+    spec = fmu_build.load_spec(fmu_build.ESTIMATOR_TOML)
     return {v["name"]: float(v["start"]) for v in spec["variable"]
             if v["causality"] == "parameter"}
 
@@ -88,8 +88,8 @@ class Core:
         cc = shutil.which("cc") or shutil.which("gcc")
         assert cc, "a C compiler is required to build the FMU and its tests"
         lib = out_dir / "libekfcore.so"
-        subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src"),
-                        str(ROOT / "fmu_src/ekf_core.c"), str(ROOT / "tests/c/ekf_harness.c"),
+        subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src" / "core"),
+                        str(ROOT / "fmu_src/core/ekf_core.c"), str(ROOT / "tests/c/ekf_harness.c"),
                         "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
         self.lib = ctypes.CDLL(str(lib))
         self.lib.ekf_harness_memory_size.restype = ctypes.c_long

@@ -110,11 +110,12 @@ CORE_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-
 
 
 def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
-    """tests/c/test_core.c linked with the core in `sources` (fmu_src/, or a mutated copy)."""
+    """tests/c/test_core.c linked with the core in `sources`/core (fmu_src/, or a mutated
+    copy)."""
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required to build the FMU and its tests"
-    subprocess.run([cc, *CORE_FLAGS, "-I", str(sources), str(CORE_TEST),
-                    str(sources / "quad_model.c"), "-o", str(out), "-lm"],
+    subprocess.run([cc, *CORE_FLAGS, "-I", str(sources / "core"), str(CORE_TEST),
+                    str(sources / "core" / "quad_model.c"), "-o", str(out), "-lm"],
                    check=True, capture_output=True, text=True)
     return out
 

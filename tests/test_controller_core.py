@@ -25,7 +25,8 @@ def _outputs(x):
 
 
 def test_core_includes_no_fmi():
-    source = "".join((ROOT / "fmu_src" / f).read_text() for f in ("ctrl_core.c", "ctrl_core.h"))
+    source = "".join((ROOT / "fmu_src" / "core" / f).read_text()
+                     for f in ("ctrl_core.c", "ctrl_core.h"))
     assert "fmi2" not in source and "fmi3" not in source and '#include "fmi' not in source
     assert "malloc" not in source and "printf" not in source
 
@@ -156,8 +157,8 @@ def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
         rng.uniform(-math.pi, math.pi, n)])  # psi ref
     (tmp_path / "in.bin").write_bytes(bytes(cc.params("paper")) + records.astype("<f8").tobytes())
     source = ROOT / "tests" / "c" / "ctrl_harness.c"
-    flags = [*cc.CFLAGS[:-2], "-I", str(ROOT / "fmu_src"), str(source),
-             str(ROOT / "fmu_src" / "ctrl_core.c")]
+    flags = [*cc.CFLAGS[:-2], "-I", str(ROOT / "fmu_src" / "core"), str(source),
+             str(ROOT / "fmu_src" / "core" / "ctrl_core.c")]
     build = fmu_module._build_module()
     subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *flags, "-o",
                     str(tmp_path / "ctrl_harness.exe")], check=True, capture_output=True,

@@ -21,7 +21,7 @@ def core_test_binary(tmp_path_factory):
 
 def test_core_compiles_without_fmi_headers():
     core = ("quad_model.c", "quad_model.h", "quad_physics.h")
-    source = "".join((ROOT / "fmu_src" / f).read_text() for f in core)
+    source = "".join((ROOT / "fmu_src" / "core" / f).read_text() for f in core)
     assert "fmi2" not in source
     assert "malloc" not in source and "printf" not in source
 
@@ -52,8 +52,8 @@ def test_the_cores_defaults_beyond_the_paper_are_the_tables_start_values(tmp_pat
         "    QUAD_PARAMS_FIELDS(SHOW_REAL, SHOW_INTEGER)\n    return 0;\n}\n")
     cc = shutil.which("cc") or shutil.which("gcc")
     exe = tmp_path / "defaults"
-    subprocess.run([cc, *CORE_FLAGS, "-I", str(tmp_path), "-I", str(ROOT / "fmu_src"),
-                    str(tmp_path / "defaults.c"), str(ROOT / "fmu_src" / "quad_model.c"),
+    subprocess.run([cc, *CORE_FLAGS, "-I", str(tmp_path), "-I", str(ROOT / "fmu_src" / "core"),
+                    str(tmp_path / "defaults.c"), str(ROOT / "fmu_src" / "core" / "quad_model.c"),
                     "-o", str(exe), "-lm"], check=True, capture_output=True, text=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
     core = {name: float(value) for name, value in (line.split() for line in out.splitlines())}

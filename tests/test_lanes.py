@@ -245,11 +245,11 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
     if not build.compiler_is_gcc([cc]) or platform.machine().lower() not in (
             "x86_64", "amd64"):
         pytest.skip("the report read here is GCC's, for x86-64")
-    source = (build.FMU_SRC / "quad_lanes.c").read_text(encoding="utf-8")
+    source = build.batch_source("quad_lanes.c").read_text(encoding="utf-8")
     kinds = re.findall(r"^    X\((\w+),", source, flags=re.M)
     assert "paper" in kinds and len(kinds) == len(set(kinds)) >= 10
     for name in ["quad_lanes.c", *build.BATCH_HEADERS]:
-        (tmp_path / name).write_text((build.FMU_SRC / name).read_text(encoding="utf-8"))
+        (tmp_path / name).write_text(build.batch_source(name).read_text(encoding="utf-8"))
     (tmp_path / "quad_parameters.h").write_text(
         build.render_parameters_header(build.load_spec()))
     # Without identical code folding: kinds whose code is the same (the 'X' frame without a

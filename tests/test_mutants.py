@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # What build_fmu.py reads besides fmu_src/ (its ROOT is the copy's top level): the parameter
 # sets and helpers of the package, the conventions it puts in the FMU's documentation.
-BUILD_INPUTS = ("build_fmu.py", "quadfmu", "docs/conventions.md")
+BUILD_INPUTS = ("build_fmu.py", "fmu_build", "quadfmu", "docs/conventions.md")
 
 # The fast FMU tests the mutants run against (about 7 s in all on an idle machine; a killed
 # mutant stops at its first failure, so the quickest files come first).
@@ -59,37 +59,37 @@ class Mutant:
 
 
 MUTANTS = [
-    Mutant("gyroscopic term's sign flipped", "quad_physics.h", (
+    Mutant("gyroscopic term's sign flipped", "core/quad_physics.h", (
         ("r - h * inv->Ixx) + u->U2 * inv->Ixx;", "r + h * inv->Ixx) + u->U2 * inv->Ixx;"),
         ("r + h * inv->Iyy) + u->U3 * inv->Iyy;", "r - h * inv->Iyy) + u->U3 * inv->Iyy;"),
     )),
-    Mutant("Euler's inertia ratio of the roll row reversed", "quad_physics.h", (
+    Mutant("Euler's inertia ratio of the roll row reversed", "core/quad_physics.h", (
         ("inv->ratio_p = phys_capped((par->Iyy - par->Izz)",
          "inv->ratio_p = phys_capped((par->Izz - par->Iyy)"),
     )),
-    Mutant("RK4 weights 1, 3, 3, 1", "quad_physics.h", (
+    Mutant("RK4 weights 1, 3, 3, 1", "core/quad_physics.h", (
         ("* (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])", "* (k1[i] + 3.0 * (k2[i] + k3[i]) + k4[i])"),
     )),
-    Mutant("the quaternion's half steps not halved", "quad_physics.h", (
+    Mutant("the quaternion's half steps not halved", "core/quad_physics.h", (
         ("hq2 = 0.5 * h2,", "hq2 = h2,"),
     )),
-    Mutant("U2 and U3 swapped", "quad_physics.h", (
+    Mutant("U2 and U3 swapped", "core/quad_physics.h", (
         ("out->U2 = par->b * par->l * (w2[3] - w2[1]);",
          "out->U2 = par->b * par->l * (w2[2] - w2[0]);"),
         ("out->U3 = par->b * par->l * (w2[2] - w2[0]);",
          "out->U3 = par->b * par->l * (w2[3] - w2[1]);"),
     )),
-    Mutant("gravity's sign flipped", "quad_physics.h", (
+    Mutant("gravity's sign flipped", "core/quad_physics.h", (
         ("dx[QUAD_V3] = R[8] * a_thrust - par->g;", "dx[QUAD_V3] = R[8] * a_thrust + par->g;"),
         ("- par->g * R[6];", "+ par->g * R[6];"),
         ("- par->g * R[7];", "+ par->g * R[7];"),
         ("- par->g * R[8] + a_thrust;", "+ par->g * R[8] + a_thrust;"),
     )),
-    Mutant("quaternion normalisation leaves qz out", "quad_physics.h", (
+    Mutant("quaternion normalisation leaves qz out", "core/quad_physics.h", (
         ("for (i = QUAD_QW; i <= QUAD_QZ; ++i) x[i] *= s;",
          "for (i = QUAD_QW; i < QUAD_QZ; ++i) x[i] *= s;"),
     )),
-    Mutant("one sub-step too many", "quad_physics.h", (
+    Mutant("one sub-step too many", "core/quad_physics.h", (
         ("return n < 1.0 ? 1 : (long)n;", "return n < 1.0 ? 1 : (long)n + 1;"),
     )),
 ]
@@ -97,7 +97,7 @@ MUTANTS = [
 
 
 def _extension(name: str, original: str, mutated: str) -> Mutant:
-    return Mutant(name, "quad_physics.h", ((original, mutated),), EXTENSION_SUITE,
+    return Mutant(name, "core/quad_physics.h", ((original, mutated),), EXTENSION_SUITE,
                   EXTENSION_CFLAGS, core_test=False)
 
 

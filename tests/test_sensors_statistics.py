@@ -56,8 +56,9 @@ def params(**overrides) -> Params:
 def core(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     lib = tmp_path_factory.mktemp("sensors_core") / "libsensorsrecord.so"
-    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src"), str(ROOT / "fmu_src/sensors_core.c"),
-                    str(ROOT / "fmu_src/quad_model.c"), str(ROOT / "tests/c/sensors_record.c"),
+    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src/core"),
+                    str(ROOT / "fmu_src/core/sensors_core.c"),
+                    str(ROOT / "fmu_src/core/quad_model.c"), str(ROOT / "tests/c/sensors_record.c"),
                     "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
     core = ctypes.CDLL(str(lib))
     core.record_params_size.restype = ctypes.c_size_t

@@ -221,9 +221,11 @@ def assert_same_session(session: dict, editable: dict, site: Path) -> None:
 def test_sdist_carries_the_build_code_and_sources_and_no_binaries(sdist):
     with tarfile.open(sdist) as tar:
         names = {Path(*Path(n).parts[1:]).as_posix() for n in tar.getnames()}
-    c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").iterdir()}
+    c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").rglob("*")
+                 if p.is_file()}
+    build_code = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_build").glob("*.py")}
     assert {"build_fmu.py", "setup.py", "pyproject.toml", "docs/conventions.md",
-            "quadfmu/fmu.py", *c_sources} <= names
+            "quadfmu/fmu.py", *c_sources, *build_code} <= names
     built = {n for n in names if n.endswith((".so", ".dll", ".dylib", ".fmu", ".ssp"))}
     assert not built and not any(fmu_module.ARTEFACTS in n for n in names)
 

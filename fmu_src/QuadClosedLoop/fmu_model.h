@@ -12,7 +12,7 @@
 #include "ctrl_core.h"
 #include "quad_model.h"
 #include "quad_parameters.h"
-#include "quad_variables.h"
+#include "closedloop_variables.h"
 
 /* Co-simulation only. What an FMU state saves beside the variables, the glue's state
  * vector: the rotor speeds held until the controller's next sample, the quadcopter's state,

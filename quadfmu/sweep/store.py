@@ -26,8 +26,8 @@ from quadfmu.sweep.plan import _Plan
 
 # The C sources whose change changes results (and the table the batch layout is generated
 # from); their hash guards a resume.
-_MODEL_SOURCES = ("quad_model.c", "quad_model.h", "quad_physics.h", "quad_batch.c",
-                  "model.toml")
+_MODEL_SOURCES = ("core/quad_model.c", "core/quad_model.h", "core/quad_physics.h",
+                  "batch/quad_batch.c", "Quadcopter/model.toml")
 
 LOCK_FILE = ".lock"
 
