@@ -14,7 +14,7 @@ from fmu_build.compilers import compile_library, find_compiler, fmi_headers_dir,
 from fmu_build.docs_html import render_documentation
 from fmu_build.errors import BuildError
 from fmu_build.files import atomic_write
-from fmu_build.headers import render_header, render_parameters_header
+from fmu_build.headers import render_header, render_parameters_header, variables_header_name
 from fmu_build.paths import DEFAULT_OUTPUT, DEFAULT_OUTPUT_FMI3, FMU_SRC, MODEL_TOML, PAPER_SET
 from fmu_build.platforms import SUFFIXES, binary_folders, library_suffix, parse_platforms
 from fmu_build.png import render_icon_png
@@ -92,7 +92,7 @@ def build(output: Path | str | None = None, *, cc: str | None = None,
         src_out.mkdir(parents=True)
         for path in sources + headers:
             shutil.copyfile(path, src_out / path.name)
-        (src_out / model.get("variables_header", "quad_variables.h")).write_text(
+        (src_out / variables_header_name(spec)).write_text(
             render_header(spec, guid), encoding="utf-8")
         if "quad_parameters.h" in model["headers"]:
             (src_out / "quad_parameters.h").write_text(

@@ -3,35 +3,36 @@ parameter list (QUAD_PARAMS_FIELDS, shared with the batch library)."""
 
 from __future__ import annotations
 
+from fmu_build.errors import BuildError
 from fmu_build.tables import c_double, c_name, core_parameters, pose_names, snapshot_states
 
 # ---- rendering ---------------------------------------------------------------------------
 
 
-# The C types of quad_variables.h, one entry per table row.
+# The C types of a variables header, one entry per table row (the glue's names).
 _HEADER_TYPES = """\
-typedef enum { QUAD_CAUSALITY_PARAMETER, QUAD_CAUSALITY_INPUT, QUAD_CAUSALITY_OUTPUT,\
- QUAD_CAUSALITY_LOCAL } QuadCausality;
-typedef enum { QUAD_INITIAL_NONE, QUAD_INITIAL_EXACT, QUAD_INITIAL_CALCULATED } QuadInitial;
+typedef enum { FMU_CAUSALITY_PARAMETER, FMU_CAUSALITY_INPUT, FMU_CAUSALITY_OUTPUT,\
+ FMU_CAUSALITY_LOCAL } FmuCausality;
+typedef enum { FMU_INITIAL_NONE, FMU_INITIAL_EXACT, FMU_INITIAL_CALCULATED } FmuInitial;
 
 typedef struct {
     unsigned int vr;
     const char *name;
     const char *unit;
-    QuadCausality causality;
-    QuadInitial initial;
+    FmuCausality causality;
+    FmuInitial initial;
     double start;
     int has_min, min_exclusive, has_max;
     double min, max;
-} QuadRealVariable;
+} FmuRealVariable;
 
 typedef struct {
     unsigned int vr;
     const char *name;
-    QuadCausality causality;
-    QuadInitial initial;
+    FmuCausality causality;
+    FmuInitial initial;
     int start, min, max;
-} QuadIntegerVariable;
+} FmuIntegerVariable;
 """
 
 
@@ -40,12 +41,12 @@ def _c_enum(members: list[str], count: str) -> list[str]:
 
 
 def _header_log_categories(cats: list[list[str]]) -> list[str]:
-    """logStatusError -> QUAD_LOG_STATUS_ERROR, and the names in that order."""
-    members = ["QUAD_LOG_" + "".join("_" + ch if ch.isupper() else ch.upper()
+    """logStatusError -> FMU_LOG_STATUS_ERROR, and the names in that order."""
+    members = ["FMU_LOG_" + "".join("_" + ch if ch.isupper() else ch.upper()
                                      for ch in name[3:])[1:] for name, _ in cats]
     return [
-        *_c_enum(members, "QUAD_NUM_LOG_CATEGORIES"),
-        "static const char *const QUAD_LOG_CATEGORY_NAMES[QUAD_NUM_LOG_CATEGORIES] = {",
+        *_c_enum(members, "FMU_NUM_LOG_CATEGORIES"),
+        "static const char *const FMU_LOG_CATEGORY_NAMES[FMU_NUM_LOG_CATEGORIES] = {",
         *[f'    "{name}",' for name, _ in cats],
         "};",
         "",
@@ -53,16 +54,16 @@ def _header_log_categories(cats: list[list[str]]) -> list[str]:
 
 
 def _causality(v: dict) -> str:
-    return "QUAD_CAUSALITY_" + v["causality"].upper()
+    return "FMU_CAUSALITY_" + v["causality"].upper()
 
 
 def _initial(v: dict) -> str:
-    return "QUAD_INITIAL_" + v.get("initial", "none").upper()
+    return "FMU_INITIAL_" + v.get("initial", "none").upper()
 
 
 def _header_tables(reals: list[dict], ints: list[dict]) -> list[str]:
-    """QUAD_REALS and QUAD_INTEGERS: each variable's row, indexed by QR_ and QI_."""
-    out = ["static const QuadRealVariable QUAD_REALS[QUAD_NUM_REALS] = {"]
+    """FMU_REALS and FMU_INTEGERS: each variable's row, indexed by QR_ and QI_."""
+    out = ["static const FmuRealVariable FMU_REALS[FMU_NUM_REALS] = {"]
     for v in reals:
         out.append(
             f'    {{{v["vr"]}u, "{v["name"]}", "{v.get("unit", "")}", {_causality(v)}, '
@@ -70,7 +71,7 @@ def _header_tables(reals: list[dict], ints: list[dict]) -> list[str]:
             f"{int(v.get('min_exclusive', False))}, {int('max' in v)}, "
             f"{c_double(v.get('min', 0.0))}, {c_double(v.get('max', 0.0))}}},"
         )
-    out += ["};", "", "static const QuadIntegerVariable QUAD_INTEGERS[QUAD_NUM_INTEGERS] = {"]
+    out += ["};", "", "static const FmuIntegerVariable FMU_INTEGERS[FMU_NUM_INTEGERS] = {"]
     for v in ints:
         out.append(
             f'    {{{v["vr"]}u, "{v["name"]}", {_causality(v)}, {_initial(v)}, '
@@ -81,10 +82,10 @@ def _header_tables(reals: list[dict], ints: list[dict]) -> list[str]:
 
 
 def _header_lookup(kind: str, group: list[dict], prefix: str) -> list[str]:
-    """quad_real_index / quad_integer_index: a value reference's index, -1 if unknown."""
+    """fmu_real_index / fmu_integer_index: a value reference's index, -1 if unknown."""
     return [
-        f"/* Index into QUAD_{kind.upper()}S of a value reference, -1 if unknown. */",
-        f"static inline int quad_{kind}_index(unsigned int vr)",
+        f"/* Index into FMU_{kind.upper()}S of a value reference, -1 if unknown. */",
+        f"static inline int fmu_{kind}_index(unsigned int vr)",
         "{",
         "    switch (vr) {",
         *[f"    case {v['vr']}u: return {prefix}{c_name(v['name'])};" for v in group],
@@ -96,46 +97,61 @@ def _header_lookup(kind: str, group: list[dict], prefix: str) -> list[str]:
 
 
 def _header_states(spec: dict) -> list[str]:
-    """Model Exchange's x and dx as indices into QUAD_REALS, and the states' nominals (a
+    """Model Exchange's x and dx as indices into FMU_REALS, and the states' nominals (a
     model without continuous states: its discrete states, and no derivatives)."""
     states = snapshot_states(spec)
     rows = {v["name"]: v for v in spec["variable"]}
     derivatives = [v["name"] for v in spec["variable"] if "derivative_of" in v]
     out = [
         "/* Model Exchange: the continuous states x and their derivatives, in the order of",
-        " * fmi2GetContinuousStates, as indices into QUAD_REALS. */",
-        f"#define QUAD_NUM_STATES {len(states)}",
-        "static const int QUAD_STATE_REALS[QUAD_NUM_STATES] = {",
+        " * fmi2GetContinuousStates, as indices into FMU_REALS. */",
+        f"#define FMU_NUM_STATES {len(states)}",
+        "static const int FMU_STATE_REALS[FMU_NUM_STATES] = {",
         *[f"    QR_{c_name(name)}," for name in states],
         "};",
         "/* The states' sizes (fmi2GetNominalsOfContinuousStates): the table's nominal, or 1. */",
-        "static const double QUAD_STATE_NOMINALS[QUAD_NUM_STATES] = {",
+        "static const double FMU_STATE_NOMINALS[FMU_NUM_STATES] = {",
         *[f"    {c_double(rows[name].get('nominal', 1.0))}," for name in states],
         "};",
     ]
     if derivatives:
         out += [
-            "static const int QUAD_DERIVATIVE_REALS[QUAD_NUM_STATES] = {",
+            "static const int FMU_DERIVATIVE_REALS[FMU_NUM_STATES] = {",
             *[f"    QR_{c_name(name)}," for name in derivatives],
             "};",
         ]
     return [*out, ""]
 
 
+def variables_header_name(spec: dict) -> str:
+    """The file name of a model's generated variables header ([model] variables_header)."""
+    name = spec["model"].get("variables_header", "")
+    if not name.endswith("_variables.h") or not c_name(name) == name.replace(".", "_"):
+        raise BuildError(f"[model] variables_header = {name!r}: a name like "
+                         "quadcopter_variables.h")
+    return name
+
+
 def render_header(spec: dict, guid: str) -> str:
-    """quad_variables.h: value references, names, ranges and start values for the glue."""
+    """The model's variables header (variables_header_name): value references, names,
+    ranges and start values, under the names the glue reads (FMU_REALS, fmu_real_index,
+    ...), and each row's index in its type's table (QR_name, QI_name) for the model's
+    binding. Its guard is its own file name."""
     reals = [v for v in spec["variable"] if v["type"] == "Real"]
     ints = [v for v in spec["variable"] if v["type"] == "Integer"]
+    name = variables_header_name(spec)
+    guard = name.replace(".", "_").upper()
     out = [
-        "/* Generated by build_fmu.py from fmu_src/model.toml: do not edit. */",
-        "#ifndef QUAD_VARIABLES_H",
-        "#define QUAD_VARIABLES_H",
+        f"/* Generated by build_fmu.py from the table of {spec['model']['model_identifier']}: "
+        "do not edit. */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
         "",
-        f'#define QUAD_GUID "{guid}"',
+        f'#define FMU_GUID "{guid}"',
         "",
         _HEADER_TYPES,
-        *_c_enum([f"QR_{c_name(v['name'])}" for v in reals], "QUAD_NUM_REALS"),
-        *_c_enum([f"QI_{c_name(v['name'])}" for v in ints], "QUAD_NUM_INTEGERS"),
+        *_c_enum([f"QR_{c_name(v['name'])}" for v in reals], "FMU_NUM_REALS"),
+        *_c_enum([f"QI_{c_name(v['name'])}" for v in ints], "FMU_NUM_INTEGERS"),
         *_header_log_categories(spec["model"]["log_categories"]),
         *_header_tables(reals, ints),
         *_header_lookup("real", reals, "QR_"),
@@ -149,7 +165,7 @@ def render_header(spec: dict, guid: str) -> str:
 
 def render_parameters_header(spec: dict) -> str:
     """quad_parameters.h: the table's parameters as QuadParams fields, and the pose, for both
-    the FMI glue and the batch library (which includes no FMI and none of quad_variables.h)."""
+    the FMI glue and the batch library (which includes no FMI and no variables header)."""
     fields = core_parameters(spec)
     expand = [f"    {'REAL' if v['type'] == 'Real' else 'INTEGER'}({v['name']})" for v in fields]
     return "\n".join([

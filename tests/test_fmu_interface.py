@@ -59,7 +59,7 @@ def test_fmu_holds_description_binary_sources_and_documentation(fmu_path):
         "sources/fmu_glue.h",
         "sources/fmu_model.h",
         "sources/fmi2_glue.c",
-        "sources/quad_variables.h",
+        "sources/quadcopter_variables.h",
         "sources/quad_parameters.h",
         "documentation/index.html",
     } <= names

@@ -69,7 +69,7 @@ def snapshot_layout(md):
 def state_names(f):
     """The snapshot's state vector as variables, in its order: the table's state.* and
     memory.* rows, after the held rotor speeds n1..n4 in the closed loop (its CL_RPM,
-    fmu_src/closedloop_fmu_model.h)."""
+    fmu_src/QuadClosedLoop/fmu_model.h)."""
     rows = [n for n in f.reals(("local",)) if n.startswith(("state.", "memory."))]
     loop = "state.X" in rows and "n1" in f.reals(("output",))
     return (["n1", "n2", "n3", "n4"] if loop else []) + rows

@@ -1,7 +1,6 @@
 /*
  * The quadcopter and its controller in one FMU, behind the shared FMI glue: the hooks of
- * fmu_model.h (closedloop_fmu_model.h in fmu_src/) over both cores, quad_model.h and
- * ctrl_core.h, with the bindings each FMU of its own uses (quad_binding.h, ctrl_binding.h).
+ * fmu_model.h (this folder's) over both cores, quad_model.h and ctrl_core.h, with the bindings each FMU of its own uses (quad_binding.h, ctrl_binding.h).
  * No FMI header.
  *
  * The controller keeps its own sample clock, whatever communication step the importer takes:
@@ -186,7 +185,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     controls(inst, inst->s.x, &u);
     quad_outputs(&inst->model.par, formulation(inst), &inst->s.x[CL_QUAD], &u, &o);
     quad_outputs_to_variables(&o, !(inst->s.phase & PH_PRE_INIT), v);
-    for (i = 0; i < QUAD_NUM_STATES; ++i) v[QUAD_STATE_REALS[i]] = inst->s.x[i];
+    for (i = 0; i < FMU_NUM_STATES; ++i) v[FMU_STATE_REALS[i]] = inst->s.x[i];
 }
 
 void fmu_model_derivatives(const GlueInstance *inst, double dx[])

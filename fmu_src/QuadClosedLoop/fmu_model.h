@@ -1,11 +1,11 @@
 /*
  * What the shared FMI glue (fmu_glue.h) needs to know of the closed loop: its table
- * (quad_variables.h, rendered from the composed table of closedloop.toml) under the glue's
- * names and the hooks of closedloop_fmu.c. build_fmu.py stages this file as the FMU's
- * fmu_model.h.
+ * (closedloop_variables.h, rendered from the composed table of closedloop.toml) under the
+ * glue's names and the hooks of closedloop_fmu.c. The glue finds it on the closed loop's
+ * include path (this folder) as fmu_model.h.
  */
-#ifndef FMU_MODEL_H
-#define FMU_MODEL_H
+#ifndef QUADCLOSEDLOOP_FMU_MODEL_H
+#define QUADCLOSEDLOOP_FMU_MODEL_H
 
 #include <stddef.h>
 
@@ -23,7 +23,7 @@
  * the index of the controller's last sample. */
 enum { CL_RPM = 0, CL_QUAD = 4, CL_MEMORY = CL_QUAD + QUAD_NX, CL_CLOCK = CL_MEMORY + 4,
        CL_NX = CL_CLOCK + 1 };
-typedef char closed_loop_state_size[QUAD_NUM_STATES == CL_NX ? 1 : -1];
+typedef char closed_loop_state_size[FMU_NUM_STATES == CL_NX ? 1 : -1];
 typedef char closed_loop_rows_in_order[QR_n4 < QR_state_X && QR_state_SoC < QR_memory_integral_X
                                        && QR_memory_t_last < QR_clock_sample_index ? 1 : -1];
 

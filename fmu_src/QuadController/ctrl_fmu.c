@@ -1,7 +1,7 @@
 /*
- * The controller behind the shared FMI glue: the hooks of fmu_model.h (ctrl_fmu_model.h in
- * fmu_src/), which bind the variable table (ctrl_variables.h, from controller.toml) to the
- * controller core (ctrl_core.h). No FMI header.
+ * The controller behind the shared FMI glue: the hooks of fmu_model.h (this folder's), which
+ * bind the variable table (ctrl_variables.h, from controller.toml) to the controller core
+ * (ctrl_core.h). No FMI header.
  *
  * The outputs n1..n4 are the control law evaluated at the instance's time with the inputs
  * as they are now (direct feedthrough). A communication step from tc commits what the
@@ -63,7 +63,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     v[QR_n2] = n[1];
     v[QR_n3] = n[2];
     v[QR_n4] = n[3];
-    for (i = 0; i < QUAD_NUM_STATES; ++i) v[QUAD_STATE_REALS[i]] = inst->s.x[i];
+    for (i = 0; i < FMU_NUM_STATES; ++i) v[FMU_STATE_REALS[i]] = inst->s.x[i];
 }
 
 void fmu_model_derivatives(const GlueInstance *inst, double dx[])

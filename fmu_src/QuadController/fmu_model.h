@@ -1,12 +1,12 @@
 /*
  * What the shared FMI glue (fmu_glue.h) needs to know of the controller: its variable table
  * (ctrl_variables.h, rendered by build_fmu.py from controller.toml) under the glue's names,
- * the data derived from the variables' values, and the hooks of ctrl_fmu.c. build_fmu.py
- * puts this file into the controller FMU's sources as the fmu_model.h the glue includes;
- * the quadcopter's fmu_model.h declares the same names.
+ * the data derived from the variables' values, and the hooks of ctrl_fmu.c. The glue finds it
+ * on the controller's include path (this folder) as fmu_model.h; every model's declares the
+ * same names.
  */
-#ifndef FMU_MODEL_H
-#define FMU_MODEL_H
+#ifndef QUADCONTROLLER_FMU_MODEL_H
+#define QUADCONTROLLER_FMU_MODEL_H
 
 #include <stddef.h>
 
@@ -18,7 +18,7 @@
  * state, in this layout: */
 #define FMU_MODEL_EXCHANGE 0
 enum { CM_INTEGRAL_X, CM_INTEGRAL_Y, CM_INTEGRAL_Z, CM_T_LAST, CM_N };
-typedef char ctrl_memory_is_the_state[QUAD_NUM_STATES == CM_N ? 1 : -1];
+typedef char ctrl_memory_is_the_state[FMU_NUM_STATES == CM_N ? 1 : -1];
 
 /* Derived from the variables' values by fmu_model_refresh, never saved in an FMU state. */
 typedef struct {

@@ -1,6 +1,6 @@
 /*
- * The estimator behind the shared FMI glue: the hooks of fmu_hooks.h (est_fmu_model.h in
- * fmu_src/), which bind the variable table (est_variables.h, from estimator.toml) to the
+ * The estimator behind the shared FMI glue: the hooks of fmu_hooks.h (this folder's
+ * fmu_model.h), which bind the variable table (est_variables.h, from estimator.toml) to the
  * filter core (ekf_core.h). No FMI header.
  *
  * A communication step of H from tc runs round(H * imu_rate) (at least one) filter steps of

@@ -1,11 +1,11 @@
 /*
  * What the shared FMI glue (fmu_glue.h) needs to know of the estimator: its variable table
  * (est_variables.h, rendered by build_fmu.py from estimator.toml) under the glue's names, the
- * data derived from the variables' values, and the hooks of est_fmu.c. build_fmu.py puts this
- * file into the estimator FMU's sources as the fmu_model.h the glue includes.
+ * data derived from the variables' values, and the hooks of est_fmu.c. The glue finds it
+ * on the estimator's include path (this folder) as fmu_model.h.
  */
-#ifndef FMU_MODEL_H
-#define FMU_MODEL_H
+#ifndef QUADESTIMATOR_FMU_MODEL_H
+#define QUADESTIMATOR_FMU_MODEL_H
 
 #include <stddef.h>
 
@@ -22,11 +22,10 @@ typedef struct {
     EkfParams par;
 } FmuModelData;
 
-#include "fmu_hooks.h"
-
 /* The state vector is EkfState, not the table's one row (fmu_hooks.h's default); the glue
  * uses the table's state rows only for Model Exchange, which this FMU does not offer. */
-#undef FMU_NX
 #define FMU_NX ((int)EKF_MEMORY_N)
+
+#include "fmu_hooks.h"
 
 #endif

@@ -1,6 +1,6 @@
 /*
- * The sensors behind the shared FMI glue: the hooks of fmu_model.h (sensors_fmu_model.h in
- * fmu_src/), which bind the variable table (sens_variables.h, from sensors.toml) to the
+ * The sensors behind the shared FMI glue: the hooks of fmu_model.h (this folder's), which
+ * bind the variable table (sens_variables.h, from sensors.toml) to the
  * sensors' core (sensors_core.h). No FMI header.
  *
  * A communication step from t_c takes every sample with t_c <= t_k < t_c + H from the inputs
@@ -116,7 +116,7 @@ void fmu_model_update_outputs(GlueInstance *inst)
     v[QR_gps_alt] = o.gps_alt;
     v[QR_gps_fix] = o.gps_fix;
     v[QR_gps_time] = o.gps_time;
-    for (i = 0; i < QUAD_NUM_STATES; ++i) v[QUAD_STATE_REALS[i]] = inst->s.x[i];
+    for (i = 0; i < FMU_NUM_STATES; ++i) v[FMU_STATE_REALS[i]] = inst->s.x[i];
 }
 
 void fmu_model_derivatives(const GlueInstance *inst, double dx[])

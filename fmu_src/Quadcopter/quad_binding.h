@@ -3,7 +3,7 @@
  * rows under their names (Quadcopter.fmu; QuadClosedLoop.fmu, whose table build_fmu.py
  * composes from model.toml and controller.toml): parameters into QuadParams, disturbance
  * inputs into QuadControls, the initial state from the pose outputs' start values, and the
- * outputs back into the variables. Include it after the table (quad_variables.h) and
+ * outputs back into the variables. Include it after the table (quadcopter_variables.h) and
  * quad_parameters.h; it includes no FMI header.
  */
 #ifndef QUAD_BINDING_H

@@ -1,6 +1,6 @@
 /*
  * The quadcopter behind the shared FMI glue: the hooks of fmu_model.h, which bind the
- * variable table (quad_variables.h, from model.toml) to the model core (quad_model.h). No
+ * variable table (quadcopter_variables.h, from model.toml) to the model core (quad_model.h). No
  * FMI header: both faces, FMI 2.0 and FMI 3.0, reach the model through these.
  */
 #include <math.h>
@@ -50,9 +50,9 @@ void fmu_model_update_outputs(GlueInstance *inst)
     if (inst->s.fmu_type == GLUE_MODEL_EXCHANGE) quad_normalise_state(x);
     quad_outputs(&inst->model.par, formulation(inst), x, &inst->model.controls, &o);
     fmu_model_derivatives(inst, dx);
-    for (i = 0; i < QUAD_NUM_STATES; ++i) {
-        v[QUAD_STATE_REALS[i]] = inst->s.x[i];
-        v[QUAD_DERIVATIVE_REALS[i]] = dx[i];
+    for (i = 0; i < FMU_NUM_STATES; ++i) {
+        v[FMU_STATE_REALS[i]] = inst->s.x[i];
+        v[FMU_DERIVATIVE_REALS[i]] = dx[i];
     }
     quad_outputs_to_variables(&o, !(inst->s.phase & PH_PRE_INIT), v);
 }

@@ -49,9 +49,9 @@ typedef char quad_control_fields_complete[
     X(m) X(Ixx) X(Iyy) X(Izz) X(tau_rotor) X(ratio_p) X(ratio_q) X(ratio_r)
 
 enum {
-#define QI_ENUM(name) QI_##name,
-    QUAD_INVERSE_FIELDS(QI_ENUM)
-#undef QI_ENUM
+#define QINV_ENUM(name) QINV_##name,
+    QUAD_INVERSE_FIELDS(QINV_ENUM)
+#undef QINV_ENUM
     QUAD_NINV
 };
 
@@ -87,7 +87,7 @@ PHYS_INLINE void quad_lane_params(const QuadLaneInputs *in, int l, QuadParams *p
 
 PHYS_INLINE void quad_lane_inverses(const QuadLaneInputs *in, int l, QuadInverses *inv)
 {
-#define FROM_INV(name) inv->name = in->inv[QI_##name][l];
+#define FROM_INV(name) inv->name = in->inv[QINV_##name][l];
     QUAD_INVERSE_FIELDS(FROM_INV)
 #undef FROM_INV
 }
@@ -101,7 +101,7 @@ PHYS_INLINE void quad_lane_set_params(QuadLaneInputs *in, int l, const double *r
     int k;
     for (k = 0; k < QUAD_NUM_PARAMS; ++k) in->par[k][l] = row[k];
     phys_inverses(par, &inv);
-#define TO_INV(name) in->inv[QI_##name][l] = inv.name;
+#define TO_INV(name) in->inv[QINV_##name][l] = inv.name;
     QUAD_INVERSE_FIELDS(TO_INV)
 #undef TO_INV
 }

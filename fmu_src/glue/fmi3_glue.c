@@ -189,7 +189,7 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(
     for (i = 0; i < nRequiredIntermediateVariables; ++i) {
         const unsigned int vr = requiredIntermediateVariables[i];
         const int k = fmu_real_index(vr);
-        if (k < 0 || FMU_REALS[k].causality != QUAD_CAUSALITY_OUTPUT) {
+        if (k < 0 || FMU_REALS[k].causality != FMU_CAUSALITY_OUTPUT) {
             instantiate_failed(instanceEnvironment, logMessage, fn,
                                "requiredIntermediateVariables names a value reference that is "
                                "not an output (only outputs have intermediateUpdate = true)");

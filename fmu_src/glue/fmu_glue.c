@@ -277,8 +277,8 @@ static int integer_is_allowed(GlueInstance *inst, const char *fn, const char *wh
  * the pose outputs before initialisation ends. */
 static int is_set_by_the_tool(const FmuRealVariable *var, int phase)
 {
-    return var->causality == QUAD_CAUSALITY_PARAMETER || var->causality == QUAD_CAUSALITY_INPUT ||
-           (var->causality == QUAD_CAUSALITY_OUTPUT && var->initial == QUAD_INITIAL_EXACT &&
+    return var->causality == FMU_CAUSALITY_PARAMETER || var->causality == FMU_CAUSALITY_INPUT ||
+           (var->causality == FMU_CAUSALITY_OUTPUT && var->initial == FMU_INITIAL_EXACT &&
             (phase & PH_PRE_INIT));
 }
 
@@ -344,23 +344,23 @@ static int settable(GlueInstance *inst, const char *fn, const char *name, int ca
     const char *p = inst->face->prefix;
     const char *fmt = NULL;
     switch (causality) {
-    case QUAD_CAUSALITY_INPUT:
+    case FMU_CAUSALITY_INPUT:
         if (!(phase & PH_INPUTS_SETTABLE))
             fmt = "%s: %s cannot be set in the %s state: inputs can be set only before "
                   "initialisation, after a completed step, or in event or continuous-time "
                   "mode%.0s";
         break;
-    case QUAD_CAUSALITY_PARAMETER:
+    case FMU_CAUSALITY_PARAMETER:
         if (!(phase & PH_PRE_INIT))
             fmt = "%s: %s cannot be set in the %s state: it is a fixed parameter: set it "
                   "before %sExitInitializationMode";
         break;
-    case QUAD_CAUSALITY_LOCAL:
+    case FMU_CAUSALITY_LOCAL:
         fmt = "%s: %s cannot be set in the %s state: it is a continuous state or derivative, "
               "computed by the FMU (an importer sets the states with %sSetContinuousStates)";
         break;
     default:
-        if (initial != QUAD_INITIAL_EXACT)
+        if (initial != FMU_INITIAL_EXACT)
             fmt = "%s: %s cannot be set in the %s state: it is a calculated output%.0s";
         else if (!(phase & PH_PRE_INIT))
             fmt = "%s: %s cannot be set in the %s state: it is an output: its start value (the "

@@ -1,31 +1,19 @@
 /*
- * What every model gives the shared FMI glue, apart from its derived data: its variable table
- * (the QUAD_* header build_fmu.py renders from the model's table) under the glue's names, and
- * the declarations of the hooks its binding implements. Each model's fmu_model.h includes
- * it after its table and the definition of its FmuModelData.
+ * The hooks every model's binding implements for the shared FMI glue. Each model's
+ * fmu_model.h includes it after its variables header (which build_fmu.py renders from the
+ * model's table under the glue's names: FMU_REALS, fmu_real_index, ...) and the definition
+ * of its FmuModelData.
  */
 #ifndef FMU_HOOKS_H
 #define FMU_HOOKS_H
 
 #include <stddef.h>
 
-#define FMU_GUID QUAD_GUID
-#define FMU_NUM_REALS QUAD_NUM_REALS
-#define FMU_NUM_INTEGERS QUAD_NUM_INTEGERS
-#define FMU_NX QUAD_NUM_STATES
-#define FMU_REALS QUAD_REALS
-#define FMU_INTEGERS QUAD_INTEGERS
-#define FMU_STATE_REALS QUAD_STATE_REALS
-#define FMU_STATE_NOMINALS QUAD_STATE_NOMINALS
-#define FMU_NUM_LOG_CATEGORIES QUAD_NUM_LOG_CATEGORIES
-#define FMU_LOG_CATEGORY_NAMES QUAD_LOG_CATEGORY_NAMES
-#define FMU_LOG_STATUS_ERROR QUAD_LOG_STATUS_ERROR
-#define FMU_LOG_STATUS_WARNING QUAD_LOG_STATUS_WARNING
-#define FMU_LOG_CALLS QUAD_LOG_CALLS
-#define fmu_real_index quad_real_index
-#define fmu_integer_index quad_integer_index
-typedef QuadRealVariable FmuRealVariable;
-typedef QuadIntegerVariable FmuIntegerVariable;
+/* The length of the glue's state vector (saved with an FMU state): the table's states, unless
+ * the model's fmu_model.h says otherwise first (the estimator keeps its whole filter). */
+#ifndef FMU_NX
+#define FMU_NX FMU_NUM_STATES
+#endif
 
 
 struct GlueInstance;
