@@ -272,8 +272,7 @@ def counted_rk4_flops(isa: str) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for name in [fmu_build.LANE_SOURCE, *fmu_build.BATCH_HEADERS]:
             shutil.copyfile(fmu_build.batch_source(name), Path(tmp) / name)
-        (Path(tmp) / "quad_parameters.h").write_text(
-            fmu_build.render_parameters_header(fmu_build.load_spec()))
+        fmu_build.write_core_headers(Path(tmp), fmu_build.load_spec())
         (Path(tmp) / "count.c").write_text(
             '#include "quad_lanes.c"\n'
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"

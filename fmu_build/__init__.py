@@ -42,7 +42,12 @@ from fmu_build.compilers import (
 from fmu_build.errors import BuildError
 from fmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIONS
 from fmu_build.fmus import FMI_VERSIONS, build
-from fmu_build.headers import render_header, render_parameters_header
+from fmu_build.headers import (
+    render_header,
+    render_outputs_header,
+    render_parameters_header,
+    write_core_headers,
+)
 from fmu_build.paths import (
     BATCH,
     CLOSED_LOOP_OUTPUT,
@@ -79,6 +84,7 @@ from fmu_build.tables import (
     find_source,
     load_spec,
     model_tables,
+    output_names,
     pose_names,
     runtime_table,
     state_names,
@@ -98,7 +104,8 @@ __all__ = [
     "build_batch_library", "BuildError", "c_name", "compile_binary", "compile_library",
     "compiler_is_gcc", "core_parameters", "cross_batch_library_name", "find_compiler",
     "find_source", "fmi_headers_dir", "host_wheel_platform", "lane_builds", "library_suffix",
-    "load_spec", "model_tables", "parse_platforms", "platform_dir", "pose_names", "render_header",
-    "render_model_description", "render_model_description_fmi3", "render_parameters_header",
-    "runtime_table", "state_names", "write_table", "zig_cc", "zig_environment"
+    "load_spec", "model_tables", "output_names", "parse_platforms", "platform_dir", "pose_names",
+    "render_header", "render_model_description", "render_model_description_fmi3",
+    "render_outputs_header", "render_parameters_header", "runtime_table", "state_names",
+    "write_core_headers", "write_table", "zig_cc", "zig_environment"
 ]

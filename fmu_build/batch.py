@@ -19,7 +19,7 @@ from fmu_build.compilers import (
 )
 from fmu_build.errors import BuildError
 from fmu_build.files import atomic_write
-from fmu_build.headers import render_parameters_header
+from fmu_build.headers import write_core_headers
 from fmu_build.macho import write_universal_macho
 from fmu_build.paths import BATCH, CORE, DIST
 from fmu_build.platforms import batch_library_name
@@ -83,8 +83,7 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
     with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
         for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, *BATCH_HEADERS]:
             shutil.copyfile(batch_source(name), Path(tmp) / name)
-        (Path(tmp) / "quad_parameters.h").write_text(render_parameters_header(spec),
-                                                     encoding="utf-8")
+        write_core_headers(Path(tmp), spec)
 
         def run(cmd: list[str]) -> None:
             result = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, env=env)

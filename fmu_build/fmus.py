@@ -14,11 +14,16 @@ from fmu_build.compilers import compile_library, find_compiler, fmi_headers_dir,
 from fmu_build.docs_html import render_documentation
 from fmu_build.errors import BuildError
 from fmu_build.files import atomic_write
-from fmu_build.headers import render_header, render_parameters_header, variables_header_name
+from fmu_build.headers import (
+    render_header,
+    render_outputs_header,
+    render_parameters_header,
+    variables_header_name,
+)
 from fmu_build.paths import DEFAULT_OUTPUT, DEFAULT_OUTPUT_FMI3, FMU_SRC, MODEL_TOML, PAPER_SET
 from fmu_build.platforms import SUFFIXES, binary_folders, library_suffix, parse_platforms
 from fmu_build.png import render_icon_png
-from fmu_build.tables import find_source, fmu_sources, include_dirs, load_spec
+from fmu_build.tables import core_spec, find_source, fmu_sources, include_dirs, load_spec
 from fmu_build.xml_fmi2 import render_model_description
 from fmu_build.xml_fmi3 import render_build_description, render_model_description_fmi3
 
@@ -83,7 +88,9 @@ def build(output: Path | str | None = None, *, cc: str | None = None,
     # headers its table names; the generated ones are written below.
     headers = [path for name in dict.fromkeys(["fmu_model.h", *model["headers"]])
                if (path := find_source(name, dirs)) is not None]
-    digest = source_digest([model_toml, PAPER_SET], sources + headers)
+    # The quadcopter's table too: the core's generated headers come from it.
+    digest = source_digest(list(dict.fromkeys([model_toml, MODEL_TOML, PAPER_SET])),
+                           sources + headers)
     guid = "{" + str(uuid.UUID(digest[:32])) + "}"
 
     with tempfile.TemporaryDirectory(prefix="quadfmu-build-") as tmp:
@@ -94,9 +101,10 @@ def build(output: Path | str | None = None, *, cc: str | None = None,
             shutil.copyfile(path, src_out / path.name)
         (src_out / variables_header_name(spec)).write_text(
             render_header(spec, guid), encoding="utf-8")
-        if "quad_parameters.h" in model["headers"]:
-            (src_out / "quad_parameters.h").write_text(
-                render_parameters_header(spec.get("parameters_spec", spec)), encoding="utf-8")
+        for name, render in (("quad_parameters.h", render_parameters_header),
+                             ("quad_outputs.h", render_outputs_header)):
+            if name in model["headers"]:
+                (src_out / name).write_text(render(core_spec(spec)), encoding="utf-8")
         description = (render_model_description_fmi3 if fmi3 else render_model_description)(
             spec, guid)
         (staging / "modelDescription.xml").write_text(description, encoding="utf-8")

@@ -160,6 +160,21 @@ def core_parameters(spec: dict) -> list[dict]:
             if v["causality"] == "parameter" and not v.get("setting", False)]
 
 
+def output_names(spec: dict) -> list[str]:
+    """The outputs in the table's order: the fields of the core's QuadOutputs (generated
+    into quad_outputs.h) and the columns of the batch library's output rows."""
+    return [v["name"] for v in spec["variable"] if v["causality"] == "output"]
+
+
+def core_spec(spec: dict) -> dict:
+    """The table the core's generated headers come from (quad_parameters.h,
+    quad_outputs.h): the quadcopter's, which is this one, the closed loop's composed one, or
+    for the models that only read the core (sensors, estimator) fmu_src/Quadcopter's."""
+    if "parameters_spec" in spec:
+        return spec["parameters_spec"]
+    return spec if spec["model"]["model_identifier"] == "Quadcopter" else load_spec(MODEL_TOML)
+
+
 def pose_names(spec: dict) -> list[str]:
     """The outputs whose start values set the initial state (initial = "exact"): the pose
     quad_state_from_pose takes, in the table's order."""
@@ -209,7 +224,8 @@ def runtime_table(model_toml: Path = MODEL_TOML) -> dict:
     derives from them for the batch library's layout: what quadfmu reads at run time."""
     spec = load_spec(model_toml)
     return {**spec, "derived": {"core_parameters": [v["name"] for v in core_parameters(spec)],
-                                "pose_names": pose_names(spec)}}
+                                "pose_names": pose_names(spec),
+                                "output_names": output_names(spec)}}
 
 
 def write_table(model_toml: Path, out: Path) -> Path:

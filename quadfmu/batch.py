@@ -39,13 +39,8 @@ from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNa
 # its initial rows: both read from fmu_src/model.toml, as quad_parameters.h is generated.
 PARAMETER_NAMES = fmu_module.core_parameter_names()
 INITIAL_NAMES = fmu_module.pose_names()
-# The fields of QuadOutputs (fmu_src/quad_model.h), in order; a test checks them against
-# the FMU's outputs by name.
-OUTPUT_NAMES = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r",
-                "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
-                "n1_actual", "n2_actual", "n3_actual", "n4_actual",
-                "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt",
-                "ax_B", "ay_B", "az_B")
+# The fields of QuadOutputs (generated from the table's output rows), in order.
+OUTPUT_NAMES = fmu_module.output_names()
 
 _double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _int_p = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")

@@ -325,3 +325,10 @@ def pose_names() -> tuple[str, ...]:
     """The outputs whose start values set the initial state, in the table's order (that of
     the batch library's initial rows; fmu_build.pose_names)."""
     return tuple(variable_table()["derived"]["pose_names"])
+
+
+def output_names() -> tuple[str, ...]:
+    """The outputs in the table's order: the fields of the core's QuadOutputs, which the
+    build generates from the table, and so the columns of the batch library's output rows
+    (fmu_build.output_names)."""
+    return tuple(variable_table()["derived"]["output_names"])

@@ -88,7 +88,8 @@ class Core:
         cc = shutil.which("cc") or shutil.which("gcc")
         assert cc, "a C compiler is required to build the FMU and its tests"
         lib = out_dir / "libekfcore.so"
-        subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src" / "core"),
+        generated = fmu_build.write_core_headers(out_dir, fmu_build.load_spec())
+        subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src" / "core"), "-I", str(generated),
                         str(ROOT / "fmu_src/core/ekf_core.c"), str(ROOT / "tests/c/ekf_harness.c"),
                         "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)
         self.lib = ctypes.CDLL(str(lib))

@@ -114,8 +114,11 @@ def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
     copy)."""
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required to build the FMU and its tests"
-    subprocess.run([cc, *CORE_FLAGS, "-I", str(sources / "core"), str(CORE_TEST),
-                    str(sources / "core" / "quad_model.c"), "-o", str(out), "-lm"],
+    build = fmu_module._build_module()
+    generated = build.write_core_headers(out.parent, build.load_spec())  # quad_outputs.h
+    subprocess.run([cc, *CORE_FLAGS, "-I", str(sources / "core"), "-I", str(generated),
+                    str(CORE_TEST), str(sources / "core" / "quad_model.c"), "-o", str(out),
+                    "-lm"],
                    check=True, capture_output=True, text=True)
     return out
 

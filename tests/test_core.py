@@ -41,7 +41,7 @@ def test_the_cores_defaults_beyond_the_paper_are_the_tables_start_values(tmp_pat
     defaults users get."""
     build = fmu_module._build_module()
     spec = build.load_spec()
-    (tmp_path / "quad_parameters.h").write_text(build.render_parameters_header(spec))
+    build.write_core_headers(tmp_path, spec)
     (tmp_path / "defaults.c").write_text(
         '#include <stdio.h>\n#include <string.h>\n#include "quad_model.h"\n'
         '#include "quad_parameters.h"\n'

@@ -250,8 +250,7 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
     assert "paper" in kinds and len(kinds) == len(set(kinds)) >= 10
     for name in ["quad_lanes.c", *build.BATCH_HEADERS]:
         (tmp_path / name).write_text(build.batch_source(name).read_text(encoding="utf-8"))
-    (tmp_path / "quad_parameters.h").write_text(
-        build.render_parameters_header(build.load_spec()))
+    build.write_core_headers(tmp_path, build.load_spec())
     # Without identical code folding: kinds whose code is the same (the 'X' frame without a
     # rotor lag is the paper's model) keep a copy, and a report, each.
     flags = [*build.lane_builds(True, True, False)[isa], "-fno-ipa-icf"]

@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from test_sensors import defaults
 
+import fmu_build
+
 ROOT = Path(__file__).resolve().parent.parent
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
           "-fPIC", "-shared"]
@@ -56,7 +58,8 @@ def params(**overrides) -> Params:
 def core(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     lib = tmp_path_factory.mktemp("sensors_core") / "libsensorsrecord.so"
-    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src/core"),
+    generated = fmu_build.write_core_headers(lib.parent, fmu_build.load_spec())
+    subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src/core"), "-I", str(generated),
                     str(ROOT / "fmu_src/core/sensors_core.c"),
                     str(ROOT / "fmu_src/core/quad_model.c"), str(ROOT / "tests/c/sensors_record.c"),
                     "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)

@@ -89,46 +89,11 @@ static void quad_state_from_start_values(const double *v, const QuadParams *par,
  * (before, they are the exact start values a tool has set). */
 static void quad_outputs_to_variables(const QuadOutputs *o, int with_pose, double *v)
 {
-    if (with_pose) {
-        v[QR_X] = o->X;
-        v[QR_Y] = o->Y;
-        v[QR_Z] = o->Z;
-        v[QR_phi] = o->phi;
-        v[QR_theta] = o->theta;
-        v[QR_psi] = o->psi;
-        v[QR_Xdot] = o->Xdot;
-        v[QR_Ydot] = o->Ydot;
-        v[QR_Zdot] = o->Zdot;
-        v[QR_p] = o->p;
-        v[QR_q] = o->q;
-        v[QR_r] = o->r;
-    }
-    v[QR_u] = o->u;
-    v[QR_v] = o->v;
-    v[QR_w] = o->w;
-    v[QR_qw] = o->qw;
-    v[QR_qx] = o->qx;
-    v[QR_qy] = o->qy;
-    v[QR_qz] = o->qz;
-    v[QR_U1] = o->U1;
-    v[QR_U2] = o->U2;
-    v[QR_U3] = o->U3;
-    v[QR_U4] = o->U4;
-    v[QR_n1_actual] = o->n1_actual;
-    v[QR_n2_actual] = o->n2_actual;
-    v[QR_n3_actual] = o->n3_actual;
-    v[QR_n4_actual] = o->n4_actual;
-    v[QR_i1] = o->i1;
-    v[QR_i2] = o->i2;
-    v[QR_i3] = o->i3;
-    v[QR_i4] = o->i4;
-    v[QR_V_batt] = o->V_batt;
-    v[QR_I_batt] = o->I_batt;
-    v[QR_SoC] = o->SoC;
-    v[QR_P_batt] = o->P_batt;
-    v[QR_ax_B] = o->ax_B;
-    v[QR_ay_B] = o->ay_B;
-    v[QR_az_B] = o->az_B;
+#define POSE_TO_VARIABLE(name) if (with_pose) v[QR_##name] = o->name;
+#define OUTPUT_TO_VARIABLE(name) v[QR_##name] = o->name;
+    QUAD_OUTPUT_FIELDS(POSE_TO_VARIABLE, OUTPUT_TO_VARIABLE)
+#undef POSE_TO_VARIABLE
+#undef OUTPUT_TO_VARIABLE
 }
 
 #endif

@@ -182,22 +182,9 @@ void quad_state_from_pose(const QuadParams *par, QuadFormulation form, const dou
 void quad_velocities(QuadFormulation form, const double x[QUAD_NX], double xi_dot[3],
                      double v_B[3]);
 
-/* What the FMU reports at a communication point (names as in fmu_src/model.toml). */
-typedef struct {
-    double X, Y, Z;            /* position [m] (eq. 1) */
-    double phi, theta, psi;    /* roll-pitch-yaw [rad] (eq. 2), see quad_euler_from_quat */
-    double Xdot, Ydot, Zdot;   /* earth-frame velocity [m/s] (eq. 25) */
-    double p, q, r;            /* body rates [rad/s] (eq. 5) */
-    double u, v, w;            /* body-frame velocity [m/s] (eq. 5) */
-    double qw, qx, qy, qz;     /* attitude quaternion, scalar first, qw >= 0 */
-    double U1, U2, U3, U4;     /* controls (eqs. 16, 18-20) */
-    double n1_actual, n2_actual, n3_actual, n4_actual; /* rotor speeds after the lag [rpm] */
-    double i1, i2, i3, i4;     /* motor currents [A] (input_mode 2, else 0) */
-    double V_batt, I_batt;     /* pack terminal voltage [V] and current [A] */
-    double SoC;                /* state of charge [1] */
-    double P_batt;             /* electrical power the pack delivers, V_batt I_batt [W] */
-    double ax_B, ay_B, az_B;   /* specific force R^T (xi_ddot - g_E), B-frame [m/s^2] */
-} QuadOutputs;
+/* What the FMU reports at a communication point: QuadOutputs, one double per output row of
+ * fmu_src/Quadcopter/model.toml in its order, generated into quad_outputs.h. */
+#include "quad_outputs.h"
 
 enum { QUAD_NOUT = (int)(sizeof(QuadOutputs) / sizeof(double)) };
 
