@@ -4,6 +4,8 @@ defaults in its table kept equal to quadfmu.control's."""
 from __future__ import annotations
 
 import ast
+import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -65,3 +67,57 @@ def test_the_controller_table_holds_quadfmu_controls_defaults():
     for name, value in defaults.items():
         assert name in rows, name
         assert float(rows[name]["start"]) == value, name
+
+
+# A new output, as a user adds one: its row at the end of model.toml (rows are only appended).
+NEW_OUTPUT_ROW = '''
+[[variable]]
+name = "test_extra_output"
+vr = 990
+causality = "output"
+variability = "continuous"
+initial = "calculated"
+unit = "m"
+depends = []
+run_depends = []
+description = "An output added by tests/test_fmu_build.py to a scratch copy of the tree"
+'''
+
+
+def test_an_output_is_one_row_of_the_table(tmp_path):
+    """In a scratch copy of the build's inputs, one output row added to model.toml and
+    nothing else: the FMU declares it, the core's QuadOutputs has it (a field the binding
+    copies into its variable), and the batch library's output rows are one wider, in the
+    order the table's derived output list gives quadfmu.batch. Any of the four places an
+    output used to be hand-kept in, left hand-kept, fails here."""
+    import zipfile
+    from ctypes import CDLL, byref, c_int
+
+    from fmpy import read_model_description
+
+    for name in ("fmu_src", "fmu_build", "quadfmu/parameter_sets"):
+        shutil.copytree(ROOT / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("build_fmu.py", "docs/conventions.md"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(ROOT / name, tmp_path / name)
+    table = tmp_path / "fmu_src" / "Quadcopter" / "model.toml"
+    table.write_text(table.read_text(encoding="utf-8") + NEW_OUTPUT_ROW, encoding="utf-8")
+    fmu = tmp_path / "Quadcopter.fmu"
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    subprocess.run([sys.executable, str(tmp_path / "build_fmu.py"), "--output", str(fmu)],
+                   cwd=tmp_path, env=env, check=True, capture_output=True, text=True)
+    outputs = [u.variable.name for u in read_model_description(str(fmu)).outputs]
+    assert outputs[-1] == "test_extra_output"
+    with zipfile.ZipFile(fmu) as archive:
+        header = archive.read("sources/quad_outputs.h").decode()
+    assert "double test_extra_output;" in header and "OUTPUT(test_extra_output)" in header
+    derived = subprocess.run(
+        [sys.executable, "-c", "import fmu_build; print(*fmu_build.output_names("
+         "fmu_build.load_spec()))"], cwd=tmp_path, env=env, check=True, capture_output=True,
+        text=True).stdout.split()
+    assert derived == outputs
+    sizes = [c_int() for _ in range(4)]
+    CDLL(str(tmp_path / "dist" / fmu_build.batch_library_name())).quad_batch_layout(
+        *map(byref, sizes))
+    assert sizes[2].value == len(outputs)
