@@ -188,13 +188,6 @@ void fmu_model_update_outputs(GlueInstance *inst)
     for (i = 0; i < FMU_NUM_STATES; ++i) v[FMU_STATE_REALS[i]] = inst->s.x[i];
 }
 
-void fmu_model_derivatives(const GlueInstance *inst, double dx[])
-{
-    int i;
-    (void)inst;
-    for (i = 0; i < FMU_NX; ++i) dx[i] = 0.0; /* no continuous states (co-simulation only) */
-}
-
 int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
 {
     {
@@ -216,19 +209,6 @@ int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
         return 0;
     }
     return 1;
-}
-
-void fmu_model_note_change(GlueInstance *inst, const double x_before[])
-{
-    (void)inst;
-    (void)x_before;
-}
-
-int fmu_model_check_states(GlueInstance *inst, const char *fn, const double x[])
-{
-    (void)x;
-    glue_fail(inst, "%s: the closed loop has no continuous states (co-simulation only)", fn);
-    return 0;
 }
 
 int fmu_model_states_are_valid(const double x[])

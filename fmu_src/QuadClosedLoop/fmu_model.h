@@ -18,6 +18,8 @@
  * vector: the rotor speeds held until the controller's next sample, the quadcopter's state,
  * the controller's memory and its clock's phase, in the table's order of their rows. */
 #define FMU_MODEL_EXCHANGE 0
+/* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
+#define FMU_WITHOUT_STATES "the closed loop has no continuous states"
 
 /* The layout of the saved state: held rpm, the quadcopter's state, the controller's memory,
  * the index of the controller's last sample. */

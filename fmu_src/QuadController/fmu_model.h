@@ -17,6 +17,8 @@
  * integrals and the time of the last step) is the glue's state vector, saved with an FMU
  * state, in this layout: */
 #define FMU_MODEL_EXCHANGE 0
+/* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
+#define FMU_WITHOUT_STATES "the controller has no continuous states"
 enum { CM_INTEGRAL_X, CM_INTEGRAL_Y, CM_INTEGRAL_Z, CM_T_LAST, CM_N };
 typedef char ctrl_memory_is_the_state[FMU_NUM_STATES == CM_N ? 1 : -1];
 

@@ -138,12 +138,6 @@ void fmu_model_update_outputs(GlueInstance *inst)
     n[QI_gps_resets] = (int)fmin(s->gps_resets, 2147483647.0);
 }
 
-void fmu_model_derivatives(const GlueInstance *inst, double dx[])
-{
-    (void)inst;
-    (void)dx; /* no continuous states (co-simulation only) */
-}
-
 int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
 {
     char why[300];
@@ -152,19 +146,6 @@ int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
         return 0;
     }
     return 1;
-}
-
-void fmu_model_note_change(GlueInstance *inst, const double x_before[])
-{
-    (void)inst;
-    (void)x_before;
-}
-
-int fmu_model_check_states(GlueInstance *inst, const char *fn, const double x[])
-{
-    (void)x;
-    glue_fail(inst, "%s: the estimator has no continuous states (co-simulation only)", fn);
-    return 0;
 }
 
 int fmu_model_states_are_valid(const double x[])

@@ -16,6 +16,8 @@
  * memory: EkfState's doubles (its estimate, covariance, the GNSS latency's history and its
  * counters), of which the table shows the time (memory.t) as its one discrete state. */
 #define FMU_MODEL_EXCHANGE 0
+/* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
+#define FMU_WITHOUT_STATES "the estimator has no continuous states"
 
 /* Derived from the variables' values by fmu_model_refresh, never saved in an FMU state. */
 typedef struct {

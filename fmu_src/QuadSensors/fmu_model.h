@@ -15,6 +15,8 @@
 /* Co-simulation only. The sensors' memory (sensors_core.h's SM_ layout) is the glue's state
  * vector, saved with an FMU state; the table's memory rows are it, element for element. */
 #define FMU_MODEL_EXCHANGE 0
+/* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
+#define FMU_WITHOUT_STATES "the sensors have no continuous states"
 typedef char sensors_memory_is_the_state[FMU_NUM_STATES == SENS_NMEM ? 1 : -1];
 
 /* Derived from the variables' values by fmu_model_refresh, never saved in an FMU state. */

@@ -696,3 +696,5 @@ GlueStatus glue_do_step(GlueInstance *inst, const char *fn, double tc, double H,
     if (t_end != NULL) *t_end = inst->s.time;
     return GLUE_OK;
 }
+
+#include "cosim_only.h" /* the hooks of a model without continuous states, if it is one */
