@@ -57,47 +57,8 @@ QUAD_BATCH_EXPORT int quad_batch_layout(int *n_params, int *n_initial, int *n_ou
 
 /* ---- the dispatcher ------------------------------------------------------------------ */
 
-/* One vehicle at a time, each through the FMU's own sub-step loop: no lanes. The yardstick
- * the lane steppers are measured against (benchmarks/run.py), and what they fly the kinds of
- * vehicle with that they have no vectorised loop for (quad_lanes.c's kind_of). */
-int quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
-                          long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
-                          QuadLaneState trial, long stop[QUAD_LANES])
-{
-    int l, stopped = 0;
-    (void)trial;
-    for (l = 0; l < QUAD_LANES; ++l) {
-        QuadLane v;
-        long why;
-        if (stop[l] != QUAD_STOP_NONE) continue;
-        quad_lane_load(in, x, l, f, &v);
-        phys_substeps(&v.p, &v.inv, form, f, &v.c, v.x, n, h);
-        why = quad_lane_stop_reason(limits, v.x);
-        if (why != QUAD_STOP_NOT_FINITE) quad_lane_put(x, l, v.x);
-        stop[l] = why;
-        stopped += why != QUAD_STOP_NONE;
-    }
-    return stopped;
-}
-
 /* The steppers of this build, the scalar one first, then the lane steppers narrowest first;
  * quadfmu.batch takes the widest the CPU runs unless told otherwise, and reports which. */
-/* The Euler angles of a block one lane at a time: the scalar path's. */
-void quad_lanes_euler_one_by_one(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
-{
-    int l;
-    for (l = 0; l < QUAD_LANES; ++l) {
-        double quat[4];
-        QuadEuler e;
-        int k;
-        for (k = 0; k < 4; ++k) quat[k] = x[QUAD_QW + k][l];
-        phys_euler_from_quat(quat, &e);
-        eta[0][l] = e.phi;
-        eta[1][l] = e.theta;
-        eta[2][l] = e.psi;
-    }
-}
-
 static const struct {
     const char *name;
     QuadLaneStepper *step;

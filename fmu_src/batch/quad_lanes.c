@@ -106,7 +106,7 @@ static const struct {
 /* The vectorised loop for vehicles of features f, or NULL if there is none: any other kind
  * (the motors, or several extensions at once) has the features known only at run time, the
  * lane loop does not vectorise, and what GCC makes of it at -O3 flies slower than the scalar
- * core; such blocks are flown one lane at a time by quad_batch.c's quad_lanes_one_by_one. */
+ * core; such blocks are flown one lane at a time by quad_scalar.c's quad_lanes_one_by_one. */
 static LaneKind *kind_of(QuadFeatures f)
 {
     size_t j;

@@ -222,9 +222,9 @@ typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, Quad
  * bit phys_euler_from_quat's; one function per instruction set, as the steppers. */
 typedef void QuadLaneEuler(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES]);
 
-/* The stepper that flies one lane at a time through the scalar core (quad_batch.c, its
- * "scalar" integrator): what the lane steppers fly the kinds of vehicle with that they have no
- * vectorised loop for. */
+/* The stepper that flies one lane at a time through the scalar core (quad_scalar.c, the
+ * batch library's "scalar" integrator): what the lane steppers fly the kinds of vehicle with
+ * that they have no vectorised loop for. */
 QuadLaneStepper quad_lanes_one_by_one;
 QuadLaneEuler quad_lanes_euler_one_by_one;
 QuadLaneStepper quad_lanes_step_baseline;

@@ -27,7 +27,7 @@ from quadfmu.sweep.plan import _Plan
 # The C sources whose change changes results (and the table the batch layout is generated
 # from); their hash guards a resume.
 _MODEL_SOURCES = ("core/quad_model.c", "core/quad_model.h", "core/quad_physics.h",
-                  "batch/quad_batch.c", "Quadcopter/model.toml")
+                  "batch/quad_batch.c", "batch/quad_scalar.c", "Quadcopter/model.toml")
 
 LOCK_FILE = ".lock"
 
