@@ -23,7 +23,7 @@
 #include <math.h>
 
 #include "quad_math.h"
-#include "quad_model.h"
+#include "quad_types.h"
 
 #define QUAD_PI 3.14159265358979323846
 
