@@ -63,7 +63,7 @@ MUTANTS = [
         ("r - h * inv->Ixx) + u->U2 * inv->Ixx;", "r + h * inv->Ixx) + u->U2 * inv->Ixx;"),
         ("r + h * inv->Iyy) + u->U3 * inv->Iyy;", "r - h * inv->Iyy) + u->U3 * inv->Iyy;"),
     )),
-    Mutant("Euler's inertia ratio of the roll row reversed", "core/quad_physics.h", (
+    Mutant("Euler's inertia ratio of the roll row reversed", "core/quad_physics_base.h", (
         ("inv->ratio_p = phys_capped((par->Iyy - par->Izz)",
          "inv->ratio_p = phys_capped((par->Izz - par->Iyy)"),
     )),
@@ -73,7 +73,7 @@ MUTANTS = [
     Mutant("the quaternion's half steps not halved", "core/quad_physics.h", (
         ("hq2 = 0.5 * h2,", "hq2 = h2,"),
     )),
-    Mutant("U2 and U3 swapped", "core/quad_physics.h", (
+    Mutant("U2 and U3 swapped", "core/quad_physics_base.h", (
         ("out->U2 = par->b * par->l * (w2[3] - w2[1]);",
          "out->U2 = par->b * par->l * (w2[2] - w2[0]);"),
         ("out->U3 = par->b * par->l * (w2[2] - w2[0]);",
@@ -96,8 +96,9 @@ MUTANTS = [
 
 
 
-def _extension(name: str, original: str, mutated: str) -> Mutant:
-    return Mutant(name, "core/quad_physics.h", ((original, mutated),), EXTENSION_SUITE,
+def _extension(name: str, original: str, mutated: str,
+               file: str = "core/quad_physics.h") -> Mutant:
+    return Mutant(name, file, ((original, mutated),), EXTENSION_SUITE,
                   EXTENSION_CFLAGS, core_test=False)
 
 
@@ -108,10 +109,10 @@ EXTENSION_MUTANTS = [
                "(x[QUAD_N1 + i] - u->n_cmd[i]) * inv->tau_rotor"),
     _extension("upper rotor limit clips to the lower",
                "if (EXTENDED && n > par->n_max) n = par->n_max;",
-               "if (EXTENDED && n > par->n_max) n = par->n_min;"),
+               "if (EXTENDED && n > par->n_max) n = par->n_min;", "core/quad_physics_base.h"),
     _extension("X frame's roll torque from the front rotors",
                "out->U2 = arm * ((w2[0] + w2[3]) - (w2[1] + w2[2]));",
-               "out->U2 = arm * ((w2[0] + w2[1]) - (w2[3] + w2[2]));"),
+               "out->U2 = arm * ((w2[0] + w2[1]) - (w2[3] + w2[2]));", "core/quad_physics_base.h"),
     _extension("drag's Y row fed the X air speed",
                "F[i] = (u->F_E[i] - c * v_rel[i]) * inv->m;",
                "F[i] = (u->F_E[i] - c * v_rel[i == 1 ? 0 : i]) * inv->m;"),
@@ -149,12 +150,15 @@ EXTENSION_MUTANTS = [
                "-e.I / (3.6 * par->capacity)", "e.I / (3.6 * par->capacity)"),
     _extension("pack's internal drop raises the voltage",
                "e->V = (e->E + par->R_batt * (s1 / par->R_m - par->i_avionics)) /",
-               "e->V = (e->E - par->R_batt * (s1 / par->R_m - par->i_avionics)) /"),
+               "e->V = (e->E - par->R_batt * (s1 / par->R_m - par->i_avionics)) /",
+               "core/quad_physics_motors.h"),
     _extension("motor torque without the no-load current",
-               "e->torque[k] = (e->i[k] - par->i_0) / kv;", "e->torque[k] = e->i[k] / kv;"),
+               "e->torque[k] = (e->i[k] - par->i_0) / kv;", "e->torque[k] = e->i[k] / kv;",
+               "core/quad_physics_motors.h"),
     _extension("motor 2 driven by throttle 3",
                "e->i[k] = (u->throttle[k] * e->V - emf[k]) / par->R_m;",
-               "e->i[k] = (u->throttle[k == 1 ? 2 : k] * e->V - emf[k]) / par->R_m;"),
+               "e->i[k] = (u->throttle[k == 1 ? 2 : k] * e->V - emf[k]) / par->R_m;",
+               "core/quad_physics_motors.h"),
 ]
 MUTANTS += EXTENSION_MUTANTS
 
