@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "quad_lanes.h"
+#include "quad_scalar.h"
 
 #if defined(_WIN32)
 #define QUAD_BATCH_EXPORT __declspec(dllexport)

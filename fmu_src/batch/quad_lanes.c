@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "quad_lanes.h"
+#include "quad_scalar.h" /* for the kinds without a vectorised loop */
 
 #ifndef QUAD_LANES_ISA
 #define QUAD_LANES_ISA baseline

@@ -4,7 +4,7 @@
  * the lane steppers (quad_lanes.c) fly with them the kinds of vehicle they have no vectorised
  * loop for. Compiled once, with the batch runner's flags.
  */
-#include "quad_lanes.h"
+#include "quad_scalar.h"
 
 /* One vehicle at a time, each through the FMU's own sub-step loop: no lanes. The yardstick
  * the lane steppers are measured against (benchmarks/run.py), and what they fly the kinds of
