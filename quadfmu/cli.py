@@ -173,7 +173,7 @@ def _guid(path: Path) -> str:
 
 
 def _run_build(args) -> int:
-    from quadfmu import fmu
+    from quadfmu import fmu, system
 
     progress = _progress(args)
     started = time.perf_counter()
@@ -182,7 +182,7 @@ def _run_build(args) -> int:
     if args.out is not None:
         out = _output_dir("--out", args.out)
         progress(f"building every FMU into {out}")
-        paths = fmu.build_all(out, cc=args.cc)
+        paths = fmu.build_all(out, cc=args.cc, systems=system.ssp_artefacts())
         for path in paths:
             if path.suffix == ".fmu":
                 print(f"wrote {path} (GUID {_guid(path)})")

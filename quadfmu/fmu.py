@@ -84,12 +84,6 @@ def _build_module():
     return importlib.import_module("fmu_build")
 
 
-def _systems() -> list:
-    """The SSPs a build puts beside the FMUs: quadfmu.system's (the build writes none)."""
-    from quadfmu.system import ssp_artefacts
-
-    return ssp_artefacts()
-
 
 def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
     """Builds the FMU (see fmu_build.build) and returns its path."""
@@ -101,10 +95,12 @@ def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
 
 
 def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
-    """Builds every artefact for this machine into out_dir (see fmu_build.build_all)."""
+    """Builds every artefact for this machine into out_dir (see fmu_build.build_all; the
+    caller passes the SSPs to write beside the FMUs as systems=quadfmu.system.ssp_artefacts(),
+    since this module is below quadfmu.system)."""
     module = _build_module()
     try:
-        return module.build_all(out_dir, "host", systems=_systems(), **kwargs)
+        return module.build_all(out_dir, "host", **kwargs)
     except module.BuildError as exc:
         raise FMUBuildError(str(exc)) from None
 
@@ -141,7 +137,8 @@ def _installed_manifest() -> dict | None:
 
 def artefact_list() -> list[dict[str, str]]:
     """What there is, each as {"path", "kind", "model", "fmi_version"}: the installed
-    manifest's entries, or what build_fmu.py builds for this machine in a checkout."""
+    manifest's entries, or in a checkout what the build makes for this machine (the FMUs,
+    tables and batch library; the SSPs over them are quadfmu.system's)."""
     manifest = _installed_manifest()
     if manifest is not None:
         return manifest["artefacts"]
@@ -158,7 +155,7 @@ def _table_stamps() -> tuple:
 
 @lru_cache(maxsize=1)
 def _checkout_artefacts(stamps: tuple) -> list[dict[str, str]]:
-    return [item.describe() for item in _build_module().artefacts("host", systems=_systems())]
+    return [item.describe() for item in _build_module().artefacts("host")]
 
 
 def fmu_versions() -> dict[str, list[str]]:
@@ -198,8 +195,7 @@ def _artefact(kind: str, model: str, fmi_version: str,
         if progress is not None:
             progress(f"building {path} ({reason})")
         module = _build_module()
-        (item,) = [a for a in module.artefacts("host", systems=_systems())
-                   if a.path == relative]
+        (item,) = [a for a in module.artefacts("host") if a.path == relative]
         path.parent.mkdir(parents=True, exist_ok=True)
         try:
             item.make(path)
