@@ -35,10 +35,10 @@ def test_core_checks_pass(core_test_binary):
 
 
 def test_the_cores_defaults_beyond_the_paper_are_the_tables_start_values(tmp_path):
-    """quad_params_defaults writes the extensions' defaults in C (the core includes nothing
-    generated); model.toml's start values are what the FMU and the batch path start from.
-    Every field it sets must equal its row's start, so that the C core's tests test the
-    defaults users get."""
+    """quad_params_defaults sets the extensions' defaults from quad_parameters.h, generated
+    from model.toml's start values, which the FMU and the batch path start from too. Every
+    field it sets must equal its row's start, so that the C core's tests test the defaults
+    users get."""
     build = fmu_module._build_module()
     spec = build.load_spec()
     build.write_core_headers(tmp_path, spec)

@@ -2,6 +2,7 @@
  * once, in quad_physics.h, which the batch core's lane loops use too. */
 #include "quad_model.h"
 
+#include "quad_parameters.h" /* generated from model.toml: the extensions' defaults */
 #include "quad_physics.h"
 
 double quad_rad_per_s(double n_rpm)
@@ -11,7 +12,9 @@ double quad_rad_per_s(double n_rpm)
 
 void quad_params_defaults(QuadParams *par)
 {
-    phys_params_defaults(par);
+#define SET_DEFAULT(name, value) par->name = value;
+    QUAD_EXTENSION_DEFAULTS(SET_DEFAULT)
+#undef SET_DEFAULT
 }
 
 void quad_controls(const QuadParams *par, const double inputs[4], QuadControls *out)

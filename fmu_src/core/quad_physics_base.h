@@ -113,29 +113,6 @@ PHYS_INLINE double phys_rad_per_s(double n_rpm)
     return n_rpm * (QUAD_PI / 30.0);
 }
 
-PHYS_INLINE void phys_params_defaults(QuadParams *par)
-{
-    par->gyro_form = QUAD_GYRO_CONSISTENT;
-    par->input_mode = QUAD_RPM_INPUT;
-    par->Kv = 920.0;
-    par->R_m = 0.1;
-    par->i_0 = 0.5;
-    par->cells = 3;
-    par->capacity = 2200.0;
-    par->R_batt = 0.02;
-    par->i_avionics = 0.0;
-    par->SoC_start = 1.0;
-    par->configuration = QUAD_PLUS;
-    par->tau_rotor = 0.0;
-    par->n_min = 0.0;
-    par->n_max = 1e5;
-    par->drag_lin = 0.0;
-    par->drag_quad = 0.0;
-    par->drag_rot = 0.0;
-    par->ground = 0;
-    par->ground_effect_radius = 0.0;
-}
-
 /* Eqs. (16), (18)-(20) and (14) from rotor speeds in rpm. The 'X' layout turns every arm
  * by 45 deg: rotor i sits at (l/sqrt 2)(+-1, +-1) and its thrust b w^2 gives the roll and
  * pitch torques y_i b w_i^2 and -x_i b w_i^2. */
