@@ -11,6 +11,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 import fmu_build
 from quadfmu import fmu as fmu_module
 from quadfmu.control import fmu_parameter_defaults
@@ -121,3 +123,86 @@ def test_an_output_is_one_row_of_the_table(tmp_path):
     CDLL(str(tmp_path / "dist" / fmu_build.batch_library_name())).quad_batch_layout(
         *map(byref, sizes))
     assert sizes[2].value == len(outputs)
+
+
+def _initial_outputs(unzipped: str, md, names: list[str], change: tuple | None) -> list | None:
+    """The outputs `names` right after initialisation, with one start value changed
+    (name, value) first; None if the FMU refuses that value."""
+    from fmpy.fmi2 import FMU2Slave
+
+    var = {v.name: v for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="deps")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        if change is not None:
+            v = var[change[0]]
+            (fmu.setReal if v.type == "Real" else fmu.setInteger)([v.valueReference],
+                                                                  [change[1]])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        return fmu.getReal([var[n].valueReference for n in names])
+    except Exception:  # the FMU refused the changed value: nothing to learn from it
+        return None
+    finally:
+        fmu.freeInstance()
+
+
+# Each model's FMU fixture (tests/conftest.py) and its table.
+MODELS = {"Quadcopter": ("fmu_path", fmu_build.MODEL_TOML),
+          "QuadController": ("controller_fmu_path", fmu_build.CONTROLLER_TOML),
+          "QuadClosedLoop": ("closed_loop_fmu_path", fmu_build.CLOSED_LOOP_TOML),
+          "QuadSensors": ("sensors_fmu_path", fmu_build.SENSORS_TOML),
+          "QuadEstimator": ("estimator_fmu_path", fmu_build.ESTIMATOR_TOML)}
+
+
+# Two tables leave dependencies out today, which this test found; their model descriptions
+# are kept bit for bit in issue 22 (tests/test_golden.py), so the fix, which changes them,
+# is left to its own change: strict, so that the fix must drop the mark.
+KNOWN_GAPS = {
+    "QuadClosedLoop": "the rotor commands' controls (U1..U4, ...) depend on the pose through "
+                      "the controller inside, which compose_closed_loop does not carry over",
+    "QuadSensors": "the noisy outputs (imu_ax, ...) depend on seed, which sensors.toml leaves "
+                   "out of their depends",
+}
+
+
+@pytest.mark.parametrize("model", [
+    pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=KNOWN_GAPS[m]))
+    if m in KNOWN_GAPS else m for m in MODELS])
+def test_no_output_depends_on_a_start_value_its_depends_list_leaves_out(model, request,
+                                                                         tmp_path):
+    """model.toml's depends lists (the InitialUnknowns' dependencies) checked in full, not
+    spot-checked: every parameter, input and exact start value is changed in turn, and an
+    output whose value after initialisation changes with it must list it. A dependency
+    dropped from any row fails here (a listed one that shows no effect is allowed: a change
+    need not move every output it may)."""
+    from fmpy import extract, read_model_description
+
+    fixture, table = MODELS[model]
+    fmu_path = request.getfixturevalue(fixture)
+    unzipped = extract(str(fmu_path), unzipdir=str(tmp_path / "unzipped"))
+    md = read_model_description(str(fmu_path))
+    rows = {v["name"]: v for v in fmu_build.load_spec(table)["variable"]}
+    outputs = [n for n, v in rows.items()
+               if v["causality"] == "output" and v.get("initial") == "calculated"]
+    base = _initial_outputs(unzipped, md, outputs, None)
+    knobs = [v for v in md.modelVariables if v.causality in ("parameter", "input")
+             or (v.causality == "output" and v.initial == "exact")]
+    assert len(knobs) > 10 and outputs
+    for v in knobs:
+        start = float(v.start) if v.type == "Real" else int(v.start)
+        if v.type == "Real":
+            value = start * 1.25 + 0.1  # a change well above rounding, inside most ranges
+            if v.max is not None and value > float(v.max):
+                value = start - 0.1 * (abs(start) + 1.0)
+        else:
+            value = start + 1 if v.max is None or start + 1 <= int(v.max) else start - 1
+        got = _initial_outputs(unzipped, md, outputs, (v.name, value))
+        if got is None:
+            continue
+        for name, before, after in zip(outputs, base, got, strict=True):
+            if after != before:
+                assert v.name in rows[name].get("depends", []), \
+                    f"{name} changes with {v.name} but its depends list leaves it out"
