@@ -10,13 +10,16 @@ it; building the FMU fails with `FMUBuildError`, writing a file with `FileWriteE
 (`quadfmu.fmu.FMUBuildError`, `quadfmu.files.FileWriteError`, ...). Not an error, so not
 here: `quadfmu.sweep.SweepInterrupted`, a `KeyboardInterrupt` like Ctrl-C itself.
 
-Standard library only: every module of quadfmu may import this one.
+Standard library and the build's file error only (fmu_build.files, itself standard library):
+every module of quadfmu may import this one.
 """
 
 from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
+
+from fmu_build.files import FileWriteError as _BuildFileWriteError
 
 
 class QuadFMUError(Exception):
@@ -126,16 +129,11 @@ class BatchLibraryError(QuadFMUError, RuntimeError):
     """The batch library is missing, stale beyond rebuilding, or does not match this code."""
 
 
-class FileWriteError(QuadFMUError, OSError):
+class FileWriteError(QuadFMUError, _BuildFileWriteError):
     """A file could not be written (no such folder, no permission, no space): the message
-    names the file the caller asked for, never the temporary one beside it. An OSError, so
-    that code catching those still does; the quadfmu command exits with 1 on it."""
-
-    def __init__(self, path, cause: OSError):
-        super().__init__(cause.errno, cause.strerror or str(cause), str(path))
-
-    def __str__(self) -> str:
-        return f"cannot write {self.filename}: {self.strerror}"
+    names the file the caller asked for, never the temporary one beside it. An OSError (the
+    build's FileWriteError, whose atomic write quadfmu.files uses), so that code catching
+    those still does; the quadfmu command exits with 1 on it."""
 
 
 class ExtraMissingError(QuadFMUError, RuntimeError):

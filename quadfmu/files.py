@@ -1,15 +1,13 @@
 """Writing a file atomically, with the permissions a new file normally gets: the one way
-quadfmu (the build, sweeps) puts a file in place. Standard library and quadfmu.errors only
-(which build_fmu.py, loading this file by its path, finds beside it)."""
+quadfmu (reports, sweeps, the SSP) puts a file in place. The write itself is the build's
+(fmu_build.files, installed with the wheel), since the build never imports quadfmu."""
 
 from __future__ import annotations
 
-import contextlib
-import os
-import secrets
 from collections.abc import Callable
 from pathlib import Path
 
+from fmu_build import files as _build_files
 from quadfmu.errors import FileWriteError
 
 
@@ -31,40 +29,7 @@ def write_text_atomically(path: str | Path, text: str) -> Path:
 
 def atomic_write(path: str | Path, write: Callable[[Path], object], *,
                  executable: bool = False) -> Path:
-    """Calls write(tmp) for a temporary file next to `path`, then moves it onto `path` with
-    os.replace: a reader sees the old file or the whole new one, never a part. If write
-    raises (or the process is interrupted), the temporary file is removed.
-
-    The file gets the mode a new file gets under the user's umask (0644 under umask 022;
-    0755 if executable), not mkstemp's 0600: another user, or a co-simulation tool running
-    as one, can read what quadfmu writes. `write` must write into the existing file (open
-    it with "w", as pathlib, zipfile, shutil.copyfile and pyarrow do), which keeps its mode.
-
-    A failure to create, write or move the file raises FileWriteError naming `path`; an
-    OSError of `write` about another file (a source it copies) passes through as it is.
-    """
-    path = Path(path)
-    # The leading dot hides the temporary file from the sweep's chunk scan and pyarrow.
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        # O_EXCL: a fresh file, created with the umask applied to 0666 (0777).
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL,
-                         0o777 if executable else 0o666))
-        write(tmp)
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        if isinstance(exc, OSError) and not isinstance(exc, FileWriteError) and \
-                exc.filename in (None, str(tmp), str(path)):
-            raise FileWriteError(path, exc) from exc
-        raise
-    with contextlib.suppress(OSError):  # not every platform can open a directory
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    return path
+    """The build's atomic write (fmu_build.files.atomic_write: write(tmp) beside `path`,
+    then os.replace, with the umask's mode, never mkstemp's 0600), raising quadfmu's
+    FileWriteError naming `path` when the file cannot be written."""
+    return _build_files.atomic_write(path, write, executable=executable, error=FileWriteError)

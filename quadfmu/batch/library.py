@@ -12,7 +12,6 @@ import numpy as np
 
 from quadfmu import fmu as fmu_module
 from quadfmu.errors import BatchLibraryError, OptionError
-from quadfmu.model.vehicle import STATE_NAMES
 
 # The parameters of a vehicle (every FMU parameter but the settings), in the order of
 # quad_batch_run's params rows, and the pose that sets its initial state, in the order of
@@ -23,12 +22,8 @@ PARAMETER_NAMES = fmu_module.core_parameter_names()
 INITIAL_NAMES = fmu_module.pose_names()
 
 
-# The fields of QuadOutputs (fmu_src/quad_model.h), in order; a test checks them against
-# the FMU's outputs by name.
-OUTPUT_NAMES = (*STATE_NAMES, "u", "v", "w", "qw", "qx", "qy", "qz", "U1", "U2", "U3", "U4",
-                "n1_actual", "n2_actual", "n3_actual", "n4_actual",
-                "i1", "i2", "i3", "i4", "V_batt", "I_batt", "SoC", "P_batt",
-                "ax_B", "ay_B", "az_B")
+# The fields of QuadOutputs (generated from the table's output rows), in order.
+OUTPUT_NAMES = fmu_module.output_names()
 
 
 _double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")

@@ -2,16 +2,17 @@
 
 An installed wheel carries them inside the package, in quadfmu/_artefacts/ (found through
 importlib.resources), with a manifest.json that lists them: the wheel's build (setup.py)
-made them with build_fmu.py's code, and nothing is built at run time. A source checkout
-(pip install -e .) has no such folder: there ``build_fmu.py`` at the repository's top level
-builds them into dist/, and the package rebuilds one when it is missing or older than any of
-its sources, so a user who edits the C code or the variable table never runs a stale binary.
+made them with the build package fmu_build, and nothing is built at run time. A source
+checkout (pip install -e .) has no such folder: there ``fmu_build`` at the repository's top
+level (imported with the checkout on sys.path) builds them into dist/, and the package
+rebuilds one when it is missing or older than any of its sources, so a user who edits the C
+code or the variable table never runs a stale binary.
 """
 
 from __future__ import annotations
 
+import importlib
 import importlib.resources
-import importlib.util
 import json
 import os
 import shutil
@@ -27,6 +28,7 @@ from quadfmu.errors import ArtefactNotFoundError, FMUBuildError, FMUFileError
 REPO_ROOT = Path(__file__).resolve().parents[2]  # quadfmu/fmu/__init__.py -> the checkout
 FMU_SRC = REPO_ROOT / "fmu_src"
 BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
+BUILD_PACKAGE = REPO_ROOT / "fmu_build"
 PAPER_SET = Path(__file__).resolve().parents[1] / "parameter_sets" / "paper.toml"
 DIST = REPO_ROOT / "dist"
 DEFAULT_FMU = DIST / "Quadcopter.fmu"
@@ -39,9 +41,11 @@ DEFAULT_FMU3 = DIST / "fmi3" / "Quadcopter.fmu"
 
 
 def source_files() -> list[Path]:
-    """Every file the FMU is built from."""
-    files = sorted(p for p in FMU_SRC.iterdir() if p.is_file())
-    return [*files, BUILD_SCRIPT, PAPER_SET, REPO_ROOT / "docs" / "conventions.md"]
+    """Every file the FMU is built from: fmu_src/, the build's code, the paper's set and the
+    conventions every FMU's documentation carries."""
+    files = sorted(p for p in FMU_SRC.rglob("*") if p.is_file())
+    return [*files, BUILD_SCRIPT, *sorted(BUILD_PACKAGE.glob("*.py")), PAPER_SET,
+            REPO_ROOT / "docs" / "conventions.md"]
 
 
 def is_stale(fmu: Path) -> bool:
@@ -53,20 +57,21 @@ def is_stale(fmu: Path) -> bool:
 
 @lru_cache(maxsize=1)
 def _build_module():
-    if not BUILD_SCRIPT.is_file():
+    """The build package fmu_build of this checkout, imported by its name with the checkout
+    on sys.path (as setup.py and the tests import it: one module, one BuildError)."""
+    if not (BUILD_PACKAGE / "__init__.py").is_file():
         raise FMUBuildError(
-            f"{BUILD_SCRIPT} not found: quadfmu builds its FMU from a source checkout "
+            f"{BUILD_PACKAGE} not found: quadfmu builds its FMU from a source checkout "
             "(pip install -e .)"
         )
-    spec = importlib.util.spec_from_file_location("quadfmu_build_fmu", BUILD_SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    if str(REPO_ROOT) not in sys.path:
+        sys.path.append(str(REPO_ROOT))
+    return importlib.import_module("fmu_build")
+
 
 
 def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
-    """Builds the FMU (see build_fmu.build) and returns its path."""
+    """Builds the FMU (see fmu_build.build) and returns its path."""
     module = _build_module()
     try:
         return module.build(output, **kwargs)
@@ -75,7 +80,9 @@ def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
 
 
 def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
-    """Builds every artefact for this machine into out_dir (see build_fmu.build_all)."""
+    """Builds every artefact for this machine into out_dir (see fmu_build.build_all; the
+    caller passes the SSPs to write beside the FMUs as systems=quadfmu.system.ssp_artefacts(),
+    since this module is below quadfmu.system)."""
     module = _build_module()
     try:
         return module.build_all(out_dir, "host", **kwargs)
@@ -84,7 +91,7 @@ def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
 
 
 def build_batch_library(output: Path | str | None = None, **kwargs) -> Path:
-    """Builds the batch library (see build_fmu.build_batch_library; default:
+    """Builds the batch library (see fmu_build.build_batch_library; default:
     default_batch_library()) and returns its path."""
     module = _build_module()
     try:
@@ -115,7 +122,8 @@ def _installed_manifest() -> dict | None:
 
 def artefact_list() -> list[dict[str, str]]:
     """What there is, each as {"path", "kind", "model", "fmi_version"}: the installed
-    manifest's entries, or what build_fmu.py builds for this machine in a checkout."""
+    manifest's entries, or in a checkout what the build makes for this machine (the FMUs,
+    tables and batch library; the SSPs over them are quadfmu.system's)."""
     manifest = _installed_manifest()
     if manifest is not None:
         return manifest["artefacts"]
@@ -124,9 +132,9 @@ def artefact_list() -> list[dict[str, str]]:
 
 def _table_stamps() -> tuple:
     """What a checkout's artefact list is derived from, by name and modification time: the
-    variable tables and build_fmu.py. Reading the tables takes ~60 ms, which every batch run
+    variable tables and the build's code. Reading the tables takes ~60 ms, which every batch run
     paid before its flight; this lets the list be kept while they are unchanged."""
-    files = [BUILD_SCRIPT, *sorted(FMU_SRC.glob("*.toml"))]
+    files = [BUILD_SCRIPT, *sorted(BUILD_PACKAGE.glob("*.py")), *sorted(FMU_SRC.rglob("*.toml"))]
     return tuple((str(p), p.stat().st_mtime_ns) for p in files if p.exists())
 
 
@@ -278,7 +286,7 @@ def ensure_fmu3(*, progress: Callable[[str], object] | None = None) -> Path:
 @lru_cache(maxsize=1)
 def variable_table() -> dict:
     """The quadcopter's variable table (fmu_src/model.toml) with every start value resolved
-    (parameters from the paper set), and build_fmu's derived lists under "derived": read
+    (parameters from the paper set), and the build's derived lists under "derived": read
     from the installed package's tables/, or built from the checkout's fmu_src/."""
     folder = installed_dir()
     if folder is None:
@@ -290,11 +298,18 @@ def variable_table() -> dict:
 
 def core_parameter_names() -> tuple[str, ...]:
     """The parameters that are fields of the core's QuadParams, in the table's order (that
-    of the batch library's parameter rows; build_fmu.core_parameters)."""
+    of the batch library's parameter rows; fmu_build.core_parameters)."""
     return tuple(variable_table()["derived"]["core_parameters"])
 
 
 def pose_names() -> tuple[str, ...]:
     """The outputs whose start values set the initial state, in the table's order (that of
-    the batch library's initial rows; build_fmu.pose_names)."""
+    the batch library's initial rows; fmu_build.pose_names)."""
     return tuple(variable_table()["derived"]["pose_names"])
+
+
+def output_names() -> tuple[str, ...]:
+    """The outputs in the table's order: the fields of the core's QuadOutputs, which the
+    build generates from the table, and so the columns of the batch library's output rows
+    (fmu_build.output_names)."""
+    return tuple(variable_table()["derived"]["output_names"])

@@ -21,7 +21,7 @@ def core_test_binary(tmp_path_factory):
 
 def test_core_compiles_without_fmi_headers():
     core = ("quad_model.c", "quad_model.h", "quad_physics.h")
-    source = "".join((ROOT / "fmu_src" / f).read_text() for f in core)
+    source = "".join((ROOT / "fmu_src" / "core" / f).read_text() for f in core)
     assert "fmi2" not in source
     assert "malloc" not in source and "printf" not in source
 
@@ -35,13 +35,13 @@ def test_core_checks_pass(core_test_binary):
 
 
 def test_the_cores_defaults_beyond_the_paper_are_the_tables_start_values(tmp_path):
-    """quad_params_defaults writes the extensions' defaults in C (the core includes nothing
-    generated); model.toml's start values are what the FMU and the batch path start from.
-    Every field it sets must equal its row's start, so that the C core's tests test the
-    defaults users get."""
+    """quad_params_defaults sets the extensions' defaults from quad_parameters.h, generated
+    from model.toml's start values, which the FMU and the batch path start from too. Every
+    field it sets must equal its row's start, so that the C core's tests test the defaults
+    users get."""
     build = fmu_module._build_module()
     spec = build.load_spec()
-    (tmp_path / "quad_parameters.h").write_text(build.render_parameters_header(spec))
+    build.write_core_headers(tmp_path, spec)
     (tmp_path / "defaults.c").write_text(
         '#include <stdio.h>\n#include <string.h>\n#include "quad_model.h"\n'
         '#include "quad_parameters.h"\n'
@@ -52,8 +52,8 @@ def test_the_cores_defaults_beyond_the_paper_are_the_tables_start_values(tmp_pat
         "    QUAD_PARAMS_FIELDS(SHOW_REAL, SHOW_INTEGER)\n    return 0;\n}\n")
     cc = shutil.which("cc") or shutil.which("gcc")
     exe = tmp_path / "defaults"
-    subprocess.run([cc, *CORE_FLAGS, "-I", str(tmp_path), "-I", str(ROOT / "fmu_src"),
-                    str(tmp_path / "defaults.c"), str(ROOT / "fmu_src" / "quad_model.c"),
+    subprocess.run([cc, *CORE_FLAGS, "-I", str(tmp_path), "-I", str(ROOT / "fmu_src" / "core"),
+                    str(tmp_path / "defaults.c"), str(ROOT / "fmu_src" / "core" / "quad_model.c"),
                     "-o", str(exe), "-lm"], check=True, capture_output=True, text=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
     core = {name: float(value) for name, value in (line.split() for line in out.splitlines())}

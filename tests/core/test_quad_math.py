@@ -29,7 +29,7 @@ LIBRARY_SOURCE = ROOT / "tests" / "c" / "quad_math_lib.c"
 BITS_SOURCE = ROOT / "tests" / "c" / "quad_math_bits.c"
 # The FMU's arithmetic: IEEE double, no contraction into fused multiply-adds.
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
-          "-I", str(ROOT / "fmu_src")]
+          "-I", str(ROOT / "fmu_src" / "core")]
 PREC = 200
 INF, NAN = math.inf, math.nan
 

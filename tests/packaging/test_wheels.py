@@ -214,7 +214,9 @@ def assert_same_session(session: dict, editable: dict, site: Path) -> None:
 def test_sdist_carries_the_build_code_and_sources_and_no_binaries(sdist):
     with tarfile.open(sdist) as tar:
         names = {Path(*Path(n).parts[1:]).as_posix() for n in tar.getnames()}
-    c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").iterdir()}
+    c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").rglob("*")
+                 if p.is_file()}
+    build_code = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_build").glob("*.py")}
     assert {"build_fmu.py", "setup.py", "pyproject.toml", "docs/conventions.md",
             "quadfmu/fmu/__init__.py", *c_sources} <= names
     built = {n for n in names if n.endswith((".so", ".dll", ".dylib", ".fmu", ".ssp"))}
@@ -248,7 +250,7 @@ def test_wheel_is_tagged_for_its_platform_and_carries_every_artefact_for_it(whee
         data = members[f"quadfmu/{fmu_module.ARTEFACTS}/{entry['path']}"]
         if entry["kind"] == "fmu":
             # This platform's binaries alone: FMI 2.0's folder, or FMI 3.0's platform tuples.
-            folders = [folder for folder, _ in build._binaries(build.parse_platforms(tag),
+            folders = [folder for folder, _ in build.binary_folders(build.parse_platforms(tag),
                                                                entry["fmi_version"])]
             with zipfile.ZipFile(io.BytesIO(data)) as fmu:
                 binaries = sorted(n for n in fmu.namelist() if n.startswith("binaries/"))

@@ -1,0 +1,237 @@
+/*
+ * The lane loops: quad_physics.h's RK4 step inside a loop over the lanes of a block, which
+ * the compiler vectorises (one lane per vector element). build_fmu.py compiles this file
+ * once per instruction set, naming the function by QUAD_LANES_ISA (baseline, avx2, avx512);
+ * quad_batch.c picks one at run time. Every build keeps -ffp-contract=off, so each lane's
+ * arithmetic is the scalar core's, operation for operation, whatever the vector width.
+ * The loop is compiled once per kind of vehicle (LANE_KINDS), with the kind's features as
+ * constants: features known only at run time leave branches in the loop, which stops it
+ * vectorising.
+ */
+#include <string.h>
+
+#include "quad_lanes.h"
+#include "quad_scalar.h" /* for the kinds without a vectorised loop */
+
+#ifndef QUAD_LANES_ISA
+#define QUAD_LANES_ISA baseline
+#endif
+#define LANES_NAME2(isa) quad_lanes_step_##isa
+#define LANES_NAME(isa) LANES_NAME2(isa)
+#define EULER_NAME2(isa) quad_lanes_euler_##isa
+#define EULER_NAME(isa) EULER_NAME2(isa)
+
+/* One RK4 step of every lane. Inlined with constant form and features, the body has no
+ * branch left, and the loop over lanes vectorises; `restrict` tells the compiler that the
+ * state and the inputs do not overlap, which it cannot check at run time for so many arrays. */
+PHYS_INLINE void lanes_rk4(const QuadLaneInputs *restrict in, QuadFormulation form,
+                           QuadFeatures f, double h, double (*restrict x)[QUAD_LANES])
+{
+    int l;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        QuadLane v;
+        quad_lane_load(in, x, l, f, &v);
+        phys_rk4_step(&v.p, &v.inv, form, f, &v.c, v.x, h);
+        quad_lane_put(x, l, v.x);
+    }
+}
+
+/* n sub-steps of every lane: the lane loop, then what follows each sub-step lane by lane (the
+ * ground contact: branches that differ between lanes), when f has any. */
+PHYS_INLINE void lanes_substeps(const QuadLaneInputs *restrict in, QuadFormulation form,
+                                QuadFeatures f, long n, double h,
+                                double (*restrict x)[QUAD_LANES])
+{
+    long k;
+    int l;
+    for (k = 0; k < n; ++k) {
+        lanes_rk4(in, form, f, h, x);
+        if (f.motors || f.ground)
+            for (l = 0; l < QUAD_LANES; ++l) {
+                QuadLane v;
+                quad_lane_load(in, x, l, f, &v);
+                phys_after_substep(&v.p, form, f, &v.c, v.x);
+                quad_lane_put(x, l, v.x);
+            }
+    }
+}
+
+/* The kinds of vehicle the lane loop is compiled for with its features constant, one copy per
+ * formulation each: the paper's model, each extension on its own but the motors (whose
+ * battery curve is a table lookup, a loop per lane), and the air's usual combinations (drag
+ * with wind and gusts). With constant features the derivative has no branch left and the
+ * loop vectorises (check with -fopt-info-vec: two loops per kind); see kind_of for the rest. */
+#define LANE_KINDS(X) \
+    X(paper, .gyro_printed = !EXTENDED) \
+    X(disturbed, .disturbed = 1, .gyro_printed = !EXTENDED) \
+    X(dragged, .dragged = 1, .gyro_printed = !EXTENDED) \
+    X(dragged_disturbed, .dragged = 1, .disturbed = 1, .gyro_printed = !EXTENDED) \
+    X(air, .dragged = 1, .rot_dragged = 1, .gyro_printed = !EXTENDED) \
+    X(air_disturbed, .dragged = 1, .rot_dragged = 1, .disturbed = 1, \
+      .gyro_printed = !EXTENDED) \
+    X(rot_dragged, .rot_dragged = 1, .gyro_printed = !EXTENDED) \
+    X(lagging, .lagging = 1, .gyro_printed = !EXTENDED) \
+    X(cross, .cross = 1, .gyro_printed = !EXTENDED) \
+    X(ground_effect, .ground_effect = 1, .gyro_printed = !EXTENDED) \
+    X(ground, .ground = 1, .gyro_printed = !EXTENDED) \
+    X(printed, .gyro_printed = 1)
+
+typedef void LaneKind(const QuadLaneInputs *restrict in, QuadFormulation form, long n, double h,
+                      double (*restrict x)[QUAD_LANES]);
+
+#define KIND_FEATURES(name, ...) static const QuadFeatures KIND_##name = {__VA_ARGS__};
+LANE_KINDS(KIND_FEATURES)
+#undef KIND_FEATURES
+
+#define KIND_STEPPER(name, ...) \
+    static void fly_##name(const QuadLaneInputs *restrict in, QuadFormulation form, long n, \
+                           double h, double (*restrict x)[QUAD_LANES]) \
+    { \
+        if (form == QUAD_HYBRID_FRAME) \
+            lanes_substeps(in, QUAD_HYBRID_FRAME, KIND_##name, n, h, x); \
+        else \
+            lanes_substeps(in, QUAD_BODY_FRAME, KIND_##name, n, h, x); \
+    }
+LANE_KINDS(KIND_STEPPER)
+#undef KIND_STEPPER
+
+static const struct {
+    const QuadFeatures *f;
+    LaneKind *fly;
+} KINDS[] = {
+#define KIND_ENTRY(name, ...) {&KIND_##name, fly_##name},
+    LANE_KINDS(KIND_ENTRY)
+#undef KIND_ENTRY
+};
+
+/* The vectorised loop for vehicles of features f, or NULL if there is none: any other kind
+ * (the motors, or several extensions at once) has the features known only at run time, the
+ * lane loop does not vectorise, and what GCC makes of it at -O3 flies slower than the scalar
+ * core; such blocks are flown one lane at a time by quad_scalar.c's quad_lanes_one_by_one. */
+static LaneKind *kind_of(QuadFeatures f)
+{
+    size_t j;
+    for (j = 0; j < sizeof KINDS / sizeof KINDS[0]; ++j)
+        if (memcmp(&f, KINDS[j].f, sizeof f) == 0) return KINDS[j].fly; /* ints: no padding */
+    return NULL;
+}
+
+/* Each lane's QUAD_STOP_* code after a step, quad_lane_stop_code's, into code[] (zero
+ * beforehand); returns whether any lane has a code. A sum of finite values is finite unless
+ * it overflows, and a sum with a NaN or an infinity is not: without a tilt or box to compare,
+ * the sum's adds tell every lane of a block finite in the common case, and
+ * quad_lane_stop_code decides otherwise. */
+static int lanes_check(const QuadLaneLimits *restrict lim, double (*restrict x)[QUAD_LANES],
+                       double *restrict code)
+{
+    const int limited = lim->cos_tilt > -HUGE_VAL || lim->low[0] > -HUGE_VAL ||
+                        lim->low[1] > -HUGE_VAL || lim->low[2] > -HUGE_VAL ||
+                        lim->high[0] < HUGE_VAL || lim->high[1] < HUGE_VAL ||
+                        lim->high[2] < HUGE_VAL;
+    double sum[QUAD_LANES], zero = 0.0, any = 0.0;
+    int k, l;
+    if (!limited) {
+        for (l = 0; l < QUAD_LANES; ++l) sum[l] = x[0][l];
+        for (k = 1; k < QUAD_NX; ++k)
+            for (l = 0; l < QUAD_LANES; ++l) sum[l] += x[k][l];
+        for (l = 0; l < QUAD_LANES; ++l) zero += sum[l] - sum[l]; /* NaN if any lane's is */
+        if (zero == 0.0) return 0; /* the common case */
+    }
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double xl[QUAD_NX];
+        quad_lane_get(x, l, xl);
+        code[l] = quad_lane_stop_code(lim, xl);
+    }
+    for (l = 0; l < QUAD_LANES; ++l) any += code[l];
+    return any != 0.0;
+}
+
+int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulation form,
+                               QuadFeatures f, long n, double h,
+                               const QuadLaneLimits *restrict limits,
+                               double (*restrict x)[QUAD_LANES],
+                               double (*restrict trial)[QUAD_LANES], long *restrict stop)
+{
+    LaneKind *fly = kind_of(f);
+    const int nx = phys_integrated_states(f);
+    double code[QUAD_LANES] = {0.0};
+    QuadLaneState kept QUAD_LANE_ALIGNED; /* the held lanes' state, without a trial */
+    double (*keep)[QUAD_LANES] = trial != NULL ? trial : kept;
+    int k, l, held = 0, kept_all, stopped = 0;
+    if (fly == NULL) return quad_lanes_one_by_one(in, form, f, n, h, limits, x, trial, stop);
+    for (l = 0; l < QUAD_LANES; ++l) held |= stop[l] != QUAD_STOP_NONE;
+    /* The rows the step changes: those RK4 integrates (the rotors are set by
+     * quad_lane_command). A loop, not memcpy: vector moves, not rep movs. */
+    kept_all = trial != NULL || held;
+    if (kept_all)
+        for (k = 0; k < nx; ++k)
+            for (l = 0; l < QUAD_LANES; ++l) keep[k][l] = x[k][l];
+    fly(in, form, n, h, x);
+    if (!lanes_check(limits, x, code) && !held) return 0; /* the common case */
+    /* Lanes that stopped before, or whose step is not finite, keep the state they had (when
+     * it was kept): the rare case, lane by lane. */
+    for (l = 0; l < QUAD_LANES; ++l) {
+        long why = (long)code[l];
+        if (stop[l] == QUAD_STOP_NONE) {
+            stop[l] = why;
+            stopped += why != QUAD_STOP_NONE;
+        } else {
+            why = QUAD_STOP_NOT_FINITE; /* not to be advanced */
+        }
+        if (why == QUAD_STOP_NOT_FINITE && kept_all)
+            for (k = 0; k < nx; ++k) x[k][l] = keep[k][l];
+    }
+    return stopped;
+}
+
+/* The Euler angles of every lane: phys_euler_try's parts in loops over the lanes, which
+ * vectorise (but for the table's, a gather), then phys_euler_from_quat's exact routine for
+ * the lanes whose rounding tests did not decide (some 1 in 30 lanes). */
+void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
+{
+    double y_arg[3][QUAD_LANES], x_arg[3][QUAD_LANES], atan_hi[3][QUAD_LANES],
+        atan_lo[3][QUAD_LANES];
+    int k[3][QUAD_LANES], locked[QUAD_LANES], decided[QUAD_LANES], j, l, all = 1;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l], x[QUAD_QZ][l]};
+        double y[3], xa[3];
+        locked[l] = phys_euler_arguments(quat, y, xa);
+        for (j = 0; j < 3; ++j) {
+            y_arg[j][l] = y[j];
+            x_arg[j][l] = xa[j];
+            k[j][l] = qm_atan2_try_index(y[j], xa[j]);
+        }
+    }
+    for (j = 0; j < 3; ++j)
+        for (l = 0; l < QUAD_LANES; ++l) {
+            atan_hi[j][l] = QM_ATAN[k[j][l]][0];
+            atan_lo[j][l] = QM_ATAN[k[j][l]][1];
+        }
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double angle[3];
+        QuadEuler e;
+        /* Written out: GCC vectorises no loop with a loop inside it this long. */
+        decided[l] = qm_atan2_try_at(y_arg[0][l], x_arg[0][l], k[0][l], atan_hi[0][l],
+                                     atan_lo[0][l], &angle[0]) &
+                     qm_atan2_try_at(y_arg[1][l], x_arg[1][l], k[1][l], atan_hi[1][l],
+                                     atan_lo[1][l], &angle[1]) &
+                     qm_atan2_try_at(y_arg[2][l], x_arg[2][l], k[2][l], atan_hi[2][l],
+                                     atan_lo[2][l], &angle[2]);
+        phys_euler_of(angle, locked[l], &e);
+        eta[0][l] = e.phi;
+        eta[1][l] = e.theta;
+        eta[2][l] = e.psi;
+    }
+    for (l = 0; l < QUAD_LANES; ++l) all &= decided[l];
+    if (all) return;
+    for (l = 0; l < QUAD_LANES; ++l)
+        if (!decided[l]) {
+            const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l],
+                                    x[QUAD_QZ][l]};
+            QuadEuler e;
+            phys_euler_from_quat(quat, &e);
+            eta[0][l] = e.phi;
+            eta[1][l] = e.theta;
+            eta[2][l] = e.psi;
+        }
+}
