@@ -11,7 +11,7 @@ rotor 1 (front) and Y_B through rotor 4 (left), Z_B along the thrust. The '+' fr
 each at distance l from the centre of gravity. The 'X' frame (the FMU's configuration 2)
 turns every arm by 45 degrees counter-clockwise seen from above: rotor 1 front-left, 2
 front-right, 3 back-right, 4 back-left, at (l/sqrt 2)(+-1, +-1), the geometry of the FMU's
-X mixer (phys_mix in fmu_src/quad_physics.h).
+X mixer (phys_mix in fmu_src/core/quad_physics.h).
 
 Quaternions are scalar first, (qw, qx, qy, qz), as the FMU writes them and as viser takes
 them. rerun wants (x, y, z, w): `wxyz_to_xyzw` is the only place that order changes.

@@ -3,7 +3,7 @@
 ``QuadHover-v0`` is registered with gymnasium on import of this module (without one,
 ``gymnasium.make("quadfmu.gym:QuadHover-v0")`` imports it), as a ``gymnasium.Env`` for one
 vehicle and, as its vector entry point, a native ``gymnasium.vector.VectorEnv`` that steps N
-vehicles in one C call (``fmu_src/quad_gym.c``: actions, physics, observations, rewards,
+vehicles in one C call (``fmu_src/batch/quad_gym.c``: actions, physics, observations, rewards,
 terminations and resets), in the lane blocks of the batch core, with the FMU's physics bit
 for bit.
 

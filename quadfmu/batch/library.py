@@ -15,7 +15,7 @@ from quadfmu.errors import BatchLibraryError, OptionError
 
 # The parameters of a vehicle (every FMU parameter but the settings), in the order of
 # quad_batch_run's params rows, and the pose that sets its initial state, in the order of
-# its initial rows: both read from fmu_src/model.toml, as quad_parameters.h is generated.
+# its initial rows: both read from fmu_src/Quadcopter/model.toml, as quad_parameters.h is generated.
 PARAMETER_NAMES = fmu_module.core_parameter_names()
 
 

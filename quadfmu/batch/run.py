@@ -1,9 +1,9 @@
 """The native batch path: many flights at once, no Python call per step.
 
-The batch library (``dist/libquadbatch.so``, built from ``fmu_src/quad_batch.c`` and
-``fmu_src/quad_lanes.c`` by ``build_fmu.py``, its parameter layout generated from
-``fmu_src/model.toml``) flies vehicles eight at a time in lane blocks
-through the FMU's own physics source (``fmu_src/quad_physics.h``) with the FMU's sub-steps, so
+The batch library (``dist/libquadbatch.so``, built from ``fmu_src/batch/quad_batch.c`` and
+``fmu_src/batch/quad_lanes.c`` by ``build_fmu.py``, its parameter layout generated from
+``fmu_src/Quadcopter/model.toml``) flies vehicles eight at a time in lane blocks
+through the FMU's own physics source (``fmu_src/core/quad_physics.h``) with the FMU's sub-steps, so
 for the same inputs its outputs equal the FMU's bit for bit. The lane loops are compiled once per
 instruction set; the widest this CPU runs is used unless ``isa`` names another
 (``available_isas()``). It is called through ctypes, which releases the GIL, so threads over
@@ -15,7 +15,7 @@ disjoint vehicles use every core.
     >>> r["phi"].shape      # (vehicles, records)
     (100, 501)
 
-Inputs are checked here, with the ranges of fmu_src/model.toml; the C loop only computes.
+Inputs are checked here, with the ranges of fmu_src/Quadcopter/model.toml; the C loop only computes.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ class _Timing:
 
 
 # The FMUs' cap on RK4 sub-steps per communication step (MAX_SUBSTEPS_PER_DO_STEP in
-# fmu_src/fmu_glue.c): beyond it the C core's count no longer means anything (it saturates).
+# fmu_src/glue/fmu_glue.c): beyond it the C core's count no longer means anything (it saturates).
 MAX_SUBSTEPS_PER_STEP = 100_000_000
 
 

@@ -115,7 +115,7 @@ class LQR(_Controller):
         self._designed_for = psi
 
     def error(self, x: np.ndarray) -> np.ndarray:
-        """The error the gain acts on at measured state x (fmu_src/ctrl_core.c lqr_error):
+        """The error the gain acts on at measured state x (fmu_src/core/ctrl_core.c lqr_error):
         x − x_s with the yaw error wrapped; the horizontal position and velocity errors
         turned by ψ_s − ψ, from the E-frame into the frame K was designed in, so that K tilts
         about the axes the vehicle has now; then the position error scaled down where the

@@ -285,8 +285,8 @@ def ensure_fmu3(*, progress: Callable[[str], object] | None = None) -> Path:
 
 @lru_cache(maxsize=1)
 def variable_table() -> dict:
-    """The quadcopter's variable table (fmu_src/model.toml) with every start value resolved
-    (parameters from the paper set), and the build's derived lists under "derived": read
+    """The quadcopter's variable table (fmu_src/Quadcopter/model.toml) with every start value
+    resolved (parameters from the paper set), and the build's derived lists under "derived": read
     from the installed package's tables/, or built from the checkout's fmu_src/."""
     folder = installed_dir()
     if folder is None:

@@ -34,7 +34,7 @@ from quadfmu.fmu import variable_table
 
 INPUT_NAMES = ("n1", "n2", "n3", "n4")
 
-# The FMU's range for n1..n4, rpm, as fmu_src/model.toml declares it for n1.
+# The FMU's range for n1..n4, rpm, as fmu_src/Quadcopter/model.toml declares it for n1.
 _N1 = next(v for v in variable_table()["variable"] if v["name"] == "n1")
 RPM_MIN = float(_N1["min"])
 RPM_MAX = float(_N1["max"])
@@ -173,7 +173,7 @@ def check_rpm(name: str, value, where: str = "") -> float:
 
 def disturbance_names() -> tuple[str, ...]:
     """The FMU's inputs other than the rotor speeds (wind, external force and torque),
-    from fmu_src/model.toml."""
+    from fmu_src/Quadcopter/model.toml."""
     from quadfmu.fmu import variable_table
 
     return tuple(v["name"] for v in variable_table()["variable"]

@@ -2,7 +2,7 @@
 adapter for the rotor-speed controllers (the hover endurance flown with them is
 quadfmu.endurance).
 
-The FMU integrates the motors and the pack (fmu_src/quad_physics.h, docs/motors-and-
+The FMU integrates the motors and the pack (fmu_src/core/quad_physics.h, docs/motors-and-
 battery.md); this module only inverts the motor's steady state to command it. A DC motor
 with its inductance neglected, at rotor speed ω and voltage V_k = throttle·V_batt, draws
 i = (V_k − ω/K_v)/R_m and turns its propeller against the drag torque d·ω² of eq. (20)

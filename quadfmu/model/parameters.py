@@ -13,8 +13,8 @@ A parameter set is plain data in ``quadfmu/parameter_sets/NAME.toml``::
 ``origin`` says where a value comes from: measured (by the cited authors), derived (computed
 from other values, the note says how), calibrated (fitted to published results), chosen (a
 round value picked for a reason) or guessed (an estimate, the note gives the reasoning).
-Units are the FMU's own (fmu_src/model.toml) and are checked, so a set cannot silently mean
-grams where the FMU expects kilograms. The simulation settings ``internal_step`` and
+Units are the FMU's own (fmu_src/Quadcopter/model.toml) and are checked, so a set cannot
+silently mean grams where the FMU expects kilograms. The simulation settings ``internal_step`` and
 ``formulation`` are not vehicle data and do not belong in a set.
 
 Propeller coefficients, eqs. (17) and (21) of the paper, with A = π·r² the disk area::
@@ -85,7 +85,7 @@ class ParameterSet:
 
 def vehicle_parameters() -> dict[str, dict]:
     """The paper's vehicle parameters, which every set gives (name -> its row of
-    fmu_src/model.toml), in table order."""
+    fmu_src/Quadcopter/model.toml), in table order."""
     return {name: row for name, row in _fmu_parameters().items()
             if not row.get("setting") and not row.get("extension")}
 
@@ -105,7 +105,7 @@ def _fmu_parameters() -> dict[str, dict]:
 
 
 def fmu_parameters() -> dict[str, dict]:
-    """Every FMU parameter, settings included (name -> row of fmu_src/model.toml)."""
+    """Every FMU parameter, settings included (name -> row of fmu_src/Quadcopter/model.toml)."""
     return dict(_fmu_parameters())
 
 
@@ -232,7 +232,8 @@ def _entry(path: Path, table: str, name: str, raw) -> Parameter:
 
 def check_parameter_value(name: str, value) -> float:
     """`value` as a float if it is a valid value of FMU parameter `name` (finite, inside the
-    range fmu_src/model.toml declares); ParameterValueError or UnknownNameError otherwise."""
+    range fmu_src/Quadcopter/model.toml declares); ParameterValueError or UnknownNameError
+    otherwise."""
     rows = fmu_parameters()
     if name not in rows:
         raise UnknownNameError("parameter", name, rows)

@@ -3,10 +3,10 @@
 Independent code for the tests: it follows docs/sensors.md and never calls the compiled
 core. It draws from the same generator (xoshiro256** seeded by SplitMix64, Marsaglia's polar
 normals), so that its samples can be held against the FMU's one by one; it uses the C
-runtime's log and exp (numpy's), which differ from fmu_src/quad_math.h's in the last bit at
+runtime's log and exp (numpy's), which differ from fmu_src/core/quad_math.h's in the last bit at
 most, so the two agree to rounding, not bit for bit.
 
-Parameters are a mapping by the FMU's names (fmu_src/sensors.toml), values in its units.
+Parameters are a mapping by the FMU's names (fmu_src/QuadSensors/sensors.toml), values in its units.
 
 Symbols: N noise density, K bias instability density, tau correlation time, rate the sample
 rate; per sample the white noise has sigma = N sqrt(rate), and the bias moves as

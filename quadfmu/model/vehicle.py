@@ -149,10 +149,10 @@ def vehicle(params) -> Parameters:
 
 # Rotor layouts the mixer knows, by the FMU's `configuration` (1 '+', 2 'X'): the paper's
 # '+' frame with rotors on the body axes, and the 'X' frame with them at 45° between the
-# axes (fmu_src/quad_physics.h phys_mix).
+# axes (fmu_src/core/quad_physics.h phys_mix).
 LAYOUTS = {"+": 1, "X": 2}
 # The X frame's lever arm of each rotor about the body axes, as a fraction of l: 1/√2
-# (fmu_src/quad_physics.h writes the same constant).
+# (fmu_src/core/quad_physics.h writes the same constant).
 X_ARM = 0.70710678118654752440
 
 
@@ -224,7 +224,7 @@ def omega_squared_from_controls(U, params="paper", *, layout: str = "+") -> np.n
 
 def controls_from_omega_squared(omega_sq, params="paper", *, layout: str = "+") -> np.ndarray:
     """U1..U4 of squared rotor speeds ω1²..ω4² (rad²/s²): the FMU's mixer (phys_mix in
-    fmu_src/quad_physics.h) for layout '+' (eqs. 16, 18-20) or 'X', the forward map that
+    fmu_src/core/quad_physics.h) for layout '+' (eqs. 16, 18-20) or 'X', the forward map that
     `omega_squared_from_controls` inverts."""
     P = vehicle(params)
     w2 = np.asarray(omega_sq, dtype=float)

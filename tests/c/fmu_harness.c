@@ -82,7 +82,7 @@ static void *symbol(Library lib, const char *name) { return dlsym(lib, name); }
 static void close_library(Library lib) { dlclose(lib); }
 #endif
 
-/* Value references of fmu_src/model.toml used here. */
+/* Value references of fmu_src/Quadcopter/model.toml used here. */
 enum {
     VR_TIME = 0, VR_N1 = 1, VR_N2 = 2, VR_N3 = 3, VR_N4 = 4, VR_Z = 12, VR_PHI = 13, VR_R = 21,
     VR_FORMULATION = 110

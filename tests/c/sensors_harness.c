@@ -29,7 +29,7 @@ static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | R
 static void *symbol(Library lib, const char *name) { return dlsym(lib, name); }
 #endif
 
-/* Value references of fmu_src/sensors.toml: the truth inputs 1-16, the outputs 100-122. */
+/* Value references of fmu_src/QuadSensors/sensors.toml: the truth inputs 1-16, the outputs 100-122. */
 #define N_TRUTH 16
 #define FIRST_OUTPUT 100
 #define N_OUTPUTS 23

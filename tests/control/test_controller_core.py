@@ -1,4 +1,4 @@
-"""The controller core in C (fmu_src/ctrl_core.c), without FMI, against quadfmu.control: the
+"""The controller core in C (fmu_src/core/ctrl_core.c), without FMI, against quadfmu.control: the
 same LQR gain from its own Riccati solve, and the same rotor speeds from both control laws."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Each extension term of fmu_src/quad_physics.h, its sign and its axis, against a closed form.
+"""Each extension term of fmu_src/core/quad_physics.h, its sign and its axis, against a closed form.
 
 The FMU reports its state derivatives (der(state.*)) at any point, co-simulation included.
 Each test reads them at a tilted, yawed, moving state with a different value on every axis

@@ -1,4 +1,4 @@
-"""fmu_src/quad_math.h: atan2, sin, cos and hypot of our own, which the FMUs and the batch
+"""fmu_src/core/quad_math.h: atan2, sin, cos and hypot of our own, which the FMUs and the batch
 library use instead of the C runtime's so that Windows (wine's UCRT) and Linux (glibc) give the
 same bits. Checked against mpmath at 200 bits on seeded random and adversarial arguments, and
 built for Windows and run under wine against the Linux build.

@@ -2,7 +2,7 @@
 breaks of issue 23 (docs/fmu-robustness.md): steps too long to count, FMU states patched to
 what no setter would accept, values the model description allows that overflow the model,
 reads after a refused initialisation. Each test asks the FMI 2.0 and 3.0 FMUs that share the
-code (fmu_src/fmu_glue.c) alike, through tests/support/fmu_any.py.
+code (fmu_src/glue/fmu_glue.c) alike, through tests/support/fmu_any.py.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def test_the_batch_refuses_a_step_of_more_sub_steps_than_the_fmu_takes():
 
 
 def snapshot_layout(md):
-    """Offsets in a serialised FMU state (fmu_src/fmu_glue.h, GlueSnapshot after 8 bytes of
+    """Offsets in a serialised FMU state (fmu_src/glue/fmu_glue.h, GlueSnapshot after 8 bytes of
     magic): reals by name, integers by name, and the continuous states' first byte."""
     table = [v for v in md.modelVariables if v.causality != "independent"]  # FMI 3.0's time
     reals = [v.name for v in table if v.type in ("Real", "Float64")]

@@ -1,4 +1,4 @@
-"""The estimator's core (fmu_src/ekf_core.c) alone, compiled without FMI and driven through
+"""The estimator's core (fmu_src/core/ekf_core.c) alone, compiled without FMI and driven through
 tests/c/ekf_harness.c by the synthetic flight and sensors of tests/support/ekf_synthetic.py, whose
 error processes are the filter's own model: consistent over 50 seeds, better than the raw
 fix, through a GNSS outage, past an outlier, with the latency compensated, and with

@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 from test_sensors import defaults
 
+import fmu_build
+
 ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
           "-fPIC", "-shared"]

@@ -218,7 +218,7 @@ def test_sdist_carries_the_build_code_and_sources_and_no_binaries(sdist):
                  if p.is_file()}
     build_code = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_build").glob("*.py")}
     assert {"build_fmu.py", "setup.py", "pyproject.toml", "docs/conventions.md",
-            "quadfmu/fmu/__init__.py", *c_sources} <= names
+            "quadfmu/fmu/__init__.py", *c_sources, *build_code} <= names
     built = {n for n in names if n.endswith((".so", ".dll", ".dylib", ".fmu", ".ssp"))}
     assert not built and not any(fmu_module.ARTEFACTS in n for n in names)
 

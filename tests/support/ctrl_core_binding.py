@@ -1,4 +1,4 @@
-"""ctypes view of the controller core (fmu_src/ctrl_core.h), compiled without FMI, for the
+"""ctypes view of the controller core (fmu_src/core/ctrl_core.h), compiled without FMI, for the
 tests that hold it against quadfmu.control."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""ctypes view of the estimator core (fmu_src/ekf_core.h), compiled without FMI with
+"""ctypes view of the estimator core (fmu_src/core/ekf_core.h), compiled without FMI with
 tests/c/ekf_harness.c, which flies a whole record in one call: for the tests that drive the
 filter with synthetic sensors (tests/support/ekf_synthetic.py) over many seeds."""
 

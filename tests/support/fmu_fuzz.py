@@ -97,7 +97,7 @@ READ = ["X", "Z", "phi", "theta", "psi", "Zdot", "p", "r", "u", "qw", "qz", "U1"
 
 
 def valid_value(name, value):
-    """The FMU's documented range checks (fmu_src/model.toml)."""
+    """The FMU's documented range checks (fmu_src/Quadcopter/model.toml)."""
     if not math.isfinite(value):
         return False
     if name in ("n1", "n2", "n3", "n4"):

@@ -11,7 +11,7 @@ import ctypes
 from fmpy.fmi2 import FMU2Model
 from fmu_driver import Instance
 
-# The core's own states, first in the state vector (fmu_src/quad_model.h); extensions of the
+# The core's own states, first in the state vector (fmu_src/core/quad_model.h); extensions of the
 # model may append more.
 NX = 13
 

@@ -1,4 +1,4 @@
-"""The constants of fmu_src/quad_math.h, computed with mpmath: each value as the double nearest
+"""The constants of fmu_src/core/quad_math.h, computed with mpmath: each value as the double nearest
 it (hi) and the double nearest what is left (lo), so hi + lo carries ~107 bits.
 
     python tests/support/quad_math_tables.py    # prints the C tables the header holds
