@@ -1,6 +1,7 @@
 """What a batch is given, checked against the ranges of the Quadcopter's table
-(fmu_src/Quadcopter/model.toml) and packed into the library's rows: parameters over a set's values, initial states, formulations, input rows
-and the stop limits (the C loop only computes)."""
+(fmu_src/Quadcopter/model.toml) and packed into the library's rows: parameters over a set's
+values, initial states, formulations, input rows and the stop limits (the C loop only
+computes)."""
 
 from __future__ import annotations
 

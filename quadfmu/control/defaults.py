@@ -11,7 +11,8 @@ from quadfmu.model.vehicle import STATE_NAMES
 def fmu_parameter_defaults() -> dict[str, float]:
     """The default gains, weights and rotor limit of these controllers under the names of
     QuadController.fmu's parameters (the "control" start values of
-    fmu_src/QuadController/controller.toml), so that the FMU and this module fly the same controller by default."""
+    fmu_src/QuadController/controller.toml), so that the FMU and this module fly the same
+    controller by default."""
     w, G = LQRWeights(), PIDGains()
     deviations = (*w.position, *w.attitude, *w.velocity, *w.rates)
     values = {f"lqr_dev_{name}": dev for name, dev in zip(STATE_NAMES, deviations, strict=True)}
