@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Build the FMUs, the batch library and the variable tables from fmu_src/ into dist/: the
-command over the build package fmu_build (which says what each of its modules does).
+command over the build package quadfmu_build (which says what each of its modules does).
 
 Each model's variable table (fmu_src/<Model>/*.toml) is the one source of truth: the build
 renders its modelDescription.xml (FMI 2.0 and 3.0) and C headers from it, takes the
@@ -28,8 +28,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-import fmu_build
-from fmu_build import BuildError
+import quadfmu_build
+from quadfmu_build import BuildError
 
 
 def _systems() -> list:
@@ -52,10 +52,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--output", "-o",
                         help="build only the FMU (and the batch library), to this path")
-    parser.add_argument("--out", default=str(fmu_build.paths.DIST),
+    parser.add_argument("--out", default=str(quadfmu_build.paths.DIST),
                         help="the folder every artefact goes to (default: dist/): the FMUs, "
                              "the batch library, the tables an installed package reads")
-    parser.add_argument("--fmi", choices=fmu_build.FMI_VERSIONS, default="2.0",
+    parser.add_argument("--fmi", choices=quadfmu_build.FMI_VERSIONS, default="2.0",
                         help="with --output: the FMI version of the FMU (default: 2.0; "
                              "without --output both are built, FMI 3.0 into dist/fmi3/)")
     parser.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
@@ -63,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="extra compiler flags, e.g. '-fsanitize=address -g'")
     parser.add_argument("--platforms", default="host",
                         help="host (default: this machine, its compiler), one wheel "
-                             f"platform ({', '.join(fmu_build.WHEEL_PLATFORMS)}: everything for "
+                             f"platform "
+                             f"({', '.join(quadfmu_build.WHEEL_PLATFORMS)}: everything for "
                              "it, with zig), or for the FMU alone all (linux64, win64 and "
                              "darwin64, with zig; FMI 3.0 puts them under x86_64-linux, "
                              "x86_64-windows, x86_64-darwin and aarch64-darwin) or a "
@@ -78,16 +79,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         flags = args.extra_cflags.split()
         if args.output is None:
-            fmu_build.build_all(args.out, args.platforms, cc=args.cc, extra_cflags=flags,
+            quadfmu_build.build_all(args.out, args.platforms, cc=args.cc, extra_cflags=flags,
                                 batch=not args.no_batch, systems=_systems(), quiet=False)
             return 0
-        fmu_build.build(args.output, cc=args.cc, extra_cflags=flags, platforms=args.platforms,
+        quadfmu_build.build(args.output, cc=args.cc, extra_cflags=flags, platforms=args.platforms,
                         fmi_version=args.fmi, quiet=False)
         if not args.no_batch:
-            fmu_build.build_batch_library(cc=args.cc, extra_cflags=flags, quiet=False)
+            quadfmu_build.build_batch_library(cc=args.cc, extra_cflags=flags, quiet=False)
         for target in args.batch_target:
-            fmu_build.build_batch_library(
-                fmu_build.paths.DIST / fmu_build.cross_batch_library_name(target),
+            quadfmu_build.build_batch_library(
+                quadfmu_build.paths.DIST / quadfmu_build.cross_batch_library_name(target),
                 extra_cflags=flags, quiet=False, zig_target=target)
     except BuildError as exc:
         print(f"build_fmu.py: error: {exc}", file=sys.stderr)

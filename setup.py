@@ -1,11 +1,11 @@
 """The wheel's build step: setuptools packages quadfmu as usual, and while it does, build_py
-compiles the C sources and renders the model descriptions with the build package fmu_build
-(fmu_build.build_all: every FMU the build makes, the batch library and the variable tables,
+compiles the C sources and renders the model descriptions with the build package quadfmu_build
+(quadfmu_build.build_all: every FMU the build makes, the batch library and the variable tables,
 and quadfmu.system's SSPs over the FMUs) into quadfmu/_artefacts/, where quadfmu finds them
 at run time through importlib.resources.
 
 Why a setuptools hook rather than scikit-build-core or meson-python: the build is already
-Python (fmu_build renders modelDescription.xml and the C headers from the tables in fmu_src/,
+Python (quadfmu_build renders modelDescription.xml and the C headers from the tables in fmu_src/,
 zips the FMU deterministically, cross-compiles with zig from PyPI); CMake or meson would
 only call it, and bring their own compiler detection, which is what a machine without a C
 compiler lacks. setuptools runs the same code that ``python build_fmu.py`` runs.
@@ -41,7 +41,7 @@ ARTEFACTS = "_artefacts"
 # by their names as everywhere else.
 sys.path.insert(0, str(ROOT))
 
-import fmu_build  # noqa: E402
+import quadfmu_build  # noqa: E402
 
 
 class BuildPyWithArtefacts(build_py):
@@ -53,15 +53,15 @@ class BuildPyWithArtefacts(build_py):
             return
         platform_name, cc = getattr(self.distribution, "quadfmu_target", (None, None))
         if platform_name is None:  # build_py on its own: this machine, with zig
-            platform_name = fmu_build.host_wheel_platform()
+            platform_name = quadfmu_build.host_wheel_platform()
         out = Path(self.build_lib) / "quadfmu" / ARTEFACTS
         # build/lib is kept between builds: no other platform's library may stay in it.
         shutil.rmtree(out, ignore_errors=True)
         from quadfmu.system import ssp_artefacts
 
         try:
-            fmu_build.build_all(out, platform_name, cc=cc, systems=ssp_artefacts(), quiet=False)
-        except fmu_build.BuildError as exc:
+            quadfmu_build.build_all(out, platform_name, cc=cc, systems=ssp_artefacts(), quiet=False)
+        except quadfmu_build.BuildError as exc:
             raise SetupError(f"quadfmu: {exc}") from None
 
 
@@ -90,12 +90,12 @@ class PlatformWheel(bdist_wheel):
             self.distribution.quadfmu_target = ("host", self.cc)
             return
         try:
-            tag = self.plat_name if supplied else fmu_build.host_wheel_platform()
-        except fmu_build.BuildError as exc:
+            tag = self.plat_name if supplied else quadfmu_build.host_wheel_platform()
+        except quadfmu_build.BuildError as exc:
             raise SetupError(f"quadfmu: {exc}") from None
-        if tag not in fmu_build.WHEEL_PLATFORMS:
+        if tag not in quadfmu_build.WHEEL_PLATFORMS:
             raise SetupError(f"quadfmu: --plat-name {tag}: a wheel is built for one of "
-                             + ", ".join(fmu_build.WHEEL_PLATFORMS)
+                             + ", ".join(quadfmu_build.WHEEL_PLATFORMS)
                              + " (or with --cc, for this machine)")
         self.quadfmu_tag = tag
         self.distribution.quadfmu_target = (tag, None)

@@ -265,14 +265,14 @@ def counted_rk4_flops(isa: str) -> int:
     import subprocess
     import tempfile
 
-    import fmu_build
+    import quadfmu_build
 
-    flags = [*fmu_build.CFLAGS, *fmu_build.LANE_CFLAGS, *fmu_build.GCC_LANE_CFLAGS]
+    flags = [*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS, *quadfmu_build.GCC_LANE_CFLAGS]
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [fmu_build.LANE_SOURCE, *fmu_build.BATCH_HEADERS]:
-            shutil.copyfile(fmu_build.batch_source(name), Path(tmp) / name)
-        fmu_build.write_core_headers(Path(tmp), fmu_build.load_spec())
+        for name in [quadfmu_build.LANE_SOURCE, *quadfmu_build.BATCH_HEADERS]:
+            shutil.copyfile(quadfmu_build.batch_source(name), Path(tmp) / name)
+        quadfmu_build.write_core_headers(Path(tmp), quadfmu_build.load_spec())
         (Path(tmp) / "count.c").write_text(
             '#include "quad_lanes.c"\n'
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"

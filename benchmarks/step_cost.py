@@ -23,7 +23,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from fmu_any import Fmu  # noqa: E402
 
-import fmu_build  # noqa: E402
+import quadfmu_build  # noqa: E402
 from quadfmu.fmu import ensure_fmu, ensure_fmu3  # noqa: E402
 
 INTERNAL_STEP = 1e-3  # the default of model.toml
@@ -56,8 +56,8 @@ def main() -> None:
     parser.add_argument("--substeps", type=int, default=100_000)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        loop = fmu_build.build(Path(tmp) / "QuadClosedLoop.fmu",
-                               model_toml=fmu_build.CLOSED_LOOP_TOML)
+        loop = quadfmu_build.build(Path(tmp) / "QuadClosedLoop.fmu",
+                               model_toml=quadfmu_build.CLOSED_LOOP_TOML)
         fmus = {"Quadcopter (FMI 2.0)": ensure_fmu(), "Quadcopter (FMI 3.0)": ensure_fmu3(),
                 "QuadClosedLoop (FMI 2.0)": loop}
         print(f"{cpu_name()}, {os.cpu_count()} cores, "

@@ -26,7 +26,7 @@ import scipy.linalg
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import fmu_build  # noqa: E402
+import quadfmu_build  # noqa: E402
 from quadfmu.control import LQR  # noqa: E402
 from quadfmu.fmu import fmu_path  # noqa: E402
 
@@ -48,14 +48,15 @@ def sampled_lqr_radius(period: float) -> float:
 def unbounded_build(folder: Path) -> Path:
     """QuadClosedLoop.fmu with controller_period's bound raised to 1 s, to fly past it."""
     tables = {}
-    for source in (fmu_build.CLOSED_LOOP_TOML, fmu_build.MODEL_TOML, fmu_build.CONTROLLER_TOML):
+    for source in (quadfmu_build.CLOSED_LOOP_TOML, quadfmu_build.MODEL_TOML,
+                   quadfmu_build.CONTROLLER_TOML):
         tables[source] = folder / source.parent.name / source.name  # the layout compose reads
         tables[source].parent.mkdir(exist_ok=True)
         tables[source].write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
-    table = tables[fmu_build.CLOSED_LOOP_TOML]
+    table = tables[quadfmu_build.CLOSED_LOOP_TOML]
     text = table.read_text(encoding="utf-8")
     table.write_text(text.replace("max = 0.1\n", "max = 1.0\n"), encoding="utf-8")
-    return fmu_build.build(folder / "QuadClosedLoop.fmu", model_toml=table)
+    return quadfmu_build.build(folder / "QuadClosedLoop.fmu", model_toml=table)
 
 
 def main() -> None:

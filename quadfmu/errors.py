@@ -10,7 +10,7 @@ it; building the FMU fails with `FMUBuildError`, writing a file with `FileWriteE
 (`quadfmu.fmu.FMUBuildError`, `quadfmu.files.FileWriteError`, ...). Not an error, so not
 here: `quadfmu.sweep.SweepInterrupted`, a `KeyboardInterrupt` like Ctrl-C itself.
 
-Standard library and the build's file error only (fmu_build.files, itself standard library):
+Standard library and the build's file error only (quadfmu_build.files, itself standard library):
 every module of quadfmu may import this one.
 """
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-from fmu_build.files import FileWriteError as _BuildFileWriteError
+from quadfmu_build.files import FileWriteError as _BuildFileWriteError
 
 
 class QuadFMUError(Exception):

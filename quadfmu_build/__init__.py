@@ -1,6 +1,6 @@
 """The build of the FMUs, the batch library and the tables an installed package reads, from
 fmu_src/: one module per job. ``python build_fmu.py`` is its command; quadfmu (quadfmu.fmu),
-setup.py and the tests import it as ``fmu_build`` with the source tree on sys.path. It
+setup.py and the tests import it as ``quadfmu_build`` with the source tree on sys.path. It
 imports nothing of quadfmu, so it runs before the package's dependencies are installed.
 
     tables      the variable tables, read, checked and resolved
@@ -17,8 +17,8 @@ imports nothing of quadfmu, so it runs before the package's dependencies are ins
     paths       the source tree's default paths
 """
 
-from fmu_build.artefacts import FMI_FOLDERS, MANIFEST, Artefact, artefacts, build_all
-from fmu_build.batch import (
+from quadfmu_build.artefacts import FMI_FOLDERS, MANIFEST, Artefact, artefacts, build_all
+from quadfmu_build.batch import (
     BATCH_HEADERS,
     BATCH_SOURCES,
     GYM_SOURCE,
@@ -28,7 +28,7 @@ from fmu_build.batch import (
     compiler_is_gcc,
     lane_builds,
 )
-from fmu_build.compilers import (
+from quadfmu_build.compilers import (
     CFLAGS,
     GCC_LANE_CFLAGS,
     LANE_CFLAGS,
@@ -39,16 +39,16 @@ from fmu_build.compilers import (
     zig_cc,
     zig_environment,
 )
-from fmu_build.errors import BuildError
-from fmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIONS
-from fmu_build.fmus import FMI_VERSIONS, build
-from fmu_build.headers import (
+from quadfmu_build.errors import BuildError
+from quadfmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIONS
+from quadfmu_build.fmus import FMI_VERSIONS, build
+from quadfmu_build.headers import (
     render_header,
     render_outputs_header,
     render_parameters_header,
     write_core_headers,
 )
-from fmu_build.paths import (
+from quadfmu_build.paths import (
     BATCH,
     CLOSED_LOOP_OUTPUT,
     CLOSED_LOOP_TOML,
@@ -66,7 +66,7 @@ from fmu_build.paths import (
     ROOT,
     SENSORS_TOML,
 )
-from fmu_build.platforms import (
+from quadfmu_build.platforms import (
     SUFFIXES,
     WHEEL_PLATFORMS,
     ZIG_TARGETS,
@@ -78,7 +78,7 @@ from fmu_build.platforms import (
     parse_platforms,
     platform_dir,
 )
-from fmu_build.tables import (
+from quadfmu_build.tables import (
     c_name,
     core_parameters,
     find_source,
@@ -90,8 +90,8 @@ from fmu_build.tables import (
     state_names,
     write_table,
 )
-from fmu_build.xml_fmi2 import render_model_description
-from fmu_build.xml_fmi3 import render_model_description_fmi3
+from quadfmu_build.xml_fmi2 import render_model_description
+from quadfmu_build.xml_fmi3 import render_model_description_fmi3
 
 __all__ = [
     "BATCH", "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",

@@ -8,11 +8,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmu_build.batch import batch_library_for
-from fmu_build.files import atomic_write
-from fmu_build.fmus import build
-from fmu_build.platforms import SUFFIXES, parse_platforms, platform_dir
-from fmu_build.tables import fmi_versions, load_spec, model_tables, write_table
+from quadfmu_build.batch import batch_library_for
+from quadfmu_build.files import atomic_write
+from quadfmu_build.fmus import build
+from quadfmu_build.platforms import SUFFIXES, parse_platforms, platform_dir
+from quadfmu_build.tables import fmi_versions, load_spec, model_tables, write_table
 
 # Where each FMI version's FMU goes in a build's folder (dist/, the wheel's package folder).
 FMI_FOLDERS = {"2.0": "", "3.0": "fmi3/"}

@@ -9,7 +9,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from fmu_build.compilers import (
+from quadfmu_build.compilers import (
     CFLAGS,
     GCC_LANE_CFLAGS,
     LANE_CFLAGS,
@@ -17,13 +17,13 @@ from fmu_build.compilers import (
     zig_cc,
     zig_environment,
 )
-from fmu_build.errors import BuildError
-from fmu_build.files import atomic_write
-from fmu_build.headers import write_core_headers
-from fmu_build.macho import write_universal_macho
-from fmu_build.paths import BATCH, CORE, DIST
-from fmu_build.platforms import batch_library_name
-from fmu_build.tables import find_source, load_spec
+from quadfmu_build.errors import BuildError
+from quadfmu_build.files import atomic_write
+from quadfmu_build.headers import write_core_headers
+from quadfmu_build.macho import write_universal_macho
+from quadfmu_build.paths import BATCH, CORE, DIST
+from quadfmu_build.platforms import batch_library_name
+from quadfmu_build.tables import find_source, load_spec
 
 # The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
 BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c"]  # the runner and its scalar steppers

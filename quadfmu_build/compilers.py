@@ -11,10 +11,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from fmu_build.errors import BuildError
-from fmu_build.macho import write_universal_macho
+from quadfmu_build.errors import BuildError
+from quadfmu_build.macho import write_universal_macho
 
-# The lane loops' flags (fmu_build.batch): -O3 vectorises the loop over lanes;
+# The lane loops' flags (quadfmu_build.batch): -O3 vectorises the loop over lanes;
 # -fno-math-errno lets sqrt be one instruction (it changes no result: errno is never read).
 # -fno-trapping-math lets the compiler compute both arms of a select, which the Euler angles'
 # loops (quad_lanes_euler) need to vectorise; it changes no operation either: nothing here

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import html
 
-from fmu_build.paths import CONVENTIONS
-from fmu_build.tables import number_text
+from quadfmu_build.paths import CONVENTIONS
+from quadfmu_build.tables import number_text
 
 FMI3_DOCUMENTATION = """<h2>FMI 3.0</h2>
 <p>Model Exchange and co-simulation from the same C core and variable table as the FMI 2.0

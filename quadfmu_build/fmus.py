@@ -10,22 +10,22 @@ import uuid
 import zipfile
 from pathlib import Path
 
-from fmu_build.compilers import compile_library, find_compiler, fmi_headers_dir, zig_cc
-from fmu_build.docs_html import render_documentation
-from fmu_build.errors import BuildError
-from fmu_build.files import atomic_write
-from fmu_build.headers import (
+from quadfmu_build.compilers import compile_library, find_compiler, fmi_headers_dir, zig_cc
+from quadfmu_build.docs_html import render_documentation
+from quadfmu_build.errors import BuildError
+from quadfmu_build.files import atomic_write
+from quadfmu_build.headers import (
     render_header,
     render_outputs_header,
     render_parameters_header,
     variables_header_name,
 )
-from fmu_build.paths import DEFAULT_OUTPUT, DEFAULT_OUTPUT_FMI3, FMU_SRC, MODEL_TOML, PAPER_SET
-from fmu_build.platforms import SUFFIXES, binary_folders, library_suffix, parse_platforms
-from fmu_build.png import render_icon_png
-from fmu_build.tables import core_spec, find_source, fmu_sources, include_dirs, load_spec
-from fmu_build.xml_fmi2 import render_model_description
-from fmu_build.xml_fmi3 import render_build_description, render_model_description_fmi3
+from quadfmu_build.paths import DEFAULT_OUTPUT, DEFAULT_OUTPUT_FMI3, FMU_SRC, MODEL_TOML, PAPER_SET
+from quadfmu_build.platforms import SUFFIXES, binary_folders, library_suffix, parse_platforms
+from quadfmu_build.png import render_icon_png
+from quadfmu_build.tables import core_spec, find_source, fmu_sources, include_dirs, load_spec
+from quadfmu_build.xml_fmi2 import render_model_description
+from quadfmu_build.xml_fmi3 import render_build_description, render_model_description_fmi3
 
 FMI_VERSIONS = ("2.0", "3.0")
 
@@ -39,7 +39,7 @@ def source_digest(spec_files: list[Path], sources: list[Path]) -> str:
 
 def write_zip(staging: Path, target: Path) -> None:
     """Deterministic zip: sorted entries, fixed timestamps and permissions; written
-    atomically, with the usual mode for the user's umask (fmu_build.files.atomic_write)."""
+    atomically, with the usual mode for the user's umask (quadfmu_build.files.atomic_write)."""
     target.parent.mkdir(parents=True, exist_ok=True)
 
     def write(tmp: Path) -> None:

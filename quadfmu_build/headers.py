@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fmu_build.errors import BuildError
-from fmu_build.files import atomic_write
-from fmu_build.tables import (
+from quadfmu_build.errors import BuildError
+from quadfmu_build.files import atomic_write
+from quadfmu_build.tables import (
     c_double,
     c_name,
     core_parameters,

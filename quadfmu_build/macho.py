@@ -5,7 +5,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
-from fmu_build.errors import BuildError
+from quadfmu_build.errors import BuildError
 
 
 def write_universal_macho(slices: list[Path], out: Path) -> None:

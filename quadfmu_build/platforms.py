@@ -6,7 +6,7 @@ from __future__ import annotations
 import platform
 import sys
 
-from fmu_build.errors import BuildError
+from quadfmu_build.errors import BuildError
 
 # How --platforms builds each FMI 2.0 platform with zig: the targets (one each, two joined into a
 # universal library for darwin64), and the library's suffix.

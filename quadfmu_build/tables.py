@@ -7,9 +7,9 @@ import json
 import tomllib
 from pathlib import Path
 
-from fmu_build.errors import BuildError
-from fmu_build.files import atomic_write
-from fmu_build.paths import CORE, FMU_SRC, GLUE, MODEL_TOML, PAPER_SET
+from quadfmu_build.errors import BuildError
+from quadfmu_build.files import atomic_write
+from quadfmu_build.paths import CORE, FMU_SRC, GLUE, MODEL_TOML, PAPER_SET
 
 
 def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dict:

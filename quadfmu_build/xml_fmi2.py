@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-from fmu_build.errors import BuildError
-from fmu_build.tables import fmu_sources, number_text, state_names
+from quadfmu_build.errors import BuildError
+from quadfmu_build.tables import fmu_sources, number_text, state_names
 
 
 def _unit_xml(name: str, unit: dict) -> str:

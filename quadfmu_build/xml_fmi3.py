@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from xml.etree import ElementTree
 
-from fmu_build.compilers import CFLAGS
-from fmu_build.errors import BuildError
-from fmu_build.paths import MODEL_TOML
-from fmu_build.tables import number_text, state_names
+from quadfmu_build.compilers import CFLAGS
+from quadfmu_build.errors import BuildError
+from quadfmu_build.paths import MODEL_TOML
+from quadfmu_build.tables import number_text, state_names
 
 # The same table, rendered as FMI 3.0 says it: typed variable elements (Float64, Int32), value
 # references unique across types and used in ModelStructure (not indices), the independent

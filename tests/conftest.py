@@ -63,7 +63,7 @@ def built_once(pytestconfig):
     return get
 
 
-# fixture -> (model, its table's name in fmu_build, FMI version): each built the same way.
+# fixture -> (model, its table's name in quadfmu_build, FMI version): each built the same way.
 BUILT_FMUS = {
     "controller_fmu_path": ("QuadController", "CONTROLLER_TOML", "2.0"),
     "controller_fmu3_path": ("QuadController", "CONTROLLER_TOML", "3.0"),
@@ -77,10 +77,10 @@ BUILT_FMUS = {
 
 def _built_fmu_fixture(name, model, table, fmi_version):
     def fixture(built_once):
-        import fmu_build
+        import quadfmu_build
 
         def make(where):
-            fmu_build.build(where / f"{model}.fmu", model_toml=getattr(fmu_build, table),
+            quadfmu_build.build(where / f"{model}.fmu", model_toml=getattr(quadfmu_build, table),
                             fmi_version=fmi_version)
 
         return built_once(f"{model}-{fmi_version}", make) / f"{model}.fmu"

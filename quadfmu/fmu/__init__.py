@@ -2,8 +2,8 @@
 
 An installed wheel carries them inside the package, in quadfmu/_artefacts/ (found through
 importlib.resources), with a manifest.json that lists them: the wheel's build (setup.py)
-made them with the build package fmu_build, and nothing is built at run time. A source
-checkout (pip install -e .) has no such folder: there ``fmu_build`` at the repository's top
+made them with the build package quadfmu_build, and nothing is built at run time. A source
+checkout (pip install -e .) has no such folder: there ``quadfmu_build`` at the repository's top
 level (imported with the checkout on sys.path) builds them into dist/, and the package
 rebuilds one when it is missing or older than any of its sources, so a user who edits the C
 code or the variable table never runs a stale binary.
@@ -28,7 +28,7 @@ from quadfmu.errors import ArtefactNotFoundError, FMUBuildError, FMUFileError
 REPO_ROOT = Path(__file__).resolve().parents[2]  # quadfmu/fmu/__init__.py -> the checkout
 FMU_SRC = REPO_ROOT / "fmu_src"
 BUILD_SCRIPT = REPO_ROOT / "build_fmu.py"
-BUILD_PACKAGE = REPO_ROOT / "fmu_build"
+BUILD_PACKAGE = REPO_ROOT / "quadfmu_build"
 PAPER_SET = Path(__file__).resolve().parents[1] / "parameter_sets" / "paper.toml"
 DIST = REPO_ROOT / "dist"
 DEFAULT_FMU = DIST / "Quadcopter.fmu"
@@ -57,7 +57,7 @@ def is_stale(fmu: Path) -> bool:
 
 @lru_cache(maxsize=1)
 def _build_module():
-    """The build package fmu_build of this checkout, imported by its name with the checkout
+    """The build package quadfmu_build of this checkout, imported by its name with the checkout
     on sys.path (as setup.py and the tests import it: one module, one BuildError)."""
     if not (BUILD_PACKAGE / "__init__.py").is_file():
         raise FMUBuildError(
@@ -66,12 +66,12 @@ def _build_module():
         )
     if str(REPO_ROOT) not in sys.path:
         sys.path.append(str(REPO_ROOT))
-    return importlib.import_module("fmu_build")
+    return importlib.import_module("quadfmu_build")
 
 
 
 def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
-    """Builds the FMU (see fmu_build.build) and returns its path."""
+    """Builds the FMU (see quadfmu_build.build) and returns its path."""
     module = _build_module()
     try:
         return module.build(output, **kwargs)
@@ -80,7 +80,7 @@ def build(output: Path | str = DEFAULT_FMU, **kwargs) -> Path:
 
 
 def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
-    """Builds every artefact for this machine into out_dir (see fmu_build.build_all; the
+    """Builds every artefact for this machine into out_dir (see quadfmu_build.build_all; the
     caller passes the SSPs to write beside the FMUs as systems=quadfmu.system.ssp_artefacts(),
     since this module is below quadfmu.system)."""
     module = _build_module()
@@ -91,7 +91,7 @@ def build_all(out_dir: Path | str, **kwargs) -> list[Path]:
 
 
 def build_batch_library(output: Path | str | None = None, **kwargs) -> Path:
-    """Builds the batch library (see fmu_build.build_batch_library; default:
+    """Builds the batch library (see quadfmu_build.build_batch_library; default:
     default_batch_library()) and returns its path."""
     module = _build_module()
     try:
@@ -298,18 +298,18 @@ def variable_table() -> dict:
 
 def core_parameter_names() -> tuple[str, ...]:
     """The parameters that are fields of the core's QuadParams, in the table's order (that
-    of the batch library's parameter rows; fmu_build.core_parameters)."""
+    of the batch library's parameter rows; quadfmu_build.core_parameters)."""
     return tuple(variable_table()["derived"]["core_parameters"])
 
 
 def pose_names() -> tuple[str, ...]:
     """The outputs whose start values set the initial state, in the table's order (that of
-    the batch library's initial rows; fmu_build.pose_names)."""
+    the batch library's initial rows; quadfmu_build.pose_names)."""
     return tuple(variable_table()["derived"]["pose_names"])
 
 
 def output_names() -> tuple[str, ...]:
     """The outputs in the table's order: the fields of the core's QuadOutputs, which the
     build generates from the table, and so the columns of the batch library's output rows
-    (fmu_build.output_names)."""
+    (quadfmu_build.output_names)."""
     return tuple(variable_table()["derived"]["output_names"])

@@ -98,7 +98,7 @@ def write_gnc_ssp(path: str | os.PathLike, *, quadcopter_fmu: str | os.PathLike,
 
 
 def ssp_artefacts() -> list[tuple[str, str, Callable[[Path], Path]]]:
-    """The systems a build puts beside the FMI 2.0 FMUs of its folder (fmu_build's
+    """The systems a build puts beside the FMI 2.0 FMUs of its folder (quadfmu_build's
     ``systems``: the build itself writes no SSP): (file name, system name, write it at a
     path)."""
     def hover(path: Path) -> Path:

@@ -291,9 +291,9 @@ def test_missing_viewer_gives_a_clear_error_naming_the_extra(tmp_path):
 
 def test_build_writes_files_readable_as_the_umask_allows(tmp_path):
     # umask 027 gives 0640 and 0750: neither mkstemp's 0600 nor a hard-coded 0644/0755.
-    build = (f"import sys; sys.path.insert(0, {str(REPO)!r}); import fmu_build; "
-             f"fmu_build.build({str(tmp_path / 'Q.fmu')!r}); "
-             f"fmu_build.build_batch_library({str(tmp_path / 'libq.so')!r})")
+    build = (f"import sys; sys.path.insert(0, {str(REPO)!r}); import quadfmu_build; "
+             f"quadfmu_build.build({str(tmp_path / 'Q.fmu')!r}); "
+             f"quadfmu_build.build_batch_library({str(tmp_path / 'libq.so')!r})")
     run = subprocess.run([sys.executable, "-c", build], capture_output=True, text=True,
                          timeout=300, umask=0o027)
     assert run.returncode == 0, run.stderr

@@ -14,7 +14,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-import fmu_build
+import quadfmu_build
 from quadfmu.fmu import system
 
 
@@ -31,8 +31,8 @@ def test_closed_loop_fmu_validates_and_has_the_composed_interface(closed_loop_fm
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     assert inputs == {"X_ref", "Y_ref", "Z_ref", "psi_ref", "Fx_E", "Fy_E", "Fz_E",
                       "wind_x_E", "wind_y_E", "wind_z_E", "Mx_B", "My_B", "Mz_B"}
-    quad = read_model_description(fmu_build.DEFAULT_OUTPUT) if fmu_build.DEFAULT_OUTPUT.exists() \
-        else None
+    built = quadfmu_build.DEFAULT_OUTPUT
+    quad = read_model_description(built) if built.exists() else None
     outputs = {v.name for v in md.modelVariables if v.causality == "output"}
     assert {*system.STATE_NAMES, *system.RPM_NAMES, "U1", "qw"} <= outputs
     if quad is not None:  # every output of the quadcopter, under its name

@@ -11,8 +11,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import fmi2_slave
 
-import fmu_build
 import quadfmu
+import quadfmu_build
 from quadfmu.control import LQR, CascadedPID, Setpoint, fmu_parameter_defaults
 from quadfmu.fmu.system import RPM_NAMES, STATE_NAMES
 
@@ -22,7 +22,7 @@ def test_controller_fmu_validates(controller_fmu_path):
 
 
 def test_controller_interface_matches_its_table(controller_fmu_path):
-    spec = fmu_build.load_spec(fmu_build.CONTROLLER_TOML)
+    spec = quadfmu_build.load_spec(quadfmu_build.CONTROLLER_TOML)
     md = read_model_description(controller_fmu_path)
     assert md.modelExchange is None and md.coSimulation.modelIdentifier == "QuadController"
     got = {v.name: v for v in md.modelVariables}

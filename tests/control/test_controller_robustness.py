@@ -9,11 +9,11 @@ import pytest
 from ctrl_fuzz import fuzz
 from harness import SANITIZERS, sanitizer_runtimes
 
-import fmu_build
+import quadfmu_build
 
-TABLES = {"QuadController": fmu_build.CONTROLLER_TOML,
-          "QuadClosedLoop": fmu_build.CLOSED_LOOP_TOML,
-          "QuadSensors": fmu_build.SENSORS_TOML}
+TABLES = {"QuadController": quadfmu_build.CONTROLLER_TOML,
+          "QuadClosedLoop": quadfmu_build.CLOSED_LOOP_TOML,
+          "QuadSensors": quadfmu_build.SENSORS_TOML}
 
 
 @pytest.mark.parametrize("model", sorted(TABLES))
@@ -29,7 +29,7 @@ def test_no_call_sequence_breaks_the_fmu(request, model):
 @pytest.mark.parametrize("model", ["QuadController"])
 def test_no_call_sequence_trips_the_sanitizers(tmp_path, model):
     runtimes = sanitizer_runtimes()
-    fmu = fmu_build.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],
+    fmu = quadfmu_build.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],
                           extra_cflags=SANITIZERS)
     fuzz(fmu, 120, TABLES[model], env={"LD_PRELOAD": " ".join(runtimes),
                         "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",

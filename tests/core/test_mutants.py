@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # What build_fmu.py reads besides fmu_src/ (its ROOT is the copy's top level): the parameter
 # sets and helpers of the package, the conventions it puts in the FMU's documentation.
-BUILD_INPUTS = ("build_fmu.py", "fmu_build", "quadfmu", "docs/conventions.md")
+BUILD_INPUTS = ("build_fmu.py", "quadfmu_build", "quadfmu", "docs/conventions.md")
 
 # The fast FMU tests the mutants run against (about 7 s in all on an idle machine; a killed
 # mutant stops at its first failure, so the quickest files come first).

@@ -19,7 +19,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from fmu_driver import fmi2_slave
 
-import fmu_build
+import quadfmu_build
 from quadfmu.fmu.system import STATE_NAMES
 
 INPUTS = ["imu_ax", "imu_ay", "imu_az", "imu_gx", "imu_gy", "imu_gz", "baro_alt", "mag_x",
@@ -68,7 +68,7 @@ def test_estimator_fmus_validate(estimator_fmu_path, estimator_fmu3_path):
 
 
 def test_estimator_interface_matches_its_table(estimator_fmu_path):
-    spec = fmu_build.load_spec(fmu_build.ESTIMATOR_TOML)
+    spec = quadfmu_build.load_spec(quadfmu_build.ESTIMATOR_TOML)
     md = read_model_description(estimator_fmu_path)
     assert md.modelExchange is None and md.coSimulation.modelIdentifier == "QuadEstimator"
     got = {v.name: v for v in md.modelVariables}
@@ -246,4 +246,4 @@ def test_many_instances_in_threads_each_fly_their_own(estimator_fmu_path, flight
 
 
 def test_no_call_sequence_breaks_the_estimator(estimator_fmu_path):
-    fuzz(estimator_fmu_path, 120, fmu_build.ESTIMATOR_TOML)
+    fuzz(estimator_fmu_path, 120, quadfmu_build.ESTIMATOR_TOML)

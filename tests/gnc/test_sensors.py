@@ -15,7 +15,7 @@ from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
 from fmu_driver import Slave, unpacked
 
-import fmu_build
+import quadfmu_build
 from quadfmu.model import reference as ref
 from quadfmu.model import sensors
 
@@ -29,7 +29,7 @@ OUTPUTS = (*IMU, "imu_time", "baro_p", "baro_alt", "mag_x", "mag_y", "mag_z", *G
 
 def defaults() -> dict:
     """The table's parameter defaults by name."""
-    spec = fmu_build.load_spec(fmu_build.SENSORS_TOML)
+    spec = quadfmu_build.load_spec(quadfmu_build.SENSORS_TOML)
     return {v["name"]: v["start"] for v in spec["variable"] if v["causality"] == "parameter"}
 
 
@@ -95,7 +95,7 @@ def test_the_fmu_validates_and_matches_its_table(sensors_fmu_path):
     assert validate_fmu(str(sensors_fmu_path)) == []
     md = read_model_description(str(sensors_fmu_path))
     built = {v.name: (v.valueReference, v.causality, v.unit) for v in md.modelVariables}
-    spec = fmu_build.load_spec(fmu_build.SENSORS_TOML)
+    spec = quadfmu_build.load_spec(quadfmu_build.SENSORS_TOML)
     table = {v["name"]: (v["vr"], v["causality"], v.get("unit")) for v in spec["variable"]}
     assert built == table
     # The estimator reads these names (issue 25): a rename breaks the GNC system.

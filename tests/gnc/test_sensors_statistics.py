@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_sensors import defaults
 
-import fmu_build
+import quadfmu_build
 
 ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
@@ -58,7 +58,7 @@ def params(**overrides) -> Params:
 def core(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     lib = tmp_path_factory.mktemp("sensors_core") / "libsensorsrecord.so"
-    generated = fmu_build.write_core_headers(lib.parent, fmu_build.load_spec())
+    generated = quadfmu_build.write_core_headers(lib.parent, quadfmu_build.load_spec())
     subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src/core"), "-I", str(generated),
                     str(ROOT / "fmu_src/core/sensors_core.c"),
                     str(ROOT / "fmu_src/core/quad_model.c"), str(ROOT / "tests/c/sensors_record.c"),

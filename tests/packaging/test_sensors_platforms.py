@@ -17,9 +17,9 @@ from harness import (
     wine_command,
 )
 
-import fmu_build
+import quadfmu_build
 
-HARNESS = fmu_build.ROOT / "tests" / "c" / "sensors_harness.c"
+HARNESS = quadfmu_build.ROOT / "tests" / "c" / "sensors_harness.c"
 
 
 def extract(fmu, name, into):
@@ -32,7 +32,7 @@ def test_the_windows_fmu_under_wine_gives_the_linux_fmus_bits(tmp_path):
     wine = wine_command()
     require(wine is not None, "wine", "apt-get install wine64")
     require_zig()
-    fmu = fmu_build.build(tmp_path / "QuadSensors.fmu", model_toml=fmu_build.SENSORS_TOML,
+    fmu = quadfmu_build.build(tmp_path / "QuadSensors.fmu", model_toml=quadfmu_build.SENSORS_TOML,
                           platforms="host,win64")
     guid = read_model_description(str(fmu)).guid
     linux = run([str(build_host_harness(tmp_path / "sensors_harness", source=HARNESS)),

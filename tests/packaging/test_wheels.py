@@ -216,7 +216,7 @@ def test_sdist_carries_the_build_code_and_sources_and_no_binaries(sdist):
         names = {Path(*Path(n).parts[1:]).as_posix() for n in tar.getnames()}
     c_sources = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_src").rglob("*")
                  if p.is_file()}
-    build_code = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fmu_build").glob("*.py")}
+    build_code = {p.relative_to(ROOT).as_posix() for p in (ROOT / "quadfmu_build").glob("*.py")}
     assert {"build_fmu.py", "setup.py", "pyproject.toml", "docs/conventions.md",
             "quadfmu/fmu/__init__.py", *c_sources, *build_code} <= names
     built = {n for n in names if n.endswith((".so", ".dll", ".dylib", ".fmu", ".ssp"))}

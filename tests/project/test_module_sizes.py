@@ -8,7 +8,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 LIMITS = {"quadfmu": (("*.py",), 500), "viewer": (("*.py",), 500),
-          "fmu_build": (("*.py",), 500), "fmu_src": (("*.c", "*.h"), 700)}
+          "quadfmu_build": (("*.py",), 500), "fmu_src": (("*.c", "*.h"), 700)}
 
 
 def lines(path: Path) -> int:

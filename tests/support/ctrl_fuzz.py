@@ -52,10 +52,10 @@ def fuzz(fmu_path, examples, table, env=None):
 
 def main(path: str, examples: int, table: str) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-    import fmu_build
+    import quadfmu_build
 
     # The bounds the glue enforces: the table's (modelDescription.xml has no exclusive min).
-    exclusive = {v["name"] for v in fmu_build.load_spec(Path(table))["variable"]
+    exclusive = {v["name"] for v in quadfmu_build.load_spec(Path(table))["variable"]
                  if v.get("min_exclusive", False)}
     md = read_model_description(path)
     unzipped = extract(path)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-import fmu_build
+import quadfmu_build
 
 ROOT = Path(__file__).resolve().parents[2]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O2", "-ffp-contract=off",
@@ -68,7 +68,7 @@ class State(ctypes.Structure):
 
 def table_defaults() -> dict[str, float]:
     """estimator.toml's parameter defaults, by name (the FMU's)."""
-    spec = fmu_build.load_spec(fmu_build.ESTIMATOR_TOML)
+    spec = quadfmu_build.load_spec(quadfmu_build.ESTIMATOR_TOML)
     return {v["name"]: float(v["start"]) for v in spec["variable"]
             if v["causality"] == "parameter"}
 
@@ -88,7 +88,7 @@ class Core:
         cc = shutil.which("cc") or shutil.which("gcc")
         assert cc, "a C compiler is required to build the FMU and its tests"
         lib = out_dir / "libekfcore.so"
-        generated = fmu_build.write_core_headers(out_dir, fmu_build.load_spec())
+        generated = quadfmu_build.write_core_headers(out_dir, quadfmu_build.load_spec())
         subprocess.run([cc, *CFLAGS, "-I", str(ROOT / "fmu_src" / "core"), "-I", str(generated),
                         str(ROOT / "fmu_src/core/ekf_core.c"), str(ROOT / "tests/c/ekf_harness.c"),
                         "-o", str(lib), "-lm"], check=True, capture_output=True, text=True)

@@ -1,4 +1,4 @@
-"""The build package fmu_build: one module identity, no import of quadfmu, and the controller's
+"""The build package quadfmu_build: one module identity, no import of quadfmu, and the controller's
 defaults in its table kept equal to quadfmu.control's."""
 
 from __future__ import annotations
@@ -13,24 +13,25 @@ from pathlib import Path
 
 import pytest
 
-import fmu_build
+import quadfmu_build
 from quadfmu import fmu as fmu_module
 from quadfmu.control import fmu_parameter_defaults
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_quadfmu_and_the_tests_share_one_build_module_and_one_build_error():
     """quadfmu.fmu loads the build as the tests and setup.py do, by its name: an error the
     build raises is the one class an importer catches (two loads gave two classes)."""
-    assert fmu_module._build_module() is fmu_build
-    assert fmu_build.tables.BuildError is fmu_build.BuildError is fmu_build.errors.BuildError
+    assert fmu_module._build_module() is quadfmu_build
+    build = quadfmu_build
+    assert build.tables.BuildError is build.BuildError is build.errors.BuildError
 
 
 def test_no_module_of_the_build_imports_quadfmu():
-    """Read off the source, every import statement of fmu_build/ and build_fmu.py's build
+    """Read off the source, every import statement of quadfmu_build/ and build_fmu.py's build
     part: the dependency runs one way (the package calls the build)."""
-    for path in sorted((ROOT / "fmu_build").glob("*.py")):
+    for path in sorted((ROOT / "quadfmu_build").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             names = ([alias.name for alias in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
@@ -43,12 +44,12 @@ def test_every_table_renders_with_quadfmu_unimportable():
     reaches into quadfmu.control for the controller's defaults."""
     script = (
         "import sys; sys.modules['quadfmu'] = None\n"
-        "import fmu_build\n"
-        "for table in fmu_build.model_tables():\n"
-        "    spec = fmu_build.load_spec(table)\n"
-        "    fmu_build.render_header(spec, '{0}')\n"
-        "    fmu_build.render_model_description(spec, '{0}')\n"
-        "    fmu_build.render_model_description_fmi3(spec, '{0}')\n"
+        "import quadfmu_build\n"
+        "for table in quadfmu_build.model_tables():\n"
+        "    spec = quadfmu_build.load_spec(table)\n"
+        "    quadfmu_build.render_header(spec, '{0}')\n"
+        "    quadfmu_build.render_model_description(spec, '{0}')\n"
+        "    quadfmu_build.render_model_description_fmi3(spec, '{0}')\n"
         "    print(spec['model']['model_identifier'])\n"
     )
     out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
@@ -63,7 +64,7 @@ def test_the_controller_table_holds_quadfmu_controls_defaults():
     quadfmu); recomputed from quadfmu.control they are the same, bit for bit, and every one
     of them is a row: a default changed in one place only fails here."""
     rows = {v["name"]: v for v in tomllib.loads(
-        fmu_build.CONTROLLER_TOML.read_text(encoding="utf-8"))["variable"]}
+        quadfmu_build.CONTROLLER_TOML.read_text(encoding="utf-8"))["variable"]}
     defaults = fmu_parameter_defaults()
     assert defaults, "no defaults to compare"
     for name, value in defaults.items():
@@ -97,7 +98,7 @@ def test_an_output_is_one_row_of_the_table(tmp_path):
 
     from fmpy import read_model_description
 
-    for name in ("fmu_src", "fmu_build", "quadfmu/parameter_sets"):
+    for name in ("fmu_src", "quadfmu_build", "quadfmu/parameter_sets"):
         shutil.copytree(ROOT / name, tmp_path / name,
                         ignore=shutil.ignore_patterns("__pycache__"))
     for name in ("build_fmu.py", "docs/conventions.md"):
@@ -115,12 +116,12 @@ def test_an_output_is_one_row_of_the_table(tmp_path):
         header = archive.read("sources/quad_outputs.h").decode()
     assert "double test_extra_output;" in header and "OUTPUT(test_extra_output)" in header
     derived = subprocess.run(
-        [sys.executable, "-c", "import fmu_build; print(*fmu_build.output_names("
-         "fmu_build.load_spec()))"], cwd=tmp_path, env=env, check=True, capture_output=True,
+        [sys.executable, "-c", "import quadfmu_build; print(*quadfmu_build.output_names("
+         "quadfmu_build.load_spec()))"], cwd=tmp_path, env=env, check=True, capture_output=True,
         text=True).stdout.split()
     assert derived == outputs
     sizes = [c_int() for _ in range(4)]
-    CDLL(str(tmp_path / "dist" / fmu_build.batch_library_name())).quad_batch_layout(
+    CDLL(str(tmp_path / "dist" / quadfmu_build.batch_library_name())).quad_batch_layout(
         *map(byref, sizes))
     assert sizes[2].value == len(outputs)
 
@@ -150,11 +151,11 @@ def _initial_outputs(unzipped: str, md, names: list[str], change: tuple | None) 
 
 
 # Each model's FMU fixture (tests/conftest.py) and its table.
-MODELS = {"Quadcopter": ("fmu_path", fmu_build.MODEL_TOML),
-          "QuadController": ("controller_fmu_path", fmu_build.CONTROLLER_TOML),
-          "QuadClosedLoop": ("closed_loop_fmu_path", fmu_build.CLOSED_LOOP_TOML),
-          "QuadSensors": ("sensors_fmu_path", fmu_build.SENSORS_TOML),
-          "QuadEstimator": ("estimator_fmu_path", fmu_build.ESTIMATOR_TOML)}
+MODELS = {"Quadcopter": ("fmu_path", quadfmu_build.MODEL_TOML),
+          "QuadController": ("controller_fmu_path", quadfmu_build.CONTROLLER_TOML),
+          "QuadClosedLoop": ("closed_loop_fmu_path", quadfmu_build.CLOSED_LOOP_TOML),
+          "QuadSensors": ("sensors_fmu_path", quadfmu_build.SENSORS_TOML),
+          "QuadEstimator": ("estimator_fmu_path", quadfmu_build.ESTIMATOR_TOML)}
 
 
 # Two tables leave dependencies out today, which this test found; their model descriptions
@@ -184,7 +185,7 @@ def test_no_output_depends_on_a_start_value_its_depends_list_leaves_out(model, r
     fmu_path = request.getfixturevalue(fixture)
     unzipped = extract(str(fmu_path), unzipdir=str(tmp_path / "unzipped"))
     md = read_model_description(str(fmu_path))
-    rows = {v["name"]: v for v in fmu_build.load_spec(table)["variable"]}
+    rows = {v["name"]: v for v in quadfmu_build.load_spec(table)["variable"]}
     outputs = [n for n, v in rows.items()
                if v["causality"] == "output" and v.get("initial") == "calculated"]
     base = _initial_outputs(unzipped, md, outputs, None)
