@@ -5,7 +5,7 @@
     python benchmarks/sitl.py --replay FRAMES.bin    # the bridge alone on a recorded flight
     python benchmarks/sitl.py --stepping             # Plant.step against Stepper.do_step
 
-The first flies the mission of tests/test_sitl_ardupilot.py once and prints the simulated
+The first flies the mission of tests/sitl/test_sitl_ardupilot.py once and prints the simulated
 time, the wall clock, and the CPU time of ArduPilot, of the bridge and of the FMU's steps
 inside it (lock-step: a frame costs their sum). The second replays a frame log (written by
 `quadfmu sitl --frame-log`) into a bridge with no ArduPilot and no socket, and times the

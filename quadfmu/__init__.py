@@ -60,7 +60,7 @@ _LAZY = {
 
 # The old module paths (those the README, docs/ and examples/ name, and every other flat
 # module of before the grouping) -> where each module lives now. One table: a new move adds a
-# row here, and tests/test_layout.py imports every path the docs name.
+# row here, and tests/project/test_layout.py imports every path the docs name.
 _MOVED = {
     "quadfmu.paper": "quadfmu.model.paper",
     "quadfmu.parameters": "quadfmu.model.parameters",

@@ -3,16 +3,16 @@
  * correctly rounded by IEEE 754, plus fabs and signbit, which only move bits), so that every
  * platform, compiler and C runtime gives the same bits. The C runtimes do not: glibc's and
  * the UCRT's (wine's) differ in the last bit for some 3% of sines and cosines, 18% of atan2
- * and 14% of hypot (python tests/test_quad_math.py --libm), and the FMU's and the batch
+ * and 14% of hypot (python tests/core/test_quad_math.py --libm), and the FMU's and the batch
  * library's outputs would differ with them.
  *
  * Each function carries its argument reduction and its leading terms in double-double (an
  * unevaluated sum hi + lo of two doubles, ~106 bits: Knuth's TwoSum, Dekker's exact product
  * by Veltkamp's splitting), takes the bulk of the value from a table of hi + lo constants
- * (computed with mpmath by tests/quad_math_tables.py) and a short Taylor polynomial in double
+ * (computed with mpmath by tests/support/quad_math_tables.py) and a short Taylor polynomial in double
  * for the small rest, and rounds once at the end. Their error before that rounding is some
  * 2^-66 of the result, so the results are correctly rounded but in rare cases (measured by
- * tests/test_quad_math.py: below 0.5001 ulp).
+ * tests/core/test_quad_math.py: below 0.5001 ulp).
  *
  * Compile without contraction (-ffp-contract=off): a fused multiply-add would change the
  * bits and break the error-free transformations below.

@@ -29,7 +29,7 @@ import sys
 from typing import NamedTuple
 
 # Only light modules here: `quadfmu --help` and `--version` import nothing more (no numpy,
-# scipy, matplotlib or fmpy; tests/test_cli_first_steps.py checks). A command imports what
+# scipy, matplotlib or fmpy; tests/cli/test_cli_first_steps.py checks). A command imports what
 # it needs when it runs, and its parser is made only when that command is given.
 import quadfmu
 from quadfmu.cli.options import EXIT_BAD_INPUT, EXIT_FAILED, Formatter, Parser

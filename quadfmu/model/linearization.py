@@ -6,7 +6,7 @@
 
 `linearize` returns the Jacobians of ẋ = f(x, u) at hover (or at hover with a given
 position and yaw); `jacobians` returns them at any state and input, equilibrium or not. Both
-are written out from the paper's equations below and checked in tests/test_linearize.py
+are written out from the paper's equations below and checked in tests/model/test_linearize.py
 against central differences of quadfmu.reference's derivative functions. Symbols, frames and
 state layouts are quadfmu.reference's (docs/conventions.md).
 

@@ -4,7 +4,7 @@
  *
  *   batch_harness LIBRARY INPUT OUTPUT
  *
- * INPUT (little-endian, written by tests/test_wheels.py): int64 n, n_rows, n_steps, hold;
+ * INPUT (little-endian, written by tests/packaging/test_wheels.py): int64 n, n_rows, n_steps, hold;
  * double step, internal_step; then params[n][n_params], int32 formulation[n],
  * initial[n][n_initial], inputs[n][n_rows][n_inputs], limits[7] (doubles unless said).
  * For each lane integrator the CPU runs, OUTPUT gets int32 isa, then final[n][n_outputs]

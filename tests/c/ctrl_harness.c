@@ -1,5 +1,5 @@
 /* The controller core (fmu_src/core/ctrl_core.c) on the records of argv[1], for the same run built
- * for Linux and for Windows (under wine): tests/test_controller_core.py requires the two
+ * for Linux and for Windows (under wine): tests/control/test_controller_core.py requires the two
  * output files to be equal byte for byte, as QuadController.fmu's results must be.
  *
  * The input: one CtrlParams (its bytes, the same layout on x86-64 Linux and Windows), then

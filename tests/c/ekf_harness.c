@@ -1,6 +1,6 @@
 /*
  * Drives the estimator core (fmu_src/core/ekf_core.c) over a whole record with no FMI, for
- * tests/ekf_core_binding.py: n IMU periods of dt (ending at t0 + k dt), the held sensor outputs of each period in
+ * tests/support/ekf_core_binding.py: n IMU periods of dt (ending at t0 + k dt), the held sensor outputs of each period in
  * `inputs`, the whole filter state after every `every`-th period into `states` (n / every of
  * them). One C call per flight keeps fifty seeds of a minute's flight cheap.
  */

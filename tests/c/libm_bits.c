@@ -2,7 +2,7 @@
  * ranges the FMUs meet, their bits written to argv[2] (argv[1] rows of 9 doubles). Built for
  * Linux (glibc) and for Windows (run under wine, the UCRT's), the two files show where the
  * C runtimes differ, which is why fmu_src/core/quad_math.h exists:
- *     python tests/test_quad_math.py --libm [N]                                      */
+ *     python tests/core/test_quad_math.py --libm [N]                                      */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>

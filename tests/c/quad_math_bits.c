@@ -1,6 +1,6 @@
 /* For each pair (a, b) of doubles read from argv[1], writes qm_atan2(a, b), qm_sin(a), qm_cos(a),
  * qm_hypot(a, b), qm_atan2_try's result and whether it decided (1.0 or 0.0) to argv[2]: built for Linux and for Windows (run under wine), the two
- * files must be equal byte for byte (tests/test_quad_math.py). */
+ * files must be equal byte for byte (tests/core/test_quad_math.py). */
 #include <stdio.h>
 
 #include "quad_math.h"

@@ -1,4 +1,4 @@
-/* fmu_src/core/quad_math.h's functions as a shared library, for tests/test_quad_math.py (ctypes),
+/* fmu_src/core/quad_math.h's functions as a shared library, for tests/core/test_quad_math.py (ctypes),
  * built with the FMU's arithmetic flags. */
 #include "quad_math.h"
 

@@ -1,6 +1,6 @@
 /*
  * QuadSensors.fmu's binary driven from C, as an importer runs it, for the same bits on every
- * platform (built for Windows and run under wine by tests/test_sensors_platforms.py):
+ * platform (built for Windows and run under wine by tests/packaging/test_sensors_platforms.py):
  *
  *     sensors_harness BINARY GUID
  *

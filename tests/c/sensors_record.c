@@ -1,4 +1,4 @@
-/* Long records of the sensors' core for the statistics tests (tests/test_sensors_statistics.py),
+/* Long records of the sensors' core for the statistics tests (tests/gnc/test_sensors_statistics.py),
  * taken in C: a 2-hour IMU record at 1 kHz is 7.2 million samples. The vehicle sits still and
  * level at home: f_B = [0 0 g], omega_B = 0. */
 #include <stddef.h>

@@ -1,4 +1,4 @@
-/* The model core alone, without FMI: built and run by tests/test_core.py.
+/* The model core alone, without FMI: built and run by tests/core/test_core.py.
  * Prints one line per check and exits non-zero if any fails. */
 #include <math.h>
 #include <stdio.h>

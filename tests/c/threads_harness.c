@@ -25,7 +25,7 @@
  * the run is short and counts nothing, for a race detector (valgrind's helgrind), which sees
  * two threads touch the same memory unordered whether or not their calls met. Prints the
  * overlaps and "N passed, N failed"; exit status 0 only if every check passed. Driver:
- * tests/test_fmu_threads.py.
+ * tests/fmu/test_fmu_threads.py.
  */
 #include <math.h>
 #include <pthread.h>

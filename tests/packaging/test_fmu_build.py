@@ -83,7 +83,7 @@ initial = "calculated"
 unit = "m"
 depends = []
 run_depends = []
-description = "An output added by tests/test_fmu_build.py to a scratch copy of the tree"
+description = "An output added by tests/packaging/test_fmu_build.py to a scratch copy of the tree"
 '''
 
 
@@ -159,7 +159,7 @@ MODELS = {"Quadcopter": ("fmu_path", quadfmu_build.MODEL_TOML),
 
 
 # Two tables leave dependencies out today, which this test found; their model descriptions
-# are kept bit for bit in issue 22 (tests/test_golden.py), so the fix, which changes them,
+# are kept bit for bit in issue 22 (tests/project/test_golden.py), so the fix, which changes them,
 # is left to its own change: strict, so that the fix must drop the mark.
 KNOWN_GAPS = {
     "QuadClosedLoop": "the rotor commands' controls (U1..U4, ...) depend on the pose through "

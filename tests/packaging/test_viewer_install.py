@@ -1,5 +1,5 @@
 """The viewer's folder viewer/ is the package quadfmu.viewer in each way quadfmu is used: as
-pyproject.toml lists it (a wheel's contents: tests/test_wheels.py checks the built wheel),
+pyproject.toml lists it (a wheel's contents: tests/packaging/test_wheels.py checks the built wheel),
 in an editable install, and in a plain checkout on PYTHONPATH; and nowhere does quadfmu
 install a package named `viewer`, a name any other project may install too."""
 
