@@ -32,7 +32,7 @@ CASE_2 = paper.CASES[2]
 TARGETS = {
     "core_steps_per_s_1": 2.5e6,
     "core_steps_per_s_all": 5e6,
-    # The lane-blocked core (issue 16), on a quiet machine: one thread.
+    # The lane-blocked core, on a quiet machine: one thread.
     "lanes_baseline": 30e6,
     "lanes_widest": 45e6,
     "lanes_two_threads_ratio": 1.8,

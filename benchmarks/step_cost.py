@@ -1,5 +1,5 @@
-"""What a doStep costs: RK4 sub-steps per second of the co-simulation FMUs, for the README's
-"What a step costs".
+"""What a doStep costs: RK4 sub-steps per second of the co-simulation FMUs, for
+docs/fmu-robustness.md's "What a step costs".
 
     python benchmarks/step_cost.py [--substeps N]
 

@@ -1,6 +1,6 @@
 """The full-size memory check of `quadfmu sweep --record`: 100,000 flights of 10 s at 10 ms,
 six outputs recorded, written to Parquet chunk by chunk; the peak resident size of the sweep
-process must stay under 1 GB (issue 27). tests/batch/test_sweep_record.py holds a small version.
+process must stay under 1 GB. tests/batch/test_sweep_record.py holds a small version.
 
     python benchmarks/sweep_memory.py [--flights N] [--out DIR] [--keep]
 

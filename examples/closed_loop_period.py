@@ -2,7 +2,7 @@
 
     python build_fmu.py && python examples/closed_loop_period.py
 
-First the flight of issue 28 (fmpy, X_ref = Z_ref = 1 m, 20 s) at communication steps from
+First the take-off to X_ref = Z_ref = 1 m (fmpy, 20 s) at communication steps from
 10 ms to 1 s, with the default controller_period of 10 ms: the same end point at each. Then
 each controller (LQR, cascaded PID) sampled at periods around its stability limit, from a
 0.01 m/s nudge at hover for 40 s: the largest pitch over 5-10 s and over 35-40 s, and their

@@ -1,5 +1,6 @@
 """Closed-loop controllers for the FMU: a cascaded PID and an LQR, each a callable
-``ctrl(t, outputs) -> (n1, n2, n3, n4)`` that quadfmu.simulate calls every communication step.
+``ctrl(t, outputs) -> (n1, n2, n3, n4)`` that quadfmu.simulate calls every communication step
+(or every `controller_period`).
 
     import quadfmu
     from quadfmu.control import LQR, Setpoint

@@ -5,10 +5,10 @@ fails at once, before anything is built or loaded), make sure the FMU is built a
 instantiate it with its logger on, run it, and free it. Constant speeds, per-step arrays
 and held tables run in a tight loop of ours over the fmi2 functions fmpy loaded (no Python
 work per step beyond the ctypes calls fmi2SetReal, for speeds that change, fmi2DoStep and
-fmi2GetReal, so fmpy's per-call cost is the floor); linearly
-interpolated tables and files run in fmpy's own loop (`fmpy.simulate_fmu`), which
-interpolates them as `fmpy simulate --input-file` does; a callable is called once per
-communication step in a loop of ours over `FMU2Slave`.
+fmi2GetReal, so fmpy's per-call cost is the floor; their FMI 3.0 counterparts for an FMI 3.0
+FMU); linearly interpolated tables and files run in fmpy's own loop (`fmpy.simulate_fmu`),
+which interpolates them as `fmpy simulate --input-file` does; a callable is called once per
+communication step in a loop of ours over `FMU2Slave` (or `FMU3Slave`).
 """
 
 from __future__ import annotations
