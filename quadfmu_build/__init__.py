@@ -17,81 +17,34 @@ imports nothing of quadfmu, so it runs before the package's dependencies are ins
     paths       the source tree's default paths
 """
 
-from quadfmu_build.artefacts import FMI_FOLDERS, MANIFEST, Artefact, artefacts, build_all
-from quadfmu_build.batch import (
-    BATCH_HEADERS,
-    BATCH_SOURCES,
-    GYM_SOURCE,
-    LANE_SOURCE,
-    batch_source,
-    build_batch_library,
-    compiler_is_gcc,
-    lane_builds,
-)
-from quadfmu_build.compilers import (
-    CFLAGS,
-    GCC_LANE_CFLAGS,
-    LANE_CFLAGS,
-    compile_binary,
-    compile_library,
-    find_compiler,
-    fmi_headers_dir,
-    zig_cc,
-    zig_environment,
-)
-from quadfmu_build.errors import BuildError
-from quadfmu_build.exports import FMI2_CS_FUNCTIONS, FMI2_ME_FUNCTIONS, FMI3_FUNCTIONS
-from quadfmu_build.fmus import FMI_VERSIONS, build
-from quadfmu_build.headers import (
-    render_header,
-    render_outputs_header,
-    render_parameters_header,
-    write_core_headers,
-)
-from quadfmu_build.paths import (
-    BATCH,
-    CLOSED_LOOP_OUTPUT,
-    CLOSED_LOOP_TOML,
-    CONTROLLER_OUTPUT,
-    CONTROLLER_TOML,
-    CORE,
-    DEFAULT_OUTPUT,
-    DEFAULT_OUTPUT_FMI3,
-    ESTIMATOR_OUTPUT,
-    ESTIMATOR_TOML,
-    FMU_SRC,
-    GLUE,
-    MODEL_TOML,
-    PAPER_SET,
-    ROOT,
-    SENSORS_TOML,
-)
-from quadfmu_build.platforms import (
-    SUFFIXES,
-    WHEEL_PLATFORMS,
-    ZIG_TARGETS,
-    batch_library_name,
-    binary_folders,
-    cross_batch_library_name,
-    host_wheel_platform,
-    library_suffix,
-    parse_platforms,
-    platform_dir,
-)
-from quadfmu_build.tables import (
-    c_name,
-    core_parameters,
-    find_source,
-    load_spec,
-    model_tables,
-    output_names,
-    pose_names,
-    runtime_table,
-    state_names,
-    write_table,
-)
-from quadfmu_build.xml_fmi2 import render_model_description
-from quadfmu_build.xml_fmi3 import render_model_description_fmi3
+import importlib
+
+# name -> the module it lives in, imported when first used (PEP 562): quadfmu.errors and
+# quadfmu.files import quadfmu_build.files, and `import quadfmu` must not load the whole build.
+_HOMES = {
+    "artefacts": ("FMI_FOLDERS", "MANIFEST", "Artefact", "artefacts", "build_all"),
+    "batch": ("BATCH_HEADERS", "BATCH_SOURCES", "GYM_SOURCE", "LANE_SOURCE", "batch_source",
+              "build_batch_library", "compiler_is_gcc", "lane_builds"),
+    "compilers": ("CFLAGS", "GCC_LANE_CFLAGS", "LANE_CFLAGS", "compile_binary", "compile_library",
+                  "find_compiler", "fmi_headers_dir", "zig_cc", "zig_environment"),
+    "errors": ("BuildError",),
+    "exports": ("FMI2_CS_FUNCTIONS", "FMI2_ME_FUNCTIONS", "FMI3_FUNCTIONS"),
+    "fmus": ("FMI_VERSIONS", "build"),
+    "headers": ("render_header", "render_outputs_header", "render_parameters_header",
+                "write_core_headers"),
+    "paths": ("BATCH", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML", "CONTROLLER_OUTPUT",
+              "CONTROLLER_TOML", "CORE", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
+              "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "FMU_SRC", "GLUE", "MODEL_TOML", "PAPER_SET",
+              "ROOT", "SENSORS_TOML"),
+    "platforms": ("SUFFIXES", "WHEEL_PLATFORMS", "ZIG_TARGETS", "batch_library_name",
+                  "binary_folders", "cross_batch_library_name", "host_wheel_platform",
+                  "library_suffix", "parse_platforms", "platform_dir"),
+    "tables": ("c_name", "core_parameters", "find_source", "load_spec", "model_tables",
+               "output_names", "pose_names", "runtime_table", "state_names", "write_table"),
+    "xml_fmi2": ("render_model_description",),
+    "xml_fmi3": ("render_model_description_fmi3",),
+}
+_HOME_OF = {name: module for module, names in _HOMES.items() for name in names}
 
 __all__ = [
     "BATCH", "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",
@@ -109,3 +62,22 @@ __all__ = [
     "render_outputs_header", "render_parameters_header", "runtime_table", "state_names",
     "write_core_headers", "write_table", "zig_cc", "zig_environment"
 ]
+
+
+def __getattr__(name: str):
+    home = _HOME_OF.get(name)
+    if home is not None:
+        value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    else:  # a submodule as an attribute (quadfmu_build.tables after `import quadfmu_build`)
+        try:
+            value = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})

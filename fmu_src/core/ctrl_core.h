@@ -2,7 +2,7 @@
  * The quadcopter's controllers, without FMI: an LQR and a cascaded PID that turn the measured
  * hybrid state (X Y Z phi theta psi Xdot Ydot Zdot p q r, eq. 27) and a setpoint (X, Y, Z,
  * psi) into rotor speeds n1..n4 in rpm. The same laws, gains and mixer as quadfmu.control
- * (docs/control.md); tests/test_controller.py checks the two against each other.
+ * (docs/control.md); tests/control/test_controller_core.py checks the two against each other.
  *
  * The core includes no FMI header, allocates nothing and prints nothing. The LQR's gain is
  * designed here, from the vehicle parameters and the weights, by solving the continuous

@@ -451,8 +451,8 @@ GlueStatus glue_do_step(GlueInstance *inst, const char *fn, double tc, double H,
      * the number of sub-steps is reported as H / h_max, which a long may not hold. */
     if (n > MAX_SUBSTEPS_PER_DO_STEP)
         return glue_fail(inst, "%s: communicationStepSize = %g s would need %.15g RK4 sub-steps "
-                         "of internal_step = %g s (at most %ld per call: the README's \"What a "
-                         "step costs\")", fn, H, ceil(H / h_max), h_max,
+                         "of internal_step = %g s (at most %ld per call: docs/fmu-robustness.md, "
+                         "\"What a step costs\")", fn, H, ceil(H / h_max), h_max,
                          MAX_SUBSTEPS_PER_DO_STEP);
 
     memcpy(x, inst->s.x, sizeof x);

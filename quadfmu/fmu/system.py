@@ -1,18 +1,13 @@
-"""The quadcopter and its controller as a system: QuadHover.ssp, and running it.
+"""The FMUs as systems, QuadHover.ssp and QuadGNC.ssp (pyssp-standard), and running them.
 
     from quadfmu.fmu import system
     system.write_hover_ssp("dist/QuadHover.ssp")              # SSP 1.0, both FMUs inside
     rows = system.run_libcosim("dist/QuadHover.ssp", stop_time=10.0, step=0.01)
 
-The SystemStructure.ssd connects the controller's n1..n4 to the quadcopter's n1..n4 and the
-quadcopter's twelve state outputs to the controller's inputs of the same names; parameter
-bindings on the two components set the formulation and the setpoint (Z_ref = 1 m). The file
-is written with pyssp-standard (the SSP library on PyPI), not from string templates.
-
-Both engines that read it, libcosim and fmpy, step the two FMUs side by side (Jacobi): the
-rotor speeds applied over [t_k, t_k+1) are the controller's answer to the state at t_k-1.
-`run_jacobi` does the same with fmpy's FMU API, and `delayed` wraps a quadfmu.control
-controller so that quadfmu.simulate flies it with that one-step delay.
+The SSD connects outputs to the inputs of the same names; bindings set the formulation and
+the setpoint. libcosim and fmpy step the FMUs side by side (Jacobi: the rotor speeds over
+[t_k, t_k+1) answer the state at t_k-1); so does `run`, with fmpy's FMU API, and `delayed`
+makes a quadfmu.control controller fly quadfmu.simulate with that delay.
 """
 
 from __future__ import annotations

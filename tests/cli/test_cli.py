@@ -221,7 +221,7 @@ def test_fmu_refusal_gives_one_line_with_the_fmus_message_and_exit_1(tmp_path):
     assert run.stderr.strip() == (
         "quadfmu: error: the FMU refused fmi2DoStep: communicationStepSize = 0.01 s would "
         "need 10000000000 RK4 sub-steps of internal_step = 1e-12 s (at most 100000000 per "
-        "call: the README's \"What a step costs\")")
+        "call: docs/fmu-robustness.md, \"What a step costs\")")
 
 
 # ---- the viewer hook --------------------------------------------------------------------

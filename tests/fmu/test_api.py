@@ -219,7 +219,7 @@ def test_to_csv_leaves_the_old_file_whole_when_writing_fails(case2, tmp_path, mo
     def refuse(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("quadfmu.files.os.replace", refuse)
+    monkeypatch.setattr("quadfmu_build.files.os.replace", refuse)
     # The error names the file asked for, not the temporary one beside it.
     with pytest.raises(OSError, match=f"cannot write {path}: disk full"):
         case2.to_csv(path)

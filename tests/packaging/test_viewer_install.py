@@ -27,9 +27,9 @@ def run(cmd, *, env=None, cwd=None) -> subprocess.CompletedProcess:
 
 
 def packages_of_the_tree() -> set[str]:
-    """Every folder with an __init__.py under quadfmu/, and viewer/ (with its own) under the
-    name it installs as."""
-    found = set()
+    """Every folder with an __init__.py under quadfmu/, viewer/ (with its own) under the name
+    it installs as, and the build package quadfmu_build."""
+    found = {"quadfmu_build"}
     for top, name in ((ROOT / "quadfmu", "quadfmu"), (ROOT / "viewer", "quadfmu.viewer")):
         for init in top.rglob("__init__.py"):
             parts = init.parent.relative_to(top).parts
@@ -43,7 +43,8 @@ def test_pyproject_installs_every_package_of_the_tree_under_quadfmu_alone():
     packages = set(config["packages"])
     # A subpackage left off the list would be missing from the wheel, silently.
     assert packages == packages_of_the_tree()
-    assert {name.split(".")[0] for name in packages} == {"quadfmu"}
+    # Top-level names of the project's own: quadfmu and its build, nothing generic.
+    assert {name.split(".")[0] for name in packages} == {"quadfmu", "quadfmu_build"}
     assert config["package-dir"] == {"quadfmu.viewer": "viewer"}
 
 
@@ -69,6 +70,8 @@ def test_an_installed_quadfmu_takes_its_own_viewer_not_a_folder_beside_it(tmp_pa
     shutil.copytree(ROOT / "quadfmu", site / "quadfmu",
                     ignore=shutil.ignore_patterns("__pycache__", "_artefacts"))
     shutil.copytree(ROOT / "viewer", site / "quadfmu" / "viewer",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "quadfmu_build", site / "quadfmu_build",
                     ignore=shutil.ignore_patterns("__pycache__"))
     (site / "viewer").mkdir()
     (site / "viewer" / "__init__.py").write_text("raise ImportError('another project')\n")

@@ -4,6 +4,7 @@ as it catches a bad option; and each keeps the builtin base callers catch today.
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import pkgutil
@@ -98,10 +99,14 @@ def test_a_file_write_error_still_names_the_file_and_is_an_oserror(tmp_path):
 
 
 def test_errors_imports_nothing_of_quadfmu():
-    """The lowest floor: every module may import it, so it imports none of them."""
-    source = Path(errors.__file__).read_text(encoding="utf-8")
-    assert "import quadfmu" not in source and "from quadfmu" not in source
-    assert "from ." not in source
+    """The lowest floor: every module may import it, so it imports none of them (the build's
+    file error, which quadfmu's FileWriteError extends, is below the package)."""
+    tree = ast.parse(Path(errors.__file__).read_text(encoding="utf-8"))
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module or "." for n in ast.walk(tree)
+                 if isinstance(n, ast.ImportFrom) and not n.level}
+    imported |= {"." for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level}
+    assert not {m for m in imported if m == "." or m.split(".")[0] == "quadfmu"}, imported
 
 
 def test_the_command_keeps_a_failed_builds_compiler_output(tmp_path, capsys):
