@@ -24,7 +24,7 @@ mpmath = pytest.importorskip("mpmath")
 import quad_math_tables  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
-HEADER = ROOT / "fmu_src" / "quad_math.h"
+HEADER = ROOT / "fmu_src" / "core" / "quad_math.h"
 LIBRARY_SOURCE = ROOT / "tests" / "c" / "quad_math_lib.c"
 BITS_SOURCE = ROOT / "tests" / "c" / "quad_math_bits.c"
 # The FMU's arithmetic: IEEE double, no contraction into fused multiply-adds.
