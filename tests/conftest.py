@@ -7,6 +7,7 @@ others wait for it and use the same file (one build per run, not one per worker)
 from __future__ import annotations
 
 import fcntl
+import signal
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -32,6 +33,16 @@ def _run_lock(config: pytest.Config, name: str):
             yield
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def pytest_configure(config):
+    """Ctrl-C reaches the commands the tests stop with SIGINT (quadfmu sitl, a sweep, a rerun
+    stream) even when pytest itself was started with SIGINT ignored, as a shell does for a
+    job sent to the background (`cmd &`): an ignored signal stays ignored across exec, and
+    Python then installs no KeyboardInterrupt. A handler of our own resets to the default at
+    exec, so the xdist workers and every command a test starts get Python's usual one."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionstart(session):
