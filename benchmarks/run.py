@@ -377,15 +377,16 @@ def fmu_share(repeats: int) -> tuple[float, float]:
     the floor that per-call cost sets for any Python driver of the FMU."""
     inside = best_of(lambda: run_batch(rpm=CASE_2, stop_time=10.0, step=1e-3), repeats)
 
+    from quadfmu.fmu import instance as fmu_instance
     from quadfmu.fmu import simulation
 
     def loop():
-        model = simulation._load_model(ensure_fmu())
+        model = fmu_instance._load_model(ensure_fmu())
         names = simulation.output_names()
-        with simulation._Instance(model) as instance:
-            simulation._initialize(instance, {"n2": 3759.0, "n4": 3761.0}, start_time=0.0,
-                                   stop_time=10.0)
-            do_step, get_real, _ = simulation._raw_functions(instance.fmu)
+        with fmu_instance._Instance(model) as instance:
+            fmu_instance._initialize(instance, {"n2": 3759.0, "n4": 3761.0}, start_time=0.0,
+                                     stop_time=10.0)
+            do_step, get_real, _ = fmu_instance._raw_functions(instance.fmu)
             c = instance.fmu.component
             refs = np.array([model.value_references[n] for n in names], dtype=np.uint32)
             out = np.empty((10001, len(names)))

@@ -22,13 +22,11 @@ import numpy as np
 from quadfmu.checks import finite_number, positive_number
 from quadfmu.errors import OptionError, ParameterValueError, UnknownNameError
 from quadfmu.fmu import ensure_fmu, inputs
-from quadfmu.fmu.instance import (  # noqa: F401 - sitl.plant reaches _raw_functions, _is_fmi3 here
+from quadfmu.fmu.instance import (
     _all_outputs,
     _initial_names,
     _Instance,
-    _is_fmi3,
     _load_model,
-    _raw_functions,
     _run_controller,
     _run_fmpy,
     _run_steps,

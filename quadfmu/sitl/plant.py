@@ -2,7 +2,7 @@
 
 A quadfmu.stepper.Stepper checks the options, loads and initialises the FMU and resets it;
 each frame then goes through the raw fmi2SetReal, fmi2DoStep and fmi2GetReal the loaded
-binary exports (quadfmu.simulation._raw_functions, the calls simulate's own loop makes), with
+binary exports (quadfmu.fmu.instance._raw_functions, the calls simulate's own loop makes), with
 no argument conversion: 7 times faster than Stepper.do_step's checked fmpy calls
 (docs/sitl.md, "Speed: where the time goes"). The results are the FMU's, bit for bit.
 
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfmu.errors import FMUError, OptionError
-from quadfmu.fmu import simulation
+from quadfmu.fmu.instance import _is_fmi3, _raw_functions
 from quadfmu.fmu.stepper import Stepper
 
 # What the bridge sets unless told otherwise (--param overrides each), and why:
@@ -80,8 +80,7 @@ class Plant:
         self._refs_at, self._values_at = self._refs.ctypes.data, self.value_array.ctypes.data
         self._inputs_at = (self._input_refs.ctypes.data, self.input_array.ctypes.data)
         instance = self.stepper._instance
-        self._do_step, self._get, self._set = simulation._raw_functions(
-            instance.fmu, simulation._is_fmi3(instance))
+        self._do_step, self._get, self._set = _raw_functions(instance.fmu, _is_fmi3(instance))
         self._component = instance.fmu.component
         self.reset()
 
