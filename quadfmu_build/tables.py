@@ -82,8 +82,7 @@ def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
     rpm = ("n1", "n2", "n3", "n4")
     ctrl_states = {"X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q", "r"}
     quad_names = {v["name"] for v in quad["variable"]}
-    setpoint = [v["name"] for v in ctrl["variable"] if v["causality"] == "input"
-                and v["name"] not in ctrl_states]
+    commanded = {v["name"]: v["depends"] for v in ctrl["variable"] if v["name"] in rpm}
     rows = []
     for v in quad["variable"]:
         v = dict(v)
@@ -91,7 +90,7 @@ def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
             v = {key: v[key] for key in ("name", "vr", "type", "unit")}
             v.update(causality="output", variability="discrete", initial="calculated",
                      discrete_state=True, run_depends=[],
-                     depends=[*setpoint, *sorted(ctrl_states)],
+                     depends=list(commanded[v["name"]]),
                      description=f"Rotor speed {v['name']} the controller commands at its "
                                  "last sample, held until its next (controller_period)")
         elif v["name"].startswith("throttle") or "derivative_of" in v:
@@ -116,6 +115,14 @@ def compose_closed_loop(spec: dict, folder: Path, paper_set: Path) -> dict:
             v["run_depends"] = [d for d in v["run_depends"] if d in inputs]
         if "depends" in v:
             v["depends"] = [d for d in v["depends"] if d in kept]
+    # n1..n4 are unknowns here, the controller's answer to the pose: what depended on them at
+    # initialisation depends on what they do (an InitialUnknown lists knowns only).
+    rows_by_name = {v["name"]: v for v in rows}
+    for v in rows:
+        if "depends" in v and v["name"] not in rpm:
+            v["depends"] = list(dict.fromkeys(
+                known for d in v["depends"]
+                for known in (rows_by_name[d]["depends"] if d in rpm else [d])))
     composed = {key: value for key, value in spec.items() if key != "compose"}
     composed["units"] = {**quad["units"], **ctrl["units"]}
     composed["variable"] = rows

@@ -158,27 +158,14 @@ MODELS = {"Quadcopter": ("fmu_path", quadfmu_build.MODEL_TOML),
           "QuadEstimator": ("estimator_fmu_path", quadfmu_build.ESTIMATOR_TOML)}
 
 
-# Two tables leave dependencies out today, which this test found; their model descriptions
-# are kept bit for bit in issue 22 (tests/project/test_golden.py), so the fix, which changes them,
-# is left to its own change: strict, so that the fix must drop the mark.
-KNOWN_GAPS = {
-    "QuadClosedLoop": "the rotor commands' controls (U1..U4, ...) depend on the pose through "
-                      "the controller inside, which compose_closed_loop does not carry over",
-    "QuadSensors": "the noisy outputs (imu_ax, ...) depend on seed, which sensors.toml leaves "
-                   "out of their depends",
-}
-
-
-@pytest.mark.parametrize("model", [
-    pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=KNOWN_GAPS[m]))
-    if m in KNOWN_GAPS else m for m in MODELS])
+@pytest.mark.parametrize("model", list(MODELS))
 def test_no_output_depends_on_a_start_value_its_depends_list_leaves_out(model, request,
                                                                          tmp_path):
-    """model.toml's depends lists (the InitialUnknowns' dependencies) checked in full, not
-    spot-checked: every parameter, input and exact start value is changed in turn, and an
-    output whose value after initialisation changes with it must list it. A dependency
-    dropped from any row fails here (a listed one that shows no effect is allowed: a change
-    need not move every output it may)."""
+    """The InitialUnknowns' dependencies the built FMU declares (from its table's depends
+    lists) checked in full, not spot-checked: every parameter, input and exact start value
+    is changed in turn, and an output whose value after initialisation changes with it must
+    list it. A dependency dropped from any row fails here (a listed one that shows no effect
+    is allowed: a change need not move every output it may)."""
     from fmpy import extract, read_model_description
 
     fixture, table = MODELS[model]
@@ -192,6 +179,12 @@ def test_no_output_depends_on_a_start_value_its_depends_list_leaves_out(model, r
     knobs = [v for v in md.modelVariables if v.causality in ("parameter", "input")
              or (v.causality == "output" and v.initial == "exact")]
     assert len(knobs) > 10 and outputs
+    # What the model description declares, which is what a tool reads: an InitialUnknown
+    # depends on knowns only (FMI 2.0, 2.2.8), not on another unknown (the closed loop's n1..n4).
+    declared = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
+    known = {v.name for v in knobs}
+    for name in outputs:
+        assert declared[name] <= known, f"{name} depends on unknowns {declared[name] - known}"
     for v in knobs:
         start = float(v.start) if v.type == "Real" else int(v.start)
         if v.type == "Real":
@@ -205,5 +198,5 @@ def test_no_output_depends_on_a_start_value_its_depends_list_leaves_out(model, r
             continue
         for name, before, after in zip(outputs, base, got, strict=True):
             if after != before:
-                assert v.name in rows[name].get("depends", []), \
-                    f"{name} changes with {v.name} but its depends list leaves it out"
+                assert v.name in declared[name], \
+                    f"{name} changes with {v.name} but its dependencies leave it out"

@@ -6,7 +6,9 @@ The snapshots in tests/data/golden/ were taken from that commit with
     QUADFMU_GOLDEN_WRITE=1 python -m pytest tests/project/test_golden.py
 
 which writes them instead of comparing (do that again only for a change that means to change
-the FMUs or their results, and say so in the commit). The test uses public names only
+the FMUs or their results, and say so in the commit). Retaken since: QuadClosedLoop's and
+QuadSensors' modelDescription.xml for their InitialUnknowns' dependencies (the lines
+`<Unknown ... dependencies=...>` alone). The test uses public names only
 (quadfmu.simulate, quadfmu.batch.run_batch, quadfmu.linearize, quadfmu.control, the gym id,
 fmpy and the session fixtures of conftest.py), so code may move under it.
 
