@@ -36,6 +36,7 @@ from quadfmu.errors import (
     RpmError,
     UnknownNameError,
 )
+from quadfmu_build.lazy import lazy_getattr
 
 _checkout_viewer.install()  # quadfmu.viewer from a checkout's viewer/ folder (see there)
 
@@ -114,26 +115,18 @@ __all__ = [  # noqa: F822 - the lazy names are found by __getattr__
 ]
 
 
-def __getattr__(name: str):
-    if name == "__version__":
-        from importlib.metadata import PackageNotFoundError, version
+_lazy_getattr = lazy_getattr(__name__, _LAZY, globals())
 
-        try:
-            value = version("quadfmu")
-        except PackageNotFoundError:  # pragma: no cover - a source tree, not installed
-            value = "unknown"
-    elif name in _LAZY:
-        module, attribute = _LAZY[name]
-        value = getattr(importlib.import_module(module), attribute)
-    else:
-        # A submodule as an attribute (quadfmu.batch after `import quadfmu`), as before,
-        # when the package imported most of them.
-        try:
-            value = importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
+def __getattr__(name: str):
+    if name != "__version__":
+        return _lazy_getattr(name)
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("quadfmu")
+    except PackageNotFoundError:  # pragma: no cover - a source tree, not installed
+        value = "unknown"
     globals()[name] = value
     return value
 

@@ -13,11 +13,12 @@ imports nothing of quadfmu, so it runs before the package's dependencies are ins
     macho       the universal Mach-O writer
     exports     the functions each FMU binary exports
     artefacts   every artefact for one platform into one folder, with its manifest
+    lazy        the package's names imported when first used (quadfmu's too)
     files       the one atomic write (quadfmu.files re-exports it)
     paths       the source tree's default paths
 """
 
-import importlib
+from quadfmu_build.lazy import lazy_getattr
 
 # name -> the module it lives in, imported when first used (PEP 562): quadfmu.errors and
 # quadfmu.files import quadfmu_build.files, and `import quadfmu` must not load the whole build.
@@ -64,19 +65,8 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    home = _HOME_OF.get(name)
-    if home is not None:
-        value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
-    else:  # a submodule as an attribute (quadfmu_build.tables after `import quadfmu_build`)
-        try:
-            value = importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, {name: (f"{__name__}.{module}", name)
+                                       for name, module in _HOME_OF.items()}, globals())
 
 
 def __dir__():

@@ -6,9 +6,9 @@ import time
 from pathlib import Path
 
 from quadfmu.cli.options import (
-    Formatter,
     UsageError,
     add_quiet_option,
+    command_parser,
     existing_parent,
     output_dir,
     progress_printer,
@@ -16,19 +16,17 @@ from quadfmu.cli.options import (
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "build", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "build", help,
         description="Build the Quadcopter FMU (FMI 2.0, co-simulation and model exchange) "
                     "from fmu_src/ (python build_fmu.py builds every FMU). --out DIR writes "
                     "every FMU there is (FMI 2.0 and, "
                     "under fmi3/, FMI 3.0) into DIR: built for "
                     "this machine in a source checkout, copied from the package when quadfmu "
                     "was installed from a wheel (which carries them, built when it was).",
-        epilog="examples:\n"
-               "  quadfmu build\n"
-               "  quadfmu build --out fmus/\n"
-               "  quadfmu build --output /tmp/Quadcopter.fmu --cc clang\n",
+        examples="  quadfmu build\n"
+                 "  quadfmu build --out fmus/\n"
+                 "  quadfmu build --output /tmp/Quadcopter.fmu --cc clang\n",
     )
     where = p.add_mutually_exclusive_group()
     where.add_argument("--output", "-o", type=Path, default=None,

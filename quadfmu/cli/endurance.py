@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from quadfmu.cli.options import (
-    Formatter,
     add_fmu_option,
     add_quiet_option,
+    command_parser,
     ensure_fmu,
     name_value,
     progress_printer,
@@ -14,19 +14,17 @@ from quadfmu.cli.options import (
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "endurance", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "endurance", help,
         description="Hover the vehicle in input_mode 2 (motors and battery) until its pack "
                     "is empty: every communication step the four throttles come from the "
                     "inverse motor model for the hover speed at the measured pack voltage. "
                     "Prints the hover current and power and the times to 80 % drawn (the "
                     "usual landing point) and to empty. docs/motors-and-battery.md compares "
                     "them with published figures.",
-        epilog="examples:\n"
-               "  quadfmu endurance --param-set f450\n"
-               "  quadfmu endurance --param-set f450 --step 0.5\n"
-               "  quadfmu endurance --param m=1.2 --param capacity=3000\n",
+        examples="  quadfmu endurance --param-set f450\n"
+                 "  quadfmu endurance --param-set f450 --step 0.5\n"
+                 "  quadfmu endurance --param m=1.2 --param capacity=3000\n",
     )
     p.add_argument("--param-set", metavar="NAME|TOML", default="f450",
                    help="a parameter set with motors and battery (default f450)")

@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
-from quadfmu.cli.options import Formatter, add_quiet_option, progress_printer
+from quadfmu.cli.options import add_quiet_option, command_parser, progress_printer
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "fmu-path", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "fmu-path", help,
         description="Print the path of an FMU: the one installed with quadfmu, or in a "
                     "source checkout dist/'s, built first if it is missing or stale. Only "
                     "the path goes to stdout, so that other tools can take it.",
-        epilog="examples:\n"
-               '  fmpy simulate "$(quadfmu fmu-path)" --start-values n2 3759 n4 3761\n'
-               "  quadfmu fmu-path --fmi 3\n"
-               "  quadfmu fmu-path --name QuadController\n",
+        examples='  fmpy simulate "$(quadfmu fmu-path)" --start-values n2 3759 n4 3761\n'
+                 "  quadfmu fmu-path --fmi 3\n"
+                 "  quadfmu fmu-path --name QuadController\n",
     )
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="the FMI version (default 2)")

@@ -3,24 +3,22 @@
 from __future__ import annotations
 
 from quadfmu.cli.options import (
-    Formatter,
     add_fmu_option,
     add_quiet_option,
+    command_parser,
     ensure_fmu,
     progress_printer,
 )
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "info", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "info", help,
         description="Print what the built FMU declares (read from its modelDescription.xml "
                     "by fmpy), and the parameter sets with their hover rotor speed.",
-        epilog="examples:\n"
-               "  quadfmu info\n"
-               "  quadfmu info --fmu /tmp/Quadcopter.fmu\n"
-               "  quadfmu info | less\n",
+        examples="  quadfmu info\n"
+                 "  quadfmu info --fmu /tmp/Quadcopter.fmu\n"
+                 "  quadfmu info | less\n",
     )
     add_fmu_option(p, what="describe")
     add_quiet_option(p)

@@ -34,10 +34,23 @@ class Formatter(argparse.RawDescriptionHelpFormatter):
     pass
 
 
+def command_parser(sub, name: str, help: str, *, description: str, examples: str):
+    """The parser of `quadfmu NAME`: its help line, description and, under "examples:",
+    `examples` (lines "  quadfmu NAME ...\n"), which --help prints as written."""
+    return sub.add_parser(name, help=help, formatter_class=Formatter, description=description,
+                          epilog="examples:\n" + examples)
+
+
 def add_fmu_option(parser, *, what: str = "run") -> None:
     """--fmu: the FMU a command runs (or describes), ensure_fmu's default if not given."""
     parser.add_argument("--fmu", type=Path,
                         help=f"the FMU to {what} (default: dist/Quadcopter.fmu)")
+
+
+def add_formulation_option(parser) -> None:
+    """--formulation: the equations of motion the FMU integrates (its `formulation`)."""
+    parser.add_argument("--formulation", choices=("body", "hybrid", "1", "2"),
+                        help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
 
 
 def add_quiet_option(parser) -> None:

@@ -8,35 +8,33 @@ from pathlib import Path
 
 from quadfmu.cli.options import (
     EXIT_FAILED,
-    Formatter,
     UsageError,
     add_fmu_option,
+    add_formulation_option,
     add_quiet_option,
+    command_parser,
     ensure_fmu,
     progress_printer,
 )
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "paper", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "paper", help,
         description="Run the four cases of Table 1 and write the paper's Figures 5 to 14 "
                     "(fig05_U1.png ... fig14_psi.png: one curve per case, solid, medium "
                     "dashed, short dashed, dash-dotted, each with its own markers so that "
                     "coinciding cases show; the paper's polynomial fit dotted), "
                     "figures.json, and report.md / report.html with simulated values "
                     "against the fits at t = 1..5 s.",
-        epilog="examples:\n"
-               "  quadfmu paper --out paper-out\n"
-               "  quadfmu paper --out /tmp/hybrid --formulation hybrid --check\n",
+        examples="  quadfmu paper --out paper-out\n"
+                 "  quadfmu paper --out /tmp/hybrid --formulation hybrid --check\n",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="directory to write into (created if missing)")
     p.add_argument("--param-set", metavar="NAME|TOML",
                    help="vehicle parameters (default: the paper set)")
-    p.add_argument("--formulation", choices=("body", "hybrid", "1", "2"),
-                   help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
+    add_formulation_option(p)
     p.add_argument("--check", action="store_true",
                    help="exit with status 1 when a fit is missed inside its window")
     add_fmu_option(p)

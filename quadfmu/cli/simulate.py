@@ -6,10 +6,11 @@ import time
 from pathlib import Path
 
 from quadfmu.cli.options import (
-    Formatter,
     UsageError,
     add_fmu_option,
+    add_formulation_option,
     add_quiet_option,
+    command_parser,
     ensure_fmu,
     existing_parent,
     import_viewer,
@@ -25,27 +26,25 @@ def add_parser(sub, help: str):
 
     cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
                       for c, rpm in paper.CASES.items())
-    p = sub.add_parser(
-        "simulate", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "simulate", help,
         description="Simulate the quadcopter and write the result as CSV (and the "
                     "metadata as CSV.json). Without --output, print the final state.\n"
                     f"Table 1 cases (n1 n2 n3 n4 in rpm): {cases}.",
-        epilog="examples:\n"
-               "  quadfmu simulate --case 2\n"
-               "  quadfmu simulate --case 3 --stop-time 5 --output run.csv\n"
-               "  quadfmu simulate --rpm 3760 3759 3760 3761 --param m=1.2 --formulation hybrid\n"
-               "  quadfmu simulate --rpm 1946 1946 1946 1946 --param-set os4 --plot plots/\n"
-               "  quadfmu simulate --input-file rpm.csv --hold --output run.csv\n"
-               "  quadfmu simulate --case 1 --initial Z=10 --initial psi=0.5 --output -\n"
-               "  quadfmu simulate --throttle 0.36 0.36 0.36 0.36 --param-set f450\n"
-               "\n"
-               "The input file is the CSV fmpy reads with `fmpy simulate --input-file`:\n"
-               '  "time","n1","n2","n3","n4"\n'
-               "  0,3760,3760,3760,3760\n"
-               "  1,3760,3759,3760,3761\n"
-               "read with linear interpolation (a repeated time is a step), or held "
-               "with --hold.\n",
+        examples="  quadfmu simulate --case 2\n"
+                 "  quadfmu simulate --case 3 --stop-time 5 --output run.csv\n"
+                 "  quadfmu simulate --rpm 3760 3759 3760 3761 --param m=1.2 --formulation hybrid\n"
+                 "  quadfmu simulate --rpm 1946 1946 1946 1946 --param-set os4 --plot plots/\n"
+                 "  quadfmu simulate --input-file rpm.csv --hold --output run.csv\n"
+                 "  quadfmu simulate --case 1 --initial Z=10 --initial psi=0.5 --output -\n"
+                 "  quadfmu simulate --throttle 0.36 0.36 0.36 0.36 --param-set f450\n"
+                 "\n"
+                 "The input file is the CSV fmpy reads with `fmpy simulate --input-file`:\n"
+                 '  "time","n1","n2","n3","n4"\n'
+                 "  0,3760,3760,3760,3760\n"
+                 "  1,3760,3759,3760,3761\n"
+                 "read with linear interpolation (a repeated time is a step), or held "
+                 "with --hold.\n",
     )
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--case", type=int, choices=sorted(paper.CASES),
@@ -68,8 +67,7 @@ def add_parser(sub, help: str):
     p.add_argument("--param", type=name_value, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="override one parameter (repeatable), e.g. m=1.2, internal_step=1e-4")
-    p.add_argument("--formulation", choices=("body", "hybrid", "1", "2"),
-                   help="body frame, eq. (24) (default), or hybrid frame, eq. (27)")
+    add_formulation_option(p)
     p.add_argument("--initial", type=name_value, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="initial pose or velocity (repeatable), e.g. Z=10, psi=0.5 (rad)")

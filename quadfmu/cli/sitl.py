@@ -14,7 +14,7 @@ import sys
 import threading
 from pathlib import Path
 
-EPILOG = """examples:
+EXAMPLES = """\
   quadfmu sitl                                   f450, motors and battery, UDP 127.0.0.1:9002
   quadfmu sitl --output flight.csv --rrd flight.rrd --view
   quadfmu sitl --wind 0 -2 0                     2 m/s wind from the east
@@ -26,11 +26,10 @@ then, in ArduCopter's folder (docs/sitl.md):
 
 
 def add_parser(sub, help: str) -> argparse.ArgumentParser:
-    from quadfmu.cli.options import Formatter, add_fmu_option, add_quiet_option, name_value
+    from quadfmu.cli.options import add_fmu_option, add_quiet_option, command_parser, name_value
 
-    p = sub.add_parser(
-        "sitl", help=help,
-        formatter_class=Formatter, epilog=EPILOG,
+    p = command_parser(
+        sub, "sitl", help, examples=EXAMPLES,
         description="Serve the model to ArduPilot's SITL over its JSON interface: one servo "
                     "packet in, the model stepped by 1/frame_rate, one state out (lock-step; "
                     "ArduPilot's --speedup sets the pace). Ctrl-C stops it and writes the "

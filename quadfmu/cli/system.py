@@ -6,9 +6,9 @@ import time
 from pathlib import Path
 
 from quadfmu.cli.options import (
-    Formatter,
     UsageError,
     add_quiet_option,
+    command_parser,
     existing_parent,
     import_viewer,
     name_value,
@@ -19,16 +19,14 @@ from quadfmu.cli.output import deliver
 
 
 def add_parser(sub, help: str):
-    p = sub.add_parser(
-        "system", help=help,
-        formatter_class=Formatter,
+    p = command_parser(
+        sub, "system", help,
         description="Run an SSP 1.0 system of co-simulation FMUs, such as dist/QuadHover.ssp "
                     "(the quadcopter flown by QuadController.fmu), with libcosim's fixed-step "
                     "algorithm, and write the quadcopter's run as CSV (and CSV.json) like "
                     "'quadfmu simulate': 'quadfmu view' plays it.",
-        epilog="examples:\n"
-               "  quadfmu system dist/QuadHover.ssp --stop-time 10 --output run.csv\n"
-               "  quadfmu system dist/QuadHover.ssp --set controller.X_ref=1 --rrd run.rrd\n",
+        examples="  quadfmu system dist/QuadHover.ssp --stop-time 10 --output run.csv\n"
+                 "  quadfmu system dist/QuadHover.ssp --set controller.X_ref=1 --rrd run.rrd\n",
     )
     p.add_argument("ssp", type=Path, metavar="FILE.ssp", help="the SSP archive")
     p.add_argument("--stop-time", type=seconds, default=10.0, metavar="S",

@@ -8,21 +8,18 @@ below), and ``quadfmu.viewer.rerun_export.write_rrd(result, path)`` writes `--rr
 from __future__ import annotations
 
 from quadfmu import extras
-from quadfmu.cli.options import Formatter, UsageError, import_viewer
+from quadfmu.cli.options import UsageError, command_parser, import_viewer
 
 
 def add_parser(sub, help: str):
     description = "Show a run in the 3-D viewer (quadfmu.viewer, the `viewer` extra)."
-    p = sub.add_parser("view", help=help,
-                       formatter_class=Formatter, description=description,
-                       epilog="examples:\n"
-                              "  quadfmu view --case 2                play case 2 of Table 1\n"
-                              "  quadfmu view run.csv --speed 0.5     play a CSV of quadfmu "
-                              "simulate\n"
-                              "  quadfmu view --live                  fly the FMU from the "
-                              "browser\n"
-                              "  quadfmu view --case 4 --export run.html   a page that plays "
-                              "the run\n")
+    p = command_parser(
+        sub, "view", help, description=description,
+        examples="  quadfmu view --case 2                play case 2 of Table 1\n"
+                 "  quadfmu view run.csv --speed 0.5     play a CSV of quadfmu simulate\n"
+                 "  quadfmu view --live                  fly the FMU from the browser\n"
+                 "  quadfmu view --case 4 --export run.html   a page that plays the run\n",
+    )
     module = import_viewer("quadfmu.viewer.cli", needed_by="quadfmu view")
     add_arguments = getattr(module, "add_view_arguments", None)
     run_view = getattr(module, "run_view", None)
