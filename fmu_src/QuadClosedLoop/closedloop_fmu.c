@@ -278,17 +278,6 @@ void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
     x[CL_QUAD + QUAD_X] = NAN;
 }
 
-void fmu_model_begin_step(const GlueInstance *inst, double x[])
-{
-    (void)inst;
-    (void)x;
-}
-
-void fmu_model_substep(const GlueInstance *inst, double x[], double h)
-{
-    fmu_model_integrate(inst, x, h);
-}
-
 void fmu_model_describe_inputs(const GlueInstance *inst, char *buf, size_t size)
 {
     const double *v = inst->s.real;

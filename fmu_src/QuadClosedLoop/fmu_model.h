@@ -20,6 +20,8 @@
 #define FMU_MODEL_EXCHANGE 0
 /* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
 #define FMU_WITHOUT_STATES "the closed loop has no continuous states"
+/* Each sub-step the glue asks for is a step of that length (glue/cosim_only.h). */
+#define FMU_SUBSTEP_IS_A_STEP
 
 /* The layout of the saved state: held rpm, the quadcopter's state, the controller's memory,
  * the index of the controller's last sample. */

@@ -105,17 +105,6 @@ void fmu_model_integrate(const GlueInstance *inst, double x[], double H)
     if (inst->model.design_failed) x[CM_T_LAST] = NAN;
 }
 
-void fmu_model_begin_step(const GlueInstance *inst, double x[])
-{
-    (void)inst;
-    (void)x;
-}
-
-void fmu_model_substep(const GlueInstance *inst, double x[], double h)
-{
-    fmu_model_integrate(inst, x, h);
-}
-
 void fmu_model_describe_inputs(const GlueInstance *inst, char *buf, size_t size)
 {
     const double *v = inst->s.real;

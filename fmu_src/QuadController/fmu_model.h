@@ -19,6 +19,8 @@
 #define FMU_MODEL_EXCHANGE 0
 /* Whose states a Model Exchange importer sets (glue/cosim_only.h refuses them). */
 #define FMU_WITHOUT_STATES "the controller has no continuous states"
+/* Each sub-step the glue asks for is a step of that length (glue/cosim_only.h). */
+#define FMU_SUBSTEP_IS_A_STEP
 enum { CM_INTEGRAL_X, CM_INTEGRAL_Y, CM_INTEGRAL_Z, CM_T_LAST, CM_N };
 typedef char ctrl_memory_is_the_state[FMU_NUM_STATES == CM_N ? 1 : -1];
 

@@ -29,5 +29,21 @@ int fmu_model_check_states(GlueInstance *inst, const char *fn, const double x[])
     return 0;
 }
 
+/* A model whose sub-step is a communication step of that length (its fmu_model.h defines
+ * FMU_SUBSTEP_IS_A_STEP: the controller, the closed loop with its own clock): nothing to do
+ * before the first, and each one fmu_model_integrate's. */
+#ifdef FMU_SUBSTEP_IS_A_STEP
+void fmu_model_begin_step(const GlueInstance *inst, double x[])
+{
+    (void)inst;
+    (void)x;
+}
+
+void fmu_model_substep(const GlueInstance *inst, double x[], double h)
+{
+    fmu_model_integrate(inst, x, h);
+}
+#endif
+
 #endif
 #endif

@@ -262,11 +262,8 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate 
                                                   size_t *size)
 {
     ENTER(c, "fmi2SerializedFMUstateSize", PH_ANY_LIVE);
-    if (FMUstate == NULL || size == NULL)
-        return (fmi2Status)glue_fail(GLUE(c), "fmi2SerializedFMUstateSize: %s is NULL",
-                                     FMUstate == NULL ? "FMUstate" : "size");
-    *size = glue_serialized_size();
-    return fmi2OK;
+    return (fmi2Status)glue_serialized_size_of(GLUE(c), "fmi2SerializedFMUstateSize", FMUstate,
+                                               "FMUstate", size);
 }
 
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,

@@ -470,11 +470,8 @@ FMI3_Export fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState F
                                                   size_t *size)
 {
     ENTER(c, "fmi3SerializedFMUStateSize", PH_ANY_LIVE);
-    if (FMUState == NULL || size == NULL)
-        return (fmi3Status)glue_fail(GLUE(c), "fmi3SerializedFMUStateSize: %s is NULL",
-                                     FMUState == NULL ? "FMUState" : "size");
-    *size = glue_serialized_size();
-    return fmi3OK;
+    return (fmi3Status)glue_serialized_size_of(GLUE(c), "fmi3SerializedFMUStateSize", FMUState,
+                                               "FMUState", size);
 }
 
 FMI3_Export fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState,
@@ -599,24 +596,27 @@ FMI3_Export fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Flo
                                          nominals, nContinuousStates);
 }
 
+/* A count the importer asks for into *out (arg names it in a refusal). */
+static fmi3Status give_count(fmi3Instance c, const char *fn, const char *arg, size_t *out,
+                             size_t count)
+{
+    if (out == NULL) return (fmi3Status)glue_fail(GLUE(c), "%s: %s is NULL", fn, arg);
+    *out = count;
+    return fmi3OK;
+}
+
 FMI3_Export fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *nEventIndicators)
 {
     ENTER_FOR(c, "fmi3GetNumberOfEventIndicators", PH_ANY_LIVE, GLUE_MODEL_EXCHANGE);
-    if (nEventIndicators == NULL)
-        return (fmi3Status)glue_fail(GLUE(c), "fmi3GetNumberOfEventIndicators: "
-                                     "nEventIndicators is NULL");
-    *nEventIndicators = 0;
-    return fmi3OK;
+    return give_count(c, "fmi3GetNumberOfEventIndicators", "nEventIndicators",
+                      nEventIndicators, 0);
 }
 
 FMI3_Export fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *nContinuousStates)
 {
     ENTER_FOR(c, "fmi3GetNumberOfContinuousStates", PH_ANY_LIVE, GLUE_MODEL_EXCHANGE);
-    if (nContinuousStates == NULL)
-        return (fmi3Status)glue_fail(GLUE(c), "fmi3GetNumberOfContinuousStates: "
-                                     "nContinuousStates is NULL");
-    *nContinuousStates = FMU_NX;
-    return fmi3OK;
+    return give_count(c, "fmi3GetNumberOfContinuousStates", "nContinuousStates",
+                      nContinuousStates, FMU_NX);
 }
 
 /* ---- co-simulation ------------------------------------------------------------------------ */

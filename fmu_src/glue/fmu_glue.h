@@ -147,6 +147,9 @@ GlueStatus glue_get_fmu_state(GlueInstance *inst, const char *fn, void **state);
 GlueStatus glue_set_fmu_state(GlueInstance *inst, const char *fn, const void *state);
 GlueStatus glue_free_fmu_state(GlueInstance *inst, const char *fn, void **state);
 size_t glue_serialized_size(void);
+/* The serialised size into *size; state_name is the face's spelling of the argument. */
+GlueStatus glue_serialized_size_of(GlueInstance *inst, const char *fn, const void *state,
+                                   const char *state_name, size_t *size);
 GlueStatus glue_serialize_fmu_state(GlueInstance *inst, const char *fn, const void *state,
                                     unsigned char out[], size_t size);
 GlueStatus glue_deserialize_fmu_state(GlueInstance *inst, const char *fn,

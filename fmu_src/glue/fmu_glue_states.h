@@ -88,6 +88,15 @@ GlueStatus glue_free_fmu_state(GlueInstance *inst, const char *fn, void **state)
  * GlueSnapshot. */
 size_t glue_serialized_size(void) { return 8 + sizeof(GlueSnapshot); }
 
+GlueStatus glue_serialized_size_of(GlueInstance *inst, const char *fn, const void *state,
+                                   const char *state_name, size_t *size)
+{
+    if (state == NULL || size == NULL)
+        return glue_fail(inst, "%s: %s is NULL", fn, state == NULL ? state_name : "size");
+    *size = glue_serialized_size();
+    return GLUE_OK;
+}
+
 GlueStatus glue_serialize_fmu_state(GlueInstance *inst, const char *fn, const void *state,
                                     unsigned char out[], size_t size)
 {
