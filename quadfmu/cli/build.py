@@ -5,18 +5,12 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from quadfmu.cli.options import (
-    UsageError,
-    add_quiet_option,
-    command_parser,
-    existing_parent,
-    output_dir,
-    progress_printer,
-)
+from quadfmu.cli import options
+from quadfmu.errors import UsageError
 
 
 def add_parser(sub, help: str):
-    p = command_parser(
+    p = options.command_parser(
         sub, "build", help,
         description="Build the Quadcopter FMU (FMI 2.0, co-simulation and model exchange) "
                     "from fmu_src/ (python build_fmu.py builds every FMU). --out DIR writes "
@@ -34,7 +28,7 @@ def add_parser(sub, help: str):
     where.add_argument("--out", type=Path, default=None, metavar="DIR",
                        help="write every FMU into DIR (made if missing): Quadcopter.fmu, ...")
     p.add_argument("--cc", help="C compiler (default: $CC, then cc, gcc, clang)")
-    add_quiet_option(p)
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_build)
 
 
@@ -48,12 +42,12 @@ def _run_build(args) -> int:
     from quadfmu import fmu
     from quadfmu.fmu import system
 
-    progress = progress_printer(args)
+    progress = options.progress_printer(args)
     started = time.perf_counter()
     if fmu.installed_dir() is not None:
         return _write_installed(args, progress, started)
     if args.out is not None:
-        out = output_dir("--out", args.out)
+        out = options.output_dir("--out", args.out)
         progress(f"building every FMU into {out}")
         paths = fmu.build_all(out, cc=args.cc, systems=system.ssp_artefacts())
         for path in paths:
@@ -64,7 +58,7 @@ def _run_build(args) -> int:
         print(f"done in {time.perf_counter() - started:.1f} s")
         return 0
     if args.output is not None:
-        output = existing_parent("--output", args.output)
+        output = options.existing_parent("--output", args.output)
     else:
         output = fmu.DEFAULT_FMU
         output.parent.mkdir(parents=True, exist_ok=True)  # dist/ of the checkout
@@ -87,12 +81,12 @@ def _write_installed(args, progress, started: float) -> int:
         raise UsageError("this quadfmu was installed with its FMUs built: write them with "
                          "--out DIR (or one with --output FILE); quadfmu fmu-path shows them")
     if args.out is not None:
-        paths = fmu.copy_fmus(output_dir("--out", args.out))
+        paths = fmu.copy_fmus(options.output_dir("--out", args.out))
     else:
         from quadfmu.files import atomic_write
 
         source = fmu.fmu_path()
-        paths = [atomic_write(existing_parent("--output", args.output),
+        paths = [atomic_write(options.existing_parent("--output", args.output),
                               lambda tmp: shutil.copyfile(source, tmp))]
     for path in paths:
         print(f"wrote {path}" + (f" (GUID {_guid(path)})" if path.suffix == ".fmu" else ""))

@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-from quadfmu.cli.options import (
-    add_fmu_option,
-    add_quiet_option,
-    command_parser,
-    ensure_fmu,
-    name_value,
-    progress_printer,
-    seconds,
-)
+from quadfmu.cli import options
 
 
 def add_parser(sub, help: str):
-    p = command_parser(
+    p = options.command_parser(
         sub, "endurance", help,
         description="Hover the vehicle in input_mode 2 (motors and battery) until its pack "
                     "is empty: every communication step the four throttles come from the "
@@ -28,14 +20,14 @@ def add_parser(sub, help: str):
     )
     p.add_argument("--param-set", metavar="NAME|TOML", default="f450",
                    help="a parameter set with motors and battery (default f450)")
-    p.add_argument("--param", type=name_value, action="append", default=[],
+    p.add_argument("--param", type=options.name_value, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="override one parameter of the set (repeatable), e.g. m=1.2, "
                         "capacity=3000 (mAh)")
-    p.add_argument("--step", type=seconds, default=0.1, metavar="H",
+    p.add_argument("--step", type=options.seconds, default=0.1, metavar="H",
                    help="communication step, s (default 0.1)")
-    add_fmu_option(p)
-    add_quiet_option(p)
+    options.add_fmu_option(p)
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_endurance)
 
 
@@ -44,7 +36,7 @@ def _run_endurance(args) -> int:
     from quadfmu.model import parameters
 
     parameters.load(args.param_set)  # a wrong name fails before the build
-    fmu_path = ensure_fmu(args, progress_printer(args))
+    fmu_path = options.ensure_fmu(args, options.progress_printer(args))
     print(endurance(args.param_set, parameters=dict(args.param) or None, step=args.step,
                     fmu=fmu_path).summary())
     return 0

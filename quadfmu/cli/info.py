@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-from quadfmu.cli.options import (
-    add_fmu_option,
-    add_quiet_option,
-    command_parser,
-    ensure_fmu,
-    progress_printer,
-)
+from quadfmu.cli import options
 
 
 def add_parser(sub, help: str):
-    p = command_parser(
+    p = options.command_parser(
         sub, "info", help,
         description="Print what the built FMU declares (read from its modelDescription.xml "
                     "by fmpy), and the parameter sets with their hover rotor speed.",
@@ -20,8 +14,8 @@ def add_parser(sub, help: str):
                  "  quadfmu info --fmu /tmp/Quadcopter.fmu\n"
                  "  quadfmu info | less\n",
     )
-    add_fmu_option(p, what="describe")
-    add_quiet_option(p)
+    options.add_fmu_option(p, what="describe")
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_info)
 
 
@@ -30,7 +24,7 @@ def _run_info(args) -> int:
 
     from quadfmu.model import parameters
 
-    path = ensure_fmu(args, progress_printer(args))
+    path = options.ensure_fmu(args, options.progress_printer(args))
     md = read_model_description(str(path), validate=False)
     interfaces = [(title, i) for title, i in (("Model Exchange", md.modelExchange),
                                               ("co-simulation", md.coSimulation)) if i]

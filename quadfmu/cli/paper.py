@@ -6,20 +6,12 @@ import sys
 import time
 from pathlib import Path
 
-from quadfmu.cli.options import (
-    EXIT_FAILED,
-    UsageError,
-    add_fmu_option,
-    add_formulation_option,
-    add_quiet_option,
-    command_parser,
-    ensure_fmu,
-    progress_printer,
-)
+from quadfmu.cli import options
+from quadfmu.errors import UsageError
 
 
 def add_parser(sub, help: str):
-    p = command_parser(
+    p = options.command_parser(
         sub, "paper", help,
         description="Run the four cases of Table 1 and write the paper's Figures 5 to 14 "
                     "(fig05_U1.png ... fig14_psi.png: one curve per case, solid, medium "
@@ -34,11 +26,11 @@ def add_parser(sub, help: str):
                    help="directory to write into (created if missing)")
     p.add_argument("--param-set", metavar="NAME|TOML",
                    help="vehicle parameters (default: the paper set)")
-    add_formulation_option(p)
+    options.add_formulation_option(p)
     p.add_argument("--check", action="store_true",
                    help="exit with status 1 when a fit is missed inside its window")
-    add_fmu_option(p)
-    add_quiet_option(p)
+    options.add_fmu_option(p)
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_paper)
 
 
@@ -46,13 +38,13 @@ def _run_paper(args) -> int:
     from quadfmu.model import parameters
     from quadfmu.report.report import write_report
 
-    progress = progress_printer(args)
+    progress = options.progress_printer(args)
     started = time.perf_counter()
     if args.param_set is not None:
         parameters.load(args.param_set)  # a bad name fails before anything is written
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out}: exists and is not a directory")
-    fmu_path = ensure_fmu(args, progress)
+    fmu_path = options.ensure_fmu(args, progress)
     try:
         report = write_report(args.out, parameter_set=args.param_set,
                               formulation=args.formulation, fmu=fmu_path, progress=progress)
@@ -70,5 +62,5 @@ def _run_paper(args) -> int:
     if args.check and passed != len(held):
         print("quadfmu: error: some simulated values miss the paper's fits (see report.md)",
               file=sys.stderr)
-        return EXIT_FAILED
+        return options.EXIT_FAILED
     return 0

@@ -5,20 +5,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from quadfmu.cli.options import (
-    UsageError,
-    add_fmu_option,
-    add_formulation_option,
-    add_quiet_option,
-    command_parser,
-    ensure_fmu,
-    existing_parent,
-    import_viewer,
-    name_value,
-    progress_printer,
-    seconds,
-)
+from quadfmu.cli import options
 from quadfmu.cli.output import deliver
+from quadfmu.errors import UsageError
 
 
 def add_parser(sub, help: str):
@@ -26,7 +15,7 @@ def add_parser(sub, help: str):
 
     cases = "; ".join(f"{c}: " + " ".join(f"{n:g}" for n in rpm)
                       for c, rpm in paper.CASES.items())
-    p = command_parser(
+    p = options.command_parser(
         sub, "simulate", help,
         description="Simulate the quadcopter and write the result as CSV (and the "
                     "metadata as CSV.json). Without --output, print the final state.\n"
@@ -58,17 +47,17 @@ def add_parser(sub, help: str):
                              "(input_mode 2), e.g. with --param-set f450")
     p.add_argument("--hold", action="store_true",
                    help="hold each row of --input-file until the next (default: linear)")
-    p.add_argument("--stop-time", type=seconds, default=5.0, metavar="S",
+    p.add_argument("--stop-time", type=options.seconds, default=5.0, metavar="S",
                    help="end of the run, s (default 5)")
-    p.add_argument("--step", type=seconds, default=0.01, metavar="H",
+    p.add_argument("--step", type=options.seconds, default=0.01, metavar="H",
                    help="communication step, s (default 0.01)")
     p.add_argument("--param-set", metavar="NAME|TOML",
                    help="vehicle parameters: paper (default), os4, crazyflie2, f450 or a TOML file")
-    p.add_argument("--param", type=name_value, action="append", default=[],
+    p.add_argument("--param", type=options.name_value, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="override one parameter (repeatable), e.g. m=1.2, internal_step=1e-4")
-    add_formulation_option(p)
-    p.add_argument("--initial", type=name_value, action="append", default=[],
+    options.add_formulation_option(p)
+    p.add_argument("--initial", type=options.name_value, action="append", default=[],
                    metavar="NAME=VALUE",
                    help="initial pose or velocity (repeatable), e.g. Z=10, psi=0.5 (rad)")
     p.add_argument("--outputs", metavar="NAMES",
@@ -79,8 +68,8 @@ def add_parser(sub, help: str):
                    help="write position, attitude, controls and rotor-speed plots as PNG")
     p.add_argument("--rrd", type=Path, metavar="PATH",
                    help="write a rerun recording (needs the viewer extra)")
-    add_fmu_option(p)
-    add_quiet_option(p)
+    options.add_fmu_option(p)
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_simulate)
 
 
@@ -88,7 +77,7 @@ def _run_simulate(args) -> int:
     from quadfmu.fmu.simulation import check, simulate
     from quadfmu.model import paper
 
-    progress = progress_printer(args)
+    progress = options.progress_printer(args)
     if args.hold and args.input_file is None:
         raise UsageError("--hold applies to --input-file only")
     throttle = None
@@ -103,25 +92,26 @@ def _run_simulate(args) -> int:
     outputs = None
     if args.outputs:
         outputs = [n.strip() for n in args.outputs.split(",") if n.strip()]
-    options = dict(
+    run_options = dict(
         stop_time=args.stop_time, step=args.step, parameter_set=args.param_set,
         parameters=dict(args.param) or None, formulation=args.formulation,
         initial=dict(args.initial) or None, outputs=outputs,
         interpolation="hold" if args.hold else "linear", throttle=throttle,
     )
     # Check everything the API checks before the (possibly slow) build.
-    check(rpm, **options)
+    check(rpm, **run_options)
     if args.output and args.output != "-":
-        existing_parent("--output", Path(args.output))
+        options.existing_parent("--output", Path(args.output))
     if args.rrd:
-        existing_parent("--rrd", args.rrd)
-        import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")  # before the run, not after
-    fmu_path = ensure_fmu(args, progress)
+        options.existing_parent("--rrd", args.rrd)
+        # before the run, not after
+        options.import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
+    fmu_path = options.ensure_fmu(args, progress)
     steps = args.stop_time / args.step
     if steps > 20_000:
         progress(f"simulating {steps:.0f} communication steps")
     started = time.perf_counter()
-    result = simulate(rpm, fmu=fmu_path, **options)
+    result = simulate(rpm, fmu=fmu_path, **run_options)
     elapsed = time.perf_counter() - started
 
     deliver(result, args, progress, elapsed)

@@ -5,21 +5,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from quadfmu.cli.options import (
-    UsageError,
-    add_quiet_option,
-    command_parser,
-    existing_parent,
-    import_viewer,
-    name_value,
-    progress_printer,
-    seconds,
-)
+from quadfmu.cli import options
 from quadfmu.cli.output import deliver
+from quadfmu.errors import UsageError
 
 
 def add_parser(sub, help: str):
-    p = command_parser(
+    p = options.command_parser(
         sub, "system", help,
         description="Run an SSP 1.0 system of co-simulation FMUs, such as dist/QuadHover.ssp "
                     "(the quadcopter flown by QuadController.fmu), with libcosim's fixed-step "
@@ -29,11 +21,11 @@ def add_parser(sub, help: str):
                  "  quadfmu system dist/QuadHover.ssp --set controller.X_ref=1 --rrd run.rrd\n",
     )
     p.add_argument("ssp", type=Path, metavar="FILE.ssp", help="the SSP archive")
-    p.add_argument("--stop-time", type=seconds, default=10.0, metavar="S",
+    p.add_argument("--stop-time", type=options.seconds, default=10.0, metavar="S",
                    help="end of the run, s (default 10)")
-    p.add_argument("--step", type=seconds, default=0.01, metavar="H",
+    p.add_argument("--step", type=options.seconds, default=0.01, metavar="H",
                    help="communication step, s (default 0.01)")
-    p.add_argument("--set", type=name_value, action="append", default=[],
+    p.add_argument("--set", type=options.name_value, action="append", default=[],
                    metavar="COMPONENT.NAME=VALUE",
                    help="a start value of a component's variable (repeatable), on top of the "
                         "SSD's parameter bindings, e.g. controller.Z_ref=2")
@@ -41,14 +33,14 @@ def add_parser(sub, help: str):
                    help="write the result to this CSV ('-' for stdout)")
     p.add_argument("--rrd", type=Path, metavar="PATH",
                    help="write a rerun recording (needs the viewer extra)")
-    add_quiet_option(p)
+    options.add_quiet_option(p)
     p.set_defaults(run=_run_system)
 
 
 def _run_system(args) -> int:
     from quadfmu.fmu import system
 
-    progress = progress_printer(args)
+    progress = options.progress_printer(args)
     start_values: dict[str, dict[str, float]] = {}
     for name, value in args.set:
         component, dot, variable = name.partition(".")
@@ -56,10 +48,11 @@ def _run_system(args) -> int:
             raise UsageError(f"--set {name}={value:g}: expected COMPONENT.NAME=VALUE")
         start_values.setdefault(component, {})[variable] = value
     if args.output and args.output != "-":
-        existing_parent("--output", Path(args.output))
+        options.existing_parent("--output", Path(args.output))
     if args.rrd:
-        existing_parent("--rrd", args.rrd)
-        import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")  # before the run, not after
+        options.existing_parent("--rrd", args.rrd)
+        # before the run, not after
+        options.import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")
     started = time.perf_counter()
     result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
                         start_values=start_values)

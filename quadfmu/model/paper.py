@@ -52,59 +52,6 @@ class Fit:
 _ANGLE_WINDOW, _ANGLE_TOLERANCE = (2.0, 5.0), 0.05
 _POSITION_WINDOW, _POSITION_TOLERANCE = (3.0, 5.0), 0.10
 
-FITS: dict[int, Fit] = {
-    8: Fit(
-        figure=8,
-        variable="phi",
-        case=2,
-        unit="deg",
-        coefficients=(1.2373, 4e-5, -1e-5),
-        window=_ANGLE_WINDOW,
-        tolerance=_ANGLE_TOLERANCE,
-        printed="y = 1,2373x^2 + 4e^{-0,5x} - 1,0e^{-0,5}",
-    ),
-    9: Fit(
-        figure=9,
-        variable="Y",
-        case=2,
-        unit="m",
-        coefficients=(-0.1706, 0.5234, -0.5295, 0.0928),
-        window=_POSITION_WINDOW,
-        tolerance=_POSITION_TOLERANCE,
-        printed="y = -0,1706x^3 + 0,5234x^2 - 0,5295x + 0,0928",
-    ),
-    11: Fit(
-        figure=11,
-        variable="theta",
-        case=3,
-        unit="deg",
-        coefficients=(1.2097, -0.0859, 0.0127),
-        window=_ANGLE_WINDOW,
-        tolerance=_ANGLE_TOLERANCE,
-        printed="y = 1,2097x^2 - 0,0859x + 0,0127",
-    ),
-    12: Fit(
-        figure=12,
-        variable="X",
-        case=3,
-        unit="m",
-        coefficients=(0.1687, -0.5381, 0.5628, -0.1059),
-        window=_POSITION_WINDOW,
-        tolerance=_POSITION_TOLERANCE,
-        printed="y = 0,1687x^3 - 0,5381x^2 + 0,5628x - 0,1059",
-    ),
-    14: Fit(
-        figure=14,
-        variable="psi",
-        case=4,
-        unit="deg",
-        coefficients=(0.2211, 3e-5, -6e-6),
-        window=_ANGLE_WINDOW,
-        tolerance=_ANGLE_TOLERANCE,
-        printed="y = 0,2211x^2 + 3e^{-0,5x} - 6e^{-0,6}",
-    ),
-}
-
 # Figures 5 to 14: (figure, output variable, short caption). Each shows the
 # curves of all four cases. (The text calls Fig. 13 "Fig. 10" once.)
 FIGURES: tuple[tuple[int, str, str], ...] = (
@@ -119,6 +66,30 @@ FIGURES: tuple[tuple[int, str, str], ...] = (
     (13, "U4", "controllable variable U4"),
     (14, "psi", "yaw angle psi"),
 )
+
+_VARIABLE_OF = {figure: variable for figure, variable, _ in FIGURES}
+
+
+def _fit(figure: int, case: int, coefficients: tuple[float, ...], printed: str) -> Fit:
+    """Figure `figure`'s fit to case `case`: its variable the figure's, an angle held in deg
+    to the angles' window and tolerance, a position in m to the positions'."""
+    variable = _VARIABLE_OF[figure]
+    angle = variable in ("phi", "theta", "psi")
+    return Fit(figure=figure, variable=variable, case=case, unit="deg" if angle else "m",
+               coefficients=coefficients,
+               window=_ANGLE_WINDOW if angle else _POSITION_WINDOW,
+               tolerance=_ANGLE_TOLERANCE if angle else _POSITION_TOLERANCE, printed=printed)
+
+
+FITS: dict[int, Fit] = {fit.figure: fit for fit in (
+    _fit(8, 2, (1.2373, 4e-5, -1e-5), "y = 1,2373x^2 + 4e^{-0,5x} - 1,0e^{-0,5}"),
+    _fit(9, 2, (-0.1706, 0.5234, -0.5295, 0.0928),
+         "y = -0,1706x^3 + 0,5234x^2 - 0,5295x + 0,0928"),
+    _fit(11, 3, (1.2097, -0.0859, 0.0127), "y = 1,2097x^2 - 0,0859x + 0,0127"),
+    _fit(12, 3, (0.1687, -0.5381, 0.5628, -0.1059),
+         "y = 0,1687x^3 - 0,5381x^2 + 0,5628x - 0,1059"),
+    _fit(14, 4, (0.2211, 3e-5, -6e-6), "y = 0,2211x^2 + 3e^{-0,5x} - 6e^{-0,6}"),
+)}
 
 
 def evaluate(fit: Fit, t) -> np.ndarray:
