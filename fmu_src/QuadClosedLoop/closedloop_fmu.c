@@ -213,9 +213,7 @@ int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
 
 int fmu_model_states_are_valid(const double x[])
 {
-    int i;
-    for (i = 0; i < CL_NX; ++i)
-        if (!isfinite(x[i])) return 0;
+    if (!glue_states_are_finite(x)) return 0;
     /* The clock's index is a count, exact in a double below 2^53. */
     if (!(x[CL_CLOCK] >= 0.0 && x[CL_CLOCK] < 9007199254740992.0 &&
           x[CL_CLOCK] == floor(x[CL_CLOCK])))

@@ -77,13 +77,7 @@ int fmu_model_exit_initialization(GlueInstance *inst, const char *fn)
     return 1;
 }
 
-int fmu_model_states_are_valid(const double x[])
-{
-    int i;
-    for (i = 0; i < CM_N; ++i)
-        if (!isfinite(x[i])) return 0;
-    return 1;
-}
+int fmu_model_states_are_valid(const double x[]) { return glue_states_are_finite(x); }
 
 long fmu_model_substep_count(const GlueInstance *inst, double H, double *h_max)
 {

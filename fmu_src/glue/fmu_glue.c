@@ -58,6 +58,14 @@ GlueStatus glue_fail(GlueInstance *inst, const char *fmt, ...)
     return GLUE_ERROR;
 }
 
+int glue_states_are_finite(const double x[])
+{
+    int i;
+    for (i = 0; i < FMU_NX; ++i)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
 const char *glue_phase_name(int phase)
 {
     switch (phase) {

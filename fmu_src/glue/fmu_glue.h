@@ -109,6 +109,8 @@ void glue_log(GlueInstance *inst, GlueStatus status, int category, const char *f
 /* Logs the reason, moves the instance to the error phase as the standard requires after an
  * error, and returns GLUE_ERROR. */
 GlueStatus glue_fail(GlueInstance *inst, const char *fmt, ...);
+/* Whether every entry of a state vector of this model (FMU_NX) is finite. */
+int glue_states_are_finite(const double x[]);
 const char *glue_phase_name(int phase);
 const char *glue_type_name(int fmu_type);
 
