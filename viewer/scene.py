@@ -182,28 +182,16 @@ class QuadScene:
         suffix = "" if k == 0 else f"_{k + 1}"
         colour = self.colours[k]
         arms = ARM_COLOUR if self.runs == 1 else colour
-        path = scene.add_line_segments(
-            f"/path{suffix}",
-            polyline_segments(np.zeros((1, 3))),
-            PATH_COLOUR if self.runs == 1 else _faded(colour),
-            thickness=2.0,
-            thickness_units="screen",
-            visible=False,
-        )
-        trail = scene.add_line_segments(
-            f"/trail{suffix}",
-            polyline_segments(np.zeros((1, 3))),
-            colour,
-            thickness=4.0,
-            thickness_units="screen",
-        )
-        tip = scene.add_line_segments(
-            f"/trail{suffix}/tip",
-            polyline_segments(np.zeros((1, 3))),
-            colour,
-            thickness=4.0,
-            thickness_units="screen",
-        )
+        def empty_line(name, line_colour, thickness, **options):
+            # A line of one point, filled as the run plays; thickness in screen pixels.
+            return scene.add_line_segments(name, polyline_segments(np.zeros((1, 3))),
+                                           line_colour, thickness=thickness,
+                                           thickness_units="screen", **options)
+
+        path = empty_line(f"/path{suffix}", PATH_COLOUR if self.runs == 1 else _faded(colour),
+                          2.0, visible=False)
+        trail = empty_line(f"/trail{suffix}", colour, 4.0)
+        tip = empty_line(f"/trail{suffix}/tip", colour, 4.0)
         root = f"/vehicle{suffix}"
         frame = scene.add_frame(root, axes_length=1.6 * l, axes_radius=0.012)
         nodes = VehicleNodes(frame, trail, path, tip=tip)

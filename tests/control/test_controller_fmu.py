@@ -10,6 +10,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from fmu_driver import fmi2_slave
+from fmu_tables import assert_variables_are_its_table
 
 import quadfmu
 import quadfmu_build
@@ -22,15 +23,10 @@ def test_controller_fmu_validates(controller_fmu_path):
 
 
 def test_controller_interface_matches_its_table(controller_fmu_path):
-    spec = quadfmu_build.load_spec(quadfmu_build.CONTROLLER_TOML)
     md = read_model_description(controller_fmu_path)
     assert md.modelExchange is None and md.coSimulation.modelIdentifier == "QuadController"
+    assert_variables_are_its_table(md, quadfmu_build.CONTROLLER_TOML)
     got = {v.name: v for v in md.modelVariables}
-    assert list(got) == [row["name"] for row in spec["variable"]]
-    for row in spec["variable"]:
-        v = got[row["name"]]
-        assert (v.valueReference, v.causality, v.variability) == \
-            (row["vr"], row["causality"], row["variability"])
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     assert inputs == [*STATE_NAMES, "X_ref", "Y_ref", "Z_ref", "psi_ref"]
     # Direct feedthrough, declared: every output depends on every input.

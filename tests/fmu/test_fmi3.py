@@ -17,9 +17,9 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
+from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import read_build_description
-from fmu_driver import Slave
+from fmu_driver import Fmi3, Slave
 
 from quadfmu.fmu import variable_table
 
@@ -28,56 +28,6 @@ OUTPUTS = ("X", "Y", "Z", "phi", "theta", "psi", "Xdot", "Ydot", "Zdot", "p", "q
            "U1", "U2", "U3", "U4")
 HOVER = 3760.0
 ERROR = r"status 3 \(error\)"  # how fmpy reports an fmi3Error
-
-
-class Fmi3:
-    """One FMI 3.0 instance through fmpy, values by name, log messages collected."""
-
-    def __init__(self, fmu_path, *, interface="CoSimulation", name="quad3", **instantiate):
-        self.md = read_model_description(str(fmu_path))
-        self.vrs = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-        self._log = fmi3LogMessageCallback(
-            lambda env, status, category, message: self.messages.append(
-                (status, message.decode())))
-        cls = FMU3Slave if interface == "CoSimulation" else FMU3Model
-        self.fmu = cls(guid=self.md.guid, unzipDirectory=unzipped(str(fmu_path)),
-                       modelIdentifier="Quadcopter", instanceName=name)
-        self.fmu.instantiate(loggingOn=False, logMessage=self._log, **instantiate)
-        self.time = 0.0
-
-    def set(self, **values):
-        for name, value in values.items():
-            if self.types[name] == "Int32":
-                self.fmu.setInt32([self.vrs[name]], [int(value)])
-            else:
-                self.fmu.setFloat64([self.vrs[name]], [float(value)])
-
-    def get(self, names):
-        return self.fmu.getFloat64([self.vrs[n] for n in names])
-
-    def initialize(self, **values):
-        self.set(**values)
-        self.fmu.enterInitializationMode(startTime=0.0)
-        self.fmu.exitInitializationMode()
-        return self
-
-    def vector(self, function):
-        """An fmi3 function that fills an array of the continuous states' length."""
-        nx = self.md.numberOfContinuousStates
-        out = (ctypes.c_double * nx)()
-        getattr(self.fmu, function)(self.fmu.component, out, nx)
-        return list(out)
-
-    def set_states(self, x):
-        self.fmu.fmi3SetContinuousStates(self.fmu.component, (ctypes.c_double * len(x))(*x),
-                                         len(x))
-
-    def step(self, h):
-        result = self.fmu.doStep(self.time, h)
-        self.time = result[3]
-        return result
 
 
 _UNZIPPED: dict[str, str] = {}

@@ -18,6 +18,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from fmu_driver import fmi2_slave
+from fmu_tables import assert_variables_are_its_table
 
 import quadfmu_build
 from quadfmu.fmu.system import STATE_NAMES
@@ -68,15 +69,9 @@ def test_estimator_fmus_validate(estimator_fmu_path, estimator_fmu3_path):
 
 
 def test_estimator_interface_matches_its_table(estimator_fmu_path):
-    spec = quadfmu_build.load_spec(quadfmu_build.ESTIMATOR_TOML)
     md = read_model_description(estimator_fmu_path)
     assert md.modelExchange is None and md.coSimulation.modelIdentifier == "QuadEstimator"
-    got = {v.name: v for v in md.modelVariables}
-    assert list(got) == [row["name"] for row in spec["variable"]]
-    for row in spec["variable"]:
-        v = got[row["name"]]
-        assert (v.valueReference, v.causality, v.variability, v.type) == \
-            (row["vr"], row["causality"], row["variability"], row["type"])
+    assert_variables_are_its_table(md, quadfmu_build.ESTIMATOR_TOML)
     # The controller's inputs, by name, among the outputs: an SSP swaps truth for estimate by
     # its connections alone.
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]

@@ -11,9 +11,9 @@ import threading
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
-from fmu_driver import Slave, unpacked
+from fmu_driver import Fmi3, Slave
+from fmu_tables import assert_variables_are_its_table
 
 import quadfmu_build
 from quadfmu.model import reference as ref
@@ -46,58 +46,15 @@ def random_truth(rng, n) -> list[dict]:
     return rows
 
 
-class Sensors3:
-    """One FMI 3.0 co-simulation instance, with the calls of fmu_driver.Slave used here."""
-
-    def __init__(self, path):
-        self.md = read_model_description(str(path))
-        self.vrs = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
-        self.messages = []
-        self._log = fmi3LogMessageCallback(
-            lambda env, status, category, message: self.messages.append(message.decode()))
-        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=unpacked(str(path))[1],
-                             modelIdentifier="QuadSensors", instanceName="sensors3")
-        self.fmu.instantiate(loggingOn=False, logMessage=self._log)
-        self.time = 0.0
-
-    def set(self, **values):
-        for name, value in values.items():
-            if self.types[name] == "Int32":
-                self.fmu.setInt32([self.vrs[name]], [int(value)])
-            else:
-                self.fmu.setFloat64([self.vrs[name]], [float(value)])
-
-    def initialize(self, **values):
-        self.set(**values)
-        self.fmu.enterInitializationMode(startTime=0.0)
-        self.fmu.exitInitializationMode()
-        return self
-
-    def getn(self, names):
-        return self.fmu.getFloat64([self.vrs[n] for n in names])
-
-    def step(self, h, t=None):
-        t = self.time if t is None else t
-        self.fmu.doStep(t, h)
-        self.time = t + h
-
-    def free(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-
-
 def open_sensors(version, fmu2, fmu3, **values):
-    return (Slave(fmu2) if version == "2.0" else Sensors3(fmu3)).initialize(**values)
+    return (Slave(fmu2) if version == "2.0" else Fmi3(fmu3, name="sensors3")).initialize(**values)
 
 
 def test_the_fmu_validates_and_matches_its_table(sensors_fmu_path):
     assert validate_fmu(str(sensors_fmu_path)) == []
     md = read_model_description(str(sensors_fmu_path))
+    assert_variables_are_its_table(md, quadfmu_build.SENSORS_TOML)
     built = {v.name: (v.valueReference, v.causality, v.unit) for v in md.modelVariables}
-    spec = quadfmu_build.load_spec(quadfmu_build.SENSORS_TOML)
-    table = {v["name"]: (v["vr"], v["causality"], v.get("unit")) for v in spec["variable"]}
-    assert built == table
     # The estimator reads these names (issue 25): a rename breaks the GNC system.
     assert set(OUTPUTS) <= {n for n, (_, c, _) in built.items() if c == "output"}
     assert set(TRUTH) | {"gps_enabled"} == {n for n, (_, c, _) in built.items() if c == "input"}

@@ -315,52 +315,38 @@ def test_number_of_substeps_is_not_thrown_off_by_rounding_of_the_ratio():
     assert ref.number_of_substeps(0.001, 0.01) == 1
 
 
+def _runs_by_formulation(rpm, initial, formulations):
+    """Each formulation's run of rpm from `initial`, by DOP853 at rtol = atol = 1e-12 over
+    2 s in 40 intervals."""
+    return {formulation: ref.simulate(rpm, PAPER_SET, stop_time=2.0, step=0.05,
+                                      formulation=formulation, method="solve_ivp",
+                                      initial=initial)
+            for formulation in formulations}
+
+
+def _assert_same_motion(runs, other):
+    # Global errors of the runs are ~1e-10, so 1e-8 (in m, rad, m/s, rad/s) checks that
+    # both formulations describe the same motion.
+    for name in ref.OUTPUT_NAMES:
+        np.testing.assert_allclose(runs[other][name], runs["body"][name], rtol=0, atol=1e-8,
+                                   err_msg=name)
+
+
 def test_body_and_hybrid_formulations_agree_on_random_rpm_profiles():
-    # Both are integrated by DOP853 at rtol = atol = 1e-12 over 40 intervals;
-    # their global errors are ~1e-10, so 1e-8 (in m, rad, m/s, rad/s) checks
-    # that eqs. (24) and (27) describe the same motion.
     for seed in (10, 11, 12):
         rpm = random_rpm_profile(seed, n_intervals=40, spread=40)
-        runs = {
-            formulation: ref.simulate(
-                rpm,
-                PAPER_SET,
-                stop_time=2.0,
-                step=0.05,
-                formulation=formulation,
-                method="solve_ivp",
-                initial={"u": 1.0, "w": -0.5, "p": 0.2, "r": -0.4},
-            )
-            for formulation in ("body", "hybrid")
-        }
+        runs = _runs_by_formulation(rpm, {"u": 1.0, "w": -0.5, "p": 0.2, "r": -0.4},
+                                    ("body", "hybrid"))
         assert np.abs(runs["body"]["phi"]).max() > 0.05  # the profile does move the attitude
-        for name in ref.OUTPUT_NAMES:
-            np.testing.assert_allclose(
-                runs["hybrid"][name], runs["body"][name], rtol=0, atol=1e-8, err_msg=name
-            )
+        _assert_same_motion(runs, "hybrid")
 
 
 def test_rotation_variant_agrees_with_euler_variants_away_from_the_singularity():
-    # Same bound and reason as for body against hybrid.
     rpm = random_rpm_profile(13, n_intervals=40, spread=40)
     initial = {"phi": 0.2, "theta": -0.3, "psi": 2.9, "Xdot": 1.0, "q": 0.3, "r": 0.5}
-    runs = {
-        formulation: ref.simulate(
-            rpm,
-            PAPER_SET,
-            stop_time=2.0,
-            step=0.05,
-            formulation=formulation,
-            method="solve_ivp",
-            initial=initial,
-        )
-        for formulation in ("body", "rotation")
-    }
+    runs = _runs_by_formulation(rpm, initial, ("body", "rotation"))
     assert np.abs(runs["body"]["theta"]).max() < 1.2  # stays away from ±90°
-    for name in ref.OUTPUT_NAMES:
-        np.testing.assert_allclose(
-            runs["rotation"][name], runs["body"][name], rtol=0, atol=1e-8, err_msg=name
-        )
+    _assert_same_motion(runs, "rotation")
 
 
 def test_rk4_converges_to_solve_ivp_with_order_four():

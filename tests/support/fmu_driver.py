@@ -1,4 +1,5 @@
-"""A thin driver of the built FMU through fmpy's FMU2Slave, for the FMU-level tests.
+"""A thin driver of the built FMU through fmpy's FMU2Slave (and Fmi3, FMU3Slave or
+FMU3Model), for the FMU-level tests.
 
 Independent of the quadfmu API on purpose: these tests check the FMU as any other
 co-simulation tool sees it. Log messages are collected so a test can assert on them, and
@@ -20,6 +21,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
@@ -174,3 +176,65 @@ def fmi2_slave(path, name, logs=None):
     fmu.instantiate(callbacks=callbacks)
     fmu._keep = callbacks
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+class Fmi3:
+    """One FMI 3.0 instance of any of the FMUs (its model identifier from its model
+    description), values by name, log messages collected as (status, message).
+    ``interface`` is "CoSimulation" or "ModelExchange"; `instantiate` goes to fmpy's
+    instantiate (intermediateUpdate, earlyReturnAllowed, ...)."""
+
+    def __init__(self, fmu_path, *, interface="CoSimulation", name="quad3", **instantiate):
+        self.md, unzipdir = unpacked(str(fmu_path))
+        self.vrs = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self._log = fmi3LogMessageCallback(
+            lambda env, status, category, message: self.messages.append(
+                (status, message.decode())))
+        cls, kind = ((FMU3Slave, self.md.coSimulation) if interface == "CoSimulation"
+                     else (FMU3Model, self.md.modelExchange))
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=unzipdir,
+                       modelIdentifier=kind.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(loggingOn=False, logMessage=self._log, **instantiate)
+        self.time = 0.0
+
+    def set(self, **values):
+        for name, value in values.items():
+            if self.types[name] == "Int32":
+                self.fmu.setInt32([self.vrs[name]], [int(value)])
+            else:
+                self.fmu.setFloat64([self.vrs[name]], [float(value)])
+
+    def get(self, names):
+        return self.fmu.getFloat64([self.vrs[n] for n in names])
+
+    getn = get  # the name Slave gives it
+
+    def initialize(self, **values):
+        self.set(**values)
+        self.fmu.enterInitializationMode(startTime=0.0)
+        self.fmu.exitInitializationMode()
+        return self
+
+    def vector(self, function):
+        """An fmi3 function that fills an array of the continuous states' length."""
+        nx = self.md.numberOfContinuousStates
+        out = (ctypes.c_double * nx)()
+        getattr(self.fmu, function)(self.fmu.component, out, nx)
+        return list(out)
+
+    def set_states(self, x):
+        self.fmu.fmi3SetContinuousStates(self.fmu.component, (ctypes.c_double * len(x))(*x),
+                                         len(x))
+
+    def step(self, h, t=None):
+        """A co-simulation step of h from t (default: where the last one ended); fmpy's
+        (eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime)."""
+        result = self.fmu.doStep(self.time if t is None else t, h)
+        self.time = result[3]
+        return result
+
+    def free(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()

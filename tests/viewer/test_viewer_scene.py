@@ -8,6 +8,7 @@ subprocess. Browser rendering is in test_viewer_browser.py.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import signal
@@ -393,10 +394,19 @@ def test_pose_updates_reach_a_websocket_client(server, case2):
 
 
 # -- live flight -------------------------------------------------------------------------------
-def test_live_flight_reacts_to_an_rpm_slider(server, fmu_path):
-    scene = QuadScene(server, parameters=PARAMS)
-    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
+@contextlib.contextmanager
+def live_flight(server, fmu_path, parameters=PARAMS):
+    """The viewer's live flight of `parameters` over a new scene, closed after the block."""
+    flight = LiveFlight(server, QuadScene(server, parameters=parameters), parameters=parameters,
+                        fmu_path=fmu_path)
     try:
+        yield flight
+    finally:
+        flight.close()
+
+
+def test_live_flight_reacts_to_an_rpm_slider(server, fmu_path):
+    with live_flight(server, fmu_path) as flight:
         for _ in range(100):
             flight.step_once()
         level = flight.history()
@@ -418,14 +428,10 @@ def test_live_flight_reacts_to_an_rpm_slider(server, fmu_path):
         assert rolled["phi"][-1] > 1e-3 and rolled["Y"][-1] < level["Y"][-1]
         assert rolled["n4"][-1] == 3780.0
         assert server.scene.get_handle_by_name("/vehicle").position is not None
-    finally:
-        flight.close()
 
 
 def test_live_mixer_slider_sets_rotor_speeds_by_the_paper(server, fmu_path):
-    scene = QuadScene(server, parameters=PARAMS)
-    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
-    try:
+    with live_flight(server, fmu_path) as flight:
         # U from the reference model (the independent oracle of eqs. 16, 18-20).
         U = reference.controls(reference.omega_from_rpm(np.array(CASES[4])), PARAMS)
         for slider, u in zip(flight.u_sliders, U, strict=True):
@@ -435,17 +441,13 @@ def test_live_mixer_slider_sets_rotor_speeds_by_the_paper(server, fmu_path):
         np.testing.assert_allclose(flight.rpm, CASES[4], atol=0.05)
         flight.reset()
         assert flight.stepper.time == 0.0 and len(flight.history()) == 1
-    finally:
-        flight.close()
 
 
 def test_live_mixer_sliders_fly_an_x_frame_through_its_own_mixer(server, fmu_path):
     from quadfmu.model.vehicle import controls_from_omega_squared
 
     x_frame = {**PARAMS, "configuration": 2}
-    scene = QuadScene(server, parameters=x_frame)
-    flight = LiveFlight(server, scene, parameters=x_frame, fmu_path=fmu_path)
-    try:
+    with live_flight(server, fmu_path, x_frame) as flight:
         assert not any(slider.disabled for slider in flight.u_sliders)
         # Uneven speeds (a roll, a pitch and a yaw torque at once) through the X frame's
         # mixer: the U a user would set for them.
@@ -462,14 +464,10 @@ def test_live_mixer_sliders_fly_an_x_frame_through_its_own_mixer(server, fmu_pat
         flown = flight.history()
         np.testing.assert_allclose([flown[n][-1] for n in ("U1", "U2", "U3", "U4")], U,
                                    rtol=1e-3, atol=2e-6)
-    finally:
-        flight.close()
 
 
 def test_live_flight_steps_in_real_time_and_pauses(server, fmu_path):
-    scene = QuadScene(server, parameters=PARAMS)
-    flight = LiveFlight(server, scene, parameters=PARAMS, fmu_path=fmu_path)
-    try:
+    with live_flight(server, fmu_path) as flight:
         h = flight.stepper.step
         started = time.monotonic()
         flight.start()
@@ -492,8 +490,6 @@ def test_live_flight_steps_in_real_time_and_pauses(server, fmu_path):
         time.sleep(0.3)
         assert first_look - t_paused <= h + 1e-9
         assert flight.stepper.time - t_paused <= h + 1e-9
-    finally:
-        flight.close()
 
 
 # -- the command -------------------------------------------------------------------------------
