@@ -6,7 +6,6 @@ valgrind and, as a Windows executable with the Windows DLL, under wine."""
 from __future__ import annotations
 
 import shutil
-import zipfile
 
 import pytest
 from binary_formats import CPU_ARM64, CPU_X86_64, kind, read_elf, read_macho, read_pe
@@ -19,7 +18,13 @@ from harness import (
     require,
     run,
 )
-from platforms import all_platforms_fmu, fmi_functions, life_cycle_on_windows_and_linux, zip_member
+from platforms import (
+    all_platforms_fmu,
+    binary_members,
+    fmi_functions,
+    life_cycle_on_windows_and_linux,
+    zip_member,
+)
 
 BINARIES = {
     "binaries/x86_64-linux/Quadcopter.so",
@@ -29,35 +34,30 @@ BINARIES = {
 }
 
 
-def fmi3_functions() -> set[str]:
-    return fmi_functions("3.0")
-
-
 @pytest.fixture(scope="module")
 def all_fmu3(tmp_path_factory):
     return all_platforms_fmu(tmp_path_factory.mktemp("all3"), "3.0")
 
 
 def test_fmi3_fmu_holds_one_binary_per_platform_tuple(all_fmu3):
-    with zipfile.ZipFile(all_fmu3) as zf:
-        binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
-    assert binaries == BINARIES
+    assert binary_members(all_fmu3) == BINARIES
     assert validate_fmu(str(all_fmu3)) == []
 
 
 def test_fmi3_binaries_export_the_whole_fmi3_api_and_nothing_of_the_core(all_fmu3):
     elf = read_elf(zip_member(all_fmu3, "binaries/x86_64-linux/Quadcopter.so"))
-    assert fmi3_functions() <= elf.exports and not any(n.startswith("fmi2") for n in elf.exports)
+    assert fmi_functions("3.0") <= elf.exports
+    assert not any(n.startswith("fmi2") for n in elf.exports)
     assert not any(name.startswith(("quad_", "glue_", "fmu_")) for name in elf.exports)
     pe = read_pe(zip_member(all_fmu3, "binaries/x86_64-windows/Quadcopter.dll"))
-    assert pe.machine == 0x8664 and pe.is_dll and pe.exports == fmi3_functions()
+    assert pe.machine == 0x8664 and pe.is_dll and pe.exports == fmi_functions("3.0")
     for tuple_, cpu in (("x86_64-darwin", CPU_X86_64), ("aarch64-darwin", CPU_ARM64)):
         data = zip_member(all_fmu3, f"binaries/{tuple_}/Quadcopter.dylib")
         # FMI 3.0: one architecture per folder, so a thin library each, not a universal one.
         assert kind(data) == "macho"
         macho = read_macho(data)
         assert macho.cputype == cpu and macho.filetype == 6  # MH_DYLIB
-        assert fmi3_functions() <= macho.exports
+        assert fmi_functions("3.0") <= macho.exports
         assert macho.min_os == (11, 0, 0)
         if cpu == CPU_ARM64:
             assert macho.signed

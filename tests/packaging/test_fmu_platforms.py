@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import shutil
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,13 @@ from binary_formats import (
 from fmpy import extract, simulate_fmu
 from fmpy.validation import validate_fmu
 from harness import extract_binary, require, require_zig
-from platforms import all_platforms_fmu, fmi_functions, life_cycle_on_windows_and_linux, zip_member
+from platforms import (
+    all_platforms_fmu,
+    binary_members,
+    fmi_functions,
+    life_cycle_on_windows_and_linux,
+    zip_member,
+)
 
 from quadfmu import fmu as fmu_module
 
@@ -37,27 +42,21 @@ NAMES = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "p", "q", "r", "qw", "qx"
 START = {"n1": 3759.0, "n3": 3761.0, "n2": 3762.0, "Z": 1.0, "r": 0.3, "Xdot": 0.5}
 
 
-def fmi2_functions() -> set[str]:
-    return fmi_functions("2.0")
-
-
 @pytest.fixture(scope="module")
 def all_fmu(tmp_path_factory):
     return all_platforms_fmu(tmp_path_factory.mktemp("all"), "2.0")
 
 
 def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
-    with zipfile.ZipFile(all_fmu) as zf:
-        binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
     # No .pdb debug database, no .lib import library, no stray object files.
-    assert binaries == BINARIES
+    assert binary_members(all_fmu) == BINARIES
     assert validate_fmu(str(all_fmu)) == []
 
 
 def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):
     elf = read_elf(zip_member(all_fmu, "binaries/linux64/Quadcopter.so"))
     assert (elf.machine, elf.type) == (62, 3)  # x86-64, ET_DYN
-    assert fmi2_functions() <= elf.exports
+    assert fmi_functions("2.0") <= elf.exports
     assert not any(name.startswith("quad_") for name in elf.exports)
     assert set(elf.needed) <= {"libc.so.6", "libm.so.6"}
     # glibc 2.17 (2012, RHEL/CentOS 7) is the oldest the build targets.
@@ -67,7 +66,7 @@ def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):
 def test_win64_is_a_dll_exporting_exactly_the_fmi2_api(all_fmu):
     pe = read_pe(zip_member(all_fmu, "binaries/win64/Quadcopter.dll"))
     assert pe.machine == 0x8664 and pe.is_dll
-    assert pe.exports == fmi2_functions()
+    assert pe.exports == fmi_functions("2.0")
     # Only Windows' own libraries: the C runtime (UCRT) and the kernel, no MinGW DLLs.
     for dll in pe.imports:
         assert dll.lower() == "kernel32.dll" or dll.lower().startswith("api-ms-win-crt-"), dll
@@ -85,7 +84,7 @@ def test_darwin64_is_one_universal_library_for_x86_64_and_arm64(all_fmu):
         assert macho.install_name == "@rpath/Quadcopter.dylib"
         assert macho.min_os == (11, 0, 0)
         assert macho.libraries == ["/usr/lib/libSystem.B.dylib"]
-        assert fmi2_functions() <= macho.exports
+        assert fmi_functions("2.0") <= macho.exports
         assert not any(name.startswith("quad_") for name in macho.exports)
         if cpu == CPU_ARM64:
             assert macho.signed  # Apple silicon loads no unsigned code, not even ad hoc

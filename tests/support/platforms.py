@@ -28,6 +28,12 @@ def zip_member(archive: Path, name: str) -> bytes:
         return zf.read(name)
 
 
+def binary_members(archive: Path) -> set[str]:
+    """The names of the binaries an FMU holds (its members under binaries/)."""
+    with zipfile.ZipFile(archive) as zf:
+        return {n for n in zf.namelist() if n.startswith("binaries/")}
+
+
 def fmi_functions(fmi_version: str) -> set[str]:
     """The functions an FMU of `fmi_version` exports: co-simulation and Model Exchange."""
     build = fmu_module._build_module()
