@@ -259,6 +259,17 @@ static void fuse(EkfState *s, const Row *rows, int m)
     quat_rotate_body(s->q, &dx[EKF_DTH]);
 }
 
+/* One row fused if its normalised innovation passes the gate, else counted in *rejected. */
+static void fuse_gated(EkfState *s, const Row *row, double gate, double *rejected)
+{
+    const double nis = normalised_innovation(s->P, row, 1);
+    if (nis < 0.0 || nis > gate) {
+        *rejected += 1.0;
+        return;
+    }
+    fuse(s, row, 1);
+}
+
 static Row row1(int col, double innovation, double variance)
 {
     Row row = {1, {col, 0, 0, 0, 0, 0, 0}, {1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, innovation,
@@ -367,7 +378,6 @@ static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
 static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
 {
     Row row;
-    double nis;
     if (s->has_last_baro != 0.0 && s->last_baro == in->baro_alt) return;
     s->last_baro = in->baro_alt;
     s->has_last_baro = 1.0;
@@ -381,12 +391,7 @@ static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
     row.col[1] = EKF_DBBARO;
     row.h[1] = 1.0;
     s->innov_baro = row.innovation;
-    nis = normalised_innovation(s->P, &row, 1);
-    if (nis < 0.0 || nis > par->gate_baro) {
-        s->baro_rejected += 1.0;
-        return;
-    }
-    fuse(s, &row, 1);
+    fuse_gated(s, &row, par->gate_baro, &s->baro_rejected);
 }
 
 /* The Earth field in the E-frame (ENU) as a unit vector: declination east of north,
@@ -410,7 +415,7 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
     static const double eps = 1e-6; /* [rad]: truncation ~eps^2, rounding ~1e-16 / eps */
     QuadEuler eta;
     Row row;
-    double nis, R[9], m_E[3], rotated[3], m_B[3], ct, st, sb, cb;
+    double R[9], m_E[3], rotated[3], m_B[3], ct, st, sb, cb;
     int j, k;
     if (s->has_last_mag != 0.0 && !differs(in->mag, s->last_mag, 3)) return;
     memcpy(s->last_mag, in->mag, sizeof s->last_mag);
@@ -453,12 +458,7 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
                              s->bpsi);
     row.variance = par->mag_heading_noise * par->mag_heading_noise;
     s->innov_heading = row.innovation;
-    nis = normalised_innovation(s->P, &row, 1);
-    if (nis < 0.0 || nis > par->gate_mag) {
-        s->mag_rejected += 1.0;
-        return;
-    }
-    fuse(s, &row, 1);
+    fuse_gated(s, &row, par->gate_mag, &s->mag_rejected);
 }
 
 /* ---- the filter --------------------------------------------------------------------- */

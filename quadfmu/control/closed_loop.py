@@ -30,7 +30,7 @@ import numpy as np
 
 from quadfmu.control.lqr import LQR
 from quadfmu.control.pid import CascadedPID
-from quadfmu.control.shared import Setpoint, wrap_angle
+from quadfmu.control.shared import Setpoint, checked_setpoint, wrap_angle
 from quadfmu.model import reference
 
 CONTROLLERS = ("LQR", "PID")  # the first is the default
@@ -108,8 +108,7 @@ class ClosedLoop:
 
     @target.setter
     def target(self, value: Setpoint) -> None:
-        if not isinstance(value, Setpoint):
-            raise TypeError(f"target must be a Setpoint, not {type(value).__name__}")
+        checked_setpoint(value, "target")
         self._target = Setpoint(X=value.X, Y=value.Y, Z=value.Z, psi=wrap_angle(value.psi))
 
     @property

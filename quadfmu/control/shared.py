@@ -50,6 +50,13 @@ class Setpoint:
         return np.array([self.X, self.Y, self.Z])
 
 
+def checked_setpoint(value, name: str = "setpoint") -> Setpoint:
+    """`value` if it is a Setpoint; an OptionError naming `name` if not."""
+    if not isinstance(value, Setpoint):
+        raise OptionError(f"{name} must be a Setpoint, not {type(value).__name__}")
+    return value
+
+
 def rpm_from_controls(U, params="paper", *, max_rpm: float | None = None,
                       layout: str = "+") -> np.ndarray:
     """Rotor speeds n1..n4 (rpm) that give the controls U = (U1, U2, U3, U4).
@@ -131,9 +138,7 @@ class _Controller:
     def __init__(self, params, setpoint: Setpoint | None, max_rpm: float | None):
         self.parameters = vehicle(params)
         self.max_rpm = _max_rpm(self.parameters, max_rpm)
-        self._setpoint = setpoint if setpoint is not None else Setpoint()
-        if not isinstance(self._setpoint, Setpoint):
-            raise OptionError(f"setpoint must be a Setpoint, not {type(setpoint).__name__}")
+        self._setpoint = checked_setpoint(setpoint if setpoint is not None else Setpoint())
         self.reset()
 
     @property
@@ -142,9 +147,7 @@ class _Controller:
 
     @setpoint.setter
     def setpoint(self, value: Setpoint) -> None:
-        if not isinstance(value, Setpoint):
-            raise OptionError(f"setpoint must be a Setpoint, not {type(value).__name__}")
-        self._setpoint = value
+        self._setpoint = checked_setpoint(value)
 
     def reset(self) -> None:
         """Forget everything learnt in a run (integrators, last time, counters)."""
