@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from quadfmu.cli import options
+import quadfmu.cli.options as options
 from quadfmu.errors import UsageError
 
 

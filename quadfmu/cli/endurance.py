@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadfmu.cli import options
+import quadfmu.cli.options as options
 
 
 def add_parser(sub, help: str):

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from quadfmu.cli import options
+import quadfmu.cli.options as options
 from quadfmu.errors import UsageError
 
 
