@@ -9,7 +9,6 @@ import shutil
 
 import pytest
 from binary_formats import CPU_ARM64, CPU_X86_64, kind, read_elf, read_macho, read_pe
-from fmpy.validation import validate_fmu
 from harness import (
     assert_harness_passed,
     build_host_harness,
@@ -20,7 +19,7 @@ from harness import (
 )
 from platforms import (
     all_platforms_fmu,
-    binary_members,
+    assert_holds_exactly,
     fmi_functions,
     life_cycle_on_windows_and_linux,
     zip_member,
@@ -40,8 +39,7 @@ def all_fmu3(tmp_path_factory):
 
 
 def test_fmi3_fmu_holds_one_binary_per_platform_tuple(all_fmu3):
-    assert binary_members(all_fmu3) == BINARIES
-    assert validate_fmu(str(all_fmu3)) == []
+    assert_holds_exactly(all_fmu3, BINARIES)
 
 
 def test_fmi3_binaries_export_the_whole_fmi3_api_and_nothing_of_the_core(all_fmu3):

@@ -21,11 +21,10 @@ from binary_formats import (
     read_universal,
 )
 from fmpy import extract, simulate_fmu
-from fmpy.validation import validate_fmu
 from harness import extract_binary, require, require_zig
 from platforms import (
     all_platforms_fmu,
-    binary_members,
+    assert_holds_exactly,
     fmi_functions,
     life_cycle_on_windows_and_linux,
     zip_member,
@@ -48,9 +47,7 @@ def all_fmu(tmp_path_factory):
 
 
 def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
-    # No .pdb debug database, no .lib import library, no stray object files.
-    assert binary_members(all_fmu) == BINARIES
-    assert validate_fmu(str(all_fmu)) == []
+    assert_holds_exactly(all_fmu, BINARIES)
 
 
 def test_linux64_is_an_elf_shared_object_that_loads_with_glibc_2_17(all_fmu):

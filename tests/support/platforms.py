@@ -7,6 +7,7 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path
 
+from fmpy.validation import validate_fmu
 from harness import (
     assert_harness_passed,
     build_host_harness,
@@ -28,10 +29,12 @@ def zip_member(archive: Path, name: str) -> bytes:
         return zf.read(name)
 
 
-def binary_members(archive: Path) -> set[str]:
-    """The names of the binaries an FMU holds (its members under binaries/)."""
-    with zipfile.ZipFile(archive) as zf:
-        return {n for n in zf.namelist() if n.startswith("binaries/")}
+def assert_holds_exactly(fmu: Path, binaries: set[str]) -> None:
+    """The FMU's members under binaries/ are `binaries` (no .pdb debug database, no .lib
+    import library, no stray object file), and fmpy finds nothing wrong with it."""
+    with zipfile.ZipFile(fmu) as zf:
+        assert {n for n in zf.namelist() if n.startswith("binaries/")} == binaries
+    assert validate_fmu(str(fmu)) == []
 
 
 def fmi_functions(fmi_version: str) -> set[str]:
