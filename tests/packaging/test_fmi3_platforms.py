@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import shutil
 
-import pytest
 from binary_formats import CPU_ARM64, CPU_X86_64, kind, read_elf, read_macho, read_pe
 from harness import (
     assert_harness_passed,
@@ -18,7 +17,6 @@ from harness import (
     run,
 )
 from platforms import (
-    all_platforms_fmu,
     assert_holds_exactly,
     fmi_functions,
     life_cycle_on_windows_and_linux,
@@ -31,11 +29,6 @@ BINARIES = {
     "binaries/x86_64-darwin/Quadcopter.dylib",
     "binaries/aarch64-darwin/Quadcopter.dylib",
 }
-
-
-@pytest.fixture(scope="module")
-def all_fmu3(tmp_path_factory):
-    return all_platforms_fmu(tmp_path_factory.mktemp("all3"), "3.0")
 
 
 def test_fmi3_fmu_holds_one_binary_per_platform_tuple(all_fmu3):

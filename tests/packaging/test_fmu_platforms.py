@@ -9,7 +9,6 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-import pytest
 from binary_formats import (
     CPU_ARM64,
     CPU_X86_64,
@@ -23,7 +22,6 @@ from binary_formats import (
 from fmpy import extract, simulate_fmu
 from harness import extract_binary, require, require_zig
 from platforms import (
-    all_platforms_fmu,
     assert_holds_exactly,
     fmi_functions,
     life_cycle_on_windows_and_linux,
@@ -39,11 +37,6 @@ BINARIES = {
 }
 NAMES = ["X", "Y", "Z", "phi", "theta", "psi", "Xdot", "p", "q", "r", "qw", "qx", "qy", "qz"]
 START = {"n1": 3759.0, "n3": 3761.0, "n2": 3762.0, "Z": 1.0, "r": 0.3, "Xdot": 0.5}
-
-
-@pytest.fixture(scope="module")
-def all_fmu(tmp_path_factory):
-    return all_platforms_fmu(tmp_path_factory.mktemp("all"), "2.0")
 
 
 def test_fmu_holds_one_binary_per_platform_and_nothing_else(all_fmu):
