@@ -96,13 +96,7 @@ class LQR(_Controller):
         super().__init__(params, setpoint, max_rpm)
         self._design()
 
-    @property
-    def setpoint(self) -> Setpoint:
-        return self._setpoint
-
-    @setpoint.setter
-    def setpoint(self, value: Setpoint) -> None:
-        _Controller.setpoint.fset(self, value)
+    def _setpoint_changed(self) -> None:
         self._design()
 
     def _design(self) -> None:

@@ -148,6 +148,10 @@ class _Controller:
     @setpoint.setter
     def setpoint(self, value: Setpoint) -> None:
         self._setpoint = checked_setpoint(value)
+        self._setpoint_changed()
+
+    def _setpoint_changed(self) -> None:
+        """What a controller does on a new setpoint (the LQR designs its gain for its yaw)."""
 
     def reset(self) -> None:
         """Forget everything learnt in a run (integrators, last time, counters)."""
