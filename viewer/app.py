@@ -120,7 +120,8 @@ def serve_run(
     server = start_server(host, port)
     player = None
     try:
-        scene = QuadScene(server, parameters=parameters, labels=run_labels(runs))
+        scene = QuadScene(server, parameters=parameters, labels=run_labels(runs),
+                          estimates=[r.has_estimate() for r in runs])
         player = Player(server, scene, runs, speed=speed, loop=loop, playing=playing)
         player.start()
         what = f"playing {', '.join(r.label or 'the run' for r in runs)}"
@@ -254,7 +255,8 @@ def export_runs(
         return write_runs_rrd(runs, path, parameters=parameters)
     server = start_server("127.0.0.1", 0)
     try:
-        scene = QuadScene(server, parameters=parameters, hud=True, labels=run_labels(runs))
+        scene = QuadScene(server, parameters=parameters, hud=True, labels=run_labels(runs),
+                          estimates=[r.has_estimate() for r in runs])
         # viser's file player redraws labels on child nodes late, so the rotor numbers
         # would trail behind their rotors. The body axes still tell them apart: X_B (red)
         # runs through rotor 1, Y_B (green) through rotor 4.

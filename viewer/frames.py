@@ -53,6 +53,9 @@ SPIN_COLOURS: dict[int, tuple[int, int, int]] = {
     CW: (0, 150, 255),  # sky blue
 }
 SPIN_NAMES = {CCW: "counter-clockwise", CW: "clockwise"}
+# The estimated vehicle (a GNC run's estimator.X .. qz) is drawn as a ghost of the true one,
+# in the browser and in rerun: this opaque, the true vehicle seen through it.
+GHOST_OPACITY = 0.35
 
 
 # The FMU's `configuration` values and how far each turns the arms from the '+' frame's.

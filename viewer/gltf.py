@@ -18,11 +18,14 @@ def srgb_to_linear(rgb) -> np.ndarray:
 
 
 def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray, *,
-        lit: bool = True) -> bytes:
+        lit: bool = True, opacity: float = 1.0) -> bytes:
     """A binary glTF 2.0 of one triangle mesh with a colour per vertex (sRGB 0..255) and a
     plain material (no metal, fully rough: what viser gives its own meshes), or, not
     `lit`, an unlit one (KHR_materials_unlit: the colours as they are, no lighting to
-    compute per pixel)."""
+    compute per pixel). Below an `opacity` of 1 the material is blended (alphaMode BLEND:
+    three.js draws it translucent) and seen from both sides."""
+    if not 0.0 < opacity <= 1.0:
+        raise ValueError(f"opacity must lie in (0, 1], got {opacity}")
     vertices = np.ascontiguousarray(vertices, dtype="<f4")
     indices = np.ascontiguousarray(np.asarray(faces).reshape(-1), dtype="<u4")
     linear = np.ascontiguousarray(srgb_to_linear(colours), dtype="<f4")
@@ -39,9 +42,11 @@ def glb(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray, *,
         "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": 1, "COLOR_0": 2},
                                     "indices": 0, "material": 0, "mode": 4}]}],
-        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1],
+        "materials": [{"pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, float(opacity)],
                                                 "metallicFactor": 0.0,
                                                 "roughnessFactor": 1.0},
+                       **({} if opacity == 1.0 else {"alphaMode": "BLEND",
+                                                      "doubleSided": True}),
                        **({} if lit else {"extensions": {"KHR_materials_unlit": {}}})}],
         "accessors": [
             {"bufferView": 0, "componentType": 5125, "count": int(indices.size),

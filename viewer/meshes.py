@@ -98,10 +98,12 @@ def body_mesh(arm_length: float, arm_colour,
     return vertices, faces, np.vstack(colours)
 
 
-def body_glb(arm_length: float, arm_colour, configuration=PLUS) -> bytes:
+def body_glb(arm_length: float, arm_colour, configuration=PLUS, *,
+             opacity: float = 1.0) -> bytes:
     """`body_mesh` as a binary glTF with vertex colours (viser's meshes otherwise carry one
-    colour each, and the parts would be seven meshes and seven draw calls)."""
-    return glb(*body_mesh(arm_length, arm_colour, configuration))
+    colour each, and the parts would be seven meshes and seven draw calls); below an
+    `opacity` of 1 translucent (the estimated vehicle's ghost)."""
+    return glb(*body_mesh(arm_length, arm_colour, configuration), opacity=opacity)
 
 
 def spin_arc(radius: float, spin: int, height: float, segments: int = 24) -> np.ndarray:

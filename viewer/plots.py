@@ -34,7 +34,7 @@ import viser
 
 from quadfmu.model import paper
 
-from .series import COMPONENT_COLOURS, GROUPS, SETPOINTS, Group, hex_colour, run_colour
+from .series import GROUPS, SETPOINTS, Group, hex_colour, run_colour
 from .trajectory import Trajectory, paper_case
 
 # Samples per chart at most: the GUI panel's charts are ~300 px wide, so 1500 points are
@@ -180,7 +180,7 @@ def group_curves(group: Group, runs: Sequence[Trajectory], labels: Sequence[str]
         fits = fits_of(run)
         for j, name in enumerate(group.names):
             if name in run:
-                yield Curve(run, j, name, run_colour(k) if many else COMPONENT_COLOURS[j],
+                yield Curve(run, j, name, run_colour(k) if many else group.colour(j),
                             f"{labels[k]} {group.labels[j]}" if many else group.labels[j],
                             fits.get(name))
 

@@ -10,10 +10,15 @@ Entities (E-frame Z up, as docs/conventions.md):
     world/vehicle/body          the frame's arms ('+' or 'X') and body axes (static, B-frame)
     world/vehicle/rotors        the four rotor discs, coloured by spin direction (static)
     world/vehicle/thrust        arrows f_i = b·ω_i² per sample, where rotor speeds are known
+    world/estimate              a run of the GNC system: Transform3D per sample at the
+                                estimator's pose (estimator.X .. qz), and under it the
+                                vehicle's arms and rotors translucent (frames.GHOST_OPACITY)
     timeseries/rpm/n1..n4       rotor speeds, rpm
     timeseries/controls/U1..U4  U1 in N, U2..U4 in N·m
     timeseries/position/X,Y,Z   m
     timeseries/attitude/phi,theta,psi   degrees
+    timeseries/imu_accel, imu_gyro   the GNC system's raw IMU sensors.imu_ax.. against ax_B..,
+                                and sensors.imu_gx.. against p q r (deg/s)
     timeseries/throttle, currents, battery, charge   throttle1..4, i1..i4 [A], V_batt [V]
                                 and I_batt [A], SoC and P_batt [W]: runs on throttles
                                 (input_mode 2, motors and battery)
@@ -49,8 +54,16 @@ import rerun.blueprint as rrb
 
 from quadfmu.files import atomic_write
 
-from .frames import PLUS, ROTORS, SPIN_COLOURS, SPIN_NAMES, rotor_positions_B, wxyz_to_xyzw
-from .series import COMPONENT_COLOURS, GROUPS, Group, run_colour, unique_names
+from .frames import (
+    GHOST_OPACITY,
+    PLUS,
+    ROTORS,
+    SPIN_COLOURS,
+    SPIN_NAMES,
+    rotor_positions_B,
+    wxyz_to_xyzw,
+)
+from .series import GROUPS, Group, run_colour, unique_names
 from .thrust import ACTUAL_RPM, rotor_thrusts
 from .trajectory import POSITION, QUATERNION, RPM, Trajectory, from_result, load_parameter_set
 
@@ -88,18 +101,21 @@ def log_world(rec: rr.RecordingStream) -> None:
 
 
 def log_vehicle(rec: rr.RecordingStream, params: Mapping[str, float],
-                entity: str = "world/vehicle") -> None:
+                entity: str = "world/vehicle", *, ghost=None) -> None:
     """A vehicle's fixed parts in its B-frame: body axes, arms, rotor discs by spin. The
     rotors' labels are hidden in the view (they pile up at a distance) and kept for the
-    selection panel."""
+    selection panel. `ghost` (an RGB) makes it the estimated vehicle: translucent, its arms
+    in that colour, no axes."""
     l = float(params["l"])  # noqa: E741
     rotors = rotor_positions_B(l, params.get("configuration", PLUS))
-    rec.log(entity, rr.TransformAxes3D(axis_length=1.6 * l), static=True)
+    alpha = (int(round(255 * GHOST_OPACITY)),) if ghost is not None else (255,)
+    if ghost is None:
+        rec.log(entity, rr.TransformAxes3D(axis_length=1.6 * l), static=True)
     rec.log(
         f"{entity}/body",
         rr.LineStrips3D(  # the arms: rotor 1 to 3 and 2 to 4
             [[rotors[0], rotors[2]], [rotors[1], rotors[3]]],
-            colors=(60, 60, 70),
+            colors=tuple(ghost or (60, 60, 70)) + alpha,
             radii=0.01,
         ),
         static=True,
@@ -111,7 +127,7 @@ def log_vehicle(rec: rr.RecordingStream, params: Mapping[str, float],
             lengths=[0.01] * 4,
             radii=[0.45 * l] * 4,
             centers=centres,
-            colors=[SPIN_COLOURS[r.spin] for r in ROTORS],
+            colors=[tuple(SPIN_COLOURS[r.spin]) + alpha for r in ROTORS],
             labels=[f"{r.number} ({SPIN_NAMES[r.spin]})" for r in ROTORS],
             show_labels=False,
         ),
@@ -140,7 +156,7 @@ def log_series_styles(rec: rr.RecordingStream, names, *, slug: str = "", label: 
             if name not in names:
                 continue
             shown = f"{label} {group.labels[j]}".strip()
-            rgb = colour if colour is not None else COMPONENT_COLOURS[j]
+            rgb = colour if colour is not None else group.colour(j)
             rec.log(series_path(group, name, slug),
                     rr.SeriesLines(names=f"{shown} [{group.unit_of(name)}]", colors=[rgb]),
                     static=True)
@@ -179,6 +195,11 @@ def log_run(rec: rr.RecordingStream, trajectory: Trajectory, params: Mapping[str
             translation=positions, quaternion=wxyz_to_xyzw(trajectory.quaternions())
         ),
     )
+    if trajectory.has_estimate():
+        log_vehicle(rec, params, f"{world}/estimate", ghost=colour or TRAJECTORY_COLOUR)
+        rec.send_columns(f"{world}/estimate", indexes=index, columns=rr.Transform3D.columns(
+            translation=trajectory.estimated_positions(),
+            quaternion=wxyz_to_xyzw(trajectory.estimated_quaternions())))
     rpm_names = next((names for names in (ACTUAL_RPM, RPM) if trajectory.has(*names)), None)
     if rpm_names is not None and "b" in params:
         rpm = np.column_stack([trajectory[n] for n in rpm_names])

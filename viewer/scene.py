@@ -21,6 +21,10 @@ Scene tree (names are stable; tests look them up):
     /vehicle_k, /trail_k, /path_k   the k-th run of a comparison (k = 2, 3, ...), the same
                             parts, its arms and trail in its own colour; /vehicle_k/name
                             its label
+    /estimate, /estimate_k  the estimated vehicle (a run of the GNC system: its estimator's
+                            pose estimator.X .. estimator.qz), a ghost: its B-frame, and
+    /estimate/body          the body mesh translucent (GHOST_OPACITY), arms in the run's
+                            colour
     /sweep/run_r            one thin trail per kept trajectory of a sweep (viewer.sweep_view)
 
 Each part is one node and one draw call however many pieces it has: a software-rendered
@@ -47,13 +51,23 @@ import numpy as np
 import viser
 
 from .cameras import Cameras, pixel_size
-from .frames import CCW, CW, PLUS, ROTORS, SPIN_NAMES, arm_turn, rotor_positions_B
+from .frames import (
+    CCW,
+    CW,
+    GHOST_OPACITY,
+    PLUS,
+    ROTORS,
+    SPIN_NAMES,
+    arm_turn,
+    rotor_positions_B,
+)
 from .gltf import glb
 from .meshes import body_glb, ground_grid_mesh
 from .readouts import hud_text
 from .series import hex_colour, run_colour
 from .thrust import rotor_thrusts, shown_rpm
 from .trails import MAX_PATH_POINTS, Trail, decimate, polyline_segments, trail_segments
+from .trajectory import ESTIMATE_POSITION, ESTIMATE_QUATERNION
 
 TRAIL_COLOUR = (200, 0, 160)  # magenta: stands out against the grid and the sky
 PATH_COLOUR = (235, 190, 225)  # the same, faded
@@ -71,6 +85,8 @@ LEGEND = (
 )
 # For compared runs and sweep fans the trails carry the runs' colours (see Runs, Sweep).
 LEGEND_RUNS = LEGEND.replace("**Magenta**: the trail.", "Trails in each run's colour.")
+LEGEND_GHOST = ("**Translucent** vehicle: where the estimator (QuadEstimator) puts it, its "
+                "arms in the run's colour.")
 
 
 def _faded(rgb) -> tuple[int, int, int]:
@@ -92,11 +108,13 @@ class VehicleNodes:
     trail_of: Trail | None = None  # the run's trail by sample (playback), see set_path
     tip: object = None  # the trail's newest part (Trail.split); `trail` holds the rest
     head_length: int | None = None  # vertices in `trail` while it holds a Trail's head
+    ghost: object = None  # the estimated vehicle's B-frame (its body a translucent mesh)
 
 
 # Scene nodes per vehicle: B-frame, body (with the spin arcs), thrust arrows, four rotor labels,
 # trail (and its tip) and path (and a name label when runs are compared).
 NODES_PER_VEHICLE = 10
+NODES_PER_GHOST = 2  # the estimated vehicle's B-frame and its body
 
 
 class QuadScene:
@@ -105,7 +123,9 @@ class QuadScene:
     `arm_length` is l (m); `b` (N.s²) turns rotor speeds into thrusts for the arrows,
     which are drawn `thrust_scale` metres long per newton (by default an arrow is l long
     at the hover thrust m·g/4 when m and g are known). `hud` adds a label beside the
-    vehicle with the time and attitude, for recordings that carry no GUI panel.
+    vehicle with the time and attitude, for recordings that carry no GUI panel. `estimates[k]`
+    says that run k carries an estimated pose (Trajectory.has_estimate): its ghost is drawn
+    there.
     """
 
     def __init__(
@@ -116,9 +136,13 @@ class QuadScene:
         thrust_scale: float | None = None,
         hud: bool = False,
         labels: list[str] | None = None,
+        estimates: list[bool] | None = None,
     ) -> None:
         self.server = server
         self.labels = list(labels or [""])
+        self.estimates = list(estimates or [False] * len(self.labels))
+        if len(self.estimates) != len(self.labels):
+            raise ValueError(f"{len(self.estimates)} estimates for {len(self.labels)} runs")
         self.fan = False  # a sweep's fan is drawn (viewer.sweep_view.draw_fan)
         self.runs = len(self.labels)
         self.colours = [TRAIL_COLOUR if self.runs == 1 else run_colour(k)
@@ -232,6 +256,11 @@ class QuadScene:
                 f"{root}/name", self.labels[k], position=(0.0, 0.0, 1.2 * l),
                 anchor="bottom-center",
             )
+        if self.estimates[k]:
+            nodes.ghost = scene.add_frame(f"/estimate{suffix}", show_axes=False)
+            scene.add_glb(f"/estimate{suffix}/body",
+                          body_glb(l, colour, self.configuration, opacity=GHOST_OPACITY),
+                          cast_shadow=False, receive_shadow=False)
         return nodes
 
     def _thrust_points(self, lengths) -> np.ndarray:
@@ -315,6 +344,10 @@ class QuadScene:
         wxyz /= np.linalg.norm(wxyz)
         nodes.frame.position = position
         nodes.frame.wxyz = wxyz
+        if nodes.ghost is not None:
+            nodes.ghost.position = np.array([sample[n] for n in ESTIMATE_POSITION], dtype=float)
+            estimate = np.array([sample[n] for n in ESTIMATE_QUATERNION], dtype=float)
+            nodes.ghost.wxyz = estimate / np.linalg.norm(estimate)
         rpm = shown_rpm(sample)
         if self.b is not None and rpm is not None:
             nodes.thrust.points = self._thrust_points(
@@ -367,3 +400,5 @@ def add_view_controls(server: viser.ViserServer, scene: QuadScene, positions=Non
 
             whole.on_click(_whole)
         server.gui.add_markdown(LEGEND if scene.runs == 1 and not scene.fan else LEGEND_RUNS)
+        if any(scene.estimates):
+            server.gui.add_markdown(LEGEND_GHOST)

@@ -35,6 +35,9 @@ class Group:
     # Names a run must also carry for the group to show: the battery's outputs exist in
     # every run of the FMU but mean something only where throttles drive the motors.
     needs: tuple[str, ...] = ()
+    # A colour (RGB) per name where the group's own (COMPONENT_COLOURS by place) do not fit:
+    # a measurement and the truth it measures, axis by axis.
+    colours: tuple[tuple[int, int, int], ...] = ()
 
     def present(self, names) -> bool:
         return (any(n in names for n in self.names)
@@ -43,8 +46,18 @@ class Group:
     def unit_of(self, name: str) -> str:
         return self.right_unit if name in self.right else self.unit
 
+    def colour(self, j: int) -> tuple[int, int, int]:
+        """The colour of the group's j-th name in a single run."""
+        return (self.colours or COMPONENT_COLOURS)[j]
+
 
 THROTTLES = ("throttle1", "throttle2", "throttle3", "throttle4")
+# The raw IMU against the truth it measures (the GNC system's runs: viewer.trajectory), X
+# red, Y green, Z blue as the axes: the samples light, the truth dark over them.
+IMU_ACCEL = ("sensors.imu_ax", "sensors.imu_ay", "sensors.imu_az")
+IMU_GYRO = ("sensors.imu_gx", "sensors.imu_gy", "sensors.imu_gz")
+MEASURED_AND_TRUE = ((245, 150, 150), (140, 210, 140), (150, 170, 245), (170, 0, 0),
+                     (0, 110, 0), (0, 30, 170))
 
 GROUPS: tuple[Group, ...] = (
     Group("attitude", "attitude φ θ ψ", ("phi", "theta", "psi"), ("φ", "θ", "ψ"), "°",
@@ -62,6 +75,14 @@ GROUPS: tuple[Group, ...] = (
           "V", right=("I_batt",), right_unit="A", needs=THROTTLES[:1]),
     Group("charge", "state of charge, power", ("SoC", "P_batt"), ("SoC", "P_batt"), "1",
           right=("P_batt",), right_unit="W", needs=THROTTLES[:1]),
+    # The GNC system's raw IMU (docs/sensors.md) against the plant's truth.
+    Group("imu_accel", "accelerometer imu_a against ax_B ay_B az_B",
+          (*IMU_ACCEL, "ax_B", "ay_B", "az_B"),
+          ("imu_ax", "imu_ay", "imu_az", "ax_B", "ay_B", "az_B"), "m/s²",
+          needs=IMU_ACCEL[:1], colours=MEASURED_AND_TRUE),
+    Group("imu_gyro", "gyroscope imu_g against p q r", (*IMU_GYRO, "p", "q", "r"),
+          ("imu_gx", "imu_gy", "imu_gz", "p", "q", "r"), "°/s", np.degrees,
+          needs=IMU_GYRO[:1], colours=MEASURED_AND_TRUE),
 )
 
 # The setpoints a closed loop flies to, by the output they are a setpoint of; the live

@@ -24,6 +24,7 @@ from quadfmu.fmu.simulation import output_names
 from quadfmu.model.paper import CASES
 
 from .frames import quaternion_from_euler
+from .series import IMU_ACCEL, IMU_GYRO
 
 POSITION = ("X", "Y", "Z")
 ATTITUDE = ("phi", "theta", "psi")
@@ -31,10 +32,18 @@ QUATERNION = ("qw", "qx", "qy", "qz")
 RPM = ("n1", "n2", "n3", "n4")
 CONTROLS = ("U1", "U2", "U3", "U4")
 VELOCITY = ("Xdot", "Ydot", "Zdot", "p", "q", "r", "u", "v", "w")
+# What a run of the GNC system carries beside the plant's outputs (`quadfmu system
+# QuadGNC.ssp` records them, quadfmu.cli.system.gnc_record): the estimator's pose, where the
+# scene draws the estimated vehicle, and the raw IMU the plots hold against the truth.
+ESTIMATE = "estimator."
+ESTIMATE_POSITION = tuple(ESTIMATE + n for n in POSITION)
+ESTIMATE_ATTITUDE = tuple(ESTIMATE + n for n in ATTITUDE)
+ESTIMATE_QUATERNION = tuple(ESTIMATE + n for n in QUATERNION)
 # Every name a run may carry: the inputs and every output of the FMU (its table's order).
 THROTTLE = ("throttle1", "throttle2", "throttle3", "throttle4")  # inputs of input_mode 2
 NAMES = tuple(dict.fromkeys(POSITION + ATTITUDE + QUATERNION + RPM + THROTTLE + CONTROLS
-                            + VELOCITY + output_names()))
+                            + VELOCITY + output_names() + ESTIMATE_POSITION
+                            + ESTIMATE_ATTITUDE + ESTIMATE_QUATERNION + IMU_ACCEL + IMU_GYRO))
 
 # Two samples closer than this in time are the same communication point, s.
 TIME_TOLERANCE = 1e-9
@@ -70,13 +79,12 @@ class Trajectory:
         missing = [n for n in POSITION if n not in values]
         if missing:
             raise TrajectoryError(f"no position to show: missing {', '.join(missing)}")
-        if not all(n in values for n in QUATERNION):
-            if not all(n in values for n in ATTITUDE):
-                raise TrajectoryError("no attitude to show: need qw qx qy qz or phi theta psi")
-            # The attitude is drawn from a quaternion; Euler angles give the same R (eq. 7).
-            q = quaternion_from_euler(values["phi"], values["theta"], values["psi"])
-            for i, n in enumerate(QUATERNION):
-                values[n] = q[:, i]
+        if not _add_quaternion(values, ATTITUDE, QUATERNION):
+            raise TrajectoryError("no attitude to show: need qw qx qy qz or phi theta psi")
+        if self.has(*ESTIMATE_POSITION) and not _add_quaternion(values, ESTIMATE_ATTITUDE,
+                                                                 ESTIMATE_QUATERNION):
+            raise TrajectoryError("an estimated position without an estimated attitude: need "
+                                  "estimator.qw .. qz or estimator.phi theta psi")
 
     def __len__(self) -> int:
         return self.time.size
@@ -104,6 +112,18 @@ class Trajectory:
         """(N, 4) scalar-first attitude quaternions."""
         return np.column_stack([self.values[n] for n in QUATERNION])
 
+    def has_estimate(self) -> bool:
+        """Whether the run carries an estimated pose (the GNC system's), the ghost's."""
+        return self.has(*ESTIMATE_POSITION, *ESTIMATE_QUATERNION)
+
+    def estimated_positions(self) -> np.ndarray:
+        """(N, 3) the estimator's CoG positions, m (has_estimate)."""
+        return np.column_stack([self.values[n] for n in ESTIMATE_POSITION])
+
+    def estimated_quaternions(self) -> np.ndarray:
+        """(N, 4) the estimator's scalar-first attitude quaternions (has_estimate)."""
+        return np.column_stack([self.values[n] for n in ESTIMATE_QUATERNION])
+
     def index_at(self, t: float) -> int:
         """The last sample at or before time t (clamped to the run)."""
         i = int(np.searchsorted(self.time, t + TIME_TOLERANCE, side="right")) - 1
@@ -116,9 +136,24 @@ class Trajectory:
         return out
 
 
-# The outputs that place the vehicle: a NaN in one cannot be drawn. (Others may be NaN on
-# purpose: a live flight's setpoints are NaN in open loop.)
-DRAWN = frozenset({*POSITION, *ATTITUDE, *QUATERNION})
+def _add_quaternion(values: dict, attitude, quaternion) -> bool:
+    """Adds the quaternion (names `quaternion`) from the Euler angles where only they are
+    there; False where neither is. The attitude is drawn from a quaternion; Euler angles
+    give the same R (eq. 7)."""
+    if all(n in values for n in quaternion):
+        return True
+    if not all(n in values for n in attitude):
+        return False
+    q = quaternion_from_euler(*(values[n] for n in attitude))
+    for i, n in enumerate(quaternion):
+        values[n] = q[:, i]
+    return True
+
+
+# The outputs that place the vehicle (and the estimated one): a NaN in one cannot be drawn.
+# (Others may be NaN on purpose: a live flight's setpoints are NaN in open loop.)
+DRAWN = frozenset({*POSITION, *ATTITUDE, *QUATERNION, *ESTIMATE_POSITION, *ESTIMATE_ATTITUDE,
+                   *ESTIMATE_QUATERNION})
 
 
 def _check_finite(name: str, array: np.ndarray, time: np.ndarray) -> None:

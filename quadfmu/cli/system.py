@@ -64,7 +64,24 @@ def _run_system(args) -> int:
         import_viewer("quadfmu.viewer.rerun_export", needed_by="--rrd")  # before the run, not after
     started = time.perf_counter()
     result = system.run(args.ssp, stop_time=args.stop_time, step=args.step,
-                        start_values=start_values)
+                        start_values=start_values, record=gnc_record(args.ssp))
     elapsed = time.perf_counter() - started
     deliver(result, args, progress, elapsed)
     return 0
+
+
+# What a run of QuadGNC.ssp records beside the plant's outputs, as columns "estimator.X",
+# "sensors.imu_ax", ...: the estimated pose (`quadfmu view` draws a ghost vehicle there) and
+# the raw IMU (plotted against the truth's ax_B ay_B az_B and p q r).
+ESTIMATED_POSE = ("X", "Y", "Z", "phi", "theta", "psi", "qw", "qx", "qy", "qz")
+RAW_IMU = ("imu_ax", "imu_ay", "imu_az", "imu_gx", "imu_gy", "imu_gz")
+
+
+def gnc_record(ssp: Path) -> dict[str, tuple[str, ...]]:
+    """system.run's record of the estimator's ESTIMATED_POSE and the sensors' RAW_IMU, for
+    the components the SSP has (QuadGNC.ssp's; none of QuadHover.ssp)."""
+    from quadfmu.fmu import system
+
+    components, _, _ = system.structure(system.check_ssp(ssp))
+    wanted = {system.ESTIMATOR: ESTIMATED_POSE, system.SENSORS: RAW_IMU}
+    return {c: names for c, names in wanted.items() if c in components}

@@ -350,7 +350,7 @@ def delayed(controller):
 # ---- running an SSP with fmpy's FMU API --------------------------------------------------
 
 
-def _structure(ssp: Path):
+def structure(ssp: Path):
     """Components (name -> FMU path inside the archive), connections and start values."""
     from pyssp_standard import SSP
 
@@ -380,7 +380,7 @@ def run(ssp: str | os.PathLike, *, stop_time: float, step: float = 0.01,
 
     ssp = check_ssp(ssp)
     n = _check_times(stop_time, step)
-    components, connections, bound = _structure(ssp)
+    components, connections, bound = structure(ssp)
     check_components(start_values, components)
     with tempfile.TemporaryDirectory(prefix="quadfmu-ssp-") as tmp:
         import zipfile
