@@ -1,7 +1,8 @@
-"""QuadController.fmu, QuadClosedLoop.fmu and QuadSensors.fmu fuzzed (tests/support/ctrl_fuzz.py) in
-a subprocess: no sequence of calls crashes or hangs them, legal calls succeed, illegal ones
-fail, outputs are finite. All as built; the controller also built with AddressSanitizer and
-UBSan."""
+"""QuadController.fmu, QuadClosedLoop.fmu, QuadSensors.fmu and QuadEstimator.fmu fuzzed
+(tests/support/ctrl_fuzz.py) in a subprocess: no sequence of calls crashes or hangs them, legal
+calls succeed, illegal ones (a NaN or an infinity on any input among them) fail, outputs are
+finite. All as built; the controller, the sensors and the estimator also built with
+AddressSanitizer and UBSan."""
 
 from __future__ import annotations
 
@@ -13,20 +14,22 @@ import quadfmu_build
 
 TABLES = {"QuadController": quadfmu_build.CONTROLLER_TOML,
           "QuadClosedLoop": quadfmu_build.CLOSED_LOOP_TOML,
-          "QuadSensors": quadfmu_build.SENSORS_TOML}
+          "QuadSensors": quadfmu_build.SENSORS_TOML,
+          "QuadEstimator": quadfmu_build.ESTIMATOR_TOML}
 
 
 @pytest.mark.parametrize("model", sorted(TABLES))
 def test_no_call_sequence_breaks_the_fmu(request, model):
     fixture = {"QuadController": "controller_fmu_path", "QuadClosedLoop": "closed_loop_fmu_path",
-               "QuadSensors": "sensors_fmu_path"}
+               "QuadSensors": "sensors_fmu_path", "QuadEstimator": "estimator_fmu_path"}
     fuzz(request.getfixturevalue(fixture[model]), 120, TABLES[model])
 
 
-# The controller FMU only: its core and the glue are all the C of the closed loop but its
-# binding and the quadcopter's core, whose sanitized build the quadcopter's tests fuzz (an
-# ASan build of the closed loop costs 45 s on the loaded 2-core machine).
-@pytest.mark.parametrize("model", ["QuadController"])
+# Not the closed loop: its C is the controller's core, the glue and the quadcopter's core but
+# its binding, and the quadcopter's sanitized build is fuzzed by its own tests (an ASan build
+# of the closed loop costs 45 s on the loaded 2-core machine). The sensors and the estimator
+# have cores of their own (fmu_src/core/sensors_core.c, ekf_core.c) that nothing else runs.
+@pytest.mark.parametrize("model", ["QuadController", "QuadSensors", "QuadEstimator"])
 def test_no_call_sequence_trips_the_sanitizers(tmp_path, model):
     runtimes = sanitizer_runtimes()
     fmu = quadfmu_build.build(tmp_path / f"{model}.fmu", model_toml=TABLES[model],

@@ -20,8 +20,12 @@ from quadfmu.batch import run_batch
 from quadfmu.errors import OptionError
 
 FIXTURES = {"quad2": "fmu_path", "quad3": "fmu3_path", "ctrl2": "controller_fmu_path",
-            "ctrl3": "controller_fmu3_path", "loop2": "closed_loop_fmu_path"}
+            "ctrl3": "controller_fmu3_path", "loop2": "closed_loop_fmu_path",
+            "sens2": "sensors_fmu_path", "sens3": "sensors_fmu3_path",
+            "est2": "estimator_fmu_path", "est3": "estimator_fmu3_path"}
 STEPPING = ("quad2", "quad3", "loop2")  # the FMUs whose doStep takes RK4 sub-steps
+# The FMUs whose doStep takes a sample per tick of a clock (QuadSensors: each sensor's).
+SAMPLING = ("sens2", "sens3")
 HOVER_RPM = 3760.0
 
 
@@ -32,7 +36,7 @@ def path_of(request, kind):
 # ---- a step the FMU cannot take ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", STEPPING)
+@pytest.mark.parametrize("kind", STEPPING + SAMPLING)
 def test_a_step_whose_sub_steps_no_long_can_count_is_refused_naming_it(request, kind):
     """H / internal_step past 2^63 once wrapped to one sub-step: doStep(0, 1e16) returned OK
     with Z = 8.9e16 m."""
@@ -48,6 +52,29 @@ def test_the_batch_refuses_a_step_of_more_sub_steps_than_the_fmu_takes():
     """The batch core shares the count (phys_substep_count); it is bounded before it."""
     with pytest.raises(OptionError, match="step = 1e[+]19 s would need"):
         run_batch(rpm=[HOVER_RPM] * 4, stop_time=1e19, step=1e19)
+
+
+# ---- a value that is not a number ------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["sens2", "sens3", "est2", "est3"])
+def test_a_non_finite_input_of_the_sensors_or_estimator_is_refused_naming_it(request, kind):
+    """Issue 25: NaN or an infinity on any input of QuadSensors or QuadEstimator (the truth,
+    a measurement, gps_enabled) while stepping is refused with the variable and the value
+    named; the instance reads no non-finite output after it."""
+    f = ready(path_of(request, kind))
+    saved = f.get_state()  # what the instance recovers from each refusal by
+    inputs = f.reals(("input",))
+    assert len(inputs) >= 10
+    for name in inputs:
+        for value in (math.nan, math.inf, -math.inf):
+            assert not f.set(**{name: value}), (name, value)
+            assert f"{name} = {value:g} is not a finite number" in f.last_error(), \
+                f.last_error()
+            ok, outputs = f.get(f.reals())
+            assert not ok or all_finite(outputs), (name, value)
+            assert f.set_state(saved), (name, value)
+    f.free()
 
 
 # ---- a restored FMU state is checked as a setter would check it ---------------------------
@@ -121,6 +148,8 @@ def test_a_state_with_a_value_outside_its_declared_range_is_refused_naming_it(re
         fmt, at = ("<d", real_at) if v.name in real_at else ("<i", int_at)
         for value in outside(v):
             value = int(value) if fmt == "<i" else value
+            if fmt == "<i" and not -2**31 <= value < 2**31:
+                continue  # an Integer at the end of int32 (the sensors' seed): none outside
             ok, _ = f.deserialize(patched(blob, at[v.name], fmt, value))
             assert not ok, (v.name, value)
             assert f"the FMU state's {v.name} = " in f.last_error(), f.last_error()
@@ -145,7 +174,7 @@ def test_the_layout_the_patches_assume_is_the_fmus(request, kind):
     ok, values = f.get(names)
     assert ok and [struct.unpack_from("<d", blob, real_at[n])[0] for n in names] == values
     for v in f.md.modelVariables:
-        if v.name in int_at:
+        if v.name in int_at and v.start is not None:  # not the estimator's counters
             assert struct.unpack_from("<i", blob, int_at[v.name])[0] == int(v.start)
     states = state_names(f)
     ok, x = f.get(states)
@@ -275,7 +304,7 @@ def test_random_parameter_sets_inside_the_ranges_give_finite_derivatives(request
         f.free()
 
 
-@pytest.mark.parametrize("kind", ["ctrl2", "ctrl3", "loop2"])
+@pytest.mark.parametrize("kind", ["ctrl2", "ctrl3", "loop2", "sens2", "sens3", "est2", "est3"])
 def test_random_sets_either_initialise_to_finite_outputs_or_are_refused(request, kind):
     """The controller's design may refuse a set (no LQR gain): it says so; it never gives a
     non-finite output with OK."""

@@ -25,7 +25,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "tests" / "c" / "threads_harness.c"
 CASES = [("fmu_path", "cs"), ("fmu_path", "me"), ("fmu3_path", "cs"), ("fmu3_path", "me"),
          ("controller_fmu_path", "cs"), ("controller_fmu3_path", "cs"),
-         ("closed_loop_fmu_path", "cs")]
+         ("closed_loop_fmu_path", "cs"), ("sensors_fmu_path", "cs"), ("sensors_fmu3_path", "cs"),
+         ("estimator_fmu_path", "cs"), ("estimator_fmu3_path", "cs")]
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +57,8 @@ def harness_command(exe, fmu_path, interface):
             amplitude = 0.0 if v.name == "psi_ref" else 0.01 * max(1.0, abs(base))
             if v.min is not None and base - amplitude < float(v.min):
                 base = float(v.min) + amplitude
+            if v.max is not None and base + amplitude > float(v.max):  # gps_enabled <= 1
+                base = float(v.max) - amplitude
             inputs.append(f"{v.valueReference}:{base!r}:{amplitude!r}")
     outputs = [str(v.valueReference) for v in md.modelVariables
                if v.causality == "output" and v.type in ("Real", "Float64")]

@@ -1,7 +1,8 @@
 """QuadEstimator.fmu through fmpy: its interface read back against estimator.toml, the filter
 it runs bit for bit the core's (tests/c/ekf_harness.c) in FMI 2.0 and 3.0, bad input refused
-with the variable named, FMU states, wrong call order, many instances and threads; and no
-call sequence (tests/support/ctrl_fuzz.py) crashes it or makes an output non-finite."""
+with the variable named, FMU states, wrong call order, many instances and threads. Its call
+sequences are fuzzed, as built and sanitized, with the other FMUs' in
+tests/control/test_controller_robustness.py."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import threading
 
 import numpy as np
 import pytest
-from ctrl_fuzz import fuzz
 from ekf_core_binding import PARAM_FIELDS, Core, params, table_defaults
 from ekf_synthetic import FIELD, sensors, truth
 from fmpy import extract, read_model_description
@@ -243,7 +243,3 @@ def test_many_instances_in_threads_each_fly_their_own(estimator_fmu_path, flight
         fly(i, alone)
         np.testing.assert_array_equal(threaded[i], alone[i])
     assert not np.array_equal(threaded[0], threaded[7])
-
-
-def test_no_call_sequence_breaks_the_estimator(estimator_fmu_path):
-    fuzz(estimator_fmu_path, 120, quadfmu_build.ESTIMATOR_TOML)
