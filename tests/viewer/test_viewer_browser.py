@@ -528,3 +528,61 @@ def test_a_sweep_of_50_trajectories_draws_50_trails_and_a_colour_bar(sweep_of_50
         page.context.close()
         stop.set()
         thread.join(timeout=10)
+
+
+# Where three.js has the node `name` (its position and quaternion, w x y z, in the scene's E
+# frame: the root node under which viser turns Z up) and the transparency and opacity of every
+# material under it: what the page draws, not what the server sent.
+NODE_IN_PAGE = """(name) => {
+  const node = window.__viserMutable?.nodeRefFromName?.[name];
+  if (!node) return null;
+  const p = node.position, q = node.quaternion, materials = [];
+  node.traverse(o => { if (o.material) materials.push([o.material.transparent,
+                                                       o.material.opacity]); });
+  return {position: [p.x, p.y, p.z], wxyz: [q.w, q.x, q.y, q.z], materials};
+}"""
+
+
+def test_a_gnc_run_shows_the_ghost_at_the_estimate_and_the_imu_against_the_truth(
+        case2, page, tmp_path):
+    """The browser draws a translucent vehicle at the estimated pose (the truth moved and
+    turned: tests/viewer/test_viewer_estimate.py), the true one opaque at the truth, and
+    the raw IMU's two plots of measured against true signals."""
+    from test_viewer_estimate import OFFSET, with_estimate
+
+    from quadfmu.viewer.frames import GHOST_OPACITY
+
+    gnc = with_estimate(case2)
+    server = app.start_server("127.0.0.1", 0)
+    scene = QuadScene(server, parameters=PARAMS, estimates=[True])
+    player = Player(server, scene, gnc, playing=False)
+    try:
+        player.seek(3.0)
+        page.goto(app.url_of(server, LIVE_PIXEL_RATIO))  # the page's state, not its pixels
+        i = gnc.index_at(3.0)
+        estimate = np.array([gnc[f"estimator.{n}"][i] for n in "XYZ"])
+
+        def ghost_placed(node):
+            return node is not None and node["materials"] and np.allclose(
+                node["position"], estimate, atol=1e-5)
+
+        ghost = poll(lambda: page.evaluate(NODE_IN_PAGE, "/estimate"), ghost_placed)
+        vehicle = page.evaluate(NODE_IN_PAGE, "/vehicle")
+        # float32 poses on the wire: 1e-5 m for positions of a few metres.
+        np.testing.assert_allclose(ghost["position"], estimate, atol=1e-5)
+        np.testing.assert_allclose(np.subtract(ghost["position"], vehicle["position"]), OFFSET,
+                                   atol=1e-5)
+        assert all(transparent and opacity == pytest.approx(GHOST_OPACITY)
+                   for transparent, opacity in ghost["materials"]), ghost["materials"]
+        assert not any(transparent for transparent, _ in
+                       page.evaluate(NODE_IN_PAGE, "/vehicle/body")["materials"])
+        found = charts(page, 6)
+        assert found["accelerometer imu_a against ax_B ay_B az_B"]["labels"] == [
+            f"{n} [m/s²]" for n in ("imu_ax", "imu_ay", "imu_az", "ax_B", "ay_B", "az_B")]
+        assert found["gyroscope imu_g against p q r"]["labels"] == [
+            f"{n} [°/s]" for n in ("imu_gx", "imu_gy", "imu_gz", "p", "q", "r")]
+        (tmp_path / "gnc.png").write_bytes(page.screenshot())
+    finally:
+        page.context.close()
+        player.stop()
+        app.stop_server(server)
