@@ -199,6 +199,11 @@ def test_the_recording_has_the_ghost_at_the_estimate_and_the_imu_series(tmp_path
     arms = entity(path, "/world/estimate/body", static=True)
     colours = arms["LineStrips3D:colors"][0]
     assert {c & 0xFF for c in colours} == {round(255 * GHOST_OPACITY)}  # RGBA, alpha last
+    from test_rerun_export import blueprint_of, views_of
+
+    titles = {view[1] for view in views_of(blueprint_of(path))}
+    assert {"accelerometer imu_a against ax_B ay_B az_B", "gyroscope imu_g against p q r"} \
+        <= titles
     for group, raw, true in (("imu_accel", IMU[0], "ax_B"), ("imu_gyro", IMU[4], "q")):
         for name in (raw, true):
             series = entity(path, f"/timeseries/{group}/{name}")
