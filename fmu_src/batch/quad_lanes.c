@@ -185,13 +185,15 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
 }
 
 /* The Euler angles of every lane: phys_euler_try's parts in loops over the lanes, which
- * vectorise (but for the table's, a gather), then phys_euler_from_quat's exact routine for
- * the lanes whose rounding tests did not decide (some 1 in 30 lanes). */
+ * vectorise (but for the table's, a gather), then qm_atan2 for each angle whose rounding test
+ * did not decide (some 1 in 90): phys_euler_from_quat's exact routine takes the same
+ * arguments (phys_euler_arguments'), so an angle is its bits either way, and a lane's
+ * other two angles need not be taken again. */
 void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
 {
     double y_arg[3][QUAD_LANES], x_arg[3][QUAD_LANES], atan_hi[3][QUAD_LANES],
-        atan_lo[3][QUAD_LANES];
-    int k[3][QUAD_LANES], locked[QUAD_LANES], decided[QUAD_LANES], j, l, all = 1;
+        atan_lo[3][QUAD_LANES], angle[3][QUAD_LANES];
+    int k[3][QUAD_LANES], locked[QUAD_LANES], decided[3][QUAD_LANES], j, l, all = 1;
     for (l = 0; l < QUAD_LANES; ++l) {
         const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l], x[QUAD_QZ][l]};
         double y[3], xa[3];
@@ -207,31 +209,26 @@ void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANE
             atan_hi[j][l] = QM_ATAN[k[j][l]][0];
             atan_lo[j][l] = QM_ATAN[k[j][l]][1];
         }
+    /* Written out: GCC vectorises no loop with a loop inside it this long. */
     for (l = 0; l < QUAD_LANES; ++l) {
-        double angle[3];
+        decided[0][l] = qm_atan2_try_at(y_arg[0][l], x_arg[0][l], k[0][l], atan_hi[0][l],
+                                        atan_lo[0][l], &angle[0][l]);
+        decided[1][l] = qm_atan2_try_at(y_arg[1][l], x_arg[1][l], k[1][l], atan_hi[1][l],
+                                        atan_lo[1][l], &angle[1][l]);
+        decided[2][l] = qm_atan2_try_at(y_arg[2][l], x_arg[2][l], k[2][l], atan_hi[2][l],
+                                        atan_lo[2][l], &angle[2][l]);
+    }
+    for (l = 0; l < QUAD_LANES; ++l) all &= decided[0][l] & decided[1][l] & decided[2][l];
+    if (!all)
+        for (j = 0; j < 3; ++j)
+            for (l = 0; l < QUAD_LANES; ++l)
+                if (!decided[j][l]) angle[j][l] = qm_atan2(y_arg[j][l], x_arg[j][l]);
+    for (l = 0; l < QUAD_LANES; ++l) {
+        const double a[3] = {angle[0][l], angle[1][l], angle[2][l]};
         QuadEuler e;
-        /* Written out: GCC vectorises no loop with a loop inside it this long. */
-        decided[l] = qm_atan2_try_at(y_arg[0][l], x_arg[0][l], k[0][l], atan_hi[0][l],
-                                     atan_lo[0][l], &angle[0]) &
-                     qm_atan2_try_at(y_arg[1][l], x_arg[1][l], k[1][l], atan_hi[1][l],
-                                     atan_lo[1][l], &angle[1]) &
-                     qm_atan2_try_at(y_arg[2][l], x_arg[2][l], k[2][l], atan_hi[2][l],
-                                     atan_lo[2][l], &angle[2]);
-        phys_euler_of(angle, locked[l], &e);
+        phys_euler_of(a, locked[l], &e);
         eta[0][l] = e.phi;
         eta[1][l] = e.theta;
         eta[2][l] = e.psi;
     }
-    for (l = 0; l < QUAD_LANES; ++l) all &= decided[l];
-    if (all) return;
-    for (l = 0; l < QUAD_LANES; ++l)
-        if (!decided[l]) {
-            const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l],
-                                    x[QUAD_QZ][l]};
-            QuadEuler e;
-            phys_euler_from_quat(quat, &e);
-            eta[0][l] = e.phi;
-            eta[1][l] = e.theta;
-            eta[2][l] = e.psi;
-        }
 }

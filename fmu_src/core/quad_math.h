@@ -67,6 +67,22 @@ static inline QmDD qm_two_prod(double a, double b)
     return p;
 }
 
+/* The same two doubles in two operations where the target fuses a multiply and an add (the
+ * batch library's x86-64-v3 lane loops): fma(a, b, -hi) rounds once, and a * b - hi is a
+ * double, so it is exact. Only for qm_atan2_try, whose rounding test decides its results
+ * whatever its last bits: the FMUs' code keeps Dekker's product everywhere. */
+static inline QmDD qm_two_prod_fused(double a, double b)
+{
+#if defined(__FMA__)
+    QmDD p;
+    p.hi = a * b;
+    p.lo = fma(a, b, -p.hi);
+    return p;
+#else
+    return qm_two_prod(a, b);
+#endif
+}
+
 static inline QmDD qm_dd(double hi, double lo)
 {
     QmDD r;
@@ -100,13 +116,16 @@ static inline QmDD qm_mul(QmDD a, QmDD b)
     return qm_fast_two_sum(p.hi, p.lo + (a.hi * b.lo + a.lo * b.hi));
 }
 
-static inline QmDD qm_div(QmDD a, QmDD b)
-{
-    const double q = a.hi / b.hi;
-    const QmDD p = qm_two_prod(q, b.hi);
-    /* a - q b, of which a.hi - p.hi is exact (Sterbenz: p.hi is within an ulp of a.hi). */
+/* a / b; with `fused`, its exact product through qm_two_prod_fused. */
+#define QM_DIV_BODY(prod) \
+    const double q = a.hi / b.hi; \
+    const QmDD p = prod(q, b.hi); \
+    /* a - q b, of which a.hi - p.hi is exact (Sterbenz: p.hi is within an ulp of a.hi). */ \
     return qm_fast_two_sum(q, (((a.hi - p.hi) - p.lo) + (a.lo - q * b.lo)) / b.hi);
-}
+
+static inline QmDD qm_div(QmDD a, QmDD b) { QM_DIV_BODY(qm_two_prod) }
+
+static inline QmDD qm_div_fused(QmDD a, QmDD b) { QM_DIV_BODY(qm_two_prod_fused) }
 
 /* ---- atan2 -------------------------------------------------------------------------------- */
 
@@ -286,14 +305,30 @@ static inline int qm_atan2_try_at(double y, double x, int k, double atan_hi, dou
      * split at 2^7 + 1) is exact, and so is c times the lower 7. So n - c d and d + c n are
      * double-doubles exact but for one rounding of 2^-99 d, where qm_atan_ratio splits both
      * factors in full. */
-    const double td = 129.0 * d, dh = td - (td - d), dl = d - dh;
-    const double tn = 129.0 * n, nh = tn - (tn - n), nl = n - nh;
     const double sign_a = swap != x_negative ? -1.0 : 1.0;
-    QmDD num = qm_two_sum(n, -c * dh), den = qm_two_sum(d, c * nh), r, a, base;
+    QmDD num, den, r, a, base;
     double r2, p, e;
-    num = qm_fast_two_sum(num.hi, num.lo - c * dl);
-    den = qm_fast_two_sum(den.hi, den.lo + c * nl);
-    r = qm_div(num, den);
+#if defined(__FMA__)
+    {
+        /* Fused, c d and c n are exact in two operations each, and n - (c d).hi is exact by
+         * Sterbenz as in qm_atan_ratio: n - c d exact, d + c n but for one rounding of
+         * 2^-106 d. */
+        const QmDD cd = qm_two_prod_fused(c, d), cn = qm_two_prod_fused(c, n);
+        num = qm_two_sum(n - cd.hi, -cd.lo);
+        den = qm_add_fast(qm_dd(d, 0.0), cn);
+        r = qm_div_fused(num, den);
+    }
+#else
+    {
+        const double td = 129.0 * d, dh = td - (td - d), dl = d - dh;
+        const double tn = 129.0 * n, nh = tn - (tn - n), nl = n - nh;
+        num = qm_two_sum(n, -c * dh);
+        den = qm_two_sum(d, c * nh);
+        num = qm_fast_two_sum(num.hi, num.lo - c * dl);
+        den = qm_fast_two_sum(den.hi, den.lo + c * nl);
+        r = qm_div(num, den);
+    }
+#endif
     r2 = r.hi * r.hi;
     p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
     r = qm_fast_two_sum(r.hi, r.lo + r.hi * p);

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+import platform
 import re
 import shutil
 import subprocess
@@ -34,11 +35,11 @@ PREC = 200
 INF, NAN = math.inf, math.nan
 
 
-def build_library(out: Path) -> ctypes.CDLL:
+def build_library(out: Path, extra_flags: tuple[str, ...] = ()) -> ctypes.CDLL:
     cc = shutil.which("cc") or shutil.which("gcc")
     assert cc, "a C compiler is required to build the FMU and its tests"
-    subprocess.run([cc, *CFLAGS, "-fPIC", "-shared", str(LIBRARY_SOURCE), "-o", str(out), "-lm"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run([cc, *CFLAGS, *extra_flags, "-fPIC", "-shared", str(LIBRARY_SOURCE), "-o",
+                    str(out), "-lm"], check=True, capture_output=True, text=True)
     lib = ctypes.CDLL(str(out))
     vec = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
     for name, n_in in (("atan2", 2), ("sin", 1), ("cos", 1), ("hypot", 2), ("log", 1),
@@ -53,7 +54,30 @@ def build_library(out: Path) -> ctypes.CDLL:
 
 @pytest.fixture(scope="module")
 def qm(tmp_path_factory):
-    lib = build_library(tmp_path_factory.mktemp("quad_math") / "libquadmath_test.so")
+    return calls_of(build_library(tmp_path_factory.mktemp("quad_math") / "libquadmath_test.so"))
+
+
+@pytest.fixture(scope="module")
+def qm_fused(tmp_path_factory):
+    """quad_math.h as the batch library's x86-64-v3 lane loops compile it: with FMA, which
+    qm_atan2_try's exact products use (qm_two_prod_fused)."""
+    if platform.machine().lower() not in ("x86_64", "amd64") or "fma" not in _cpu_flags():
+        pytest.skip("this CPU has no x86 FMA")
+    return calls_of(build_library(tmp_path_factory.mktemp("quad_math_fma") / "libqm_fma.so",
+                                  ("-mavx2", "-mfma")))
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return set()
+    return {flag for line in text.splitlines() if line.startswith("flags")
+            for flag in line.split(":", 1)[1].split()}
+
+
+def calls_of(lib: ctypes.CDLL):
+    """qm(name, *args): quad_math.h's function `name` over arrays, through the library."""
 
     def call(name: str, *args) -> np.ndarray:
         args = [np.ascontiguousarray(a, dtype=np.float64) for a in args]
@@ -215,8 +239,9 @@ def rotation_entries(n: int) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([np.sqrt(r11 * r11 + r21 * r21), r33, r11]))
 
 
+@pytest.mark.parametrize("product", ["Dekker", "fused"])
 @pytest.mark.parametrize("name", [*atan2_sets(1), "rotation entries", "C99 special cases"])
-def test_the_fast_atan2_gives_qm_atan2s_bits_or_declines(qm, name):
+def test_the_fast_atan2_gives_qm_atan2s_bits_or_declines(request, qm, name, product):
     """qm_atan2_try (the Euler angles' fast path) returns qm_atan2's bits, signed zeros
     included, wherever its rounding test decides, and declines (for qm_atan2 to decide) only
     rarely: on the rotation entries a flight gives, fewer than 5 in 100 (the test's interval
@@ -227,7 +252,10 @@ def test_the_fast_atan2_gives_qm_atan2s_bits_or_declines(qm, name):
         y, x = (np.array([a[i] for a, _ in ATAN2_SPECIAL] + [NAN, 1.0]) for i in (0, 1))
     else:
         y, x = atan2_sets(20_000)[name]
-    fast, decided = qm("atan2_try", y, x)
+    # The fast path with the FMUs' products, and with the fused ones of the x86-64-v3 lanes;
+    # the exact routine is the FMUs' in both.
+    fast_qm = qm if product == "Dekker" else request.getfixturevalue("qm_fused")
+    fast, decided = fast_qm("atan2_try", y, x)
     exact_bits = qm("atan2", y, x).view(np.int64)
     assert np.array_equal(fast.view(np.int64)[decided], exact_bits[decided]), name
     if name == "rotation entries":
