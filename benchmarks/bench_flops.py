@@ -1,0 +1,85 @@
+"""The lane core's floating-point operations per vehicle-step, counted in the compiled code,
+and the share of the machine's peak they reach (a row of benchmarks/run.py)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+# The packed floating-point arithmetic of a lane loop: one operation per lane each.
+_PACKED_FLOP = ("addpd", "subpd", "mulpd", "divpd", "sqrtpd", "minpd", "maxpd")
+
+
+def counted_rk4_flops(isa: str) -> int:
+    """Floating-point operations per vehicle in one RK4 step of the paper's model in the body
+    frame, counted in the compiled code: the lane loop (quad_lanes.c's lanes_rk4) compiled as
+    the batch library compiles it for `isa`, disassembled, and its packed add, subtract,
+    multiply, divide and square-root instructions inside the loop counted (each is one
+    operation on every lane of its vector; every one of them is executed every pass)."""
+    import re
+    import shutil
+    import subprocess
+    import tempfile
+
+    import quadfmu_build
+
+    flags = [*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS, *quadfmu_build.GCC_LANE_CFLAGS]
+    march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in [quadfmu_build.LANE_SOURCE, *quadfmu_build.BATCH_HEADERS]:
+            shutil.copyfile(quadfmu_build.batch_source(name), Path(tmp) / name)
+        quadfmu_build.write_core_headers(Path(tmp), quadfmu_build.load_spec())
+        (Path(tmp) / "count.c").write_text(
+            '#include "quad_lanes.c"\n'
+            "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"
+            "\n{ lanes_rk4(in, QUAD_BODY_FRAME, KIND_paper, 1e-3, x); }\n")
+        flags = [f for f in flags if f != "-shared"]
+        subprocess.run(["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
+                        "-c", "count.c", "-o", "count.o"], cwd=tmp, check=True)
+        text = subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
+                              check=True, capture_output=True, text=True).stdout
+    body = text[text.index("<count_rk4>:"):].split("\n\n")[0].splitlines()
+    code = [(int(m[1], 16), m[2]) for line in body
+            if (m := re.match(r"\s*([0-9a-f]+):\s+(.*)", line))]
+    # The loop over the lanes: from the target of its one backward branch to the branch.
+    back = [(at, int(m[1], 16)) for at, ins in code
+            if (m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and int(m[1], 16) < at]
+    if len(back) != 1:
+        raise RuntimeError(f"expected one loop in the counted RK4 step, found {len(back)}")
+    end, start = back[0]
+    return sum(1 for at, ins in code if start <= at <= end
+               and ins.split()[0].lstrip("v") in _PACKED_FLOP)
+
+
+def flop_rows(row, widest: str, rate: float) -> None:
+    """Floating-point operations per vehicle-step (counted), and the share of the core's
+    peak they reach at the lanes' measured rate."""
+    try:
+        flops = counted_rk4_flops(widest)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        row("flops per vehicle-step", "not counted", str(exc)[:80])
+        return
+    ghz = _cpu_ghz()
+    width = {"baseline": 2, "avx2": 4, "avx512": 8}[widest]
+    # The usual peak: two vector pipes issuing a cycle, each a fused multiply-add (2 flops a
+    # double) where the instruction set has one (x86-64-v3 and v4 include FMA), an add or a
+    # multiply on SSE2. The lane loop issues no FMA (-ffp-contract=off keeps every rounding),
+    # so on a core whose pipes all fuse, half of this is its own ceiling.
+    per_cycle = 2 * width * (1 if widest == "baseline" else 2)
+    peak = ghz * 1e9 * per_cycle
+    achieved = flops * rate
+    row(f"flops per vehicle-step, {widest}, body frame (counted in the compiled lane loop)",
+        f"{flops}", f"{achieved / 1e9:.1f} GFLOP/s on 1 thread at the lanes' rate above")
+    row("  fraction of one core's peak", f"{achieved / peak:.0%}",
+        f"peak = 1 core x {ghz:.2f} GHz x {per_cycle} flops/cycle ({widest}: 2 pipes x "
+        f"{width} doubles{' x 2 (FMA)' if widest != 'baseline' else ''}) = "
+        f"{peak / 1e9:.1f} GFLOP/s; the machine's {os.cpu_count()} cores: "
+        f"{peak * (os.cpu_count() or 1) / 1e9:.1f}; load {os.getloadavg()[0]:.1f}")
+
+
+def _cpu_ghz() -> float:
+    """The clock /proc/cpuinfo reports (the nominal one in a VM)."""
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("cpu MHz"):
+            return float(line.split(":")[1]) / 1e3
+    raise ValueError("no cpu MHz in /proc/cpuinfo")
