@@ -64,16 +64,22 @@ static const struct {
     const char *name;
     QuadLaneStepper *step;
     QuadLaneEuler *euler;
+    QuadLaneOutputs *outputs;
 } ISAS[] = {
-    {"scalar (one vehicle at a time)", quad_lanes_one_by_one, quad_lanes_euler_one_by_one},
+    {"scalar (one vehicle at a time)", quad_lanes_one_by_one, quad_lanes_euler_one_by_one,
+     quad_lanes_outputs_one_by_one},
 #if defined(QUAD_LANES_X86)
-    {"baseline (x86-64, SSE2)", quad_lanes_step_baseline, quad_lanes_euler_baseline},
-    {"avx2 (x86-64-v3)", quad_lanes_step_avx2, quad_lanes_euler_avx2},
-    {"avx512 (x86-64-v4)", quad_lanes_step_avx512, quad_lanes_euler_avx512},
+    {"baseline (x86-64, SSE2)", quad_lanes_step_baseline, quad_lanes_euler_baseline,
+     quad_lanes_outputs_baseline},
+    {"avx2 (x86-64-v3)", quad_lanes_step_avx2, quad_lanes_euler_avx2, quad_lanes_outputs_avx2},
+    {"avx512 (x86-64-v4)", quad_lanes_step_avx512, quad_lanes_euler_avx512,
+     quad_lanes_outputs_avx512},
 #elif defined(__aarch64__) || defined(_M_ARM64)
-    {"baseline (arm64, NEON)", quad_lanes_step_baseline, quad_lanes_euler_baseline},
+    {"baseline (arm64, NEON)", quad_lanes_step_baseline, quad_lanes_euler_baseline,
+     quad_lanes_outputs_baseline},
 #else
-    {"baseline", quad_lanes_step_baseline, quad_lanes_euler_baseline},
+    {"baseline", quad_lanes_step_baseline, quad_lanes_euler_baseline,
+     quad_lanes_outputs_baseline},
 #endif
 };
 
@@ -202,6 +208,7 @@ typedef struct {
     QuadLaneLimits lim;
     QuadLaneStepper *step;
     QuadLaneEuler *euler;
+    QuadLaneOutputs *outputs;
 } Batch;
 
 /* Vehicle v's parameter row, pose and first input row. */
@@ -232,12 +239,26 @@ typedef struct {
     QuadLaneInputs in;
     QuadLaneState x QUAD_LANE_ALIGNED;
     long stop[QUAD_LANES]; /* QUAD_STOP_*: 0 while the lane flies */
+    int own_features;      /* every used lane's controls have the block's features f */
 } Block;
 
 static long row_of(long k, long hold, long n_rows)
 {
     const long row = hold > 0 ? k / hold : 0;
     return row < n_rows ? row : n_rows - 1;
+}
+
+/* Whether every used lane's features, its parameters' and its controls', are the block's:
+ * then the lane loops' outputs (which take the block's) are the lanes' own. A lane without
+ * a force in this row in a block that has one in some row has not. */
+static int own_features(const Block *b)
+{
+    int l, same = 1;
+    for (l = 0; l < b->used; ++l) {
+        const QuadFeatures f = phys_features(&b->par[l], &b->c[l]);
+        same &= memcmp(&f, &b->f, sizeof f) == 0; /* ints: no padding */
+    }
+    return same;
 }
 
 static void set_row(const Batch *B, Block *b, long row)
@@ -248,6 +269,7 @@ static void set_row(const Batch *B, Block *b, long row)
         controls_of_row(&b->par[l], rv, &b->c[l]);
         quad_lane_command(&b->in, b->x, l, b->f, &b->c[l]);
     }
+    b->own_features = own_features(b);
 }
 
 /* The outputs of every used lane, each into its vehicle's row of `base` (rows of `stride`
@@ -266,50 +288,78 @@ static void record(Block *b, double *base, long stride, long offset)
     }
 }
 
-/* Record `at` of every used lane: the outputs B->recorded, in their order, into the vehicle's
- * row of B->records, as doubles or floats. Only what they need is computed: the Euler angles
- * of the whole block at once (the lane stepper's quad_lanes_euler) when one is asked for, the
- * state's other outputs (the velocities, the quaternion's sign) and the controls' and the
- * pack's (phys_drive_outputs) only when one of theirs is; the position and the body rates
- * are the state's rows as phys_state_outputs copies them. */
-static void record_selected(const Batch *B, Block *b, long at)
+/* The outputs of every used lane that the record needs (B->record_needs) into rows
+ * out[k][lane] of QuadOutputs index k: through the lane stepper's loops (B->outputs) where
+ * the lanes have the block's features, else lane by lane (phys_state_outputs,
+ * phys_drive_outputs); the pack's lane by lane in both (phys_pack_outputs_of). */
+static void block_outputs(const Batch *B, Block *b, double eta[3][QUAD_LANES],
+                          double out[QUAD_NOUT][QUAD_LANES])
 {
-    double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED;
+    const int drive = (B->record_needs & NEEDS_DRIVE) != 0;
+    const int laned = b->own_features &&
+                      B->outputs(&b->in, b->form, b->f, b->x, eta, drive, out);
     int l, j;
-    if (B->record_needs & NEEDS_EULER) B->euler(b->x, eta);
     for (l = 0; l < b->used; ++l) {
         QuadOutputs o;
         const double *src = &o.X;
-        const long first = (long)B->n_recorded * (B->n_records * b->vehicle[l] + at);
-        if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) {
-            double xl[QUAD_NX];
-            QuadEuler e = {0.0, 0.0, 0.0};
-            quad_lane_get(b->x, l, xl);
-            if (B->record_needs & NEEDS_EULER) {
-                e.phi = eta[0][l];
-                e.theta = eta[1][l];
-                e.psi = eta[2][l];
-            }
-            phys_state_outputs(b->form, xl, &e, &o);
-            if (B->record_needs & NEEDS_DRIVE)
-                phys_drive_outputs(&b->par[l], b->form, xl, &b->c[l], &o);
-        } else {
-            o.X = b->x[QUAD_X][l];
-            o.Y = b->x[QUAD_Y][l];
-            o.Z = b->x[QUAD_Z][l];
-            o.p = b->x[QUAD_P][l];
-            o.q = b->x[QUAD_Q][l];
-            o.r = b->x[QUAD_R][l];
-            o.phi = eta[0][l];
-            o.theta = eta[1][l];
-            o.psi = eta[2][l];
+        double xl[QUAD_NX];
+        if (laned && !drive) break;
+        quad_lane_get(b->x, l, xl);
+        if (laned) {
+            phys_pack_outputs_of(&b->par[l], b->f, xl, &b->c[l], &o);
+            for (j = OUT_INDEX(i1); j <= OUT_INDEX(P_batt); ++j) out[j][l] = src[j];
+            continue;
         }
+        {
+            QuadEuler e;
+            e.phi = eta[0][l];
+            e.theta = eta[1][l];
+            e.psi = eta[2][l];
+            phys_state_outputs(b->form, xl, &e, &o);
+        }
+        if (drive) phys_drive_outputs(&b->par[l], b->form, xl, &b->c[l], &o);
+        for (j = 0; j < (drive ? QUAD_NOUT : OUT_INDEX(qz) + 1); ++j) out[j][l] = src[j];
+    }
+}
+
+/* Where the record's output k is, as a row over the lanes: X Y Z and p q r are the state's
+ * rows as phys_state_outputs copies them, phi theta psi the Euler angles', the others out's. */
+static const double *output_row(const Batch *B, Block *b, int k, double eta[3][QUAD_LANES],
+                                double out[QUAD_NOUT][QUAD_LANES])
+{
+    if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) return out[k];
+    if (k <= OUT_INDEX(Z)) return b->x[QUAD_X + k];
+    if (k >= OUT_INDEX(p) && k <= OUT_INDEX(r)) return b->x[QUAD_P + k - OUT_INDEX(p)];
+    return eta[k - OUT_INDEX(phi)];
+}
+
+/* Record `at` of every used lane: the outputs B->recorded, in their order, into the vehicle's
+ * row of B->records, as doubles or floats. Only what they need is computed, in loops over
+ * the block's lanes: the Euler angles (the lane stepper's quad_lanes_euler) when one is asked
+ * for, the state's other outputs (the velocities, the quaternion's sign) and the controls'
+ * and the pack's only when one of theirs is. Then each lane's values are stored into its
+ * row, strided by the outputs' count. */
+static void record_selected(const Batch *B, Block *b, long at)
+{
+    double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED;
+    double out[QUAD_NOUT][QUAD_LANES] QUAD_LANE_ALIGNED;
+    const double *row[QUAD_NOUT];
+    const int n = B->n_recorded;
+    int l, j;
+    if (B->record_needs & NEEDS_EULER)
+        B->euler(b->x, eta);
+    else
+        memset(eta, 0, sizeof eta); /* not recorded, but passed through the state's outputs */
+    if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, eta, out);
+    for (j = 0; j < n; ++j) row[j] = output_row(B, b, B->recorded[j], eta, out);
+    for (l = 0; l < b->used; ++l) {
+        const long first = (long)n * (B->n_records * b->vehicle[l] + at);
         if (B->record_float32) {
             float *dst = (float *)B->records + first;
-            for (j = 0; j < B->n_recorded; ++j) dst[j] = (float)src[B->recorded[j]];
+            for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
         } else {
             double *dst = (double *)B->records + first;
-            for (j = 0; j < B->n_recorded; ++j) dst[j] = src[B->recorded[j]];
+            for (j = 0; j < n; ++j) dst[j] = row[j][l];
         }
     }
 }
@@ -384,6 +434,7 @@ static void fly_block(const Batch *B, Block *b)
             B->stop_reason[v] = QUAD_STOP_NONE;
         }
     }
+    b->own_features = own_features(b);
     if (B->records != NULL) record_selected(B, b, 0);
 
     for (k = 0; k < B->n_steps; ++k) {
@@ -499,6 +550,7 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     j = 0;
     B.step = ISAS[isa >= 0 && isa < N_ISAS ? isa : 1].step;
     B.euler = ISAS[isa >= 0 && isa < N_ISAS ? isa : 1].euler;
+    B.outputs = ISAS[isa >= 0 && isa < N_ISAS ? isa : 1].outputs;
 
     while (j < count) {
         const long key = keys[order[j]];

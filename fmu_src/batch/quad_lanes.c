@@ -8,6 +8,7 @@
  * constants: features known only at run time leave branches in the loop, which stops it
  * vectorising.
  */
+#include <stddef.h>
 #include <string.h>
 
 #include "quad_lanes.h"
@@ -20,6 +21,8 @@
 #define LANES_NAME(isa) LANES_NAME2(isa)
 #define EULER_NAME2(isa) quad_lanes_euler_##isa
 #define EULER_NAME(isa) EULER_NAME2(isa)
+#define OUTPUTS_NAME2(isa) quad_lanes_outputs_##isa
+#define OUTPUTS_NAME(isa) OUTPUTS_NAME2(isa)
 
 /* One RK4 step of every lane. Inlined with constant form and features, the body has no
  * branch left, and the loop over lanes vectorises; `restrict` tells the compiler that the
@@ -78,6 +81,47 @@ PHYS_INLINE void lanes_substeps(const QuadLaneInputs *restrict in, QuadFormulati
 
 typedef void LaneKind(const QuadLaneInputs *restrict in, QuadFormulation form, long n, double h,
                       double (*restrict x)[QUAD_LANES]);
+typedef void LaneDrive(const QuadLaneInputs *restrict in, QuadFormulation form,
+                       double (*restrict x)[QUAD_LANES], double (*restrict out)[QUAD_LANES]);
+
+#define OUT_INDEX(field) ((int)(offsetof(QuadOutputs, field) / sizeof(double)))
+
+/* The state's outputs X .. qz of every lane (phys_state_outputs'), eta the Euler angles. */
+PHYS_INLINE void lanes_state_outputs(QuadFormulation form, double (*restrict x)[QUAD_LANES],
+                                     double (*restrict eta)[QUAD_LANES],
+                                     double (*restrict out)[QUAD_LANES])
+{
+    int l, j;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        double xl[QUAD_NX];
+        QuadEuler e;
+        QuadOutputs o;
+        const double *src = &o.X;
+        quad_lane_get(x, l, xl);
+        e.phi = eta[0][l];
+        e.theta = eta[1][l];
+        e.psi = eta[2][l];
+        phys_state_outputs(form, xl, &e, &o);
+        for (j = 0; j <= OUT_INDEX(qz); ++j) out[j][l] = src[j];
+    }
+}
+
+/* The rotors' outputs and the specific force of every lane (phys_rotor_outputs_of's). */
+PHYS_INLINE void lanes_rotor_outputs(const QuadLaneInputs *restrict in, QuadFormulation form,
+                                     QuadFeatures f, double (*restrict x)[QUAD_LANES],
+                                     double (*restrict out)[QUAD_LANES])
+{
+    int l, j;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        QuadLane v;
+        QuadOutputs o;
+        const double *src = &o.X;
+        quad_lane_load(in, x, l, f, &v);
+        phys_rotor_outputs_of(&v.p, form, f, v.x, &v.c, &o);
+        for (j = OUT_INDEX(U1); j <= OUT_INDEX(n4_actual); ++j) out[j][l] = src[j];
+        for (j = OUT_INDEX(ax_B); j <= OUT_INDEX(az_B); ++j) out[j][l] = src[j];
+    }
+}
 
 #define KIND_FEATURES(name, ...) static const QuadFeatures KIND_##name = {__VA_ARGS__};
 LANE_KINDS(KIND_FEATURES)
@@ -95,11 +139,25 @@ LANE_KINDS(KIND_FEATURES)
 LANE_KINDS(KIND_STEPPER)
 #undef KIND_STEPPER
 
+#define KIND_DRIVE(name, ...) \
+    static void drive_##name(const QuadLaneInputs *restrict in, QuadFormulation form, \
+                             double (*restrict x)[QUAD_LANES], \
+                             double (*restrict out)[QUAD_LANES]) \
+    { \
+        if (form == QUAD_HYBRID_FRAME) \
+            lanes_rotor_outputs(in, QUAD_HYBRID_FRAME, KIND_##name, x, out); \
+        else \
+            lanes_rotor_outputs(in, QUAD_BODY_FRAME, KIND_##name, x, out); \
+    }
+LANE_KINDS(KIND_DRIVE)
+#undef KIND_DRIVE
+
 static const struct {
     const QuadFeatures *f;
     LaneKind *fly;
+    LaneDrive *drive;
 } KINDS[] = {
-#define KIND_ENTRY(name, ...) {&KIND_##name, fly_##name},
+#define KIND_ENTRY(name, ...) {&KIND_##name, fly_##name, drive_##name},
     LANE_KINDS(KIND_ENTRY)
 #undef KIND_ENTRY
 };
@@ -108,12 +166,18 @@ static const struct {
  * (the motors, or several extensions at once) has the features known only at run time, the
  * lane loop does not vectorise, and what GCC makes of it at -O3 flies slower than the scalar
  * core; such blocks are flown one lane at a time by quad_scalar.c's quad_lanes_one_by_one. */
+static int kind_index(QuadFeatures f)
+{
+    int j;
+    for (j = 0; j < (int)(sizeof KINDS / sizeof KINDS[0]); ++j)
+        if (memcmp(&f, KINDS[j].f, sizeof f) == 0) return j; /* ints: no padding */
+    return -1;
+}
+
 static LaneKind *kind_of(QuadFeatures f)
 {
-    size_t j;
-    for (j = 0; j < sizeof KINDS / sizeof KINDS[0]; ++j)
-        if (memcmp(&f, KINDS[j].f, sizeof f) == 0) return KINDS[j].fly; /* ints: no padding */
-    return NULL;
+    const int j = kind_index(f);
+    return j >= 0 ? KINDS[j].fly : NULL;
 }
 
 /* Each lane's QUAD_STOP_* code after a step, quad_lane_stop_code's, into code[] (zero
@@ -231,4 +295,19 @@ void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANE
         eta[1][l] = e.theta;
         eta[2][l] = e.psi;
     }
+}
+
+int OUTPUTS_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
+                                 double (*x)[QUAD_LANES], double eta[3][QUAD_LANES], int drive,
+                                 double out[QUAD_NOUT][QUAD_LANES])
+{
+    const int kind = kind_index(f);
+    if (kind < 0) return 0;
+    /* The state's outputs need only the formulation. */
+    if (form == QUAD_HYBRID_FRAME)
+        lanes_state_outputs(QUAD_HYBRID_FRAME, x, eta, out);
+    else
+        lanes_state_outputs(QUAD_BODY_FRAME, x, eta, out);
+    if (drive) KINDS[kind].drive(in, form, x, out);
+    return 1;
 }

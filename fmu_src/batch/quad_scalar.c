@@ -44,3 +44,19 @@ void quad_lanes_euler_one_by_one(double (*x)[QUAD_LANES], double eta[3][QUAD_LAN
         eta[2][l] = e.psi;
     }
 }
+
+/* No vectorised outputs: quad_batch.c computes them lane by lane. */
+int quad_lanes_outputs_one_by_one(const QuadLaneInputs *in, QuadFormulation form,
+                                  QuadFeatures f, double (*x)[QUAD_LANES],
+                                  double eta[3][QUAD_LANES], int drive,
+                                  double out[QUAD_NOUT][QUAD_LANES])
+{
+    (void)in;
+    (void)form;
+    (void)f;
+    (void)x;
+    (void)eta;
+    (void)drive;
+    (void)out;
+    return 0;
+}

@@ -10,5 +10,6 @@
 
 QuadLaneStepper quad_lanes_one_by_one;
 QuadLaneEuler quad_lanes_euler_one_by_one;
+QuadLaneOutputs quad_lanes_outputs_one_by_one;
 
 #endif

@@ -505,11 +505,10 @@ PHYS_INLINE void phys_state_from_pose(const QuadParams *par, QuadFormulation for
  * comes from the derivative the state is integrated with: eq. (27)'s rows directly, or in eq.
  * (24) from xi_ddot = R (v_B_dot + omega_B x v_B). A vehicle that the ground carries (at rest
  * on it, as phys_ground_contact leaves it) does not accelerate: f_B = R^T [0 0 g]. */
-PHYS_INLINE void phys_specific_force(const QuadParams *par, QuadFormulation form,
-                                     const QuadControls *u, const double x[QUAD_NX],
-                                     double f_B[3])
+PHYS_INLINE void phys_specific_force_of(const QuadParams *par, QuadFormulation form,
+                                        QuadFeatures f, const QuadControls *u,
+                                        const double x[QUAD_NX], double f_B[3])
 {
-    const QuadFeatures f = phys_features(par, u);
     QuadInverses inv;
     double dx[QUAD_NX], R[9], a[3];
     int i;
@@ -538,6 +537,15 @@ PHYS_INLINE void phys_specific_force(const QuadParams *par, QuadFormulation form
      * overflows: the force is then reported at the end of the range, and an infinite thrust
      * times an axis it has no part along (0 * inf) as none, never as inf or NaN. */
     for (i = 0; i < 3; ++i) f_B[i] = isnan(f_B[i]) ? 0.0 : phys_capped(f_B[i]);
+}
+
+/* The same, f the features of par and u (phys_specific_force_of takes them as given, so that
+ * a loop over lanes with constant features vectorises). */
+PHYS_INLINE void phys_specific_force(const QuadParams *par, QuadFormulation form,
+                                     const QuadControls *u, const double x[QUAD_NX],
+                                     double f_B[3])
+{
+    phys_specific_force_of(par, form, phys_features(par, u), u, x, f_B);
 }
 
 /* The outputs that are the state's alone, X .. qz of QuadOutputs, with the Euler angles eta
@@ -570,17 +578,15 @@ PHYS_INLINE void phys_state_outputs(QuadFormulation form, const double x[QUAD_NX
     out->qz = sign * x[QUAD_QZ];
 }
 
-/* The outputs of the controls acting and the pack, U1 .. P_batt of QuadOutputs, and the
- * specific force ax_B .. az_B that they and the state give. */
-PHYS_INLINE void phys_drive_outputs(const QuadParams *par, QuadFormulation form,
-                                    const double x[QUAD_NX], const QuadControls *c,
-                                    QuadOutputs *out)
+/* The outputs of the controls acting, U1 .. n4_actual of QuadOutputs, and the specific force
+ * ax_B .. az_B that they and the state give, for features f (phys_features(par, c)). */
+PHYS_INLINE void phys_rotor_outputs_of(const QuadParams *par, QuadFormulation form,
+                                       QuadFeatures f, const double x[QUAD_NX],
+                                       const QuadControls *c, QuadOutputs *out)
 {
     const QuadControls *commanded = c; /* c becomes the controls of the actual rotors */
-    const QuadFeatures f = phys_features(par, c);
     const int states = f.lagging || f.motors;
     QuadControls actual;
-    Electrics e;
     /* What acts on the body: the controls of the actual rotor speeds. */
     c = phys_acting_controls(par, f, c, x, &actual);
     out->U1 = c->U1;
@@ -591,8 +597,26 @@ PHYS_INLINE void phys_drive_outputs(const QuadParams *par, QuadFormulation form,
     out->n2_actual = states ? x[QUAD_N2] : c->n_cmd[1];
     out->n3_actual = states ? x[QUAD_N3] : c->n_cmd[2];
     out->n4_actual = states ? x[QUAD_N4] : c->n_cmd[3];
+    {
+        double f_B[3];
+        phys_specific_force_of(par, form, f, commanded, x, f_B);
+        out->ax_B = f_B[0];
+        out->ay_B = f_B[1];
+        out->az_B = f_B[2];
+    }
+}
+
+/* The pack's outputs, i1 .. P_batt of QuadOutputs, for features f (phys_features(par, c)):
+ * apart, as the battery curve is a table looked up in a loop, which no loop over lanes
+ * vectorises around. */
+PHYS_INLINE void phys_pack_outputs_of(const QuadParams *par, QuadFeatures f,
+                                      const double x[QUAD_NX], const QuadControls *c,
+                                      QuadOutputs *out)
+{
+    QuadControls actual;
+    Electrics e;
     if (f.motors) {
-        phys_electrics(par, c, x, &e);
+        phys_electrics(par, phys_acting_controls(par, f, c, x, &actual), x, &e);
     } else {
         /* Without motors the pack carries no load: it rests at its start. */
         int k;
@@ -608,13 +632,17 @@ PHYS_INLINE void phys_drive_outputs(const QuadParams *par, QuadFormulation form,
     out->I_batt = e.I;
     out->SoC = x[QUAD_SOC];
     out->P_batt = e.V * e.I;
-    {
-        double f_B[3];
-        phys_specific_force(par, form, commanded, x, f_B);
-        out->ax_B = f_B[0];
-        out->ay_B = f_B[1];
-        out->az_B = f_B[2];
-    }
+}
+
+/* The outputs of the controls acting and the pack, U1 .. P_batt of QuadOutputs, and the
+ * specific force ax_B .. az_B that they and the state give. */
+PHYS_INLINE void phys_drive_outputs(const QuadParams *par, QuadFormulation form,
+                                    const double x[QUAD_NX], const QuadControls *c,
+                                    QuadOutputs *out)
+{
+    const QuadFeatures f = phys_features(par, c);
+    phys_rotor_outputs_of(par, form, f, x, c, out);
+    phys_pack_outputs_of(par, f, x, c, out);
 }
 
 PHYS_INLINE void phys_outputs(const QuadParams *par, QuadFormulation form,

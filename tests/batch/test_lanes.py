@@ -74,9 +74,10 @@ def test_every_instruction_set_flies_bit_for_bit_as_one_vehicle_at_a_time(isa, m
     lanes = run_batch(**fleet, isa=isa)
     scalar = run_batch(**fleet, isa="scalar")
     assert lanes.isa.startswith(isa) and scalar.isa.startswith("scalar")
-    # The same operations in the same order on every lane: exact equality, not closeness.
-    np.testing.assert_array_equal(lanes.records, scalar.records)
-    np.testing.assert_array_equal(lanes.final, scalar.final)
+    # The same operations in the same order on every lane: the same bits (signed zeros too),
+    # not closeness. The records come from the lane loops' outputs, the finals lane by lane.
+    np.testing.assert_array_equal(lanes.records.view(np.int64), scalar.records.view(np.int64))
+    np.testing.assert_array_equal(lanes.final.view(np.int64), scalar.final.view(np.int64))
     np.testing.assert_array_equal(lanes.stop_step, scalar.stop_step)
     # Every vehicle moves (or, on the ground, lands): equal results from steppers that both
     # did nothing would prove nothing.
