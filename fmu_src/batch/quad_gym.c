@@ -261,20 +261,28 @@ QUAD_GYM_EXPORT void quad_gym_reset(void *buffer, const unsigned char *mask,
     }
 }
 
-/* The controls of the actions a (clipped) of every lane but those that reset (whose reset set
- * theirs), as set_controls sets one lane's: a loop over the lanes, writing the lane rows
- * directly, which vectorises. f: the block's features. */
-static void block_controls(GymEnv *e, GymBlock *b, QuadFeatures f, double a[4][QUAD_LANES],
-                           const int resets[QUAD_LANES])
+/* The controls of the actions a (clipped) of every lane, as set_controls sets one lane's: a
+ * loop over the lanes, writing the lane rows directly, which vectorises. So that it does,
+ * nothing in it is loaded under a condition (the gust's force is read before it, the env's
+ * parameters copied: the block's rows could alias them), no row is stored under one, and the
+ * rotor rows (phys_set_rotors' rule) are set in a loop of their own. A lane that reset on
+ * this call gets them too, in place of its start's: it is not stepped on this call (its
+ * stop is set), and its next action sets them again before it is. f: the block's features. */
+static void block_controls(const GymEnv *e, GymBlock *b, QuadFeatures f,
+                           double a[4][QUAD_LANES])
 {
     const double *c = e->cfg;
     const double no_torque[3] = {0.0, 0.0, 0.0};
-    const int rotor_rows = !(f.lagging || f.motors); /* phys_set_rotors' rule */
-    int l, k;
+    const double gust_F[3] = {c[CFG_GUST], c[CFG_GUST + 1], c[CFG_GUST + 2]};
+    const QuadParams par = e->par;
+    double n_cmd[4][QUAD_LANES];
+    int gust[QUAD_LANES], l, k;
     for (l = 0; l < QUAD_LANES; ++l) {
         const double seconds = (double)b->t[l] * c[CFG_PHYSICS_STEPS] * c[CFG_INTERNAL_STEP];
-        const int gust = seconds >= c[CFG_GUST_START] - 1e-9 &&
-                         seconds < c[CFG_GUST_START] + c[CFG_GUST_DURATION] - 1e-9;
+        gust[l] = seconds >= c[CFG_GUST_START] - 1e-9 &&
+                  seconds < c[CFG_GUST_START] + c[CFG_GUST_DURATION] - 1e-9;
+    }
+    for (l = 0; l < QUAD_LANES; ++l) {
         double input[4], F[3];
         QuadControls u;
         for (k = 0; k < 4; ++k) {
@@ -282,17 +290,17 @@ static void block_controls(GymEnv *e, GymBlock *b, QuadFeatures f, double a[4][Q
             a[k][l] = ak;
             input[k] = c[CFG_HOVER_INPUT] * (1.0 + c[CFG_ACTION_SCALE] * ak);
         }
-        for (k = 0; k < 3; ++k) F[k] = c[CFG_FORCE + k] + (gust ? c[CFG_GUST + k] : 0.0);
-        phys_controls(&e->par, input, &u);
+        for (k = 0; k < 3; ++k) F[k] = c[CFG_FORCE + k] + (gust[l] ? gust_F[k] : 0.0);
+        phys_controls(&par, input, &u);
         phys_set_disturbances(&u, &c[CFG_WIND], F, no_torque);
-#define TO_CTL(name, field) \
-    b->in.ctl[QC_##name][l] = resets[l] ? b->in.ctl[QC_##name][l] : u.field;
+#define TO_CTL(name, field) b->in.ctl[QC_##name][l] = u.field;
         QUAD_CONTROL_FIELDS(TO_CTL)
 #undef TO_CTL
-        if (rotor_rows)
-            for (k = 0; k < 4; ++k)
-                b->x[QUAD_N1 + k][l] = resets[l] ? b->x[QUAD_N1 + k][l] : u.n_cmd[k];
+        for (k = 0; k < 4; ++k) n_cmd[k][l] = u.n_cmd[k];
     }
+    if (!(f.lagging || f.motors))
+        for (k = 0; k < 4; ++k)
+            for (l = 0; l < QUAD_LANES; ++l) b->x[QUAD_N1 + k][l] = n_cmd[k][l];
 }
 
 /* Every lane's observation (as observe's) and reward (as reward's) from the block's rows, in a
@@ -355,7 +363,7 @@ QUAD_GYM_EXPORT void quad_gym_step(void *buffer, const float *actions, float *ob
             resets[l] = c[CFG_AUTORESET] != 0.0 && b->done[l];
             if (resets[l]) reset_lane(e, b, l);
         }
-        block_controls(e, b, f, a, resets);
+        block_controls(e, b, f, a);
         for (l = 0; l < QUAD_LANES; ++l)
             if (resets[l]) b->stop[l] = QUAD_STOP_UNUSED; /* the fresh start is not stepped */
         e->step(&b->in, e->form, f, e->substeps, e->h, &e->limits, b->x, b->trial, b->stop);
