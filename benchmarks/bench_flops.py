@@ -10,12 +10,12 @@ from pathlib import Path
 _PACKED_FLOP = ("addpd", "subpd", "mulpd", "divpd", "sqrtpd", "minpd", "maxpd")
 
 
-def counted_rk4_flops(isa: str) -> int:
-    """Floating-point operations per vehicle in one RK4 step of the paper's model in the body
-    frame, counted in the compiled code: the lane loop (quad_lanes.c's lanes_rk4) compiled as
-    the batch library compiles it for `isa`, disassembled, and its packed add, subtract,
-    multiply, divide and square-root instructions inside the loop counted (each is one
-    operation on every lane of its vector; every one of them is executed every pass)."""
+_WIDTH = {"baseline": 2, "avx2": 4, "avx512": 8}  # doubles per vector
+
+
+def _disassembled(isa: str, function: str) -> list[tuple[int, str]]:
+    """(address, instruction) of `function` in count.c (below), which includes quad_lanes.c,
+    compiled as the batch library compiles it for `isa`."""
     import re
     import shutil
     import subprocess
@@ -38,17 +38,47 @@ def counted_rk4_flops(isa: str) -> int:
                         "-c", "count.c", "-o", "count.o"], cwd=tmp, check=True)
         text = subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
                               check=True, capture_output=True, text=True).stdout
-    body = text[text.index("<count_rk4>:"):].split("\n\n")[0].splitlines()
-    code = [(int(m[1], 16), m[2]) for line in body
+    body = text[text.index(f"<{function}>:"):].split("\n\n")[0].splitlines()
+    return [(int(m[1], 16), m[2]) for line in body
             if (m := re.match(r"\s*([0-9a-f]+):\s+(.*)", line))]
+
+
+def _flops(instruction: str) -> int:
+    """Operations per vector element of a packed instruction: 2 for a fused multiply-add."""
+    name = instruction.split()[0].lstrip("v")
+    if name.startswith(("fmadd", "fmsub", "fnmadd", "fnmsub")) and name.endswith("pd"):
+        return 2
+    return 1 if name in _PACKED_FLOP else 0
+
+
+def counted_rk4_flops(isa: str) -> int:
+    """Floating-point operations per vehicle in one RK4 step of the paper's model in the body
+    frame, counted in the compiled code: the lane loop (quad_lanes.c's lanes_rk4) compiled as
+    the batch library compiles it for `isa`, disassembled, and its packed add, subtract,
+    multiply, divide and square-root instructions inside the loop counted (each is one
+    operation on every lane of its vector; every one of them is executed every pass)."""
+    import re
+
+    code = _disassembled(isa, "count_rk4")
     # The loop over the lanes: from the target of its one backward branch to the branch.
     back = [(at, int(m[1], 16)) for at, ins in code
             if (m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and int(m[1], 16) < at]
     if len(back) != 1:
         raise RuntimeError(f"expected one loop in the counted RK4 step, found {len(back)}")
     end, start = back[0]
-    return sum(1 for at, ins in code if start <= at <= end
-               and ins.split()[0].lstrip("v") in _PACKED_FLOP)
+    return sum(_flops(ins) for at, ins in code if start <= at <= end)
+
+
+def counted_euler_flops(isa: str) -> float:
+    """Floating-point operations per vehicle of the Euler angles a recorded pose needs: the
+    packed arithmetic of quad_lanes_euler (straight-line code over a block, its lanes unrolled)
+    times the vector width over the block's lanes. The fallback to qm_atan2 (scalar, 1 angle
+    in 90) is not counted."""
+    code = _disassembled(isa, f"quad_lanes_euler_{isa}")
+    packed = sum(_flops(ins) for _, ins in code)
+    if packed == 0:
+        raise RuntimeError(f"quad_lanes_euler does not vectorise for {isa}")
+    return packed * _WIDTH[isa] / 8  # QUAD_LANES
 
 
 def flop_rows(row, widest: str, rate: float) -> None:
@@ -60,7 +90,7 @@ def flop_rows(row, widest: str, rate: float) -> None:
         row("flops per vehicle-step", "not counted", str(exc)[:80])
         return
     ghz = _cpu_ghz()
-    width = {"baseline": 2, "avx2": 4, "avx512": 8}[widest]
+    width = _WIDTH[widest]
     # The usual peak: two vector pipes issuing a cycle, each a fused multiply-add (2 flops a
     # double) where the instruction set has one (x86-64-v3 and v4 include FMA), an add or a
     # multiply on SSE2. The lane loop issues no FMA (-ffp-contract=off keeps every rounding),
@@ -75,6 +105,16 @@ def flop_rows(row, widest: str, rate: float) -> None:
         f"{width} doubles{' x 2 (FMA)' if widest != 'baseline' else ''}) = "
         f"{peak / 1e9:.1f} GFLOP/s; the machine's {os.cpu_count()} cores: "
         f"{peak * (os.cpu_count() or 1) / 1e9:.1f}; load {os.getloadavg()[0]:.1f}")
+    try:
+        euler = counted_euler_flops(widest)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        row("flops per vehicle-step of the Euler angles", "not counted", str(exc)[:80])
+        return
+    # A recorded pose adds at least these to a step: its ratio to the unrecorded run cannot
+    # fall below 1 + euler / flops at the same efficiency, whatever the stores cost.
+    row(f"flops per vehicle-step of the Euler angles a pose record needs, {widest} (counted)",
+        f"{euler:.0f}", f"{euler / flops:.2f} of an RK4 step's: at equal efficiency a pose "
+        f"record takes at least {1 + euler / flops:.2f}x the unrecorded run")
 
 
 def _cpu_ghz() -> float:
