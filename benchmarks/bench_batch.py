@@ -107,7 +107,12 @@ def record_rows(row, quick: bool, widest: str) -> None:
     all_out = np.empty((n_veh, n_records, len(OUTPUT_NAMES)))
     runs = {"unrecorded": lambda: run_batch(**common, record_every=0),
             "pose": lambda: run_batch(**common, record=pose, out=pose_out),
-            "all": lambda: run_batch(**common, out=all_out)}
+            "all": lambda: run_batch(**common, out=all_out),
+            # The same bytes written with nothing computed: the floor the memory's store
+            # bandwidth sets under recording every output.
+            "stores": lambda: all_out.fill(1.0)}
+    for fly in runs.values():  # the buffers' pages faulted in once, before any timing
+        fly()
     times = side_by_side(runs, repeats)
     best = shortest(times)
     steps = round(seconds / 1e-3)
@@ -120,6 +125,11 @@ def record_rows(row, quick: bool, widest: str) -> None:
         row(f"record: same, recording {label} every step", f"{best[name] * 1e3:.1f} ms",
             f"{slower:.2f}x unrecorded (median of {repeats} side-by-side ratios); target <= "
             f"{target:g}x: {'met' if slower <= target else 'NOT MET'}; {load}")
+    floor = ratio(times, "stores", "unrecorded")
+    row(f"record: all {len(OUTPUT_NAMES)} outputs' bytes written alone (numpy fill, "
+        f"{all_out.nbytes / 1e6:.0f} MB)", f"{best['stores'] * 1e3:.1f} ms",
+        f"{floor:.2f}x unrecorded ({all_out.nbytes / best['stores'] / 1e9:.1f} GB/s): recording "
+        f"every output cannot take less than {1 + floor:.2f}x; {load}")
 
 
 def vector_env_row(row, quick: bool, widest: str) -> None:
