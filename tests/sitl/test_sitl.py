@@ -333,3 +333,22 @@ def test_the_live_view_shows_the_vehicle_where_the_bridge_has_it(plant):
         assert Z > 0.1 and len(view._points) > 10  # it climbed, and the trail grew
     finally:
         view.close()
+
+
+def test_arducopter_instances_are_claimed_once_and_skip_ports_in_use(tmp_path):
+    from quadfmu.sitl.instances import TCP_PORTS, claim_instance
+
+    # Claims in tmp_path: other sessions' claims (in the temporary folder) stay apart.
+    with claim_instance(tmp_path) as first, claim_instance(tmp_path) as second:
+        assert first.number != second.number  # a held claim is not handed out again
+        taken = first.number
+    # Released, the same number is free again, unless one of its ports is in use: hold
+    # its MAVLink port as a SITL started without a claim would.
+    with socket.socket() as squatter:
+        try:
+            squatter.bind(("0.0.0.0", TCP_PORTS[0] + 10 * taken))
+        except OSError:
+            pass  # someone else's SITL took it meanwhile: in use all the same
+        squatter.listen()
+        with claim_instance(tmp_path) as third:
+            assert third.number != taken

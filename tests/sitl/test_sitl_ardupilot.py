@@ -1,7 +1,9 @@
 """The real ArduCopter flies `quadfmu sitl` (issue 26): GUIDED, arm, take off to 10 m, hold
 30 s, 20 m north and back, yaw to north, land, disarm; once calm and once in a 2 m/s wind
-from the east, both flown at --speedup 10 at the same time (ArduPilot instances 0 and 1),
-then a few seconds at --speedup 1. Every property below is read from those three runs.
+from the east, both flown at --speedup 10 at the same time, then a few seconds at --speedup 1.
+Every property below is read from those three runs. Each ArduPilot runs at an instance
+number claimed for it and each bridge on a port the kernel picks (sitl_flight.fly), so other
+sessions' flights may run beside these.
 
 Needs ARDUPILOT_SITL (the arducopter binary or its folder; .ci/run sets it to
 ../shared/ardupilot when that exists) and pymavlink (the dev extra); skips otherwise.
@@ -32,9 +34,9 @@ def flights(tmp_path_factory):
     pytest.importorskip("pymavlink")
     root = tmp_path_factory.mktemp("sitl")
     with ThreadPoolExecutor(2) as pool:
-        calm = pool.submit(sitl_flight.fly, BINARY, root / "calm", speedup=10, instance=0,
+        calm = pool.submit(sitl_flight.fly, BINARY, root / "calm", speedup=10,
                            bridge_args=RECORDED)
-        windy = pool.submit(sitl_flight.fly, BINARY, root / "windy", speedup=10, instance=1,
+        windy = pool.submit(sitl_flight.fly, BINARY, root / "windy", speedup=10,
                             bridge_args=(*RECORDED, *WIND))
         flown = {"calm": calm.result(), "windy": windy.result()}
     flown["load"] = os.getloadavg()[0]  # over the last minute of the two flights

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -77,6 +78,8 @@ class Flight:
     ardupilot_log: str = ""
     csv: Path | None = None
     frame_log: Path | None = None
+    instance: int | None = None  # ArduPilot's -I
+    bridge_port: int | None = None  # the bridge's UDP port, ArduPilot's --sim-port-out
 
 
 class Mission:
@@ -202,31 +205,38 @@ def _stop(process: subprocess.Popen, sig=signal.SIGTERM, grace: float = 10.0) ->
             process.wait()
 
 
-def fly(binary: Path, workdir: Path, *, speedup: float = 10, instance: int = 0,
+def fly(binary: Path, workdir: Path, *, speedup: float = 10,
         bridge_args: tuple[str, ...] = (), mission: bool = True,
         sim_seconds: float | None = None) -> Flight:
     """Flies the mission (or, with mission=False, lets ArduPilot run sim_seconds of its
     time on the ground) against a fresh bridge; the bridge's CSV and frame log land in
-    workdir."""
+    workdir. Any number of flights may run at once, from any number of test sessions: the
+    bridge listens on a UDP port the kernel picks, and ArduPilot runs at an instance number
+    claimed for the flight (quadfmu.sitl.instances), given the bridge's port."""
+    from quadfmu.sitl.instances import claim_instance
+
     workdir.mkdir(parents=True, exist_ok=True)
     csv, frame_log = workdir / "flight.csv", workdir / "frames.bin"
-    port = 9002 + 10 * instance  # SITL's -I moves the JSON port by 10 too
     bridge_err = open(workdir / "bridge.err", "w")  # noqa: SIM115
     ardupilot_out = open(workdir / "ardupilot.out", "w")  # noqa: SIM115
     bridge = subprocess.Popen(
-        [sys.executable, "-m", "quadfmu", "sitl", "--port", str(port),
+        [sys.executable, "-m", "quadfmu", "sitl", "--port", "0",
          "--output", str(csv), "--frame-log", str(frame_log), *bridge_args],
         stdout=subprocess.DEVNULL, stderr=bridge_err)
     ardupilot = None
+    claim = None
     flight = Flight(csv=csv, frame_log=frame_log)
     try:
-        _wait_for_line(workdir / "bridge.err", "listening on UDP", bridge, 120)
+        line = _wait_for_line(workdir / "bridge.err", "listening on UDP", bridge, 120)
+        port = int(re.search(r"listening on UDP [\d.]+:(\d+)", line).group(1))
+        claim = claim_instance()
         ardupilot = subprocess.Popen(
             [str(binary), "--model", "JSON:127.0.0.1", "--speedup", f"{speedup:g}",
-             "--defaults", ",".join(map(str, defaults(binary, workdir))), f"-I{instance}",
+             "--defaults", ",".join(map(str, defaults(binary, workdir))),
+             f"-I{claim.number}", "--sim-port-out", str(port),  # after -I, which moves it
              "--serial0", "tcp:0", "-w"],
             cwd=workdir, stdout=ardupilot_out, stderr=subprocess.STDOUT)
-        link = f"tcp:127.0.0.1:{5760 + 10 * instance}"
+        link = f"tcp:127.0.0.1:{claim.mavlink_port}"
         if mission:
             with _connected(link, ardupilot) as m:
                 flight = m.fly()
@@ -241,6 +251,9 @@ def fly(binary: Path, workdir: Path, *, speedup: float = 10, instance: int = 0,
         if ardupilot is not None:
             flight.ardupilot_cpu = _cpu_seconds(ardupilot.pid)
             _stop(ardupilot)  # while the bridge still answers: SIGTERM works
+        if claim is not None:
+            claim.release()  # ArduPilot's ports are closed now
+            flight.instance, flight.bridge_port = claim.number, port
         _stop(bridge, signal.SIGINT, grace=120)  # it writes the CSV on its way out
         bridge_err.close()
         ardupilot_out.close()
@@ -276,9 +289,13 @@ def _connected(link: str, ardupilot: subprocess.Popen):
         mission.link.close()
 
 
-def _wait_for_line(path: Path, text: str, process: subprocess.Popen, limit: float) -> None:
+def _wait_for_line(path: Path, text: str, process: subprocess.Popen, limit: float) -> str:
+    """The first line of the file that holds `text`, once the process wrote it."""
     deadline = time.monotonic() + limit
-    while text not in path.read_text():
+    while True:
+        for line in path.read_text().splitlines():
+            if text in line:
+                return line
         if process.poll() is not None:
             raise AssertionError(f"the bridge exited: {path.read_text()}")
         if time.monotonic() > deadline:
