@@ -26,7 +26,9 @@ from quadfmu_build.platforms import batch_library_name
 from quadfmu_build.tables import find_source, load_spec
 
 # The native batch path (quadfmu.batch): the same core without FMI, for many flights at once.
-BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c"]  # the runner and its scalar steppers
+# The runner and its scalar steppers, and the SITL bridge's frame (quad_sitl.c: a servo packet
+# in, the loaded FMU stepped, the reply out, for quadfmu.sitl; it calls no batch code).
+BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c", "quad_sitl.c"]
 GYM_SOURCE = "quad_gym.c"  # the gym env over the batch core, in the same library
 BATCH_HEADERS = ["quad_model.h", "quad_types.h", "quad_physics.h",
                  "quad_physics_base.h", "quad_physics_motors.h", "quad_math.h", "quad_lanes.h",

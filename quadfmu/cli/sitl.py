@@ -148,9 +148,9 @@ def _summary(bridge, progress) -> None:
     c = bridge.counters
     simulated = bridge.plant.time
     ratio = simulated / c.wall if c.wall > 0 else float("nan")
-    split = ", ".join(f"{name} {seconds:.2f} s" for name, seconds in c.seconds.items())
     progress(f"{c.frames} frames, {simulated:.2f} s simulated in {c.wall:.2f} s "
-             f"({ratio:.2f}x real time; CPU: {split}); {c.repeated} repeated, "
+             f"({ratio:.2f}x real time; bridge CPU {c.cpu:.2f} s, "
+             f"{c.cpu_per_frame() * 1e6:.1f} us a frame); {c.repeated} repeated, "
              f"{c.resets} resets, "
              f"{c.dropped} malformed packets dropped"
              + (f" (last: {c.last_drop})" if c.dropped else ""))

@@ -1,10 +1,10 @@
 """The vehicle ArduPilot flies: the co-simulation FMU, one communication step per frame.
 
 A quadfmu.stepper.Stepper checks the options, loads and initialises the FMU and resets it;
-each frame then goes through the raw fmi2SetReal, fmi2DoStep and fmi2GetReal the loaded
-binary exports (quadfmu.fmu.instance._raw_functions, the calls simulate's own loop makes), with
-no argument conversion: 7 times faster than Stepper.do_step's checked fmpy calls
-(docs/sitl.md, "Speed: where the time goes"). The results are the FMU's, bit for bit.
+each frame then goes through the fmi2SetReal, fmi2DoStep and fmi2GetReal the loaded binary
+exports (quadfmu.fmu.instance._raw_functions, the calls simulate's own loop makes), called
+from C (fmu_src/batch/quad_sitl.c): no Python between them, no argument conversion. The
+results are the FMU's, bit for bit (docs/sitl.md, "Speed: where the time goes").
 
 Time is t_base + k*h: h is 1 / frame_rate of the servo packets, and a new frame rate starts
 a new base at the time reached.
@@ -12,6 +12,7 @@ a new base at the time reached.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 from quadfmu.errors import FMUError, OptionError
 from quadfmu.fmu.instance import _is_fmi3, _raw_functions
 from quadfmu.fmu.stepper import Stepper
+from quadfmu.sitl import native
 
 # What the bridge sets unless told otherwise (--param overrides each), and why:
 SITL_DEFAULTS = {
@@ -76,13 +78,31 @@ class Plant:
         self._input_refs = np.array([vr[n] for n in self.input_names], dtype=np.uint32)
         self._wind_refs = np.array([vr[n] for n in WIND_NAMES], dtype=np.uint32)
         self.input_array = np.zeros(4)
-        # The arrays' addresses, taken once: numpy makes a new ctypes object at each look-up.
-        self._refs_at, self._values_at = self._refs.ctypes.data, self.value_array.ctypes.data
-        self._inputs_at = (self._input_refs.ctypes.data, self.input_array.ctypes.data)
+        # The time reached, the base of t = base + k h, k and h; C keeps them (quad_sitl.c).
+        self.clock = np.zeros(4)
         instance = self.stepper._instance
-        self._do_step, self._get, self._set = _raw_functions(instance.fmu, _is_fmi3(instance))
+        raw = _raw_functions(instance.fmu, _is_fmi3(instance))
+        self._set = raw[2]
         self._component = instance.fmu.component
+        self.lib = native.library()
+        self.frame = self.lib.quad_sitl_new(
+            self._component, int(_is_fmi3(instance)),
+            *(_address(f) for f in _fmu_functions(instance)),
+            self._input_refs.ctypes.data, self._refs.ctypes.data, len(self._refs),
+            self.value_array.ctypes.data, self.input_array.ctypes.data, self.clock.ctypes.data)
+        if not self.frame:
+            raise MemoryError("quad_sitl_new")
         self.reset()
+
+    @property
+    def time(self) -> float:
+        """The time reached, s."""
+        return float(self.clock[0])
+
+    @property
+    def values(self) -> list[float]:
+        """What was read at the time reached, in read_names order."""
+        return self.value_array.tolist()
 
     def reset(self) -> None:
         """The vehicle back at its start, at t = 0, with the wind set."""
@@ -90,36 +110,25 @@ class Plant:
         wind = np.array(self.wind_E, dtype=float)
         if self._set(self._component, self._wind_refs.ctypes.data, 3, wind.ctypes.data) > 1:
             self._fail("SetReal")
-        self.time = 0.0
-        self._base, self._k, self._h = 0.0, 0, None
+        self.clock[:] = 0.0  # h = 0: the first step starts a base at t = 0
         self.input_array[:] = 0.0
-        self._read()
+        self.check(self.lib.quad_sitl_read(self.frame))
 
     def step(self, commands, h: float) -> None:
         """Holds the four inputs (throttles or rpm) for h seconds from the time reached."""
-        if h != self._h:  # a new frame rate: a new base at the time reached
-            self._base, self._k, self._h = self.time, 0, h
         self.input_array[:] = commands
-        c, (refs_at, inputs_at) = self._component, self._inputs_at
-        if self._set(c, refs_at, 4, inputs_at) > 1:  # fmi2Discard or worse
-            self._fail("SetReal")
-        if self._do_step(c, self.time, h, 1) > 1:
-            self._fail("DoStep")
-        self._k += 1
-        self.time = self._base + self._k * h
-        self._read()
+        self.check(self.lib.quad_sitl_step(self.frame, h))
 
-    def _read(self) -> None:
-        if self._get(self._component, self._refs_at, len(self._refs), self._values_at) > 1:
-            self._fail("GetReal")
-        self.values = self.value_array.tolist()
-        # A NaN or an infinity anywhere makes the sum one (so do finite values of 1e308,
-        # which the look below then clears).
-        if not math.isfinite(sum(self.values)) and \
-                not all(map(math.isfinite, self.values)):
+    def check(self, code: int) -> None:
+        """Raises FMUError for a failure code of quad_sitl.c (0 and replies pass)."""
+        if code in native.FAILED_CALL:
+            self._fail(native.FAILED_CALL[code])
+        if code == native.NOT_FINITE:
             name, value = next((n, v) for n, v in zip(self.read_names, self.values,
                                                       strict=True) if not math.isfinite(v))
             raise FMUError("fmi2GetReal", [f"{name} is {value} at t = {self.time:g} s"])
+        if code == native.NO_MEMORY:
+            raise MemoryError("the SITL recording")
 
     def _fail(self, name: str) -> None:
         raise FMUError(f"fmi2{name}", self.stepper._instance.messages)
@@ -134,7 +143,22 @@ class Plant:
         return tuple(self.values[len(STATE) - 3:len(STATE)])
 
     def close(self) -> None:
+        if self.frame:
+            self.lib.quad_sitl_free(self.frame)
+            self.frame = None
         self.stepper.close()
+
+
+def _fmu_functions(instance):
+    """SetReal, DoStep and GetReal of the loaded binary (FMI 3.0: SetFloat64, DoStep,
+    GetFloat64), in quad_sitl_new's order."""
+    names = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64") if _is_fmi3(instance) else \
+        ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+    return [instance.fmu.dll[n] for n in names]
+
+
+def _address(function) -> int:
+    return ctypes.cast(function, ctypes.c_void_p).value
 
 
 def _finite(name: str, value) -> float:

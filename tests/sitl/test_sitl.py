@@ -352,3 +352,38 @@ def test_arducopter_instances_are_claimed_once_and_skip_ports_in_use(tmp_path):
         squatter.listen()
         with claim_instance(tmp_path) as third:
             assert third.number != taken
+
+
+def test_the_c_frame_writes_the_reply_of_frames_py_and_protocol_py():
+    """quad_sitl.c's conversions and numbers against the Python ones (frames.py, state_line)
+    over a tumbling climb: a sign, a swapped axis or a motor out of order in C fails it."""
+    p = Plant(parameters={"ground": 1})  # on the ground first: rng_1 is sent
+    try:
+        b = Bridge(p, port=0)
+        highest, tilt = 0.0, 0.0
+        for k in range(1500):
+            pwm = [round(1600 + 150 * math.sin(k / 70)), 1650,
+                   round(1650 + 100 * math.cos(k / 50)), 1580]
+            fast = state(b.handle(protocol.servo_packet(k, pwm)))
+            highest = min(highest, fast["position"][2])  # NED: up is negative
+            tilt = max(tilt, abs(fast["quaternion"][1]) + abs(fast["quaternion"][2]))
+            if k % 50 == 0:
+                slow = json.loads(b.reference_reply())
+                assert list(fast) == list(slow) and list(fast["imu"]) == list(slow["imu"])
+                # ArduPilot reads the timestamp and the position into doubles: exactly
+                assert fast["timestamp"] == slow["timestamp"]
+                assert fast["position"] == slow["position"]
+                # and the rest into floats: 9 significant digits give the float of the
+                # double, or (where the double lies within 1e-9 of halfway between two
+                # floats, a few per cent of numbers) the one next to it
+                rpm_fast, rpm_slow = fast["motor"]["rpm"], slow["motor"]["rpm"]
+                for ours, theirs in [(fast[key], slow[key])
+                                     for key in ("velocity", "quaternion", "rng_1")] + \
+                        [(fast["imu"][key], slow["imu"][key])
+                         for key in ("gyro", "accel_body")] + [(rpm_fast, rpm_slow)]:
+                    single = np.float32(theirs)
+                    assert np.all(np.abs(np.float32(ours) - single) <= np.abs(np.spacing(single)))
+        b.close()
+    finally:
+        p.close()
+    assert highest < -0.5 and tilt > 0.05  # it climbed and tilted: every term exercised

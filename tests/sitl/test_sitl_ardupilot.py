@@ -147,37 +147,61 @@ def test_holds_within_a_metre_in_a_2_m_s_wind_from_the_east(windy):
     assert "north" in windy.flight.marks and "disarmed" in windy.flight.marks
 
 
-def _cpu(flight) -> tuple[float, float, float]:
-    """Simulated seconds, and the CPU seconds of the bridge (model included) and of
-    ArduPilot, from the bridge's summary and /proc."""
+RATE = 1200  # Hz: ArduCopter's SIM_RATE_HZ, the frames a simulated second
+# The issue's speed: 5x real time, a frame every 1 / (5 * RATE) s = 167 us of wall clock.
+SPEEDUP = 5.0
+# The share of that frame the bridge (the loop: sockets, the C frame, the FMU's step) may
+# use, by its own CPU clock. In lock-step ArduPilot and the bridge take turns, so the
+# bridge at a quarter leaves ArduPilot three quarters: it is then not the bridge that
+# holds the flight below 5x. Quiet, the bridge uses about 15 us of the 167 (a tenth;
+# docs/sitl.md); a machine loaded far beyond its cores stretches every process's CPU time
+# alike (each frame starts with caches the others emptied), so the bound is a ratio of the
+# period with room for that stretch, not a time.
+BRIDGE_SHARE = 0.25
+
+
+def _speed(flight) -> tuple[float, float, float]:
+    """Simulated seconds, the bridge's CPU seconds per frame (its summary) and ArduPilot's
+    (/proc), for a flight."""
     line = flight.bridge_log
+    frames = int(re.search(r"(\d+) frames, ", line).group(1))
     simulated = float(re.search(r"([\d.]+) s simulated", line).group(1))
-    model = float(re.search(r"model ([\d.]+) s", line).group(1))
-    bridge = float(re.search(r"bridge ([\d.]+) s", line).group(1))
-    return simulated, model + bridge, flight.ardupilot_cpu
+    bridge = float(re.search(r"bridge CPU ([\d.]+) s", line).group(1))
+    return simulated, bridge / frames, flight.ardupilot_cpu / frames
+
+
+def test_the_bridge_leaves_ardupilot_the_time_for_5_times_real_time(flights):
+    # Holds on a busy machine too: the bridge's own CPU time per frame against the frame
+    # period at 5x, whatever else runs (which lengthens the wall clock, not this).
+    period = 1.0 / (SPEEDUP * RATE)
+    for name in ("calm", "windy"):
+        _, bridge, ardupilot = _speed(flights[name])
+        assert ardupilot > 0.0 and bridge > 0.0
+        assert bridge < BRIDGE_SHARE * period, (
+            f"{name}: the bridge used {bridge * 1e6:.1f} us of CPU a frame, more than "
+            f"{BRIDGE_SHARE:.0%} of the {period * 1e6:.0f} us a frame has at {SPEEDUP:g}x "
+            f"(ArduPilot {ardupilot * 1e6:.1f} us)")
 
 
 def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
     # In lock-step ArduPilot and the bridge take turns: a frame costs the sum of their CPU
-    # times, which is what a machine with a core to spare runs at. Other processes stretch
-    # the wall clock, and on a machine loaded beyond its cores the CPU times too (every
-    # frame then starts with caches the others emptied: 2.5x at a load of 25 on 2 cores),
-    # so the issue's 5x is checked only where the machine had a core to spare.
+    # times, which is what a machine with a core for each flight runs at. The two flights
+    # fly at once, each pair keeping about one process running: they had a core each
+    # where the load over them, theirs included, was at most the number of cores. Beyond
+    # that the other processes take the cores (the wall clock) and empty the caches (the
+    # CPU times too), and the test above is the one that holds: the bridge is not what
+    # holds the flight back.
     ratios = {}
     for name in ("calm", "windy"):
-        simulated, bridge, ardupilot = _cpu(flights[name])
-        assert ardupilot > 0.0 and bridge > 0.0
-        ratios[name] = simulated / (bridge + ardupilot)
+        _, bridge, ardupilot = _speed(flights[name])
+        ratios[name] = 1.0 / (RATE * (bridge + ardupilot))
     load, cores = flights["load"], os.cpu_count() or 1
-    # The two flights fly at once, each pair on a core of its own: a core to spare is a load
-    # of at most cores - 1 (at 2.1 on 2 cores this measured 5.22x and 5.02x, too near 5 to
-    # hold on a busy CI machine).
-    if load > max(cores - 1, 1):
+    if load > max(cores, 2):
         pytest.skip(f"load average {load:.1f} on {cores} cores: CPU-time speed "
                     + ", ".join(f"{n} {r:.2f}x" for n, r in ratios.items())
                     + "; the 5x of issue 26 is for a machine with a core to spare")
     for name, ratio in ratios.items():
-        assert ratio >= 5.0, f"{name}: {ratio:.2f}x real time from the CPU times"
+        assert ratio >= SPEEDUP, f"{name}: {ratio:.2f}x real time from the CPU times"
 
 
 def test_same_frames_in_give_the_same_states_out(flights):
