@@ -150,14 +150,14 @@ def test_holds_within_a_metre_in_a_2_m_s_wind_from_the_east(windy):
 RATE = 1200  # Hz: ArduCopter's SIM_RATE_HZ, the frames a simulated second
 # The speed: 5x real time, a frame every 1 / (5 * RATE) s = 167 us of wall clock.
 SPEEDUP = 5.0
-# The share of that frame the bridge (the loop: sockets, the C frame, the FMU's step) may
-# use, by its own CPU clock. In lock-step ArduPilot and the bridge take turns, so the
-# bridge at a quarter leaves ArduPilot three quarters: it is then not the bridge that
-# holds the flight below 5x. Quiet, the bridge uses about 15 us of the 167 (a tenth;
-# docs/sitl.md); a machine loaded far beyond its cores stretches every process's CPU time
-# alike (each frame starts with caches the others emptied), so the bound is a ratio of the
-# period with room for that stretch, not a time.
-BRIDGE_SHARE = 0.25
+# The share of that frame the bridge (its loop: sockets, the C frame, the FMU's step) may
+# use, by its own CPU clock: half, the whole frame at 10x. In lock-step ArduPilot and the
+# bridge take turns, so if the flight misses 5x with the bridge under half, ArduPilot used
+# the other half or more: the bridge is not what holds it back. Measured 37 us a frame at
+# a load of 9.6 on 2 cores (docs/sitl.md), where the Python loop used 138 us; other
+# processes stretch every CPU time (each frame starts with caches they emptied), which the
+# factor 2 leaves room for.
+BRIDGE_SHARE = 0.5
 
 
 def _speed(flight) -> tuple[float, float, float]:
@@ -180,7 +180,7 @@ def test_the_bridge_leaves_ardupilot_the_time_for_5_times_real_time(flights):
         assert bridge < BRIDGE_SHARE * period, (
             f"{name}: the bridge used {bridge * 1e6:.1f} us of CPU a frame, more than "
             f"{BRIDGE_SHARE:.0%} of the {period * 1e6:.0f} us a frame has at {SPEEDUP:g}x "
-            f"(ArduPilot {ardupilot * 1e6:.1f} us)")
+            f"(ArduPilot {ardupilot * 1e6:.1f} us; load {flights['load']:.1f})")
 
 
 def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
