@@ -15,6 +15,7 @@
 #define _POSIX_C_SOURCE 200112L /* recvfrom, sendto, clock_gettime */
 #endif
 #include <math.h>
+#include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -59,7 +60,7 @@ typedef void (*FmuFunction)(void);
 typedef int (*Fmi2Set)(void *, const unsigned *, size_t, const double *);
 typedef int (*Fmi2DoStep)(void *, double, double, int);
 typedef int (*Fmi3Set)(void *, const unsigned *, size_t, const double *, size_t);
-typedef int (*Fmi3DoStep)(void *, double, double, int, int *, int *, int *, double *);
+typedef int (*Fmi3DoStep)(void *, double, double, bool, bool *, bool *, bool *, double *);
 
 typedef struct {
     void *component;
@@ -191,9 +192,9 @@ QUAD_SITL_EXPORT int quad_sitl_step(void *sitl, double h)
         return SITL_SET_FAILED;
     int status;
     if (s->fmi3) {
-        int event = 0, terminate = 0, early = 0;
+        bool event = false, terminate = false, early = false;
         double last = 0.0;
-        status = ((Fmi3DoStep)s->do_step)(s->component, c[0], h, 1, &event, &terminate, &early,
+        status = ((Fmi3DoStep)s->do_step)(s->component, c[0], h, true, &event, &terminate, &early,
                                           &last);
     } else {
         status = ((Fmi2DoStep)s->do_step)(s->component, c[0], h, 1);

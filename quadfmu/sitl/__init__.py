@@ -5,6 +5,8 @@
   servo drives which rotor;
 - plant.py: the FMU stepped one frame at a time;
 - bridge.py: the UDP loop in lock-step, its counters and recordings;
+- native.py: the frame and the loop in C (fmu_src/batch/quad_sitl.c, in the batch library);
+- instances.py: ArduPilot instance numbers for several SITLs on one machine;
 - f450.parm: ArduCopter's parameters for the f450 set (parm_path below).
 
 The command line, `quadfmu sitl`, is quadfmu/cli/sitl.py. Importing this package imports none

@@ -70,7 +70,8 @@ class Plant:
         self.ground = bool(used["ground"])
         model = self.stepper.model
         vr = model.value_references
-        # The state first, in STATE's order (the reply unpacks it), then the other outputs.
+        # The state first, in STATE's order (quad_sitl.c reads it by position), then the
+        # other outputs.
         read = (*STATE, *(n for n in self.output_names if n not in STATE))
         self.read_names = read
         self._refs = np.array([vr[n] for n in read], dtype=np.uint32)
@@ -81,8 +82,8 @@ class Plant:
         # The time reached, the base of t = base + k h, k and h; C keeps them (quad_sitl.c).
         self.clock = np.zeros(4)
         instance = self.stepper._instance
-        raw = _raw_functions(instance.fmu, _is_fmi3(instance))
-        self._set = raw[2]
+        # SetReal for the wind at each reset (quad_sitl.c sets the inputs each step)
+        *_, self._set = _raw_functions(instance.fmu, _is_fmi3(instance))
         self._component = instance.fmu.component
         self.lib = native.library()
         self.frame = self.lib.quad_sitl_new(
