@@ -387,3 +387,50 @@ def test_the_c_frame_writes_the_reply_of_frames_py_and_protocol_py():
     finally:
         p.close()
     assert highest < -0.5 and tilt > 0.05  # it climbed and tilted: every term exercised
+
+
+class _Pushes:
+    """A stand-in for the live view: what the bridge pushed."""
+
+    def __init__(self) -> None:
+        self.times = []
+
+    def push(self, t, names, values) -> None:
+        self.times.append(t)
+
+
+@pytest.mark.parametrize("view", [None, _Pushes()], ids=["c-loop", "python-loop"])
+def test_serve_answers_over_udp_as_handle_does_and_stops(plant, view):
+    """serve's two loops (C's; Python's, which the live view takes) against handle: the same
+    replies, the garbage dropped, the reset served, and stop() from another thread ends it."""
+    import threading
+
+    sent = [protocol.servo_packet(k, [1600, 1500, 1650, 1450]) for k in range(50)]
+    sent[20:20] = [b"garbage", sent[19]]  # a malformed packet, then a repeated frame
+    sent += [protocol.servo_packet(0, IDLE)]  # ArduPilot restarted
+    plant.reset()
+    reference = Bridge(plant, port=0)
+    expected = [r for r in map(reference.handle, sent) if r is not None]
+    reference.close()
+    plant.reset()
+    bridge = Bridge(plant, port=0, view=view)
+    loop = threading.Thread(target=bridge.serve)
+    loop.start()
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ardupilot:
+            ardupilot.settimeout(30)  # generous: a busy machine; the reply is immediate
+            got = []
+            for packet in sent:
+                ardupilot.sendto(packet, bridge.address)
+                if packet != b"garbage":
+                    got.append(ardupilot.recv(4096))
+    finally:
+        bridge.stop()
+        loop.join(30)  # it looks at the stop flag every POLL = 0.1 s without packets
+    assert not loop.is_alive()
+    assert got == expected
+    c = bridge.counters
+    assert (c.frames, c.repeated, c.resets, c.dropped) == (51, 1, 1, 1)
+    assert c.cpu > 0.0 and c.wall > 0.0
+    if view is not None:
+        assert len(view.times) == 51 + 1 + 2  # every answer (the repeat too), two starts
