@@ -245,16 +245,19 @@ QUAD_SITL_EXPORT void quad_sitl_restart(void *sitl)
 }
 
 /* The frame log (quadfmu.sitl.bridge.read_frame_log): uint16 packet and reply lengths, then
- * both. NULL closes it. 0, or -1 when the file does not open. */
+ * both. NULL closes it. 0, or -1 when the file does not open or a write to the one closed
+ * failed (a full disk: the log is short). */
 QUAD_SITL_EXPORT int quad_sitl_log(void *sitl, const char *path)
 {
     QuadSitl *s = sitl;
+    int failed = 0;
     if (s->log != NULL) {
-        fclose(s->log);
+        failed = ferror(s->log) != 0;
+        failed |= fclose(s->log) != 0;
         s->log = NULL;
     }
     if (path == NULL)
-        return 0;
+        return failed ? -1 : 0;
     s->log = fopen(path, "wb");
     return s->log == NULL ? -1 : 0;
 }

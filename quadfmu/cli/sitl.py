@@ -77,7 +77,7 @@ def run(args) -> int:
         print(parm_path())
         return 0
     from quadfmu.cli.options import ensure_fmu, existing_parent, progress_printer, write_rrd
-    from quadfmu.errors import OptionError
+    from quadfmu.errors import FileWriteError, OptionError
     from quadfmu.sitl.bridge import Bridge
     from quadfmu.sitl.frames import ned_to_e
     from quadfmu.sitl.plant import Plant
@@ -122,6 +122,11 @@ def run(args) -> int:
         if args.rrd is not None:
             write_rrd(result, args.rrd)
             progress(f"wrote {args.rrd}")
+    if bridge.frame_log_failed:
+        import errno
+
+        raise FileWriteError(args.frame_log, OSError(
+            errno.EIO, "a write failed (a full disk?): the frame log is incomplete"))
     return 0
 
 

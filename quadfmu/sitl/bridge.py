@@ -85,6 +85,7 @@ class Bridge:
         self.rpm_field = rpm_field
         self._stop = threading.Event()
         self._kept: np.ndarray | None = None  # the recording, once closed
+        self.frame_log_failed = False  # a write to the frame log failed (close says)
         names = plant.output_names
         self.recorded = tuple(names if record is None else (n for n in names if n in record))
         # Rows of (time, the four inputs, the recorded outputs), kept by quad_sitl.c.
@@ -101,7 +102,7 @@ class Bridge:
         # One packet buffer, and the reply's, for the life of the bridge.
         self._packet = bytearray(PACKET_CAP)
         self._packet_at = ctypes.addressof(ctypes.c_char.from_buffer(self._packet))
-        self._reply = memoryview((ctypes.c_char * 1024).from_address(
+        self._reply = memoryview((ctypes.c_char * 1024).from_address(  # quad_sitl.c's REPLY_CAP
             lib.quad_sitl_reply(handle))).cast("B")
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -255,7 +256,9 @@ class Bridge:
         out of C (the plant's close frees it there)."""
         if self._kept is None:
             self._kept = self._rows()
-            self.plant.lib.quad_sitl_log(self.plant.frame, None)
+            # A failed write (a full disk) is kept for the caller to report once the other
+            # recordings are written: raised here, in serve's way out, it would lose them.
+            self.frame_log_failed = self.plant.lib.quad_sitl_log(self.plant.frame, None) != 0
         self.socket.close()
 
     # ---- what was recorded -----------------------------------------------------------

@@ -434,3 +434,13 @@ def test_serve_answers_over_udp_as_handle_does_and_stops(plant, view):
     assert c.cpu > 0.0 and c.wall > 0.0
     if view is not None:
         assert len(view.times) == 51 + 1 + 2  # every answer (the repeat too), two starts
+
+
+def test_a_frame_log_that_cannot_be_written_is_said_not_left_short(plant):
+    if not Path("/dev/full").exists():
+        pytest.skip("needs Linux's /dev/full (every write fails: no space left)")
+    plant.reset()
+    bridge = Bridge(plant, port=0, frame_log=Path("/dev/full"))
+    fly(bridge, IDLE, 200)  # more than stdio's buffer: the writes fail on the way
+    bridge.close()
+    assert bridge.frame_log_failed  # quadfmu sitl says so, after the other recordings
