@@ -76,7 +76,7 @@ def run(args) -> int:
         print(parm_path())
         return 0
     from quadfmu.cli.options import ensure_fmu, existing_parent, progress_printer, write_rrd
-    from quadfmu.errors import OptionError
+    from quadfmu.errors import FileWriteError, OptionError
     from quadfmu.sitl.bridge import Bridge
     from quadfmu.sitl.frames import ned_to_e
     from quadfmu.sitl.plant import Plant
@@ -121,6 +121,11 @@ def run(args) -> int:
         if args.rrd is not None:
             write_rrd(result, args.rrd)
             progress(f"wrote {args.rrd}")
+    if bridge.frame_log_failed:
+        import errno
+
+        raise FileWriteError(args.frame_log, OSError(
+            errno.EIO, "a write failed (a full disk?): the frame log is incomplete"))
     return 0
 
 
@@ -147,9 +152,9 @@ def _summary(bridge, progress) -> None:
     c = bridge.counters
     simulated = bridge.plant.time
     ratio = simulated / c.wall if c.wall > 0 else float("nan")
-    split = ", ".join(f"{name} {seconds:.2f} s" for name, seconds in c.seconds.items())
     progress(f"{c.frames} frames, {simulated:.2f} s simulated in {c.wall:.2f} s "
-             f"({ratio:.2f}x real time; CPU: {split}); {c.repeated} repeated, "
+             f"({ratio:.2f}x real time; bridge CPU {c.cpu:.2f} s, "
+             f"{c.cpu_per_frame() * 1e6:.1f} us a frame); {c.repeated} repeated, "
              f"{c.resets} resets, "
              f"{c.dropped} malformed packets dropped"
              + (f" (last: {c.last_drop})" if c.dropped else ""))

@@ -333,3 +333,114 @@ def test_the_live_view_shows_the_vehicle_where_the_bridge_has_it(plant):
         assert Z > 0.1 and len(view._points) > 10  # it climbed, and the trail grew
     finally:
         view.close()
+
+
+def test_arducopter_instances_are_claimed_once_and_skip_ports_in_use(tmp_path):
+    from quadfmu.sitl.instances import TCP_PORTS, claim_instance
+
+    # Claims in tmp_path: other sessions' claims (in the temporary folder) stay apart.
+    with claim_instance(tmp_path) as first, claim_instance(tmp_path) as second:
+        assert first.number != second.number  # a held claim is not handed out again
+        taken = first.number
+    # Released, the same number is free again, unless one of its ports is in use: hold
+    # its MAVLink port as a SITL started without a claim would.
+    with socket.socket() as squatter:
+        try:
+            squatter.bind(("0.0.0.0", TCP_PORTS[0] + 10 * taken))
+        except OSError:
+            pass  # someone else's SITL took it meanwhile: in use all the same
+        squatter.listen()
+        with claim_instance(tmp_path) as third:
+            assert third.number != taken
+
+
+def test_the_c_frame_writes_the_reply_of_frames_py_and_protocol_py():
+    """quad_sitl.c's conversions and numbers against the Python ones (frames.py, state_line)
+    over a tumbling climb: a sign, a swapped axis or a motor out of order in C fails it."""
+    p = Plant(parameters={"ground": 1})  # on the ground first: rng_1 is sent
+    try:
+        b = Bridge(p, port=0)
+        highest, tilt = 0.0, 0.0
+        for k in range(1500):
+            pwm = [round(1600 + 150 * math.sin(k / 70)), 1650,
+                   round(1650 + 100 * math.cos(k / 50)), 1580]
+            fast = state(b.handle(protocol.servo_packet(k, pwm)))
+            highest = min(highest, fast["position"][2])  # NED: up is negative
+            tilt = max(tilt, abs(fast["quaternion"][1]) + abs(fast["quaternion"][2]))
+            if k % 50 == 0:
+                slow = json.loads(b.reference_reply())
+                assert list(fast) == list(slow) and list(fast["imu"]) == list(slow["imu"])
+                # ArduPilot reads the timestamp and the position into doubles: exactly
+                assert fast["timestamp"] == slow["timestamp"]
+                assert fast["position"] == slow["position"]
+                # and the rest into floats: 9 significant digits give the float of the
+                # double, or (where the double lies within 1e-9 of halfway between two
+                # floats, a few per cent of numbers) the one next to it
+                rpm_fast, rpm_slow = fast["motor"]["rpm"], slow["motor"]["rpm"]
+                for ours, theirs in [(fast[key], slow[key])
+                                     for key in ("velocity", "quaternion", "rng_1")] + \
+                        [(fast["imu"][key], slow["imu"][key])
+                         for key in ("gyro", "accel_body")] + [(rpm_fast, rpm_slow)]:
+                    single = np.float32(theirs)
+                    assert np.all(np.abs(np.float32(ours) - single) <= np.abs(np.spacing(single)))
+        b.close()
+    finally:
+        p.close()
+    assert highest < -0.5 and tilt > 0.05  # it climbed and tilted: every term exercised
+
+
+class _Pushes:
+    """A stand-in for the live view: what the bridge pushed."""
+
+    def __init__(self) -> None:
+        self.times = []
+
+    def push(self, t, names, values) -> None:
+        self.times.append(t)
+
+
+@pytest.mark.parametrize("view", [None, _Pushes()], ids=["c-loop", "python-loop"])
+def test_serve_answers_over_udp_as_handle_does_and_stops(plant, view):
+    """serve's two loops (C's; Python's, which the live view takes) against handle: the same
+    replies, the garbage dropped, the reset served, and stop() from another thread ends it."""
+    import threading
+
+    sent = [protocol.servo_packet(k, [1600, 1500, 1650, 1450]) for k in range(50)]
+    sent[20:20] = [b"garbage", sent[19]]  # a malformed packet, then a repeated frame
+    sent += [protocol.servo_packet(0, IDLE)]  # ArduPilot restarted
+    plant.reset()
+    reference = Bridge(plant, port=0)
+    expected = [r for r in map(reference.handle, sent) if r is not None]
+    reference.close()
+    plant.reset()
+    bridge = Bridge(plant, port=0, view=view)
+    loop = threading.Thread(target=bridge.serve)
+    loop.start()
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ardupilot:
+            ardupilot.settimeout(30)  # generous: a busy machine; the reply is immediate
+            got = []
+            for packet in sent:
+                ardupilot.sendto(packet, bridge.address)
+                if packet != b"garbage":
+                    got.append(ardupilot.recv(4096))
+    finally:
+        bridge.stop()
+        loop.join(30)  # it looks at the stop flag every POLL = 0.1 s without packets
+    assert not loop.is_alive()
+    assert got == expected
+    c = bridge.counters
+    assert (c.frames, c.repeated, c.resets, c.dropped) == (51, 1, 1, 1)
+    assert c.cpu > 0.0 and c.wall > 0.0
+    if view is not None:
+        assert len(view.times) == 51 + 1 + 2  # every answer (the repeat too), two starts
+
+
+def test_a_frame_log_that_cannot_be_written_is_said_not_left_short(plant):
+    if not Path("/dev/full").exists():
+        pytest.skip("needs Linux's /dev/full (every write fails: no space left)")
+    plant.reset()
+    bridge = Bridge(plant, port=0, frame_log=Path("/dev/full"))
+    fly(bridge, IDLE, 200)  # more than stdio's buffer: the writes fail on the way
+    bridge.close()
+    assert bridge.frame_log_failed  # quadfmu sitl says so, after the other recordings
