@@ -222,11 +222,65 @@ static double normalised_innovation(const double P[N * N], const Row *rows, int 
     return nis;
 }
 
-/* The rows as sequential scalar updates (R diagonal: the same as one batch update), then
- * the error state injected into the nominal one and reset to zero. */
-static void fuse(EkfState *s, const Row *rows, int m)
+/* The stored past moves with the estimate, so that a fix is compared with the state of
+ * gps_latency ago as it is known now. Left as predicted, a fix would meet the state from
+ * before the previous fix's correction (one fix period is the latency by default) and fuse
+ * that innovation again: the filter overreacted to the GNSS velocity's noise (1 deg of tilt
+ * at 2.8 of its own sigma in the take-off, docs/estimation.md). The correction dx of now is
+ * carried back over an age tau by the error dynamics to first order, Phi(tau)^-1 = I - F tau:
+ * dp - tau dv, and dv + tau (R [a_B]x dtheta + R db_a). */
+static void correct_history(const EkfParams *par, EkfState *s, const double dx[N])
 {
-    double dx[N] = {0}, PH[N], S, r;
+    double R[9], a_B[3], back[3];
+    int i, j, k;
+    phys_rotation(s->q, R);
+    for (i = 0; i < 3; ++i) a_B[i] = s->last_imu[i] - s->ba[i];
+    for (i = 0; i < 3; ++i) {
+        /* row i of R ([a_B]x dtheta + db_a), [a_B]x dtheta = a_B x dtheta */
+        const double c[3] = {a_B[1] * dx[EKF_DTH + 2] - a_B[2] * dx[EKF_DTH + 1],
+                             a_B[2] * dx[EKF_DTH + 0] - a_B[0] * dx[EKF_DTH + 2],
+                             a_B[0] * dx[EKF_DTH + 1] - a_B[1] * dx[EKF_DTH + 0]};
+        back[i] = 0.0;
+        for (j = 0; j < 3; ++j) back[i] += R[3 * i + j] * (c[j] + dx[EKF_DBA + j]);
+    }
+    for (k = 0; k < (int)s->hist_count; ++k) {
+        const int slot = ((int)s->hist_head - k + EKF_HISTORY) % EKF_HISTORY;
+        const double tau = (double)k / par->imu_rate;
+        for (i = 0; i < 3; ++i) {
+            s->hist[slot][i] += dx[EKF_DP + i] - tau * dx[EKF_DV + i];
+            s->hist[slot][3 + i] += dx[EKF_DV + i] + tau * back[i];
+        }
+    }
+}
+
+/* The gain of a heading row limited to the heading: its rotation and gyro bias parts along
+ * u = R^T e_z (the rotation about Z_E in the B-frame), and the heading's own error b_psi;
+ * nothing else. The heading depends on the tilt (the field is levelled with it) and H says
+ * so, so that the covariance knows; but the field's own errors (hard and soft iron, an
+ * inclination off) would pull roll and pitch through it, directly or through the states
+ * correlated with them, which the GNSS then trades against the accelerometer bias along the
+ * direction a hovering vehicle cannot observe (0.6 deg of tilt from the default
+ * magnetometer alone; docs/estimation.md). */
+static void limit_to_heading(const double u[3], double K[N])
+{
+    double kept[N] = {0};
+    int i, base;
+    for (base = EKF_DTH; base <= EKF_DBG; base += EKF_DBG - EKF_DTH) {
+        const double along = K[base] * u[0] + K[base + 1] * u[1] + K[base + 2] * u[2];
+        for (i = 0; i < 3; ++i) kept[base + i] = along * u[i];
+    }
+    kept[EKF_DBPSI] = K[EKF_DBPSI];
+    memcpy(K, kept, sizeof kept);
+}
+
+/* The rows as sequential scalar updates (R diagonal: the same as one batch update), then
+ * the error state injected into the nominal one and reset to zero. yaw_axis: NULL, or u of
+ * limit_to_heading, whose gain is not the optimal one: then P takes Joseph's form,
+ * P - K a^T - a K^T + S K K^T with a = P h, which holds for any gain. */
+static void fuse(const EkfParams *par, EkfState *s, const Row *rows, int m,
+                 const double *yaw_axis)
+{
+    double dx[N] = {0}, PH[N], K[N], S, r;
     int i, j, k, r_i;
     for (r_i = 0; r_i < m; ++r_i) {
         const Row *row = &rows[r_i];
@@ -241,9 +295,13 @@ static void fuse(EkfState *s, const Row *rows, int m)
             r -= row->h[k] * dx[row->col[k]];
         }
         if (!(S > 0.0)) continue; /* nothing to learn from this row (a degenerate P) */
-        for (i = 0; i < N; ++i) dx[i] += PH[i] / S * r;
+        for (i = 0; i < N; ++i) K[i] = PH[i] / S;
+        if (yaw_axis != NULL) limit_to_heading(yaw_axis, K);
+        for (i = 0; i < N; ++i) dx[i] += K[i] * r;
         for (i = 0; i < N; ++i)
-            for (j = 0; j < N; ++j) s->P[i * N + j] -= PH[i] * PH[j] / S;
+            for (j = 0; j < N; ++j)
+                s->P[i * N + j] += yaw_axis == NULL ? -PH[i] * K[j]
+                                                    : S * K[i] * K[j] - K[i] * PH[j] - PH[i] * K[j];
     }
     symmetrise(s->P);
     for (i = 0; i < N; ++i) s->P[i * N + i] = fmax(s->P[i * N + i], 0.0);
@@ -257,6 +315,7 @@ static void fuse(EkfState *s, const Row *rows, int m)
     s->bbaro += dx[EKF_DBBARO];
     s->bpsi += dx[EKF_DBPSI];
     quat_rotate_body(s->q, &dx[EKF_DTH]);
+    correct_history(par, s, dx);
 }
 
 static Row row1(int col, double innovation, double variance)
@@ -358,7 +417,7 @@ static void update_gps(const EkfParams *par, EkfState *s, const EkfInputs *in)
         if (s->gps_rejected_run > par->gps_reset_count) reset_to_fix(par, s, rows);
         return;
     }
-    fuse(s, rows, 6);
+    fuse(par, s, rows, 6, NULL);
     s->gps_fused += 1.0;
     s->gps_rejected_run = 0.0;
     s->t_last_gps = s->t;
@@ -386,7 +445,7 @@ static void update_baro(const EkfParams *par, EkfState *s, const EkfInputs *in)
         s->baro_rejected += 1.0;
         return;
     }
-    fuse(s, &row, 1);
+    fuse(par, s, &row, 1, NULL);
 }
 
 /* The Earth field in the E-frame (ENU) as a unit vector: declination east of north,
@@ -449,16 +508,16 @@ static void update_mag(const EkfParams *par, EkfState *s, const EkfInputs *in)
         row.h[j] = wrap_pi(heading_from_mag(par, plus, eta.phi, eta.theta) -
                            heading_from_mag(par, minus, eta.phi, eta.theta)) / (2.0 * eps);
     }
+    row.variance = par->mag_heading_noise * par->mag_heading_noise;
     row.innovation = wrap_pi(heading_from_mag(par, in->mag, eta.phi, eta.theta) - eta.psi -
                              s->bpsi);
-    row.variance = par->mag_heading_noise * par->mag_heading_noise;
     s->innov_heading = row.innovation;
     nis = normalised_innovation(s->P, &row, 1);
     if (nis < 0.0 || nis > par->gate_mag) {
         s->mag_rejected += 1.0;
         return;
     }
-    fuse(s, &row, 1);
+    fuse(par, s, &row, 1, &R[6]);
 }
 
 /* ---- the filter --------------------------------------------------------------------- */

@@ -75,8 +75,8 @@ def test_estimate_is_consistent_over_50_seeds(fifty):
     n_runs, dof = nees.shape[0], 15
     # Bar-Shalom's test: the average over the runs of the 15-dof NEES (N times it is chi2 with
     # N * 15 dof for a consistent filter) inside its two-sided 95 % bounds, [13.5, 16.6] for
-    # 50 runs; here over the flight's 300 recorded times. Measured: 16.05 (the filter is
-    # some 7 % overconfident, in yaw, in the first 11 s, docs/estimation.md).
+    # 50 runs; here over the flight's 300 recorded times. Measured: 13.75 (a little
+    # conservative: the heading's gain is cut to the heading, docs/estimation.md).
     lo, hi = chi2.ppf([0.025, 0.975], n_runs * dof) / n_runs
     average = nees.mean(axis=0)
     assert lo < average.mean() < hi, (average.mean(), lo, hi)
@@ -94,9 +94,10 @@ def test_estimate_beats_the_raw_fix_and_holds_attitude_and_heading(fifty):
     assert np.all(position < raw), np.flatnonzero(position >= raw)
     # Tilt: a quadcopter's specific force stays along Z_B, so a tilt error and the
     # accelerometer's bias across the thrust look alike to every sensor; only the climbs'
-    # changes of thrust tell them apart. With the sensors' 0.22 m/s2 bias (1.3 deg per axis
-    # of ambiguity at the alignment) the RMS over the seeds is 0.75 deg: below 1 deg.
-    assert rms(tilt) < 1.0, rms(tilt)
+    # changes of thrust tell them apart. With the calibrated accelerometer's 0.03 m/s2 bias
+    # (0.18 deg per axis of ambiguity) and its walk, the RMS over the seeds is 0.29 deg; the
+    # bound is the brief's 0.5 deg.
+    assert rms(tilt) < 0.5, rms(tilt)
     # Heading: the magnetometer's 1 deg noise and a 6 deg (sigma) heading error of the hard
     # and soft iron, which only the GNSS accelerations tell apart from the yaw; in 30 s of
     # this gentle flight the median seed gets to 1.8 deg RMS, the RMS over the seeds 2.3 deg

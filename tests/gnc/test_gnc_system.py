@@ -6,11 +6,13 @@ system's test. The estimator's consistency over 50 seeds is tests/gnc/test_estim
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 from quadfmu.fmu import system
 
@@ -91,24 +93,61 @@ def tilt_error_and_sigma(minute):
     return tilt, sigma[t >= 1.0]
 
 
-def test_tilt_error_is_the_accelerometer_bias_it_cannot_tell_apart(minute):
-    """The tilt's error is mostly the accelerometer's turn-on bias and cross-axis coupling
-    across the thrust (QuadSensors's 0.196 m/s2 and 1 %: about 1.1 deg per axis), which a
-    quadcopter's specific force, always along Z_B, cannot tell from a tilt. The brief's
-    0.5 deg needs a better accelerometer (docs/estimation.md)."""
+def test_tilt_error_is_below_half_a_degree(minute):
+    """With the calibrated accelerometer of QuadSensors's defaults (3 mg left after the
+    calibration, docs/sensors.md); with the raw 20 mg of RotorS no filter on these sensors
+    can do it (docs/estimation.md, what the sensors allow)."""
     tilt, _ = tilt_error_and_sigma(minute)
-    # Measured: 2.7 deg RMS with the LQR's cruise speeds (1.2 deg with the unshaped LQR's
-    # faster take-off, whose accelerations tell more of the bias apart); the bound leaves a
-    # tenth for other seeds' biases.
-    assert rms(tilt) < 3.0, rms(tilt)
+    # Measured: 0.46 deg (seed 1; the same bits on every platform). Seeds 2 and 3: 0.70 and
+    # 0.27, the accelerometer bias's walk over the minute (0.006 m/s2/s/sqrt(Hz)) being what
+    # a hovering vehicle cannot tell from a tilt.
+    assert rms(tilt) < 0.5, rms(tilt)
 
 
-@pytest.mark.xfail(strict=True, reason="the filter is overconfident in tilt on the slower "
-                   "take-off of the LQR's cruise speeds: its sigma falls to 1.24 deg while the "
-                   "error grows to 2.95 deg by 60 s (docs/estimation.md, open in issue 25)")
 def test_tilt_error_stays_within_two_of_the_filters_own_sigma(minute):
     tilt, sigma = tilt_error_and_sigma(minute)
-    assert np.all(tilt < 2.0 * sigma)
+    # Measured: 1.92 sigma at the worst, in the take-off. Before the stored past moved with
+    # the estimate (each GNSS velocity fused twice) and while the magnetometer could pull the
+    # tilt: 5.7.
+    assert np.all(tilt < 2.0 * sigma), np.max(tilt / sigma)
+
+
+def only_errors(sensors_fmu, **kept):
+    """QuadSensors's start values with every error parameter zero but those in kept."""
+    error = re.compile(r".*_(noise|walk|sigma|quantum)(_[hv])?$")
+    names = [v.name for v in read_model_description(str(sensors_fmu)).modelVariables
+             if v.causality == "parameter" and error.match(v.name)]
+    assert {"accel_noise", "gyro_bias_sigma", "mag_walk", "gps_pos_sigma_h"} <= set(names)
+    return {name: kept.get(name, 0.0) for name in names}
+
+
+def flight_tilt(ssp, stop_time, sensors, estimator=None):
+    run = system.run(ssp, stop_time=stop_time, step=STEP,
+                     start_values={system.SENSORS: sensors, system.ESTIMATOR: estimator or {}},
+                     record={system.ESTIMATOR: ESTIMATE})
+    return tilt_error_and_sigma(run)
+
+
+def test_the_magnetometers_errors_do_not_move_the_tilt(gnc_ssp_path, sensors_fmu_path):
+    """Hard and soft iron and their drift, and nothing else: the heading takes them, the tilt
+    does not (the heading's gain is limited to the heading, docs/estimation.md)."""
+    sensors = only_errors(sensors_fmu_path, mag_bias_sigma=0.02, mag_scale_sigma=0.02,
+                          mag_misalign_sigma=0.01, mag_walk=6.4e-6)
+    tilt, _ = flight_tilt(gnc_ssp_path, 20.0, sensors)
+    # Measured: 0.03 deg RMS; with the heading's full gain, 0.107 deg.
+    assert rms(tilt) < 0.06, rms(tilt)
+
+
+def test_each_gnss_fix_is_fused_once(gnc_ssp_path, sensors_fmu_path):
+    """The GNSS velocity's white noise alone, and an accelerometer the filter is told has no
+    bias, so that the take-off's tilt rests on the fixes: within two of the filter's sigma.
+    A fix meeting the stored state from before the previous fix's correction fuses that
+    innovation again, and the filter overreacts to the noise."""
+    sensors = only_errors(sensors_fmu_path, gps_vel_noise_h=0.05, gps_vel_noise_v=0.1)
+    tilt, sigma = flight_tilt(gnc_ssp_path, 4.5, sensors,
+                              {"accel_bias_sigma": 0.001, "accel_bias_walk": 1e-4})
+    # Measured: 1.38 sigma at the worst; fused twice, 2.8.
+    assert np.all(tilt < 2.0 * sigma), np.max(tilt / sigma)
 
 
 def test_the_loop_on_the_estimate_comes_back_from_the_1_N_gust(gnc_ssp_path):
