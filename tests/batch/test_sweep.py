@@ -364,10 +364,11 @@ def test_a_directory_in_use_by_another_sweep_is_refused(tmp_path):
             run_sweep(SMALL, out, progress=False)
 
 
-# 100 chunks of 3 runs, about 1.5 s of work: the signal lands after 2 chunks, long before
-# the end even on a busy machine.
+# 300 chunks of one run, some 5 s of work, most of it writing the chunks: the signal lands
+# after 2, long before the end even on a busy machine (with 100 chunks of 3, 1.5 s, a run of
+# the suite at load 7 once saw the sweep finish first).
 SIGNAL_ARGS = ["--vary", "m=5%", "--samples", "300", "--case", "2", "--stop-time", "2",
-               "--box", "1", "--chunk-size", "3", "--threads", "1", "--seed", "5"]
+               "--box", "1", "--chunk-size", "1", "--threads", "1", "--seed", "5"]
 
 
 def cli_spec(args: list[str], out: Path) -> SweepSpec:
@@ -399,14 +400,14 @@ def test_sweep_stopped_by_a_signal_resumes_from_its_chunks(tmp_path, signum):
     assert "rerun the same sweep to resume" in stderr
     assert not (out / "summary.parquet").exists() and not leftovers(out)
     finished = {p.name: p.stat().st_mtime_ns for p in chunk_files(out)}
-    assert 2 <= len(finished) < 100
+    assert 2 <= len(finished) < 300
 
     spec = cli_spec(SIGNAL_ARGS, out)
     flown = []
-    result = run_sweep(spec, out, chunk_size=3, progress=False,
+    result = run_sweep(spec, out, chunk_size=1, progress=False,
                        on_chunk=lambda c: flown.append(f"runs-{c.first:08d}-{c.stop:08d}.parquet"))
     assert not set(flown) & set(finished)
-    assert len(flown) + len(finished) == 100
+    assert len(flown) + len(finished) == 300
     assert {p: (out / "chunks" / p).stat().st_mtime_ns for p in finished} == finished
     assert_same_table(result.summary, run_sweep(spec, progress=False).summary)
 

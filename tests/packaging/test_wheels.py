@@ -299,7 +299,15 @@ def test_auditwheel_finds_linux_wheel_consistent_with_manylinux2014(wheels, tag)
     assert found, text
     # manylinux2014 is glibc 2.17: auditwheel's tag may name an older glibc, never a newer.
     assert (int(found[1]), int(found[2])) <= (2, 17) and found[3] == tag.split("_", 1)[1]
-    assert "requires no external shared libraries" in text
+    # Nothing to bundle: the batch library takes only glibc's own libraries (the SITL bridge's
+    # sockets and clock_gettime, GLIBC_2.17), which every manylinux2014 system has.
+    assert "external shared libraries are required" not in text, text
+    system = re.search(r"system-provided shared libraries: (.*?) This constrains", text)
+    if system is None:
+        assert "requires no external shared libraries" in text, text
+    else:
+        assert set(re.findall(r"(lib\w+\.so\.\d+) with versions", system[1])) <= {
+            "libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2"}, system[1]
 
 
 def test_unknown_wheel_platform_is_refused_by_name(sdist, tmp_path, tools):
