@@ -8,39 +8,49 @@ it. The unmutated copy, built and run the same way, must pass, or a kill would p
 
 When the code a mutant targets moves or changes, test_every_mutant_snippet_occurs_exactly_once
 fails and names the mutant: update its snippet to the new code, keeping the break it makes.
-All copies share one build directory; only the mutated file differs between them.
+
+How a mutant is built, cheaply: dist/Quadcopter.fmu carries the sources the build compiled
+(one flat folder, the generated headers included). Each of its translation units is compiled
+once per run to an object (built_once, shared by the workers), with the build's flags; a
+mutant copies that folder, breaks one file, recompiles only the units that include it and
+links them with the others into the FMU's binary, which replaces the binary in a copy of
+dist/Quadcopter.fmu. The core test links the same quad_model.o.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from harness import build_core_test
+from harness import CORE_FLAGS, CORE_TEST
+
+from quadfmu import fmu as fmu_module
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# What build_fmu.py reads besides fmu_src/ (its ROOT is the copy's top level): the parameter
-# sets and helpers of the package, the conventions it puts in the FMU's documentation.
-BUILD_INPUTS = ("build_fmu.py", "quadfmu_build", "quadfmu", "docs/conventions.md")
-
-# The fast FMU tests the mutants run against (about 7 s in all on an idle machine; a killed
-# mutant stops at its first failure, so the quickest files come first).
+# The fast FMU tests the mutants run against (a killed mutant stops at its first failure, so
+# the quickest files come first).
 KILL_SUITE = ("tests/fmu/test_fmu_state.py", "tests/fmu/test_fmu_model_exchange.py",
               "tests/fmu/test_fmu_simulation.py")
-# The extension terms' own tests (about 4 s on an idle machine), which the mutants of
-# EXTENSION_MUTANTS run instead: each of those breaks one term beyond the paper, which the
-# paper's tests above and test_core.c do not exercise. Their FMUs are built at -O0 (a third
-# of the compile time): the same source and, with -ffp-contract=off, the same arithmetic,
-# and the tests compare with closed forms to 1e-12, not bit for bit.
+# The extension terms' own tests, which the mutants of EXTENSION_MUTANTS run instead: each of
+# those breaks one term beyond the paper, which the paper's tests above and test_core.c do
+# not exercise.
 EXTENSION_SUITE = ("tests/core/test_extension_terms.py",)
-EXTENSION_CFLAGS = "-O0"
-
+# Every mutant (and the unmutated copy) is compiled at -O0, a sixth of -O2's compile time
+# for quad_model.c: the same source and, with -ffp-contract=off, the same arithmetic; the
+# kill suites compare with closed forms and the reference model to tolerances, not with
+# dist/'s binary bit for bit, and the unmutated copy passing them at -O0 shows it.
+MUTANT_CFLAGS = ["-O0"]
+# The kill suites' pytest: one process (this test is already one worker of the run), without
+# the hypothesis plugin (no kill-suite test uses it; its import is half the start-up).
+KILL_PYTEST = ["-x", "-q", "-p", "no:cacheprovider", "-p", "no:hypothesispytest", "-n", "0"]
 
 
 @dataclass(frozen=True)
@@ -49,7 +59,6 @@ class Mutant:
     file: str  # under fmu_src/
     replacements: tuple[tuple[str, str], ...]  # (original, mutated), each original once
     suite: tuple[str, ...] = KILL_SUITE  # the FMU tests that must kill it
-    cflags: str = ""  # added to the FMU build's flags
     core_test: bool = True  # whether test_core.c is tried first
 
     def apply(self, text: str) -> str:
@@ -98,8 +107,7 @@ MUTANTS = [
 
 def _extension(name: str, original: str, mutated: str,
                file: str = "core/quad_physics.h") -> Mutant:
-    return Mutant(name, file, ((original, mutated),), EXTENSION_SUITE,
-                  EXTENSION_CFLAGS, core_test=False)
+    return Mutant(name, file, ((original, mutated),), EXTENSION_SUITE, core_test=False)
 
 
 # One break of sign or axis of each extension term of quad_physics.h (issue 23).
@@ -178,64 +186,120 @@ def test_every_mutant_snippet_occurs_exactly_once(mutant):
 
 @pytest.fixture(scope="module")
 def build_dir(tmp_path_factory):
-    """The shared build directory: one copy of the build inputs per mutant, side by side."""
+    """The shared build directory: one folder per mutant, side by side."""
     return tmp_path_factory.mktemp("mutants")
 
 
-def _copy_tree(dest: Path, mutant: Mutant | None) -> Path:
-    shutil.copytree(ROOT / "fmu_src", dest / "fmu_src")
-    for name in BUILD_INPUTS:
-        (dest / name).parent.mkdir(parents=True, exist_ok=True)
-        if (ROOT / name).is_dir():
-            shutil.copytree(ROOT / name, dest / name,
-                            ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copyfile(ROOT / name, dest / name)
+def _compiler() -> str:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is required to build the FMU and its tests"
+    return cc
+
+
+def _unit_flags() -> list[str]:
+    """The build's flags for one translation unit (quadfmu_build's CFLAGS, its FMI headers),
+    compiled alone (-c) and at MUTANT_CFLAGS."""
+    build = fmu_module._build_module()
+    return [*(f for f in build.CFLAGS if f != "-shared"), *MUTANT_CFLAGS,
+            "-isystem", str(build.fmi_headers_dir()), "-I", "."]
+
+
+def _compile(sources: Path, unit: str, objects: Path) -> Path:
+    out = objects / (unit.removesuffix(".c") + ".o")
+    subprocess.run([_compiler(), *_unit_flags(), "-c", unit, "-o", str(out)], cwd=sources,
+                   check=True, capture_output=True, text=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def unmutated(built_once, fmu_path) -> Path:
+    """dist/Quadcopter.fmu unpacked (fmu/), an object of each of its translation units
+    (objects/), the files each unit includes (units.json), and test_core.c's object, once
+    per run."""
+    def make(where: Path) -> None:
+        with zipfile.ZipFile(fmu_path) as zf:
+            zf.extractall(where / "fmu")
+        sources = where / "fmu" / "sources"
+        (where / "objects").mkdir()
+        build = fmu_module._build_module()
+        units = {}
+        for unit in build.tables.fmu_sources(build.load_spec()["model"], "2.0"):
+            _compile(sources, unit, where / "objects")
+            deps = subprocess.run([_compiler(), *_unit_flags(), "-MM", unit], cwd=sources,
+                                  check=True, capture_output=True, text=True).stdout
+            units[unit] = deps.replace("\\\n", " ").split(":", 1)[1].split()
+        (where / "units.json").write_text(json.dumps(units))
+        subprocess.run([_compiler(), *CORE_FLAGS, *MUTANT_CFLAGS, "-I", str(sources), "-c",
+                        str(CORE_TEST), "-o", str(where / "test_core.o")],
+                       check=True, capture_output=True, text=True)
+
+    return built_once("mutants-unmutated", make)
+
+
+def _build(unmutated: Path, where: Path, mutant: Mutant | None) -> dict[str, Path]:
+    """The mutant's sources (the FMU's, one file broken), the objects of its units (the
+    unmutated ones but for the units that include the broken file), its FMU (a copy of
+    dist/Quadcopter.fmu with the binary linked from those objects) and its core test."""
+    sources = where / "sources"
+    shutil.copytree(unmutated / "fmu" / "sources", sources)
+    units = json.loads((unmutated / "units.json").read_text())
+    objects = {unit: unmutated / "objects" / (unit.removesuffix(".c") + ".o") for unit in units}
     if mutant is not None:
-        path = dest / "fmu_src" / mutant.file
-        path.write_text(mutant.apply(path.read_text(encoding="utf-8")), encoding="utf-8")
-    return dest
+        broken = sources / Path(mutant.file).name
+        broken.write_text(mutant.apply(broken.read_text(encoding="utf-8")), encoding="utf-8")
+        (where / "objects").mkdir()
+        for unit, files in units.items():
+            if broken.name in files:
+                objects[unit] = _compile(sources, unit, where / "objects")
+    binary_name = next((unmutated / "fmu" / "binaries" / "linux64").iterdir()).name
+    binary = where / binary_name
+    subprocess.run([_compiler(), "-shared", *map(str, objects.values()), "-o", str(binary),
+                    "-lm"], check=True, capture_output=True, text=True)
+    fmu = where / "Quadcopter.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for path in sorted(p for p in (unmutated / "fmu").rglob("*") if p.is_file()):
+            name = path.relative_to(unmutated / "fmu").as_posix()
+            replaced = {f"binaries/linux64/{binary_name}": binary}
+            if mutant is not None:
+                replaced[f"sources/{broken.name}"] = broken
+            zf.write(replaced.get(name, path), name)
+    core_test = where / "test_core"
+    subprocess.run([_compiler(), str(unmutated / "test_core.o"), str(objects["quad_model.c"]),
+                    "-o", str(core_test), "-lm"], check=True, capture_output=True, text=True)
+    return {"fmu": fmu, "core test": core_test}
 
 
-def _core_test_fails(tree: Path) -> str | None:
-    """The C core test built from the copy's sources: its failing checks, or None."""
-    exe = build_core_test(tree / "test_core", tree / "fmu_src")
-    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+def _core_test_fails(built: dict[str, Path]) -> str | None:
+    """The C core test linked with the copy's core: its failing checks, or None."""
+    out = subprocess.run([str(built["core test"])], capture_output=True, text=True, timeout=60)
     if out.returncode == 0:
         return None
     return "test_core.c: " + "; ".join(
         line for line in out.stdout.splitlines() if line.startswith("FAIL"))
 
 
-def _kill_suite_fails(tree: Path, suite: tuple[str, ...] = KILL_SUITE,
-                      cflags: str = "") -> str | None:
+def _kill_suite_fails(built: dict[str, Path], suite: tuple[str, ...]) -> str | None:
     """The fast FMU tests against the copy's FMU: the first failing test, or None."""
-    fmu = tree / f"Quadcopter{cflags}.fmu"
-    subprocess.run([sys.executable, str(tree / "build_fmu.py"), "--output", str(fmu),
-                    "--no-batch", f"--extra-cflags={cflags}"],
-                   check=True, capture_output=True, text=True)
-    env = {**os.environ, "QUADFMU_FMU": str(fmu)}
-    out = subprocess.run(  # -n 0: one process, as this test is already one worker of the run
-        [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "0",
-         *suite],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    env = {**os.environ, "QUADFMU_FMU": str(built["fmu"])}
+    out = subprocess.run([sys.executable, "-m", "pytest", *KILL_PYTEST, *suite],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     if out.returncode == 0:
         return None
     failed = [line for line in out.stdout.splitlines() if line.startswith(("FAILED", "ERROR"))]
     return "; ".join(failed) or out.stdout[-2000:]
 
 
-def test_unmutated_copy_passes_the_kill_suite(build_dir):
-    tree = _copy_tree(build_dir / "unmutated", None)
-    assert _core_test_fails(tree) is None
-    assert _kill_suite_fails(tree, (*KILL_SUITE, *EXTENSION_SUITE)) is None
-    assert _kill_suite_fails(tree, EXTENSION_SUITE, EXTENSION_CFLAGS) is None
+def test_unmutated_copy_passes_the_kill_suite(build_dir, unmutated):
+    built = _build(unmutated, build_dir / "unmutated", None)
+    assert _core_test_fails(built) is None
+    assert _kill_suite_fails(built, (*KILL_SUITE, *EXTENSION_SUITE)) is None
 
 
 @pytest.mark.parametrize("mutant", MUTANTS, ids=IDS)
-def test_mutant_is_killed(build_dir, mutant):
-    tree = _copy_tree(build_dir / mutant.name.replace(" ", "-").replace(",", ""), mutant)
-    killed_by = (mutant.core_test and _core_test_fails(tree)) or \
-        _kill_suite_fails(tree, mutant.suite, mutant.cflags)
+def test_mutant_is_killed(build_dir, unmutated, mutant):
+    built = _build(unmutated, build_dir / mutant.name.replace(" ", "-").replace(",", ""),
+                   mutant)
+    killed_by = (mutant.core_test and _core_test_fails(built)) or \
+        _kill_suite_fails(built, mutant.suite)
     assert killed_by, (f"mutant {mutant.name!r} survived test_core.c and "
                        f"{', '.join(mutant.suite)}")
