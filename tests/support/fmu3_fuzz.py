@@ -30,6 +30,7 @@ from fmu_fuzz import (
     OUTCOMES,
     PARAMS,
     READ,
+    FmuStateRules,
     valid_value,
 )
 from hypothesis import strategies as st
@@ -100,8 +101,12 @@ class Library:
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
 
 
-class Fmi3Calls(RuleBasedStateMachine):
+class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
     library: Library | None = None
+    STATE_FUNCTIONS = {"get": "fmi3GetFMUState", "set": "fmi3SetFMUState",
+                       "free": "fmi3FreeFMUState", "size": "fmi3SerializedFMUStateSize",
+                       "serialize": "fmi3SerializeFMUState",
+                       "deserialize": "fmi3DeserializeFMUState"}
 
     def __init__(self):
         super().__init__()
@@ -115,7 +120,9 @@ class Fmi3Calls(RuleBasedStateMachine):
 
     # ---- set-up and bookkeeping ---------------------------------------------------------
 
-    @initialize(interface=st.sampled_from(["cs", "me"]), early=st.booleans())
+    # Most co-simulation instances allow early returns: those the intermediate updates ask for.
+    @initialize(interface=st.sampled_from(["cs", "me"]),
+                early=st.sampled_from([True, True, False]))
     def instantiate(self, interface, early):
         lib = self.library
         self.me, self.early_allowed = interface == "me", early and interface == "cs"
@@ -347,52 +354,6 @@ class Fmi3Calls(RuleBasedStateMachine):
             else:
                 assert last.value == t + h, (last.value, t, h)
             self.time = last.value
-
-    # ---- FMU states ---------------------------------------------------------------------
-
-    @rule()
-    def get_state(self):
-        handle = ctypes.c_void_p()
-        self.expect(self.call("fmi3GetFMUState", ctypes.byref(handle)), True, "fmi3GetFMUState")
-        self.states.append((handle, (self.phase, self.time, self.stop_time)))
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data())
-    def set_state(self, data):
-        handle, saved = data.draw(st.sampled_from(self.states))
-        if self.expect(self.call("fmi3SetFMUState", handle), True, "fmi3SetFMUState"):
-            self.phase, self.time, self.stop_time = saved
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data())
-    def free_state(self, data):
-        handle, _ = self.states.pop(data.draw(st.integers(0, len(self.states) - 1)))
-        self.expect(self.call("fmi3FreeFMUState", ctypes.byref(handle)), True,
-                    "fmi3FreeFMUState")
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data(), damage=st.sampled_from([None, "magic", "type", "phase", "size"]))
-    def serialize_round_trip(self, data, damage):
-        handle, saved = data.draw(st.sampled_from(self.states))
-        size = ctypes.c_size_t()
-        self.expect(self.call("fmi3SerializedFMUStateSize", handle, ctypes.byref(size)), True,
-                    "fmi3SerializedFMUStateSize")
-        blob = (ctypes.c_char * size.value)()
-        self.expect(self.call("fmi3SerializeFMUState", handle, blob, size.value), True,
-                    "fmi3SerializeFMUState")
-        n = size.value
-        if damage == "magic":
-            blob[0] = b"X"
-        elif damage == "type":
-            blob[8] = b"\x7f"
-        elif damage == "phase":
-            blob[12] = b"\x7f"
-        elif damage == "size":
-            n -= 1
-        out = ctypes.c_void_p()
-        status = self.call("fmi3DeserializeFMUState", blob, n, ctypes.byref(out))
-        if self.expect(status, damage is None, f"fmi3DeserializeFMUState ({damage})"):
-            self.states.append((out, saved))
 
     # ---- Model Exchange -----------------------------------------------------------------
 

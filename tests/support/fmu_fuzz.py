@@ -114,9 +114,69 @@ def valid_value(name, value):
     return True
 
 
-class FmuCalls(RuleBasedStateMachine):
+class FmuStateRules:
+    """The rules over saved FMU states that the FMI 2.0 and 3.0 state machines share: get,
+    set and free one, and serialize one, damaged or not, and back. STATE_FUNCTIONS names the
+    version's six functions; the machine keeps self.states, [(handle, (phase, time,
+    stop_time))], and has call and expect."""
+
+    STATE_FUNCTIONS: dict[str, str] = {}
+
+    @rule()
+    def get_state(self):
+        handle = ctypes.c_void_p()
+        fn = self.STATE_FUNCTIONS["get"]
+        self.expect(self.call(fn, ctypes.byref(handle)), True, fn)
+        self.states.append((handle, (self.phase, self.time, self.stop_time)))
+
+    @precondition(lambda self: self.states)
+    @rule(data=st.data())
+    def set_state(self, data):
+        handle, saved = data.draw(st.sampled_from(self.states))
+        fn = self.STATE_FUNCTIONS["set"]
+        if self.expect(self.call(fn, handle), True, fn):
+            self.phase, self.time, self.stop_time = saved
+
+    @precondition(lambda self: self.states)
+    @rule(data=st.data())
+    def free_state(self, data):
+        handle, _ = self.states.pop(data.draw(st.integers(0, len(self.states) - 1)))
+        fn = self.STATE_FUNCTIONS["free"]
+        self.expect(self.call(fn, ctypes.byref(handle)), True, fn)
+
+    @precondition(lambda self: self.states)
+    @rule(data=st.data(), damage=st.sampled_from([None, "magic", "type", "phase", "size"]))
+    def serialize_round_trip(self, data, damage):
+        handle, saved = data.draw(st.sampled_from(self.states))
+        size_fn, serialize_fn, deserialize_fn = (self.STATE_FUNCTIONS[k] for k in
+                                                 ("size", "serialize", "deserialize"))
+        size = ctypes.c_size_t()
+        self.expect(self.call(size_fn, handle, ctypes.byref(size)), True, size_fn)
+        blob = (ctypes.c_char * size.value)()
+        self.expect(self.call(serialize_fn, handle, blob, size.value), True, serialize_fn)
+        n = size.value
+        # The serialized state's header: a magic word, then its type and its phase.
+        if damage == "magic":
+            blob[0] = b"X"
+        elif damage == "type":
+            blob[8] = b"\x7f"
+        elif damage == "phase":
+            blob[12] = b"\x7f"
+        elif damage == "size":
+            n -= 1
+        out = ctypes.c_void_p()
+        status = self.call(deserialize_fn, blob, n, ctypes.byref(out))
+        if self.expect(status, damage is None, f"{deserialize_fn} ({damage})"):
+            self.states.append((out, saved))
+
+
+class FmuCalls(FmuStateRules, RuleBasedStateMachine):
     fmu_path = None
     functions = None
+    STATE_FUNCTIONS = {"get": "fmi2GetFMUstate", "set": "fmi2SetFMUstate",
+                       "free": "fmi2FreeFMUstate", "size": "fmi2SerializedFMUstateSize",
+                       "serialize": "fmi2SerializeFMUstate",
+                       "deserialize": "fmi2DeSerializeFMUstate"}
 
     def __init__(self):
         super().__init__()
@@ -349,52 +409,6 @@ class FmuCalls(RuleBasedStateMachine):
                 "fmi2GetRealOutputDerivatives": (None, 0, None, None),
                 "fmi2GetDirectionalDerivative": (None, 0, None, 0, None, None)}[fn]
         self.expect(self.call(fn, *args), False, fn)
-
-    # ---- FMU states ---------------------------------------------------------------------
-
-    @rule()
-    def get_state(self):
-        handle = ctypes.c_void_p()
-        self.expect(self.call("fmi2GetFMUstate", ctypes.byref(handle)), True, "getFMUstate")
-        self.states.append((handle, (self.phase, self.time, self.stop_time)))
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data())
-    def set_state(self, data):
-        handle, saved = data.draw(st.sampled_from(self.states))
-        if self.expect(self.call("fmi2SetFMUstate", handle), True, "setFMUstate"):
-            self.phase, self.time, self.stop_time = saved
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data())
-    def free_state(self, data):
-        i = data.draw(st.integers(0, len(self.states) - 1))
-        handle, _ = self.states.pop(i)
-        self.expect(self.call("fmi2FreeFMUstate", ctypes.byref(handle)), True, "freeFMUstate")
-
-    @precondition(lambda self: self.states)
-    @rule(data=st.data(), damage=st.sampled_from([None, "magic", "type", "phase", "size"]))
-    def serialize_round_trip(self, data, damage):
-        handle, saved = data.draw(st.sampled_from(self.states))
-        size = ctypes.c_size_t()
-        self.expect(self.call("fmi2SerializedFMUstateSize", handle, ctypes.byref(size)), True,
-                    "serializedFMUstateSize")
-        blob = (ctypes.c_char * size.value)()
-        self.expect(self.call("fmi2SerializeFMUstate", handle, blob, size.value), True,
-                    "serializeFMUstate")
-        n = size.value
-        if damage == "magic":
-            blob[0] = b"X"
-        elif damage == "type":
-            blob[8] = b"\x7f"
-        elif damage == "phase":
-            blob[12] = b"\x7f"
-        elif damage == "size":
-            n -= 1
-        out = ctypes.c_void_p()
-        status = self.call("fmi2DeSerializeFMUstate", blob, n, ctypes.byref(out))
-        if self.expect(status, damage is None, f"deSerializeFMUstate ({damage})"):
-            self.states.append((out, saved))
 
     # ---- Model Exchange -----------------------------------------------------------------
 
