@@ -187,6 +187,12 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         except SweepInterrupted as exc:
             print(f"quadfmu sweep: {exc.message()}", file=sys.stderr)
             return 128 + exc.signum
+        except KeyboardInterrupt as exc:  # after the flights, as the table was assembled
+            signum = getattr(exc, "signum", signal.SIGINT)
+            saved = f"; every chunk is saved in {args.out}" if args.out else ""
+            print(f"quadfmu sweep: interrupted by {signal.Signals(signum).name} after the "
+                  f"flights{saved}: rerun the same sweep to resume", file=sys.stderr)
+            return 128 + signum
     print(_report(result))
     return 0
 
