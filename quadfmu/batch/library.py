@@ -4,7 +4,10 @@ ctypes, once per process, with the instruction sets it was built for."""
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import signal
+import threading
 from functools import lru_cache
 from pathlib import Path
 
@@ -129,3 +132,31 @@ def _isa_index(lib, isa: str | None) -> int:
             return i
     raise OptionError(f"isa = {isa!r} is not one of this library's: "
                       f"{', '.join(n.split()[0] for n in names)}")
+
+
+@contextlib.contextmanager
+def interrupts_after_the_call():
+    """Ctrl-C or SIGTERM in a call into the library takes effect when it returns. numpy's
+    ndpointer checks the arguments in Python, where the handler's exception would come out
+    as ctypes' ArgumentError ("argument 9: KeyboardInterrupt") instead of the interrupt
+    (seen stopping a sweep). On this thread's way out the signal goes to the handler it
+    was for; off the main thread (which alone runs handlers) nothing changes."""
+    interrupts = (signal.SIGINT, signal.SIGTERM)
+    if threading.current_thread() is not threading.main_thread() or any(
+            signal.getsignal(s) is None for s in interrupts):  # a handler not set from Python
+        yield
+        return
+    caught: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: caught.append(signum))
+                for s in interrupts}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if caught:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(caught[0])

@@ -37,6 +37,7 @@ from quadfmu.batch.library import (
     SHARED_PARAMS,
     STOP_REASONS,
     _isa_index,
+    interrupts_after_the_call,
     loaded_library,
 )
 from quadfmu.batch.rows import (
@@ -264,7 +265,8 @@ def _fly(lib, isa: int, timing: _Timing, par, form, init, inputs, hold, limits,
     for thread in others:
         thread.start()
     try:
-        work(parts[0])
+        with interrupts_after_the_call():
+            work(parts[0])
     finally:
         for thread in others:
             thread.join()

@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from quadfmu.batch import run_batch
+from quadfmu.batch.library import interrupts_after_the_call
 from quadfmu.errors import OptionError, ParameterValueError, RpmError, UnknownNameError
 from quadfmu.model import parameters
 from quadfmu.model.paper import CASES
@@ -538,3 +539,19 @@ def test_dask_cluster_gives_the_same_tables_as_the_embedded_run(tmp_path, dask_s
         flown = chunks_flown_by_workers(client, lambda: results.append(run_sweep(
             spec_from_args(args), tmp_path / "cli", scheduler=dask_scheduler, progress=False)))
         assert results[-1].computed_runs == 0 and flown == []
+
+
+def test_a_signal_in_a_call_into_the_batch_library_reaches_its_handler_after_the_call():
+    """In the call, numpy's argument checks run Python, where a handler's exception came out
+    as ctypes' ArgumentError ("argument 9: SweepInterrupted"), a traceback instead of a
+    stopped sweep: the signal waits for the call and then reaches the handler it was for."""
+    got = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
+    try:
+        with interrupts_after_the_call():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)  # Python runs handlers between bytecodes: here, were it not held
+            assert got == []
+        assert got == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
