@@ -191,17 +191,25 @@ def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
     # that the other processes take the cores (the wall clock) and empty the caches (the
     # CPU times too), and the test above is the one that holds: the bridge is not what
     # holds the flight back.
-    ratios = {}
+    # With a core for each flight the wall clock is asserted too: the bridge's own count of
+    # simulated seconds over its wall-clock seconds (measured 8.6x and 9.0x, two flights at
+    # once at a load of 1.7 on the 2-core EPYC, docs/sitl.md).
+    ratios, walls = {}, {}
     for name in ("calm", "windy"):
         _, bridge, ardupilot = _speed(flights[name])
         ratios[name] = 1.0 / (RATE * (bridge + ardupilot))
+        walls[name] = float(re.search(r"\(([\d.]+)x real time", flights[name].bridge_log)
+                            .group(1))
     load, cores = flights["load"], os.cpu_count() or 1
     if load > max(cores, 2):
         pytest.skip(f"load average {load:.1f} on {cores} cores: CPU-time speed "
                     + ", ".join(f"{n} {r:.2f}x" for n, r in ratios.items())
+                    + ", wall clock " + ", ".join(f"{n} {r:.2f}x" for n, r in walls.items())
                     + "; the 5x of issue 26 is for a machine with a core to spare")
     for name, ratio in ratios.items():
         assert ratio >= SPEEDUP, f"{name}: {ratio:.2f}x real time from the CPU times"
+        assert walls[name] >= SPEEDUP, (
+            f"{name}: {walls[name]:.2f}x real time by the wall clock (load {load:.1f})")
 
 
 def test_same_frames_in_give_the_same_states_out(flights):
