@@ -168,6 +168,22 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     return parser
 
 
+# The serving options and their defaults: an exported file plays in the reader's own player
+# (its speed box, its loop), so none of them reaches it.
+SERVING_DEFAULTS = {"host": "127.0.0.1", "port": 8080, "speed": 1.0, "loop": True,
+                    "paused": False, "pixel_ratio": None, "rerun_url": None}
+SERVING_FLAGS = {"loop": "--no-loop", "pixel_ratio": "--pixel-ratio", "rerun_url": "--rerun-url"}
+
+
+def _check_export_options(args) -> None:
+    given = [SERVING_FLAGS.get(name, f"--{name}") for name, default in SERVING_DEFAULTS.items()
+             if getattr(args, name, default) != default]
+    if args.export and given:
+        raise TrajectoryError(f"{' and '.join(given)}: for serving a run; --export "
+                              f"{args.export} writes a file that plays in its own player (its "
+                              "speed box and loop), so leave them out")
+
+
 def _fail(message: str) -> int:
     print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
     return 2
@@ -253,6 +269,7 @@ def run_view(
 
     try:
         kind = _check_sources(args)
+        _check_export_options(args)
         if not args.speed > 0:
             raise TrajectoryError(f"--speed must be positive, got {args.speed}")
         if not args.step > 0 or not args.stop_time > 0:

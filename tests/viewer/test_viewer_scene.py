@@ -567,6 +567,19 @@ def test_a_comparison_exports_as_a_page_with_its_legend_and_plots_and_as_rrd(tmp
     assert rrd.stat().st_size > 1000
 
 
+def test_export_refuses_the_serving_options_it_would_ignore(tmp_path, capsys):
+    # An exported page plays in its own player: --speed 20 or --paused used to be dropped
+    # without a word.
+    out = tmp_path / "x.html"
+    for argv, named in ((("--speed", "20"), "--speed"), (("--no-loop",), "--no-loop"),
+                        (("--paused", "--port", "0"), "--port and --paused"),
+                        (("--pixel-ratio", "0.5"), "--pixel-ratio")):
+        assert run_view(_args("--case", "2", *argv, "--export", str(out))) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{named}: for serving a run" in err, err
+        assert str(out) in err and not out.exists()
+
+
 def test_run_view_names_a_bad_mix_of_sources_in_one_line(tmp_path, capsys):
     for argv, words in ((("--live", "a.csv"), "--live"), (("--sweep", str(tmp_path)), "manifest"),
                         (("--case", "2", "--sweep", str(tmp_path)), "--sweep"),
