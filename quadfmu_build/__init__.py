@@ -9,6 +9,7 @@ imports nothing of quadfmu, so it runs before the package's dependencies are ins
     fmus        one FMU: its sources, GUID, rendered files, binaries, the zip
     batch       the batch library (the core without FMI, lane loops per instruction set)
     compilers   the host compiler, zig, the flags, fmpy's FMI headers
+    build_cache compiled libraries kept by their inputs, for builds that repeat
     platforms   FMI 2.0 folders, FMI 3.0 tuples, zig targets, wheel platforms
     macho       the universal Mach-O writer
     exports     the functions each FMU binary exports

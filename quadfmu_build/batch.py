@@ -9,6 +9,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from quadfmu_build.build_cache import cached_build
 from quadfmu_build.compilers import (
     CFLAGS,
     GCC_LANE_CFLAGS,
@@ -96,18 +97,19 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
 
         common = [*compiler, *target_flags, *CFLAGS, *extra, "-I", ".",
                   f"-ffile-prefix-map={tmp}=."]
-        objects = []
+        commands, objects = [], []
         for isa, flags in lane_builds(x86, gcc, zig_target is not None).items():
             objects.append(f"lanes_{isa}.o")
-            run([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", LANE_SOURCE,
-                 "-o", objects[-1]])
+            commands.append([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", LANE_SOURCE,
+                             "-o", objects[-1]])
         staged = Path(tmp) / output.name
         # The gym env at -O3 as well: its loops over the lanes of a block (controls,
         # observations, rewards) are its cost beside the physics. Not the batch runner,
         # whose scalar path (the benchmarks' yardstick) -O3 makes slower.
         objects.append("gym.o")
-        run([*common, *LANE_CFLAGS, "-c", GYM_SOURCE, "-o", objects[-1]])
-        run([*common, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
+        commands.append([*common, *LANE_CFLAGS, "-c", GYM_SOURCE, "-o", objects[-1]])
+        commands.append([*common, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
+        cached_build(commands, Path(tmp), staged, run)
         atomic_write(output, lambda tmp: shutil.copyfile(staged, tmp), executable=True)
     if not quiet:
         print(f"wrote {output}")

@@ -11,6 +11,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from quadfmu_build.build_cache import cached_build
 from quadfmu_build.errors import BuildError
 from quadfmu_build.macho import write_universal_macho
 
@@ -94,11 +95,15 @@ def compile_with_zig(target: str, sources_dir: Path, sources: list[str], out: Pa
             *zig_cc(), *flags, *extra_cflags, "-isystem", str(fmi_headers_dir()), "-I", ".",
             f"-ffile-prefix-map={sources_dir}=.", *sources, "-o", str(staged), "-lm",
         ]
-        result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True,
-                                env=zig_environment())
-        if result.returncode != 0:
-            raise BuildError(f"compilation for {target} failed:\n" + " ".join(cmd) + "\n"
-                             + result.stderr)
+
+        def run(cmd: list[str]) -> None:
+            result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True,
+                                    env=zig_environment())
+            if result.returncode != 0:
+                raise BuildError(f"compilation for {target} failed:\n" + " ".join(cmd) + "\n"
+                                 + result.stderr)
+
+        cached_build([cmd], sources_dir, staged, run)
         shutil.copyfile(staged, out)
 
 
@@ -132,6 +137,10 @@ def compile_binary(cc: str, sources_dir: Path, sources: list[str], out: Path,
         f"-ffile-prefix-map={sources_dir}=.",
         *sources, "-o", str(out), "-lm",
     ]
-    result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError("compilation failed:\n" + " ".join(cmd) + "\n" + result.stderr)
+
+    def run(cmd: list[str]) -> None:
+        result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True)
+        if result.returncode != 0:
+            raise BuildError("compilation failed:\n" + " ".join(cmd) + "\n" + result.stderr)
+
+    cached_build([cmd], sources_dir, out, run)

@@ -7,6 +7,7 @@ others wait for it and use the same file (one build per run, not one per worker)
 from __future__ import annotations
 
 import fcntl
+import os
 import signal
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from quadfmu.fmu import ensure_fmu, ensure_fmu3
+from quadfmu_build.build_cache import ENV as BUILD_CACHE_ENV
 
 
 def _run_dir(config: pytest.Config) -> Path:
@@ -51,6 +53,11 @@ def pytest_sessionstart(session):
     xdist controller gets here before it starts the workers, which then find them fresh."""
     from quadfmu.batch import ensure_library
 
+    if not hasattr(session.config, "workerinput"):
+        # One compile of each library for the whole run (quadfmu_build.build_cache): the
+        # wheels, the platform builds and the tests' own builds share them. The workers and
+        # the commands the tests start inherit it; the tests of reproducibility turn it off.
+        os.environ.setdefault(BUILD_CACHE_ENV, str(_run_dir(session.config) / "build-cache"))
     with _run_lock(session.config, "dist"):
         ensure_fmu()
         ensure_fmu3()
@@ -140,6 +147,13 @@ def hover_ssp_path(tmp_path_factory, fmu_path, controller_fmu_path):
     params = {system.QUAD: {"formulation": 2}, system.CONTROLLER: {"X_ref": 1.0, "Z_ref": 1.0}}
     return system.write_hover_ssp(out, quadcopter_fmu=fmu_path,
                                   controller_fmu=controller_fmu_path, parameters=params)
+
+
+@pytest.fixture
+def no_build_cache(monkeypatch):
+    """Every library compiled here, none copied from the run's build cache: for the tests
+    that two compiles give the same bytes."""
+    monkeypatch.delenv(BUILD_CACHE_ENV, raising=False)
 
 
 @pytest.fixture(scope="session")

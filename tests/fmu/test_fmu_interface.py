@@ -182,7 +182,7 @@ def test_binary_exports_every_fmi2_cosimulation_function(fmu_path, tmp_path):
     assert not any(name.startswith("quad_") for name in exported)
 
 
-def test_same_sources_give_a_byte_identical_fmu(tmp_path):
+def test_same_sources_give_a_byte_identical_fmu(tmp_path, no_build_cache):
     a = fmu_module.build(tmp_path / "a.fmu")
     b = fmu_module.build(tmp_path / "b.fmu")
     assert hashlib.sha256(a.read_bytes()).digest() == hashlib.sha256(b.read_bytes()).digest()

@@ -80,7 +80,7 @@ def test_darwin64_is_one_universal_library_for_x86_64_and_arm64(all_fmu):
             assert macho.signed  # Apple silicon loads no unsigned code, not even ad hoc
 
 
-def test_all_platforms_build_is_byte_identical(all_fmu, tmp_path):
+def test_all_platforms_build_is_byte_identical(all_fmu, tmp_path, no_build_cache):
     again = fmu_module.build(tmp_path / "again.fmu", platforms="all")
     assert hashlib.sha256(again.read_bytes()).digest() == \
         hashlib.sha256(all_fmu.read_bytes()).digest()

@@ -1,0 +1,84 @@
+"""Compiled libraries kept by their inputs, for builds that repeat: with QUADFMU_BUILD_CACHE
+naming a folder, a library whose every input is that of one built before is copied from
+there instead of compiled again. Unset, the default, nothing is kept.
+
+The key is everything the compiler reads: its commands, with the scratch folders' paths
+taken out (``-ffile-prefix-map`` keeps them out of the binary, so the bytes do not depend
+on them); every file in the folder it runs in; every file of each absolute folder it
+includes from; and the compiler's version. The builds are byte for byte reproducible
+(tests/packaging check it with the cache off), so a kept library is the one a compile would
+write. The suite sets it for its session: its wheels and platform builds compile the same
+libraries for the same targets several times over.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from quadfmu_build.files import atomic_write
+
+ENV = "QUADFMU_BUILD_CACHE"
+
+
+def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
+                 run: Callable[[list[str]], None]) -> None:
+    """Runs commands (each through run) in cwd, which write product; or, with the cache
+    on and the same inputs seen before, copies the product they wrote then."""
+    folder = os.environ.get(ENV)
+    if not folder:
+        for cmd in commands:
+            run(list(cmd))
+        return
+    kept = Path(folder) / f"{_key(commands, Path(cwd), Path(product))}{Path(product).suffix}"
+    if kept.is_file():
+        shutil.copyfile(kept, product)
+        return
+    for cmd in commands:
+        run(list(cmd))
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    atomic_write(kept, lambda tmp: shutil.copyfile(product, tmp))
+
+
+def _key(commands: Sequence[Sequence[str]], cwd: Path, product: Path) -> str:
+    places = {str(cwd): "<cwd>", str(product.parent): "<out>", sys.executable: "<python>"}
+    normal = [[_without(arg, places) for arg in cmd] for cmd in commands]
+    includes = sorted({arg for cmd in commands for arg in cmd
+                       if os.path.isabs(arg) and os.path.isdir(arg)})
+    inputs = {"commands": normal, "cwd": _tree(cwd),
+              "includes": {d: _tree(Path(d)) for d in includes},
+              "compilers": sorted({_compiler(cmd) for cmd in commands})}
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+
+
+def _without(arg: str, places: dict[str, str]) -> str:
+    for path, name in sorted(places.items(), key=lambda item: -len(item[0])):
+        arg = arg.replace(path, name)
+    return arg
+
+
+def _tree(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _compiler(cmd: Sequence[str]) -> str:
+    if cmd[0] == sys.executable and list(cmd[1:3]) == ["-m", "ziglang"]:
+        return "ziglang " + importlib.metadata.version("ziglang")
+    return _host_compiler(cmd[0])
+
+
+@functools.cache
+def _host_compiler(cc: str) -> str:
+    path = shutil.which(cc) or cc
+    version = subprocess.run([path, "--version"], capture_output=True, text=True).stdout
+    return f"{os.path.realpath(path)} {version}"
+

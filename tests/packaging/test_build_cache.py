@@ -1,0 +1,95 @@
+"""quadfmu_build.build_cache: a library is copied from the cache only when every input of its
+compile is the same, and then it is the compile's bytes."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from quadfmu import fmu as fmu_module
+from quadfmu_build.build_cache import ENV, cached_build
+
+COMPILE = ["cc", "-O2", "-c", "x.c", "-o"]
+
+
+class Compiler:
+    """Stands in for a compile: writes its product (what the sources say, and the command)
+    and counts the calls."""
+
+    def __init__(self, product: Path) -> None:
+        self.product, self.calls = product, 0
+
+    def __call__(self, cmd: list[str]) -> None:
+        self.calls += 1
+        sources = (self.product.parent.parent / "src" / "x.c").read_bytes()
+        self.product.write_bytes(sources + " ".join(cmd[:-1]).encode())
+
+
+def build(where: Path, source: bytes = b"int x;", flags: tuple[str, ...] = ()) -> Compiler:
+    """One compile in a scratch folder of its own (src/, out/), as the build makes them."""
+    (where / "src").mkdir(parents=True)
+    (where / "out").mkdir()
+    (where / "src" / "x.c").write_bytes(source)
+    product = where / "out" / "x.o"
+    compiler = Compiler(product)
+    cached_build([[*COMPILE[:2], *flags, *COMPILE[2:], str(product)]], where / "src", product,
+                 compiler)
+    return compiler
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch) -> Path:
+    monkeypatch.setenv(ENV, str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_the_same_inputs_in_other_scratch_folders_are_copied_not_compiled(tmp_path, cache):
+    first = build(tmp_path / "a")
+    again = build(tmp_path / "b")
+    assert (first.calls, again.calls) == (1, 0)
+    assert again.product.read_bytes() == first.product.read_bytes()
+    assert len(list(cache.iterdir())) == 1
+
+
+@pytest.mark.parametrize("change", ["source", "flag"])
+def test_a_changed_source_or_flag_compiles_again(tmp_path, cache, change):
+    build(tmp_path / "a")
+    other = build(tmp_path / "b", source=b"int y;") if change == "source" else \
+        build(tmp_path / "b", flags=("-DX=1",))
+    assert other.calls == 1
+    assert len(list(cache.iterdir())) == 2
+
+
+def test_without_the_variable_everything_compiles(tmp_path, monkeypatch):
+    monkeypatch.delenv(ENV, raising=False)
+    assert (build(tmp_path / "a").calls, build(tmp_path / "b").calls) == (1, 1)
+
+
+def test_a_failed_compile_keeps_nothing(tmp_path, cache):
+    def fails(cmd):
+        raise RuntimeError("compilation failed")
+
+    (tmp_path / "src").mkdir()
+    with pytest.raises(RuntimeError):
+        cached_build([["cc", "x.c"]], tmp_path / "src", tmp_path / "x.o", fails)
+    assert not cache.exists() or not list(cache.iterdir())
+
+
+def test_an_fmu_built_from_the_cache_is_the_compiled_one_byte_for_byte(tmp_path, cache,
+                                                                       monkeypatch):
+    compiled = fmu_module.build(tmp_path / "compiled.fmu")
+    kept = sorted(cache.iterdir())
+    assert kept, "the build kept its library"
+
+    def no_compiler(cmd, **kwargs):
+        raise AssertionError(f"compiled again: {cmd}")
+
+    # The second build runs no command at all (the compiler's version is read once).
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    again = fmu_module.build(tmp_path / "again.fmu")
+    assert sorted(cache.iterdir()) == kept
+    assert hashlib.sha256(again.read_bytes()).digest() == \
+        hashlib.sha256(compiled.read_bytes()).digest()
