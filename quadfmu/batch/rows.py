@@ -108,41 +108,36 @@ def _input_rows(rpm: np.ndarray, disturbances: dict[str, np.ndarray], n: int) ->
     return rows
 
 
-def _parameter_rows(params, param_set: str, n: int) -> tuple[np.ndarray, dict]:
-    """(n or 1, parameters): one row when no parameter differs between vehicles
-    (quad_batch_run's `shared`), and name -> the n vehicles' values."""
-    rows = _table_rows()
-    base = parameter_defaults(param_set)
-    params = params or {}
-    unknown = set(params) - set(PARAMETER_NAMES)
+def _vehicle_table(kind: str, given, names, base, n: int, ranges) -> np.ndarray:
+    """(n or 1, len(names)): `base` (one value per name) in every row, then the columns
+    `given` names, each checked against its row of `ranges` (None: finite is enough); one
+    row when no given value differs between the vehicles (quad_batch_run's `shared`)."""
+    unknown = set(given) - set(names)
     if unknown:
-        raise UnknownNameError("parameter", sorted(unknown)[0], PARAMETER_NAMES)
-    m = n if any(np.ndim(v) > 0 for v in params.values()) else 1
-    # The set's values (checked when it was read) in every row, then the columns given.
-    par = np.empty((m, len(PARAMETER_NAMES)))
-    par[:] = [base[name] for name in PARAMETER_NAMES]
-    for j, name in enumerate(PARAMETER_NAMES):
-        if name in params:
-            column = _per_vehicle(name, params[name], m)
-            _check_range("parameter", name, column, rows[name])
-            par[:, j] = column
+        raise UnknownNameError(kind, sorted(unknown)[0], names)
+    m = n if any(np.ndim(v) > 0 for v in given.values()) else 1
+    table = np.empty((m, len(names)))
+    table[:] = base
+    for j, name in enumerate(names):
+        if name in given:
+            column = _per_vehicle(name, given[name], m)
+            _check_range(kind, name, column, {} if ranges is None else ranges[name])
+            table[:, j] = column
+    return table
+
+
+def _parameter_rows(params, param_set: str, n: int) -> tuple[np.ndarray, dict]:
+    """(n or 1, parameters) over the set's values (checked when it was read), and name ->
+    the n vehicles' values."""
+    base = parameter_defaults(param_set)
+    par = _vehicle_table("parameter", params or {}, PARAMETER_NAMES,
+                         [base[name] for name in PARAMETER_NAMES], n, _table_rows())
     return par, {name: np.broadcast_to(par[:, j], (n,)) for j, name in enumerate(PARAMETER_NAMES)}
 
 
 def _initial_rows(initial, n: int) -> np.ndarray:
-    """(n or 1, initial values): one row when no value differs between vehicles."""
-    initial = initial or {}
-    unknown = set(initial) - set(INITIAL_NAMES)
-    if unknown:
-        raise UnknownNameError("initial value", sorted(unknown)[0], INITIAL_NAMES)
-    m = n if any(np.ndim(v) > 0 for v in initial.values()) else 1
-    init = np.zeros((m, len(INITIAL_NAMES)))
-    for j, name in enumerate(INITIAL_NAMES):
-        if name in initial:
-            column = _per_vehicle(name, initial[name], m)
-            _check_range("initial value", name, column, {})
-            init[:, j] = column
-    return init
+    """(n or 1, initial values), zero where not given; any finite value is a start."""
+    return _vehicle_table("initial value", initial or {}, INITIAL_NAMES, 0.0, n, None)
 
 
 def _formulations(formulation, n: int) -> np.ndarray:
