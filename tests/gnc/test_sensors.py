@@ -239,10 +239,7 @@ def test_a_non_finite_input_is_refused_by_name(sensors_fmu_path):
 
 def test_a_delay_line_too_short_for_the_latency_is_refused_by_name(sensors_fmu_path):
     s = Slave(sensors_fmu_path)
-    s.fmu.setupExperiment(startTime=0.0)
-    s.set(gps_latency=1.0, gps_rate=20.0)
-    s.fmu.enterInitializationMode()
-    assert s.raw("fmi2ExitInitializationMode", s.c) == 3
+    assert s.raw_initialize(gps_latency=1.0, gps_rate=20.0) == 3
     assert any("gps_latency" in m for m in s.errors())
     s.free()
 

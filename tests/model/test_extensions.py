@@ -212,10 +212,7 @@ def test_bad_extension_values_are_refused_by_name(fmu_path, name, value, words):
 
 def test_rpm_limits_must_be_ordered(fmu_path):
     s = Slave(fmu_path)
-    s.fmu.setupExperiment(startTime=0.0)
-    s.set(n_min=4000.0, n_max=3000.0)
-    s.fmu.enterInitializationMode()
-    assert s.raw("fmi2ExitInitializationMode", s.c) == 3
+    assert s.raw_initialize(n_min=4000.0, n_max=3000.0) == 3
     assert "n_min = 4000" in s.errors()[0] and "n_max = 3000" in s.errors()[0]
 
 

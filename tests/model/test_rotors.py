@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
 from fmu_driver import Slave
 
 from quadfmu.model import parameters
@@ -210,11 +209,7 @@ def test_empty_battery_cuts_the_motors_and_is_logged_once(fmu_path):
 
 def test_mode_2_needs_a_rotor_inertia(fmu_path):
     s = Slave(fmu_path)
-    s.fmu.setupExperiment(startTime=0.0)
-    s.set(input_mode=2, Jtp=0.0)
-    s.fmu.enterInitializationMode()
-    with pytest.raises(FMICallException):
-        s.fmu.exitInitializationMode()
+    assert s.raw_initialize(input_mode=2, Jtp=0.0) == 3
     assert any("Jtp > 0" in m for m in s.errors())
 
 

@@ -140,6 +140,14 @@ class Slave(Instance):
 
     # ---- raw calls ---------------------------------------------------------------------
 
+    def raw_initialize(self, **values):
+        """Sets `values` in initialization mode and returns the status of
+        fmi2ExitInitializationMode, never raising: the check a value only meets at the exit."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.set(**values)
+        self.fmu.enterInitializationMode()
+        return self.raw("fmi2ExitInitializationMode", self.c)
+
     def raw_set_real(self, names, values):
         n = len(names)
         vrs = (ctypes.c_uint * n)(*[self.vr(k) for k in names])
