@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from processes import interrupt, reaped
 
 from quadfmu.batch import run_batch
 from quadfmu.batch.library import interrupts_after_the_call
@@ -385,18 +386,13 @@ def test_sweep_stopped_by_a_signal_resumes_from_its_chunks(tmp_path, signum):
     proc = subprocess.Popen([sys.executable, "-m", "quadfmu.sweep", *SIGNAL_ARGS, "--out",
                              str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    try:
+    with reaped(proc):
         # A bound, not a wait: imports and the first chunks take seconds, more at load 20.
         deadline = time.monotonic() + 120
         while len(chunk_files(out)) < 2 and time.monotonic() < deadline \
                 and proc.poll() is None:
             time.sleep(0.005)
-        proc.send_signal(signum)
-        _, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
+        _, stderr = interrupt(proc, timeout=120, sig=signum)
     assert proc.returncode == 128 + signum, stderr
     assert "rerun the same sweep to resume" in stderr
     assert not (out / "summary.parquet").exists() and not leftovers(out)

@@ -10,7 +10,6 @@ import json
 import math
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import interrupt, reaped
 
 from quadfmu.fmu.result import read_csv
 from quadfmu.sitl import frames, protocol
@@ -266,7 +266,7 @@ def test_sitl_command_serves_udp_records_and_stops_on_ctrl_c(tmp_path):
         [sys.executable, "-m", "quadfmu", "sitl", "--port", "0", "--output", str(csv),
          "--outputs", "X,Y,Z,qw,qx,qy,qz,phi,theta,psi", *(["--rrd", str(rrd)] * rerun)],
         stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    try:
+    with reaped(process):
         line = process.stderr.readline()
         port = int(re.search(r"UDP 127\.0\.0\.1:(\d+)", line).group(1))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as ardupilot:
@@ -279,12 +279,7 @@ def test_sitl_command_serves_udp_records_and_stops_on_ctrl_c(tmp_path):
             ardupilot.sendto(b"garbage", ("127.0.0.1", port))
             ardupilot.sendto(protocol.servo_packet(6, IDLE), ("127.0.0.1", port))
             last = state(ardupilot.recv(4096))  # the garbage got no reply
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        _, err = interrupt(process, timeout=60)
     assert process.returncode == 0, err
     assert [r["timestamp"] for r in replies] == [k / RATE for k in range(1, 7)]
     assert last["timestamp"] == 7 / RATE

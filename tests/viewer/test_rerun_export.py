@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-import signal
 import socket
 import subprocess
 import time
 
 import numpy as np
 import pytest
+from processes import interrupt, reaped
 
 rr = pytest.importorskip("rerun", reason="rerun-sdk is in the 'viewer' extra")
 from rerun.chunk import RrdReader  # noqa: E402
@@ -159,7 +159,7 @@ def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4)
         [rerun, "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(saved)],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
-    try:
+    with reaped(server):
         deadline = time.monotonic() + 120  # a bound on the start, not a wait: load 20
         while True:
             try:
@@ -175,8 +175,7 @@ def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4)
         live.log_sample(case4.sample(10))
         live.close()
         # Ctrl-C makes the server finish its file; then the file holds both recordings.
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=15)
+        interrupt(server, timeout=15)
         received = [read_entity(saved, "/world/vehicle", store=store)
                     for store in RrdReader(saved).recordings()]
         counts = sorted(len(v.get("Transform3D:translation", [])) for v in received)
@@ -184,10 +183,6 @@ def test_streams_to_a_rerun_server_the_user_started_on_loopback(tmp_path, case4)
         whole = next(v for v in received if len(v["Transform3D:translation"]) == len(case4))
         np.testing.assert_allclose(_rows(whole["Transform3D:translation"]), case4.positions(),
                                    rtol=1e-6, atol=1e-6)
-    finally:
-        if server.poll() is None:
-            server.kill()
-            server.wait(timeout=10)
 
 
 def test_quadfmu_simulate_rrd_matches_its_csv(tmp_path):

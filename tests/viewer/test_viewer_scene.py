@@ -11,7 +11,6 @@ import argparse
 import contextlib
 import math
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import interrupt, reaped
 
 viser = pytest.importorskip("viser", reason="viser is in the 'viewer' extra")
 
@@ -640,18 +640,12 @@ def _read_url(proc, timeout=PATIENCE) -> str:
 def test_view_command_serves_on_loopback_and_stops_on_sigint(command, source):
     import urllib.request
 
-    proc = _start_view(command, *source)
-    try:
+    with reaped(_start_view(command, *source)) as proc:
         url = _read_url(proc)
         assert url.startswith("http://127.0.0.1:")
         with urllib.request.urlopen(url, timeout=10) as response:
             assert response.status == 200 and b"<html" in response.read(4096).lower()
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=15)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        out, err = interrupt(proc, timeout=15)
     assert proc.returncode == 0, err
     assert "stopped" in out
     # The server is closed: nothing listens on its port any more.
