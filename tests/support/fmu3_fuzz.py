@@ -1,15 +1,14 @@
-"""The FMI 3.0 state machine of the fuzzer tests/support/fmu_fuzz.py, which plays it against
-an FMI 3.0 FMU as it plays its own against an FMI 2.0 one:
+"""The FMI 3.0 face of the fuzzer tests/support/fmu_fuzz.py, which plays it against an FMI
+3.0 FMU (the rules both versions share are fmu_fuzz.FmiCallRules):
 
     python tests/support/fmu_fuzz.py FMU [EXAMPLES]
 
-Run in a subprocess by tests/fmu/test_fmu_fuzz.py. A hypothesis state machine drives one FMI 3.0
-instance, Model Exchange or co-simulation, with any call in any order and good and bad
-arguments, including calls made from inside the intermediate-update callback. It models the
-FMI 3.0 state machines (the phases and which call each allows) and the FMU's documented
-value checks, so it knows for every call whether it is legal: a legal call must return
-fmi3OK and leave the outputs finite, an illegal one fmi3Error, after which the instance is
-in the error state until fmi3Reset or a saved FMU state recovers it. Prints "examples: N".
+What only FMI 3.0 has: the two instantiation functions (the co-simulation one with its
+required intermediate variables and early returns), the experiment set up by
+fmi3EnterInitializationMode, the independent variable time, nValues, fmi3DoStep with calls
+made from inside the intermediate-update callback (reads of the required outputs, a read of
+another, an illegal call, requests to return early), fmi3UpdateDiscreteStates and the counts
+of states and event indicators. Prints what the intermediate updates did (FEATURES).
 """
 
 from __future__ import annotations
@@ -21,16 +20,18 @@ import tempfile
 
 from fmpy import extract, read_model_description
 from fmu_fuzz import (
-    BAD_PARAMS,
-    BAD_RPM,
-    CALCULATED,
-    EXACT_OUTPUTS,
+    CONT,
+    ERROR,
+    EVENT,
     GOOD_RPM,
-    NX,
-    OUTCOMES,
-    PARAMS,
+    INIT,
+    INSTANTIATED,
+    NO_SUCH_VR,
+    OK,
     READ,
-    FmuStateRules,
+    READABLE,
+    STEP,
+    FmiCallRules,
     valid_value,
 )
 from hypothesis import strategies as st
@@ -42,7 +43,6 @@ from hypothesis.stateful import (
     rule,
 )
 
-OK, ERROR = 0, 3
 P, B, D, Z, U = ctypes.c_void_p, ctypes.c_bool, ctypes.c_double, ctypes.c_size_t, ctypes.c_uint
 LOG = ctypes.CFUNCTYPE(None, P, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p)
 UPDATE = ctypes.CFUNCTYPE(None, P, D, B, B, B, B, ctypes.POINTER(B), ctypes.POINTER(D))
@@ -69,18 +69,8 @@ SIGNATURES = {
     "fmi3GetOutputDerivatives": [P, Z, P, P, Z],
     "fmi3GetNumberOfVariableDependencies": [U, P],
 }
-UNSUPPORTED = {"fmi3EnterStepMode": (), "fmi3EnterConfigurationMode": (),
-               "fmi3ExitConfigurationMode": (), "fmi3GetClock": (None, 0, None),
-               "fmi3EvaluateDiscreteStates": (),
-               "fmi3GetDirectionalDerivative": (None, 0, None, 0, None, 0, None, 0),
-               "fmi3GetOutputDerivatives": (None, 0, None, None, 0),
-               "fmi3GetNumberOfVariableDependencies": (1, None)}
-
 # What the intermediate updates did over the run: reads of the required outputs, early returns.
 FEATURES = {"intermediate reads": 0, "early returns": 0}
-INSTANTIATED, INIT, STEP, TERMINATED, FAILED, EVENT, CONT = (
-    "instantiated", "init", "step mode", "terminated", "error", "event", "continuous")
-READABLE = {INIT, STEP, TERMINATED, FAILED, EVENT, CONT}
 REQUIRED = ["Z", "phi", "U1"]  # the outputs the co-simulation instance reads in updates
 
 
@@ -98,15 +88,27 @@ class Library:
             f.argtypes, f.restype = [P, *args], ctypes.c_int
             self.functions[name] = f
         self.dll.fmi3GetVersion.restype = ctypes.c_char_p
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.variables = {v.name: v for v in self.md.modelVariables}
 
 
-class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
+class Fmi3Calls(FmiCallRules, RuleBasedStateMachine):
     library: Library | None = None
-    STATE_FUNCTIONS = {"get": "fmi3GetFMUState", "set": "fmi3SetFMUState",
-                       "free": "fmi3FreeFMUState", "size": "fmi3SerializedFMUStateSize",
-                       "serialize": "fmi3SerializeFMUState",
-                       "deserialize": "fmi3DeserializeFMUState"}
+    FMI = "fmi3"
+    FUNCTIONS = {"GetFMUstate": "fmi3GetFMUState", "SetFMUstate": "fmi3SetFMUState",
+                 "FreeFMUstate": "fmi3FreeFMUState",
+                 "SerializedFMUstateSize": "fmi3SerializedFMUStateSize",
+                 "SerializeFMUstate": "fmi3SerializeFMUState",
+                 "DeSerializeFMUstate": "fmi3DeserializeFMUState",
+                 "GetDerivatives": "fmi3GetContinuousStateDerivatives"}
+    BOOL = ctypes.c_bool
+    EVENT_MODE_FROM = {CONT}  # FMI 3.0: not from event mode itself
+    # Refused with harmless arguments: what this FMU does not provide.
+    UNSUPPORTED = {"fmi3EnterStepMode": (), "fmi3EnterConfigurationMode": (),
+                   "fmi3ExitConfigurationMode": (), "fmi3GetClock": (None, 0, None),
+                   "fmi3EvaluateDiscreteStates": (),
+                   "fmi3GetDirectionalDerivative": (None, 0, None, 0, None, 0, None, 0),
+                   "fmi3GetOutputDerivatives": (None, 0, None, None, 0),
+                   "fmi3GetNumberOfVariableDependencies": (1, None)}
 
     def __init__(self):
         super().__init__()
@@ -127,6 +129,7 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
         lib = self.library
         self.me, self.early_allowed = interface == "me", early and interface == "cs"
         self.nx = lib.md.numberOfContinuousStates
+        self.variables = lib.variables
         self._log = LOG(lambda env, status, category, message: None)
         self._update = UPDATE(self.intermediate_update)
         token = lib.md.guid.encode()
@@ -138,7 +141,7 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
             f = lib.dll.fmi3InstantiateCoSimulation
             f.argtypes = [ctypes.c_char_p] * 3 + [B, B, B, B, P, Z, P, LOG, UPDATE]
             f.restype = P
-            required = (U * len(REQUIRED))(*[lib.vr[n] for n in REQUIRED])
+            required = (U * len(REQUIRED))(*[self.vr(n) for n in REQUIRED])
             self.c = f(b"fuzz", token, b"", False, False, False, self.early_allowed, required,
                        len(REQUIRED), None, self._log, self._update)
         assert self.c, "instantiation failed"
@@ -146,34 +149,13 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
 
     def teardown(self):
         if self.c is not None:
-            for handle, _ in self.states:
-                self.call("fmi3FreeFMUState", ctypes.byref(handle))
+            self.free_saved_states()
             self.library.dll.fmi3FreeInstance.argtypes = [P]
             self.library.dll.fmi3FreeInstance(self.c)
 
     def call(self, fname, *args):
         self.calls += 1
         return self.library.functions[fname](self.c, *args)
-
-    def expect(self, status, legal, what):
-        OUTCOMES.setdefault(what.split("(")[0].split(" ")[0], [0, 0])[0 if legal else 1] += 1
-        if legal:
-            assert status == OK, f"{what} in {self.phase}: {status}, expected fmi3OK"
-        else:
-            assert status == ERROR, f"{what} in {self.phase}: {status}, expected fmi3Error"
-            self.phase = FAILED
-        return legal
-
-    def settable(self, name):
-        var = next((v for v in self.library.md.modelVariables if v.name == name), None)
-        if var is None or name == "time":
-            return False
-        if var.causality == "input":
-            return self.phase in {INSTANTIATED, INIT, STEP, EVENT, CONT}
-        if var.causality in ("parameter",) or (var.causality == "output"
-                                               and var.initial == "exact"):
-            return self.phase in {INSTANTIATED, INIT}
-        return False
 
     # ---- life cycle ---------------------------------------------------------------------
 
@@ -186,23 +168,6 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
             stop is None or stop >= start)
         if self.expect(status, legal, "fmi3EnterInitializationMode"):
             self.phase, self.time, self.stop_time = INIT, start, stop
-
-    @rule()
-    def exit_initialization_mode(self):
-        if self.expect(self.call("fmi3ExitInitializationMode"), self.phase == INIT,
-                       "fmi3ExitInitializationMode"):
-            self.phase = EVENT if self.me else STEP
-
-    @rule()
-    def terminate(self):
-        legal = self.phase in ({EVENT, CONT} if self.me else {STEP})
-        if self.expect(self.call("fmi3Terminate"), legal, "fmi3Terminate"):
-            self.phase = TERMINATED
-
-    @rule()
-    def reset(self):
-        self.expect(self.call("fmi3Reset"), True, "fmi3Reset")
-        self.phase, self.time, self.stop_time = INSTANTIATED, 0.0, None
 
     @rule(formulation=st.sampled_from([1, 2]), rpm=st.sampled_from(GOOD_RPM))
     def start_a_run(self, formulation, rpm):
@@ -221,32 +186,10 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
     def start_another_run(self):
         self.start_a_run(1, 3760.0)
 
-    @rule(on=st.booleans(), category=st.sampled_from([None, b"logCalls", b"noSuchCategory"]))
-    def set_debug_logging(self, on, category):
-        cats = (ctypes.c_char_p * 1)(category) if category else None
-        status = self.call("fmi3SetDebugLogging", on, 1 if category else 0, cats)
-        self.expect(status, category != b"noSuchCategory", "fmi3SetDebugLogging")
-
     # ---- values -------------------------------------------------------------------------
 
-    @rule(name=st.sampled_from(["n1", "n2", "n3", "n4"]),
-          value=st.sampled_from(GOOD_RPM * 2 + BAD_RPM))
-    def set_rpm(self, name, value):
-        self.set_real(name, value)
-
-    @rule(data=st.data())
-    def set_parameter(self, data):
-        name = data.draw(st.sampled_from(sorted(PARAMS)))
-        self.set_real(name, data.draw(st.sampled_from(PARAMS[name] + BAD_PARAMS[name])))
-
-    @rule(name=st.sampled_from(EXACT_OUTPUTS + CALCULATED + ["time", "no such vr"]),
-          value=st.sampled_from([0.0, 1.5, math.nan]))
-    def set_other(self, name, value):
-        self.set_real(name, value)
-
     def set_real(self, name, value, n_values=1):
-        vr = self.library.vr.get(name, 9999)
-        status = self.call("fmi3SetFloat64", (U * 1)(vr), 1, (D * 1)(value), n_values)
+        status = self.call("fmi3SetFloat64", (U * 1)(self.vr(name)), 1, (D * 1)(value), n_values)
         legal = self.settable(name) and valid_value(name, value) and n_values == 1
         self.expect(status, legal, f"fmi3SetFloat64({name}={value})")
 
@@ -256,18 +199,18 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
 
     @rule(value=st.sampled_from([1, 2, 0, 3]))
     def set_formulation(self, value):
-        status = self.call("fmi3SetInt32", (U * 1)(self.library.vr["formulation"]), 1,
+        status = self.call("fmi3SetInt32", (U * 1)(self.vr("formulation")), 1,
                            (ctypes.c_int32 * 1)(value), 1)
         legal = self.phase in {INSTANTIATED, INIT} and value in (1, 2)
         self.expect(status, legal, f"fmi3SetInt32(formulation={value})")
 
     @rule(names=st.lists(st.sampled_from(READ + ["time", "no such vr"]), max_size=4))
     def get_real(self, names):
-        vrs = [self.library.vr.get(n, 9999) for n in names]
+        vrs = [self.vr(n) for n in names]
         values = (D * max(1, len(vrs)))()
         status = self.call("fmi3GetFloat64", (U * max(1, len(vrs)))(*vrs), len(vrs), values,
                            len(vrs))
-        legal = self.phase in READABLE and 9999 not in vrs
+        legal = self.phase in READABLE and NO_SUCH_VR not in vrs
         if self.expect(status, legal, f"fmi3GetFloat64({names})"):
             assert all(math.isfinite(v) for v in values[:len(vrs)]), (names, list(values))
             if "time" in names:
@@ -280,10 +223,6 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
         phases = READABLE if fn == "fmi3GetBoolean" else {INSTANTIATED, INIT, STEP, EVENT}
         self.expect(status, self.phase in phases and n == 0, f"{fn}(n={n})")
 
-    @rule(fn=st.sampled_from(sorted(UNSUPPORTED)))
-    def unsupported(self, fn):
-        self.expect(self.call(fn, *UNSUPPORTED[fn]), False, fn)
-
     # ---- co-simulation ------------------------------------------------------------------
 
     def intermediate_update(self, env, t, set_requested, get_allowed, finished,
@@ -292,13 +231,13 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
         plan = self.plan
         if plan == "read":
             values = (D * 2)()
-            vrs = (U * 2)(self.library.vr["Z"], self.library.vr["U1"])
+            vrs = (U * 2)(self.vr("Z"), self.vr("U1"))
             status = self.library.functions["fmi3GetFloat64"](self.c, vrs, 2, values, 2)
             self.in_update.append(("read", status, math.isfinite(values[0])))
         elif plan == "read other":
             values = (D * 1)()
             status = self.library.functions["fmi3GetFloat64"](
-                self.c, (U * 1)(self.library.vr["X"]), 1, values, 1)
+                self.c, (U * 1)(self.vr("X")), 1, values, 1)
             self.in_update.append(("read other", status, True))
             self.plan = None
         elif plan == "illegal call":
@@ -359,13 +298,6 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
 
     @precondition(lambda self: self.me)
     @rule()
-    def enter_event_mode(self):
-        if self.expect(self.call("fmi3EnterEventMode"), self.phase == CONT,
-                       "fmi3EnterEventMode"):
-            self.phase = EVENT
-
-    @precondition(lambda self: self.me)
-    @rule()
     def update_discrete_states(self):
         flags = [B(True) for _ in range(5)]
         t = D(-1.0)
@@ -373,76 +305,6 @@ class Fmi3Calls(FmuStateRules, RuleBasedStateMachine):
                            ctypes.byref(t))
         if self.expect(status, self.phase == EVENT, "fmi3UpdateDiscreteStates"):
             assert not any(f.value for f in flags)
-
-    @precondition(lambda self: self.me)
-    @rule()
-    def enter_continuous_time_mode(self):
-        if self.expect(self.call("fmi3EnterContinuousTimeMode"), self.phase == EVENT,
-                       "fmi3EnterContinuousTimeMode"):
-            self.phase = CONT
-
-    @precondition(lambda self: self.me)
-    @rule()
-    def completed_integrator_step(self):
-        event, terminate = B(True), B(True)
-        status = self.call("fmi3CompletedIntegratorStep", True, ctypes.byref(event),
-                           ctypes.byref(terminate))
-        if self.expect(status, self.phase == CONT, "fmi3CompletedIntegratorStep"):
-            assert not event.value and not terminate.value
-
-    @precondition(lambda self: self.me)
-    @rule(t=st.sampled_from([0.0, 0.5, 3.0] * 2 + [math.nan, math.inf]))
-    def set_time(self, t):
-        legal = self.phase in {EVENT, CONT} and math.isfinite(t)
-        if self.expect(self.call("fmi3SetTime", t), legal, f"fmi3SetTime({t})"):
-            self.time = t
-
-    @precondition(lambda self: self.me)
-    @rule(h=st.sampled_from([0.001, 0.01]))
-    def integrate_one_euler_step(self, h):
-        self.set_time(self.time + h)
-        if self.phase == CONT:
-            x, dx = (D * self.nx)(), (D * self.nx)()
-            self.expect(self.call("fmi3GetContinuousStates", x, self.nx), True,
-                        "fmi3GetContinuousStates")
-            self.expect(self.call("fmi3GetContinuousStateDerivatives", dx, self.nx), True,
-                        "fmi3GetContinuousStateDerivatives")
-            new = (D * self.nx)(*[a + h * b for a, b in zip(x, dx, strict=True)])
-            self.expect(self.call("fmi3SetContinuousStates", new, self.nx), True,
-                        "fmi3SetContinuousStates")
-            self.completed_integrator_step()
-
-    @precondition(lambda self: self.me)
-    @rule(change=st.sampled_from(["same", "same", "nan", "zero q", "nx"]))
-    def set_continuous_states(self, change):
-        current = (D * self.nx)()
-        if self.phase in {INIT, EVENT, CONT, TERMINATED, FAILED}:
-            self.call("fmi3GetContinuousStates", current, self.nx)
-        x = list(current) if any(current) else [0.0] * 9 + [1.0, 0.0, 0.0, 0.0] + \
-            [0.0] * (self.nx - NX)
-        if change == "nan":
-            x[4] = math.nan
-        elif change == "zero q":
-            x[9:NX] = [0.0] * 4
-        status = self.call("fmi3SetContinuousStates", (D * self.nx)(*x),
-                           self.nx - 1 if change == "nx" else self.nx)
-        legal = self.phase == CONT and change == "same"
-        self.expect(status, legal, f"fmi3SetContinuousStates({change})")
-
-    @precondition(lambda self: self.me)
-    @rule(fn=st.sampled_from(["fmi3GetContinuousStateDerivatives", "fmi3GetContinuousStates",
-                              "fmi3GetNominalsOfContinuousStates"]),
-          n=st.sampled_from(["nx", "nx", 0]))
-    def get_state_vector(self, fn, n):
-        n = self.nx if n == "nx" else n
-        values = (D * (self.nx + 1))()
-        phases = {"fmi3GetContinuousStateDerivatives": {EVENT, CONT, TERMINATED, FAILED},
-                  "fmi3GetContinuousStates": {INIT, EVENT, CONT, TERMINATED, FAILED},
-                  "fmi3GetNominalsOfContinuousStates":
-                      {INSTANTIATED, EVENT, CONT, TERMINATED, FAILED}}[fn]
-        if self.expect(self.call(fn, values, n), self.phase in phases and n == self.nx,
-                       f"{fn}({n})"):
-            assert all(math.isfinite(v) for v in values[:self.nx])
 
     @rule(fn=st.sampled_from(["fmi3GetNumberOfContinuousStates",
                               "fmi3GetNumberOfEventIndicators"]))

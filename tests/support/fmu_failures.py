@@ -22,8 +22,8 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+from fmu2_fuzz import load_functions
 from fmu_driver import Slave
-from fmu_fuzz import load_functions
 from fmu_me_driver import Model
 
 CS, ME = 1, 0  # fmi2CoSimulation, fmi2ModelExchange
