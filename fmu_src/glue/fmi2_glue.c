@@ -52,14 +52,8 @@ static const GlueFace FACE = {"fmi2", log_fmi2, allocate_fmi2, release_fmi2,
                               {'Q', 'U', 'A', 'D', 'F', 'M', 'U', '2'}};
 
 /* Entry checks of a function for both interfaces, or for one. */
-#define ENTER(c, fn, allowed)                                                               \
-    do {                                                                                    \
-        if (glue_enter(GLUE(c), fn, allowed, GLUE_EITHER) != GLUE_OK) return fmi2Error;     \
-    } while (0)
-#define ENTER_FOR(c, fn, allowed, type)                                                     \
-    do {                                                                                    \
-        if (glue_enter(GLUE(c), fn, allowed, type) != GLUE_OK) return fmi2Error;            \
-    } while (0)
+#define ENTER(c, fn, allowed) GLUE_ENTER_OR_RETURN(c, fn, allowed, GLUE_EITHER, fmi2Error)
+#define ENTER_FOR(c, fn, allowed, type) GLUE_ENTER_OR_RETURN(c, fn, allowed, type, fmi2Error)
 
 /* ---- inquiry, logging, life cycle ------------------------------------------------------- */
 
@@ -213,9 +207,6 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     ENTER(c, "fmi2SetReal", PH_INPUTS_SETTABLE);
     return (fmi2Status)glue_set_reals(GLUE(c), "fmi2SetReal", vr, nvr, value);
 }
-
-/* Discrete variables change only between steps or at events. */
-#define PH_DISCRETE_SETTABLE (PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT)
 
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[],
                                       size_t nvr, const fmi2Integer value[])
@@ -467,8 +458,7 @@ FMI2_Export fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x
 
 FMI2_Export fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
 {
-    ENTER_FOR(c, "fmi2GetDerivatives", PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR,
-              GLUE_MODEL_EXCHANGE);
+    ENTER_FOR(c, "fmi2GetDerivatives", PH_DERIVATIVES, GLUE_MODEL_EXCHANGE);
     return (fmi2Status)glue_get_derivatives(GLUE(c), "fmi2GetDerivatives", derivatives, nx);
 }
 
@@ -489,9 +479,7 @@ FMI2_Export fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], si
 FMI2_Export fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
                                                          size_t nx)
 {
-    ENTER_FOR(c, "fmi2GetNominalsOfContinuousStates",
-              PH_INSTANTIATED | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR,
-              GLUE_MODEL_EXCHANGE);
+    ENTER_FOR(c, "fmi2GetNominalsOfContinuousStates", PH_NOMINALS, GLUE_MODEL_EXCHANGE);
     return (fmi2Status)glue_get_nominals(GLUE(c), "fmi2GetNominalsOfContinuousStates",
                                          x_nominal, nx);
 }

@@ -69,14 +69,8 @@ static void release_fmi3(const GlueInstance *inst, void *p)
 static const GlueFace FACE = {"fmi3", log_fmi3, allocate_fmi3, release_fmi3,
                               {'Q', 'U', 'A', 'D', 'F', 'M', 'I', '3'}};
 
-#define ENTER(c, fn, allowed)                                                               \
-    do {                                                                                    \
-        if (glue_enter(GLUE(c), fn, allowed, GLUE_EITHER) != GLUE_OK) return fmi3Error;     \
-    } while (0)
-#define ENTER_FOR(c, fn, allowed, type)                                                     \
-    do {                                                                                    \
-        if (glue_enter(GLUE(c), fn, allowed, type) != GLUE_OK) return fmi3Error;            \
-    } while (0)
+#define ENTER(c, fn, allowed) GLUE_ENTER_OR_RETURN(c, fn, allowed, GLUE_EITHER, fmi3Error)
+#define ENTER_FOR(c, fn, allowed, type) GLUE_ENTER_OR_RETURN(c, fn, allowed, type, fmi3Error)
 
 /* A function this FMU does not provide: fmi3Error with the reason, in any phase. */
 #define REFUSE(c, fn, reason)                                                               \
@@ -278,9 +272,6 @@ FMI3_Export fmi3Status fmi3Reset(fmi3Instance c)
 }
 
 /* ---- getting and setting variables ---------------------------------------------------- */
-
-/* Discrete variables change only between steps or at events. */
-#define PH_DISCRETE_SETTABLE (PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT)
 
 /* The common entry of the getters and setters: phase, arrays, nValues (this FMU has no
  * arrays: one value per value reference) and, inside an intermediate update, the variables
@@ -563,8 +554,7 @@ FMI3_Export fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c,
                                                          fmi3Float64 derivatives[],
                                                          size_t nContinuousStates)
 {
-    ENTER_FOR(c, "fmi3GetContinuousStateDerivatives",
-              PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR, GLUE_MODEL_EXCHANGE);
+    ENTER_FOR(c, "fmi3GetContinuousStateDerivatives", PH_DERIVATIVES, GLUE_MODEL_EXCHANGE);
     return (fmi3Status)glue_get_derivatives(GLUE(c), "fmi3GetContinuousStateDerivatives",
                                             derivatives, nContinuousStates);
 }
@@ -589,9 +579,7 @@ FMI3_Export fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 conti
 FMI3_Export fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[],
                                                          size_t nContinuousStates)
 {
-    ENTER_FOR(c, "fmi3GetNominalsOfContinuousStates",
-              PH_INSTANTIATED | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR,
-              GLUE_MODEL_EXCHANGE);
+    ENTER_FOR(c, "fmi3GetNominalsOfContinuousStates", PH_NOMINALS, GLUE_MODEL_EXCHANGE);
     return (fmi3Status)glue_get_nominals(GLUE(c), "fmi3GetNominalsOfContinuousStates",
                                          nominals, nContinuousStates);
 }

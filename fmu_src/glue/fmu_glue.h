@@ -56,8 +56,20 @@ enum {
                      PH_TERMINATED | PH_ERROR | PH_EVENT | PH_CONT)
 /* Phases in which inputs may change: between steps, or while the importer integrates. */
 #define PH_INPUTS_SETTABLE (PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT | PH_CONT)
-/* Model Exchange's evaluation phases. */
+/* Discrete variables change only between steps or at events. */
+#define PH_DISCRETE_SETTABLE (PH_PRE_INIT | PH_STEP_COMPLETE | PH_EVENT)
+/* Model Exchange's evaluation phases; the derivatives from event mode on, the nominals from
+ * instantiation (the same in FMI 2.0 and 3.0). */
 #define PH_ME_EVAL (PH_INIT | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
+#define PH_DERIVATIVES (PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
+#define PH_NOMINALS (PH_INSTANTIATED | PH_DERIVATIVES)
+
+/* A face's entry check of function fn: the phase (allowed) and the interface (type, or
+ * GLUE_EITHER), or return the face's error status. */
+#define GLUE_ENTER_OR_RETURN(c, fn, allowed, type, error)                                   \
+    do {                                                                                    \
+        if (glue_enter((GlueInstance *)(c), fn, allowed, type) != GLUE_OK) return error;    \
+    } while (0)
 
 /* Everything an FMU state must restore: plain data, no pointers, so that a copy of its bytes
  * is a complete, serialisable snapshot. */
