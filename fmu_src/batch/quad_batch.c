@@ -227,6 +227,21 @@ static const double *inputs_of(const Batch *B, long v)
     return B->inputs + B->in_stride * v;
 }
 
+/* How many records wait in a block (RecordsLater) before their outputs are computed and
+ * stored. Taken one record at a time, between two steps, the outputs' loops and the RK4 loop
+ * evicted each other's code and data from the caches, and recording the pose cost 2.5x the
+ * unrecorded run where it costs 2.1x taken 16 records at a time. */
+enum { RECORDS_LATER = 16 };
+
+/* The states of the records still to be computed and stored, and the records they are. They
+ * are all taken under the block's controls of now: a block's kept records are recorded
+ * before its controls change (set_row). */
+typedef struct {
+    double x[RECORDS_LATER][QUAD_NX][QUAD_LANES] QUAD_LANE_ALIGNED;
+    long at[RECORDS_LATER];
+    int n;
+} RecordsLater;
+
 /* One block: up to QUAD_LANES vehicles of one key; lanes past `used` repeat the first
  * vehicle, are flown, and are never written out. */
 typedef struct {
@@ -240,6 +255,7 @@ typedef struct {
     QuadLaneState x QUAD_LANE_ALIGNED;
     long stop[QUAD_LANES]; /* QUAD_STOP_*: 0 while the lane flies */
     int own_features;      /* every used lane's controls have the block's features f */
+    RecordsLater later;    /* the records still to be computed and stored */
 } Block;
 
 static long row_of(long k, long hold, long n_rows)
@@ -292,19 +308,19 @@ static void record(Block *b, double *base, long stride, long offset)
  * out[k][lane] of QuadOutputs index k: through the lane stepper's loops (B->outputs) where
  * the lanes have the block's features, else lane by lane (phys_state_outputs,
  * phys_drive_outputs); the pack's lane by lane in both (phys_pack_outputs_of). */
-static void block_outputs(const Batch *B, Block *b, double eta[3][QUAD_LANES],
-                          double out[QUAD_NOUT][QUAD_LANES])
+static void block_outputs(const Batch *B, const Block *b, double (*x)[QUAD_LANES],
+                          double eta[3][QUAD_LANES], double out[QUAD_NOUT][QUAD_LANES])
 {
     const int drive = (B->record_needs & NEEDS_DRIVE) != 0;
     const int laned = b->own_features &&
-                      B->outputs(&b->in, b->form, b->f, b->x, eta, drive, out);
+                      B->outputs(&b->in, b->form, b->f, x, eta, drive, out);
     int l, j;
     for (l = 0; l < b->used; ++l) {
         QuadOutputs o;
         const double *src = &o.X;
         double xl[QUAD_NX];
         if (laned && !drive) break;
-        quad_lane_get(b->x, l, xl);
+        quad_lane_get(x, l, xl);
         if (laned) {
             phys_pack_outputs_of(&b->par[l], b->f, xl, &b->c[l], &o);
             for (j = OUT_INDEX(i1); j <= OUT_INDEX(P_batt); ++j) out[j][l] = src[j];
@@ -322,46 +338,62 @@ static void block_outputs(const Batch *B, Block *b, double eta[3][QUAD_LANES],
     }
 }
 
-/* Where the record's output k is, as a row over the lanes: X Y Z and p q r are the state's
- * rows as phys_state_outputs copies them, phi theta psi the Euler angles', the others out's. */
-static const double *output_row(const Batch *B, Block *b, int k, double eta[3][QUAD_LANES],
-                                double out[QUAD_NOUT][QUAD_LANES])
+/* Where the record's output k is, as a row over the lanes of state x: X Y Z and p q r are
+ * the state's rows as phys_state_outputs copies them, phi theta psi eta's, the others out's. */
+static const double *output_row(const Batch *B, double (*x)[QUAD_LANES], int k,
+                                double eta[3][QUAD_LANES], double out[QUAD_NOUT][QUAD_LANES])
 {
     if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) return out[k];
-    if (k <= OUT_INDEX(Z)) return b->x[QUAD_X + k];
-    if (k >= OUT_INDEX(p) && k <= OUT_INDEX(r)) return b->x[QUAD_P + k - OUT_INDEX(p)];
+    if (k <= OUT_INDEX(Z)) return x[QUAD_X + k];
+    if (k >= OUT_INDEX(p) && k <= OUT_INDEX(r)) return x[QUAD_P + k - OUT_INDEX(p)];
     return eta[k - OUT_INDEX(phi)];
 }
 
-/* Record `at` of every used lane: the outputs B->recorded, in their order, into the vehicle's
- * row of B->records, as doubles or floats. Only what they need is computed, in loops over
- * the block's lanes: the Euler angles (the lane stepper's quad_lanes_euler) when one is asked
- * for, the state's other outputs (the velocities, the quaternion's sign) and the controls'
- * and the pack's only when one of theirs is. Then each lane's values are stored into its
- * row, strided by the outputs' count. */
-static void record_selected(const Batch *B, Block *b, long at)
+/* The records kept in b->later, each lane's outputs B->recorded, in their order, into the
+ * vehicle's row of B->records, as doubles or floats. Only what they need is computed, in
+ * loops over the block's lanes: the Euler angles (the lane stepper's quad_lanes_euler, record
+ * after record) when one is asked for, the state's other outputs (the velocities, the
+ * quaternion's sign) and the controls' and the pack's only when one of theirs is. Then each
+ * lane's values are stored into its row, strided by the outputs' count. */
+static void record_kept(const Batch *B, Block *b)
 {
-    double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED;
+    double eta[RECORDS_LATER][3][QUAD_LANES] QUAD_LANE_ALIGNED;
     double out[QUAD_NOUT][QUAD_LANES] QUAD_LANE_ALIGNED;
     const double *row[QUAD_NOUT];
     const int n = B->n_recorded;
-    int l, j;
+    int i, l, j;
     if (B->record_needs & NEEDS_EULER)
-        B->euler(b->x, eta);
+        for (i = 0; i < b->later.n; ++i)
+            B->euler((const double (*)[QUAD_LANES])&b->later.x[i][QUAD_QW], eta[i]);
     else
         memset(eta, 0, sizeof eta); /* not recorded, but passed through the state's outputs */
-    if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, eta, out);
-    for (j = 0; j < n; ++j) row[j] = output_row(B, b, B->recorded[j], eta, out);
-    for (l = 0; l < b->used; ++l) {
-        const long first = (long)n * (B->n_records * b->vehicle[l] + at);
-        if (B->record_float32) {
-            float *dst = (float *)B->records + first;
-            for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
-        } else {
-            double *dst = (double *)B->records + first;
-            for (j = 0; j < n; ++j) dst[j] = row[j][l];
+    for (i = 0; i < b->later.n; ++i) {
+        double (*x)[QUAD_LANES] = b->later.x[i];
+        if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, x, eta[i], out);
+        for (j = 0; j < n; ++j) row[j] = output_row(B, x, B->recorded[j], eta[i], out);
+        for (l = 0; l < b->used; ++l) {
+            const long first = (long)n * (B->n_records * b->vehicle[l] + b->later.at[i]);
+            if (B->record_float32) {
+                float *dst = (float *)B->records + first;
+                for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
+            } else {
+                double *dst = (double *)B->records + first;
+                for (j = 0; j < n; ++j) dst[j] = row[j][l];
+            }
         }
     }
+    b->later.n = 0;
+}
+
+/* Record `at` of every used lane: its state kept in b->later, recorded with the others kept
+ * when there are RECORDS_LATER of them or the block's controls are to change. */
+static void record_selected(const Batch *B, Block *b, long at)
+{
+    int k, l;
+    for (k = 0; k < QUAD_NX; ++k)
+        for (l = 0; l < QUAD_LANES; ++l) b->later.x[b->later.n][k][l] = b->x[k][l];
+    b->later.at[b->later.n] = at;
+    if (++b->later.n == RECORDS_LATER) record_kept(B, b);
 }
 
 /* Reports the lanes that stopped in step k; returns the number still flying. */
@@ -435,11 +467,13 @@ static void fly_block(const Batch *B, Block *b)
         }
     }
     b->own_features = own_features(b);
+    b->later.n = 0;
     if (B->records != NULL) record_selected(B, b, 0);
 
     for (k = 0; k < B->n_steps; ++k) {
         if (k == next_row) { /* row_of(k): the next row, until the last */
             next_row += B->hold;
+            if (b->later.n > 0) record_kept(B, b); /* under the controls they were taken */
             if (row + 1 < B->n_rows) set_row(B, b, ++row);
         }
         if (flying > 0) {
@@ -463,6 +497,7 @@ static void fly_block(const Batch *B, Block *b)
             record_selected(B, b, (k + 1) / B->record_every);
         }
     }
+    if (b->later.n > 0) record_kept(B, b);
     {
         const long last = row_of(B->n_steps > 0 ? B->n_steps - 1 : 0, B->hold, B->n_rows);
         if (last != row) set_row(B, b, last);

@@ -218,9 +218,10 @@ typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, Quad
                             long n, double h, const QuadLaneLimits *limits, QuadLaneState x,
                             QuadLaneState trial, long stop[QUAD_LANES]);
 
-/* The Euler angles (phi, theta, psi) of every lane of a state block, eta[angle][lane], bit for
- * bit phys_euler_from_quat's; one function per instruction set, as the steppers. */
-typedef void QuadLaneEuler(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES]);
+/* The Euler angles (phi, theta, psi) of every lane, eta[angle][lane], from its quaternion's
+ * rows quat[0..3] (a state block's QUAD_QW .. QUAD_QZ), bit for bit phys_euler_from_quat's;
+ * one function per instruction set, as the steppers. */
+typedef void QuadLaneEuler(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES]);
 
 /* The outputs of every lane of a state block x whose lanes fly with features f, as rows
  * out[k][lane] for QuadOutputs index k: X .. qz (phys_state_outputs', the Euler angles eta

@@ -248,45 +248,60 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
     return stopped;
 }
 
-/* The Euler angles of every lane: phys_euler_try's parts in loops over the lanes, which
- * vectorise (but for the table's, a gather), then qm_atan2 for each angle whose rounding test
- * did not decide (some 1 in 90): phys_euler_from_quat's exact routine takes the same
- * arguments (phys_euler_arguments'), so an angle is its bits either way, and a lane's
- * other two angles need not be taken again. */
-void EULER_NAME(QUAD_LANES_ISA)(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
+/* The rare lanes whose rounding test did not decide, through qm_atan2 on the same arguments:
+ * out of line, one copy for the three angles, so that the hot loops around it stay small (in
+ * line, three copies of qm_atan2 made the Euler angles' code 10 kB, which with the RK4 loop's
+ * between two records no longer fitted the instruction cache). */
+#if defined(__GNUC__)
+__attribute__((noinline, cold))
+#endif
+static void lanes_atan2_exact(const double *restrict y, const double *restrict x,
+                              const int *restrict decided, double *restrict angle)
 {
-    double y_arg[3][QUAD_LANES], x_arg[3][QUAD_LANES], atan_hi[3][QUAD_LANES],
-        atan_lo[3][QUAD_LANES], angle[3][QUAD_LANES];
-    int k[3][QUAD_LANES], locked[QUAD_LANES], decided[3][QUAD_LANES], j, l, all = 1;
+    int l;
+    for (l = 0; l < QUAD_LANES; ++l)
+        if (!decided[l]) angle[l] = qm_atan2(y[l], x[l]);
+}
+
+/* One atan2 of every lane, qm_atan2's bits: qm_atan2_try in loops over the lanes, which
+ * vectorise, the table's look-up a loop of its own (a gather, which GCC does not vectorise
+ * beside the selects); then lanes_atan2_exact where its rounding test did not decide (some
+ * 1 in 100). */
+PHYS_INLINE void lanes_atan2(const double *restrict y, const double *restrict x,
+                             double *restrict angle)
+{
+    double k[QUAD_LANES], atan_hi[QUAD_LANES], atan_lo[QUAD_LANES];
+    int decided[QUAD_LANES], l, all = 1;
+    for (l = 0; l < QUAD_LANES; ++l) k[l] = qm_atan2_try_point(y[l], x[l]);
     for (l = 0; l < QUAD_LANES; ++l) {
-        const double quat[4] = {x[QUAD_QW][l], x[QUAD_QX][l], x[QUAD_QY][l], x[QUAD_QZ][l]};
+        atan_hi[l] = QM_ATAN[(int)k[l]][0];
+        atan_lo[l] = QM_ATAN[(int)k[l]][1];
+    }
+    for (l = 0; l < QUAD_LANES; ++l)
+        decided[l] = qm_atan2_try_at(y[l], x[l], k[l], atan_hi[l], atan_lo[l], &angle[l]);
+    for (l = 0; l < QUAD_LANES; ++l) all &= decided[l];
+    if (!all) lanes_atan2_exact(y, x, decided, angle);
+}
+
+/* The Euler angles of every lane: phys_euler_try's parts in loops over the lanes, the
+ * arguments (phys_euler_arguments', which phys_euler_from_quat's exact routine takes too, so
+ * an angle is its bits either way), each angle's atan2, and phys_euler_of. */
+void EULER_NAME(QUAD_LANES_ISA)(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES])
+{
+    double y_arg[3][QUAD_LANES], x_arg[3][QUAD_LANES], angle[3][QUAD_LANES];
+    int locked[QUAD_LANES], j, l;
+    for (l = 0; l < QUAD_LANES; ++l) {
+        const double q[4] = {quat[0][l], quat[1][l], quat[2][l], quat[3][l]};
         double y[3], xa[3];
-        locked[l] = phys_euler_arguments(quat, y, xa);
+        locked[l] = phys_euler_arguments(q, y, xa);
         for (j = 0; j < 3; ++j) {
             y_arg[j][l] = y[j];
             x_arg[j][l] = xa[j];
-            k[j][l] = qm_atan2_try_index(y[j], xa[j]);
         }
     }
-    for (j = 0; j < 3; ++j)
-        for (l = 0; l < QUAD_LANES; ++l) {
-            atan_hi[j][l] = QM_ATAN[k[j][l]][0];
-            atan_lo[j][l] = QM_ATAN[k[j][l]][1];
-        }
-    /* Written out: GCC vectorises no loop with a loop inside it this long. */
-    for (l = 0; l < QUAD_LANES; ++l) {
-        decided[0][l] = qm_atan2_try_at(y_arg[0][l], x_arg[0][l], k[0][l], atan_hi[0][l],
-                                        atan_lo[0][l], &angle[0][l]);
-        decided[1][l] = qm_atan2_try_at(y_arg[1][l], x_arg[1][l], k[1][l], atan_hi[1][l],
-                                        atan_lo[1][l], &angle[1][l]);
-        decided[2][l] = qm_atan2_try_at(y_arg[2][l], x_arg[2][l], k[2][l], atan_hi[2][l],
-                                        atan_lo[2][l], &angle[2][l]);
-    }
-    for (l = 0; l < QUAD_LANES; ++l) all &= decided[0][l] & decided[1][l] & decided[2][l];
-    if (!all)
-        for (j = 0; j < 3; ++j)
-            for (l = 0; l < QUAD_LANES; ++l)
-                if (!decided[j][l]) angle[j][l] = qm_atan2(y_arg[j][l], x_arg[j][l]);
+    lanes_atan2(y_arg[0], x_arg[0], angle[0]);
+    lanes_atan2(y_arg[1], x_arg[1], angle[1]);
+    lanes_atan2(y_arg[2], x_arg[2], angle[2]);
     for (l = 0; l < QUAD_LANES; ++l) {
         const double a[3] = {angle[0][l], angle[1][l], angle[2][l]};
         QuadEuler e;

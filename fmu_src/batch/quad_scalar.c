@@ -30,15 +30,15 @@ int quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFe
 }
 
 /* The Euler angles of a block one lane at a time: the scalar path's. */
-void quad_lanes_euler_one_by_one(double (*x)[QUAD_LANES], double eta[3][QUAD_LANES])
+void quad_lanes_euler_one_by_one(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES])
 {
     int l;
     for (l = 0; l < QUAD_LANES; ++l) {
-        double quat[4];
+        double q[4];
         QuadEuler e;
         int k;
-        for (k = 0; k < 4; ++k) quat[k] = x[QUAD_QW + k][l];
-        phys_euler_from_quat(quat, &e);
+        for (k = 0; k < 4; ++k) q[k] = quat[k][l];
+        phys_euler_from_quat(q, &e);
         eta[0][l] = e.phi;
         eta[1][l] = e.theta;
         eta[2][l] = e.psi;

@@ -267,7 +267,9 @@ static inline double qm_atan2(double y, double x)
 
 /* The bound, relative to the result, on how far qm_atan2_try's unrounded hi + lo and
  * qm_atan2's may each be from atan2 itself: 2^-66 each (the analysis above: the series'
- * rounding and its first dropped term, the table's hi + lo), taken 2^5 times over. Where the
+ * rounding and its first dropped term, the table's hi + lo; for qm_atan2_try at most
+ * 2^-65.7 measured against libquadmath's atan2q over 12 million arguments, table points and
+ * halfway points between them included), taken 2^5 times over. Where the
  * interval this wide about hi + lo holds no point halfway between two doubles, both round to
  * the same double. */
 #define QM_ATAN2_TRY_BOUND 0x1p-60
@@ -275,25 +277,27 @@ static inline double qm_atan2(double y, double x)
 /* atan2(y, x) with qm_atan2's bits, fast: without its branches (a loop over a block's lanes
  * vectorises) and with cheaper exact products, then a rounding test. In two parts, so that a
  * loop over lanes may look the table up in a loop of its own (a gather, which GCC does not
- * vectorise beside the selects): qm_atan2_try_index, the table point k; qm_atan2_try_at, the
- * rest, given QM_ATAN[k]. qm_atan2_try is both. Returns 1 with the result in *out if the
+ * vectorise beside the selects): qm_atan2_try_point, the table point k (as a double, which
+ * the rest takes without a conversion); qm_atan2_try_at, the rest, given QM_ATAN[k].
+ * qm_atan2_try is both. Returns 1 with the result in *out if the
  * test decides it; 0 if not, or if the arguments are not ordinary (zero both, infinite,
  * NaN, or so large or small that qm_atan2 scales them), and then *out is to be discarded
  * for qm_atan2(y, x). */
-static inline int qm_atan2_try_index(double y, double x)
+static inline double qm_atan2_try_point(double y, double x)
 {
     const double ax = fabs(x), ay = fabs(y);
     const int swap = ay > ax;
     const double q = (swap ? ax : ay) / (swap ? ay : ax);
-    /* round(64 q), as qm_atan_ratio's k, of q in [0, 1], or of 0 when q is NaN (0 / 0, inf /
-     * inf): the index stays in the table whatever the arguments. */
-    return ((int)((q <= 1.0 ? q : 0.0) * 128.0) + 1) >> 1;
+    /* 64 q rounded to an integer (adding 2^52 leaves no bits below the point; any rounding
+     * will do, for |q - k/64| <= 1/128), of q in [0, 1], or of 0 when q is NaN (0 / 0, inf /
+     * inf): the point stays in the table whatever the arguments. */
+    return ((q <= 1.0 ? q : 0.0) * 64.0 + 0x1p52) - 0x1p52;
 }
 
-static inline int qm_atan2_try_at(double y, double x, int k, double atan_hi, double atan_lo,
-                                  double *out)
+static inline int qm_atan2_try_at(double y, double x, double k, double atan_hi,
+                                  double atan_lo, double *out)
 {
-    const int x_negative = copysign(1.0, x) < 0.0, y_negative = copysign(1.0, y) < 0.0;
+    const int x_negative = copysign(1.0, x) < 0.0;
     const double ax = fabs(x), ay = fabs(y);
     const int swap = ay > ax;
     const double n = swap ? ax : ay, d = swap ? ay : ax;
@@ -301,51 +305,67 @@ static inline int qm_atan2_try_at(double y, double x, int k, double atan_hi, dou
      * branches. */
     const int ordinary = (d >= 0x1p-300) & (d <= 0x1p500) & ((n == 0.0) | (n >= 0x1p-400));
     const double c = k * (1.0 / 64.0);
-    /* c has at most 7 significant bits (k <= 64): c times the upper 46 bits of d (Veltkamp's
-     * split at 2^7 + 1) is exact, and so is c times the lower 7. So n - c d and d + c n are
-     * double-doubles exact but for one rounding of 2^-99 d, where qm_atan_ratio splits both
-     * factors in full. */
     const double sign_a = swap != x_negative ? -1.0 : 1.0;
-    QmDD num, den, r, a, base;
-    double r2, p, e;
+    double r_hi, r_lo, r2, p, lo, e;
+    QmDD s, sum;
 #if defined(__FMA__)
     {
-        /* Fused, c d and c n are exact in two operations each, and n - (c d).hi is exact by
-         * Sterbenz as in qm_atan_ratio: n - c d exact, d + c n but for one rounding of
-         * 2^-106 d. */
-        const QmDD cd = qm_two_prod_fused(c, d), cn = qm_two_prod_fused(c, n);
-        num = qm_two_sum(n - cd.hi, -cd.lo);
-        den = qm_add_fast(qm_dd(d, 0.0), cn);
-        r = qm_div_fused(num, den);
+        /* Fused, num = n - c d and den = d + c n exactly, in one and three operations. With
+         * u = ulp(d): c d = k d / 64 is a multiple of u/64, and so is n where k >= 2 (n >=
+         * 3d/128); |n - c d| <= (1/128 + 2^-53) d < 2^53 u/64, so n - c d is a double, which
+         * the fused multiply-add returns unrounded. (k = 0: num = n; k = 1: c d = d/64 is a
+         * double and n in [d/128, d/32], exact by Sterbenz.) den_hi rounds d + c n (in
+         * [d, 2d]), d - den_hi is exact (Sterbenz), and the rest, a multiple of u/2^14 (n >=
+         * d/128 where k > 0) below an ulp of den_hi, is a double. r = num / den through one
+         * reciprocal: r_hi within a few ulps, then r_lo from the residual num - r_hi den (its
+         * leading product exact in the fused multiply-add), to some 2^-103 of r. */
+        const double num = fma(-c, d, n), den_hi = fma(c, n, d);
+        const double den_lo = fma(c, n, d - den_hi), inv = 1.0 / den_hi;
+        r_hi = num * inv;
+        r_lo = fma(-r_hi, den_lo, fma(-r_hi, den_hi, num)) * inv;
+        r2 = r_hi * r_hi;
+        p = r2 * fma(r2, fma(r2, fma(r2, 1.0 / 9.0, -1.0 / 7.0), 1.0 / 5.0), -1.0 / 3.0);
+        r_lo = fma(r_hi, p, r_lo);
     }
 #else
     {
+        /* c has at most 7 significant bits (k <= 64): c times the upper 46 bits of d
+         * (Veltkamp's split at 2^7 + 1) is exact, and so is c times the lower 7. So n - c d
+         * and d + c n are double-doubles exact but for one rounding of 2^-99 d, where
+         * qm_atan_ratio splits both factors in full. */
         const double td = 129.0 * d, dh = td - (td - d), dl = d - dh;
         const double tn = 129.0 * n, nh = tn - (tn - n), nl = n - nh;
-        num = qm_two_sum(n, -c * dh);
-        den = qm_two_sum(d, c * nh);
+        QmDD num = qm_two_sum(n, -c * dh), den = qm_two_sum(d, c * nh), r;
         num = qm_fast_two_sum(num.hi, num.lo - c * dl);
         den = qm_fast_two_sum(den.hi, den.lo + c * nl);
         r = qm_div(num, den);
+        r_hi = r.hi;
+        r2 = r_hi * r_hi;
+        p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
+        r_lo = r.lo + r_hi * p;
     }
 #endif
-    r2 = r.hi * r.hi;
-    p = r2 * (-1.0 / 3.0 + r2 * (1.0 / 5.0 + r2 * (-1.0 / 7.0 + r2 * (1.0 / 9.0))));
-    r = qm_fast_two_sum(r.hi, r.lo + r.hi * p);
-    a = qm_add_fast(qm_dd(atan_hi, atan_lo), r);
-    base = qm_dd(swap ? QM_PI_2.hi : x_negative ? QM_PI.hi : 0.0,
-                 swap ? QM_PI_2.lo : x_negative ? QM_PI.lo : 0.0);
-    a = qm_add_fast(base, qm_dd(sign_a * a.hi, sign_a * a.lo));
+    /* atan r = r_hi + r_lo now (the series' r p in r_lo: p is below 2^-15). The result
+     * before y's sign is base + sign_a (atan c + atan r), summed as three terms at once:
+     * base + sign_a atan_hi and that plus sign_a r_hi exactly (Dekker: base is 0 or at least
+     * pi/2 >= atan c, and that sum 0, at least atan(1/64), or pi/4, at least |r| <= 1/128),
+     * then the small rest, whose roundings are some 2^-53 of 2^-15 r. The sum is not
+     * normalised: sum.hi + lo rounds to the result, and the test brackets lo. */
+    s = qm_fast_two_sum(swap ? QM_PI_2.hi : x_negative ? QM_PI.hi : 0.0, sign_a * atan_hi);
+    sum = qm_fast_two_sum(s.hi, sign_a * r_hi);
+    lo = (s.lo + sum.lo) + ((swap ? QM_PI_2.lo : x_negative ? QM_PI.lo : 0.0) +
+                            sign_a * (atan_lo + r_lo));
     /* The rounding test: the ends of the interval round alike. */
-    e = QM_ATAN2_TRY_BOUND * fabs(a.hi);
-    *out = (y_negative ? -1.0 : 1.0) * (a.hi + a.lo);
-    return ordinary & (a.hi + (a.lo - e) == a.hi + (a.lo + e));
+    e = QM_ATAN2_TRY_BOUND * fabs(sum.hi);
+    /* sum.hi + lo is at least +0: y's sign makes it atan2's, signed zeros included. */
+    *out = copysign(sum.hi + lo, y);
+    return ordinary & (sum.hi + (lo - e) == sum.hi + (lo + e));
 }
 
 static inline int qm_atan2_try(double y, double x, double *out)
 {
-    const int k = qm_atan2_try_index(y, x);
-    return qm_atan2_try_at(y, x, k, QM_ATAN[k][0], QM_ATAN[k][1], out);
+    const double k = qm_atan2_try_point(y, x);
+    return qm_atan2_try_at(y, x, k, QM_ATAN[(int)k][0], QM_ATAN[(int)k][1], out);
 }
 
 /* ---- sin, cos -------------------------------------------------------------------------- */
