@@ -72,9 +72,14 @@ def counted_rk4_flops(isa: str) -> int:
 def counted_euler_flops(isa: str) -> float:
     """Floating-point operations per vehicle of the Euler angles a recorded pose needs: the
     packed arithmetic of quad_lanes_euler (straight-line code over a block, its lanes unrolled)
-    times the vector width over the block's lanes. The fallback to qm_atan2 (scalar, 1 angle
-    in 90) is not counted."""
+    times the vector width over the block's lanes. The fallback to qm_atan2 (scalar, out of
+    line in lanes_atan2_exact, 1 angle in 90) is not counted."""
+    import re
+
     code = _disassembled(isa, f"quad_lanes_euler_{isa}")
+    if any((m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and int(m[1], 16) < at
+           for at, ins in code):
+        raise RuntimeError(f"quad_lanes_euler_{isa} has a loop: its count is not per call")
     packed = sum(_flops(ins) for _, ins in code)
     if packed == 0:
         raise RuntimeError(f"quad_lanes_euler does not vectorise for {isa}")

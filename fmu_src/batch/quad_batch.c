@@ -349,47 +349,59 @@ static const double *output_row(const Batch *B, double (*x)[QUAD_LANES], int k,
     return eta[k - OUT_INDEX(phi)];
 }
 
-/* The records kept in b->later, each lane's outputs B->recorded, in their order, into the
- * vehicle's row of B->records, as doubles or floats. Only what they need is computed, in
- * loops over the block's lanes: the Euler angles (the lane stepper's quad_lanes_euler, record
- * after record) when one is asked for, the state's other outputs (the velocities, the
- * quaternion's sign) and the controls' and the pack's only when one of theirs is. Then each
- * lane's values are stored into its row, strided by the outputs' count. */
-static void record_kept(const Batch *B, Block *b)
+/* Record `at` of every used lane, from its state x and Euler angles eta: the outputs
+ * B->recorded, in their order, into the vehicle's row of B->records, as doubles or floats.
+ * Only what they need is computed, in loops over the block's lanes: the state's other
+ * outputs (the velocities, the quaternion's sign) and the controls' and the pack's only when
+ * one of theirs is. Then each lane's values are stored into its row, strided by the outputs'
+ * count. */
+static void record_state(const Batch *B, const Block *b, double (*x)[QUAD_LANES],
+                         double eta[3][QUAD_LANES], long at)
 {
-    double eta[RECORDS_LATER][3][QUAD_LANES] QUAD_LANE_ALIGNED;
     double out[QUAD_NOUT][QUAD_LANES] QUAD_LANE_ALIGNED;
     const double *row[QUAD_NOUT];
     const int n = B->n_recorded;
-    int i, l, j;
+    int l, j;
+    if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, x, eta, out);
+    for (j = 0; j < n; ++j) row[j] = output_row(B, x, B->recorded[j], eta, out);
+    for (l = 0; l < b->used; ++l) {
+        const long first = (long)n * (B->n_records * b->vehicle[l] + at);
+        if (B->record_float32) {
+            float *dst = (float *)B->records + first;
+            for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
+        } else {
+            double *dst = (double *)B->records + first;
+            for (j = 0; j < n; ++j) dst[j] = row[j][l];
+        }
+    }
+}
+
+/* The records kept in b->later: the Euler angles of all of them first (the lane stepper's
+ * quad_lanes_euler, record after record) when one is asked for, then each record. */
+static void record_kept(const Batch *B, Block *b)
+{
+    double eta[RECORDS_LATER][3][QUAD_LANES] QUAD_LANE_ALIGNED;
+    int i;
     if (B->record_needs & NEEDS_EULER)
         for (i = 0; i < b->later.n; ++i)
             B->euler((const double (*)[QUAD_LANES])&b->later.x[i][QUAD_QW], eta[i]);
     else
         memset(eta, 0, sizeof eta); /* not recorded, but passed through the state's outputs */
-    for (i = 0; i < b->later.n; ++i) {
-        double (*x)[QUAD_LANES] = b->later.x[i];
-        if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, x, eta[i], out);
-        for (j = 0; j < n; ++j) row[j] = output_row(B, x, B->recorded[j], eta[i], out);
-        for (l = 0; l < b->used; ++l) {
-            const long first = (long)n * (B->n_records * b->vehicle[l] + b->later.at[i]);
-            if (B->record_float32) {
-                float *dst = (float *)B->records + first;
-                for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
-            } else {
-                double *dst = (double *)B->records + first;
-                for (j = 0; j < n; ++j) dst[j] = row[j][l];
-            }
-        }
-    }
+    for (i = 0; i < b->later.n; ++i) record_state(B, b, b->later.x[i], eta[i], b->later.at[i]);
     b->later.n = 0;
 }
 
 /* Record `at` of every used lane: its state kept in b->later, recorded with the others kept
- * when there are RECORDS_LATER of them or the block's controls are to change. */
+ * when there are RECORDS_LATER of them or the block's controls are to change; at once where
+ * the record is of the state's rows alone (X Y Z, p q r), which nothing is computed from. */
 static void record_selected(const Batch *B, Block *b, long at)
 {
     int k, l;
+    if (B->record_needs == 0) {
+        double eta[3][QUAD_LANES] QUAD_LANE_ALIGNED = {{0.0}}; /* not recorded */
+        record_state(B, b, b->x, eta, at);
+        return;
+    }
     for (k = 0; k < QUAD_NX; ++k)
         for (l = 0; l < QUAD_LANES; ++l) b->later.x[b->later.n][k][l] = b->x[k][l];
     b->later.at[b->later.n] = at;
