@@ -229,8 +229,9 @@ static const double *inputs_of(const Batch *B, long v)
 
 /* How many records wait in a block (RecordsLater) before their outputs are computed and
  * stored. Taken one record at a time, between two steps, the outputs' loops and the RK4 loop
- * evicted each other's code and data from the caches, and recording the pose cost 2.5x the
- * unrecorded run where it costs 2.1x taken 16 records at a time. */
+ * evicted each other's code and data from the caches: recording the pose cost 2.55x the
+ * unrecorded run, taken 16 records at a time 1.97x (docs/benchmarks.md, round three); 8 gave
+ * less, 32 no more. */
 enum { RECORDS_LATER = 16 };
 
 /* The states of the records still to be computed and stored, and the records they are. They

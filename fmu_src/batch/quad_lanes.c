@@ -249,9 +249,8 @@ int LANES_NAME(QUAD_LANES_ISA)(const QuadLaneInputs *restrict in, QuadFormulatio
 }
 
 /* The rare lanes whose rounding test did not decide, through qm_atan2 on the same arguments:
- * out of line, one copy for the three angles, so that the hot loops around it stay small (in
- * line, three copies of qm_atan2 made the Euler angles' code 10 kB, which with the RK4 loop's
- * between two records no longer fitted the instruction cache). */
+ * out of line, one copy for the three angles, which keeps the hot code small (in line, three
+ * copies of qm_atan2 made the Euler angles' function 10 kB; without them it is 6.5 kB). */
 #if defined(__GNUC__)
 __attribute__((noinline, cold))
 #endif
@@ -299,6 +298,7 @@ void EULER_NAME(QUAD_LANES_ISA)(const double (*quat)[QUAD_LANES], double eta[3][
             x_arg[j][l] = xa[j];
         }
     }
+    /* Written out: in a loop over the angles, GCC 12 vectorised none of the loops inside. */
     lanes_atan2(y_arg[0], x_arg[0], angle[0]);
     lanes_atan2(y_arg[1], x_arg[1], angle[1]);
     lanes_atan2(y_arg[2], x_arg[2], angle[2]);
