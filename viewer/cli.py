@@ -165,18 +165,18 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
         help="also send to a rerun viewer you started, e.g. "
         "rerun+http://127.0.0.1:9876/proxy for `rerun --bind 127.0.0.1`",
     )
+    # What --export refuses (_check_export_options): the serving options and their defaults,
+    # read off the group itself.
+    parser.set_defaults(serving_options={
+        a.dest: (a.option_strings[0], a.default) for a in serve._group_actions
+        if a.dest != "export"})
     return parser
 
 
-# The serving options and their defaults: an exported file plays in the reader's own player
-# (its speed box, its loop), so none of them reaches it.
-SERVING_DEFAULTS = {"host": "127.0.0.1", "port": 8080, "speed": 1.0, "loop": True,
-                    "paused": False, "pixel_ratio": None, "rerun_url": None}
-SERVING_FLAGS = {"loop": "--no-loop", "pixel_ratio": "--pixel-ratio", "rerun_url": "--rerun-url"}
-
-
 def _check_export_options(args) -> None:
-    given = [SERVING_FLAGS.get(name, f"--{name}") for name, default in SERVING_DEFAULTS.items()
+    """An exported file plays in the reader's own player (its speed box, its loop): none of
+    the serving options reaches it, so a serving option given with --export is refused."""
+    given = [flag for name, (flag, default) in getattr(args, "serving_options", {}).items()
              if getattr(args, name, default) != default]
     if args.export and given:
         raise TrajectoryError(f"{' and '.join(given)}: for serving a run; --export "
