@@ -25,8 +25,8 @@ from quadfmu_build.lazy import lazy_getattr
 # quadfmu.files import quadfmu_build.files, and `import quadfmu` must not load the whole build.
 _HOMES = {
     "artefacts": ("FMI_FOLDERS", "MANIFEST", "Artefact", "artefacts", "build_all"),
-    "batch": ("BATCH_HEADERS", "BATCH_SOURCES", "GYM_SOURCE", "LANE_SOURCE", "batch_source",
-              "build_batch_library", "compiler_is_gcc", "lane_builds"),
+    "batch": ("BATCH_HEADERS", "BATCH_SOURCES", "GYM_LANE_SOURCE", "GYM_SOURCE", "LANE_SOURCE",
+              "batch_source", "build_batch_library", "compiler_is_gcc", "lane_builds"),
     "compilers": ("CFLAGS", "GCC_LANE_CFLAGS", "LANE_CFLAGS", "compile_binary", "compile_library",
                   "find_compiler", "fmi_headers_dir", "zig_cc", "zig_environment"),
     "errors": ("BuildError",),
@@ -53,7 +53,7 @@ __all__ = [
     "CONTROLLER_OUTPUT", "CONTROLLER_TOML", "CORE", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
     "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "FMI2_CS_FUNCTIONS", "FMI2_ME_FUNCTIONS",
     "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC", "GCC_LANE_CFLAGS", "GLUE",
-    "GYM_SOURCE", "LANE_CFLAGS", "LANE_SOURCE", "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT",
+    "GYM_LANE_SOURCE", "GYM_SOURCE", "LANE_CFLAGS", "LANE_SOURCE", "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT",
     "SENSORS_TOML", "SUFFIXES", "WHEEL_PLATFORMS", "ZIG_TARGETS", "Artefact", "artefacts",
     "batch_library_name", "batch_source", "binary_folders", "build", "build_all",
     "build_batch_library", "BuildError", "c_name", "compile_binary", "compile_library",

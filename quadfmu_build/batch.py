@@ -33,11 +33,12 @@ BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c", "quad_sitl.c"]
 GYM_SOURCE = "quad_gym.c"  # the gym env over the batch core, in the same library
 BATCH_HEADERS = ["quad_model.h", "quad_types.h", "quad_physics.h",
                  "quad_physics_base.h", "quad_physics_motors.h", "quad_math.h", "quad_lanes.h",
-                 "quad_lane_block.h", "quad_scalar.h"]
+                 "quad_lane_block.h", "quad_scalar.h", "quad_gym.h"]
 # The lane loops (quad_lanes.c), compiled once per instruction set; quad_batch.c's dispatcher
 # picks the widest the CPU runs. For x86-64: any x86-64 (SSE2), x86-64-v3 (AVX2), x86-64-v4
 # (AVX-512), as GCC spells the levels and as zig does; other targets get the baseline alone.
 LANE_SOURCE = "quad_lanes.c"
+GYM_LANE_SOURCE = "quad_gym_lanes.c"  # the gym env's step, over the lanes, the same way
 LANE_ISAS_X86 = {"baseline": ("x86-64", "x86_64"), "avx2": ("x86-64-v3", "x86_64_v3"),
                  "avx512": ("x86-64-v4", "x86_64_v4")}
 
@@ -86,7 +87,7 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
     output.parent.mkdir(parents=True, exist_ok=True)
     spec = load_spec()
     with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
-        for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, *BATCH_HEADERS]:
+        for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, GYM_LANE_SOURCE, *BATCH_HEADERS]:
             shutil.copyfile(batch_source(name), Path(tmp) / name)
         write_core_headers(Path(tmp), spec)
 
@@ -99,16 +100,15 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
                   f"-ffile-prefix-map={tmp}=."]
         commands, objects = [], []
         for isa, flags in lane_builds(x86, gcc, zig_target is not None).items():
-            objects.append(f"lanes_{isa}.o")
-            commands.append([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", LANE_SOURCE,
-                             "-o", objects[-1]])
+            for source, stem in [(LANE_SOURCE, "lanes"), (GYM_LANE_SOURCE, "gym_lanes")]:
+                objects.append(f"{stem}_{isa}.o")
+                commands.append([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", source,
+                                 "-o", objects[-1]])
         staged = Path(tmp) / output.name
-        # The gym env at -O3 as well: its loops over the lanes of a block (controls,
-        # observations, rewards) are its cost beside the physics. Not the batch runner,
-        # whose scalar path (the benchmarks' yardstick) -O3 makes slower.
-        objects.append("gym.o")
-        commands.append([*common, *LANE_CFLAGS, "-c", GYM_SOURCE, "-o", objects[-1]])
-        commands.append([*common, *BATCH_SOURCES, *objects, "-o", str(staged), "-lm"])
+        # Not the batch runner at -O3, whose scalar path (the benchmarks' yardstick) -O3 makes
+        # slower.
+        commands.append([*common, *BATCH_SOURCES, GYM_SOURCE, *objects, "-o", str(staged),
+                         "-lm"])
         cached_build(commands, Path(tmp), staged, run)
         atomic_write(output, lambda tmp: shutil.copyfile(staged, tmp), executable=True)
     if not quiet:

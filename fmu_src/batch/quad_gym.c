@@ -12,7 +12,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "quad_lanes.h"
+#include "quad_gym.h"
 
 #if defined(_WIN32)
 #define QUAD_GYM_EXPORT __declspec(dllexport)
@@ -22,58 +22,6 @@
 
 /* The batch core's stepper number `isa` (quad_batch.c). */
 QuadLaneStepper *quad_batch_stepper(int isa);
-
-/* The config array, in quadfmu.gym.GYM_CONFIG's order. */
-enum {
-    CFG_INTERNAL_STEP,  /* physics step [s] */
-    CFG_PHYSICS_STEPS,  /* physics steps per action */
-    CFG_MAX_STEPS,      /* actions per episode before truncation */
-    CFG_TARGET,         /* target X Y Z [m] (3) */
-    CFG_HOVER_INPUT = CFG_TARGET + 3, /* the input that carries the weight: rotor speed [rpm],
-                                       * or throttle in input_mode 2 */
-    CFG_ACTION_SCALE,   /* input = hover input (1 + scale a), a in [-1, 1] */
-    CFG_TILT,           /* terminate beyond this tilt [rad] */
-    CFG_BOX,            /* terminate beyond this distance from the target along an axis [m] */
-    CFG_START_POSITION, /* random starts: uniform within +- these of hover at the target */
-    CFG_START_VELOCITY,
-    CFG_START_ANGLE,
-    CFG_START_RATE,
-    CFG_W_POSITION,     /* reward = 1 - w_p |e_p| - w_v |v| - w_w |omega| - w_a |a|^2 */
-    CFG_W_VELOCITY,
-    CFG_W_RATE,
-    CFG_W_ACTION,
-    CFG_WIND,           /* constant wind_E [m/s] (3) */
-    CFG_FORCE = CFG_WIND + 3,     /* constant F_E [N] (3) */
-    CFG_GUST = CFG_FORCE + 3,     /* gust F_E [N] (3), added from GUST_START for GUST_DURATION */
-    CFG_GUST_START = CFG_GUST + 3, /* [s] from the episode's start */
-    CFG_GUST_DURATION,
-    CFG_AUTORESET,      /* 1: a finished lane resets on its next step (gymnasium NEXT_STEP) */
-    QUAD_GYM_NCFG
-};
-
-enum { OBS = 18 }; /* e_p (3), xi_dot (3), R row-major (9), omega_B (3) */
-
-typedef struct {
-    QuadLaneInputs in;
-    QuadLaneState x QUAD_LANE_ALIGNED, trial QUAD_LANE_ALIGNED;
-    long stop[QUAD_LANES];
-    long t[QUAD_LANES];        /* actions taken in this episode */
-    int done[QUAD_LANES];      /* the episode ended on the last step */
-    uint64_t rng[QUAD_LANES];
-} GymBlock;
-
-typedef struct {
-    double cfg[QUAD_GYM_NCFG];
-    QuadParams par;
-    double par_row[QUAD_NUM_PARAMS];
-    QuadFormulation form;
-    QuadLaneLimits limits;
-    QuadLaneStepper *step;
-    long n, n_blocks, substeps;
-    double h;
-    int disturbed;
-    GymBlock block[1]; /* n_blocks of them */
-} GymEnv;
 
 QUAD_GYM_EXPORT int quad_gym_layout(int *n_config, int *n_obs)
 {
@@ -170,7 +118,7 @@ static void observe(const GymEnv *e, GymBlock *b, int l, float *obs)
 }
 
 /* A random start near hover at the target, the rotors at the hover input. */
-static void reset_lane(GymEnv *e, GymBlock *b, int l)
+void quad_gym_reset_lane(GymEnv *e, GymBlock *b, int l)
 {
     const double *c = e->cfg;
     const double hover[4] = {c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT]};
@@ -196,6 +144,19 @@ static void reset_lane(GymEnv *e, GymBlock *b, int l)
     set_controls(e, b, l, hover, 0);
 }
 
+/* The step's lane loops of the stepper's instruction set: the baseline's for the baseline and
+ * for the scalar stepper (one vehicle at a time, whose loops are not the point). */
+static QuadGymBlocks *blocks_for(QuadLaneStepper *step)
+{
+#if defined(QUAD_LANES_X86)
+    if (step == quad_lanes_step_avx512) return quad_gym_blocks_avx512;
+    if (step == quad_lanes_step_avx2) return quad_gym_blocks_avx2;
+#else
+    (void)step;
+#endif
+    return quad_gym_blocks_baseline;
+}
+
 /* ---- the exported calls -------------------------------------------------------------- */
 
 /* Sets up n vehicles of one parameter row and formulation; config as GYM_CONFIG. Returns 0,
@@ -212,6 +173,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
     int i, l;
     e->step = quad_batch_stepper(isa);
     if (e->step == NULL) return -1;
+    e->blocks = blocks_for(e->step);
     memcpy(e->cfg, config, sizeof e->cfg);
     memcpy(e->par_row, params, sizeof e->par_row);
 #define FROM_REAL(name) e->par.name = params[QP_##name];
@@ -237,7 +199,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
         for (l = 0; l < QUAD_LANES; ++l) {
             quad_lane_set_params(&b->in, l, params, &e->par);
             b->rng[l] = (uint64_t)(j * QUAD_LANES + l);
-            reset_lane(e, b, l);
+            quad_gym_reset_lane(e, b, l);
         }
     }
     return 0;
@@ -255,139 +217,21 @@ QUAD_GYM_EXPORT void quad_gym_reset(void *buffer, const unsigned char *mask,
         const int l = (int)(i % QUAD_LANES);
         if (mask == NULL || mask[i]) {
             if (seeds != NULL) b->rng[l] = seeds[i];
-            reset_lane(e, b, l);
+            quad_gym_reset_lane(e, b, l);
         }
         observe(e, b, l, obs + OBS * i);
-    }
-}
-
-/* The controls of the actions a (clipped) of every lane, as set_controls sets one lane's: a
- * loop over the lanes, writing the lane rows directly, which vectorises. So that it does,
- * nothing in it is loaded under a condition (the gust's force is read before it, the env's
- * parameters copied: the block's rows could alias them), no row is stored under one, and the
- * rotor rows (phys_set_rotors' rule) are set in a loop of their own. A lane that reset on
- * this call gets them too, in place of its start's: it is not stepped on this call (its
- * stop is set), and its next action sets them again before it is. f: the block's features. */
-static void block_controls(const GymEnv *e, GymBlock *b, QuadFeatures f,
-                           double a[4][QUAD_LANES])
-{
-    const double *c = e->cfg;
-    const double no_torque[3] = {0.0, 0.0, 0.0};
-    const double gust_F[3] = {c[CFG_GUST], c[CFG_GUST + 1], c[CFG_GUST + 2]};
-    const QuadParams par = e->par;
-    double n_cmd[4][QUAD_LANES];
-    int gust[QUAD_LANES], l, k;
-    for (l = 0; l < QUAD_LANES; ++l) {
-        const double seconds = (double)b->t[l] * c[CFG_PHYSICS_STEPS] * c[CFG_INTERNAL_STEP];
-        gust[l] = seconds >= c[CFG_GUST_START] - 1e-9 &&
-                  seconds < c[CFG_GUST_START] + c[CFG_GUST_DURATION] - 1e-9;
-    }
-    for (l = 0; l < QUAD_LANES; ++l) {
-        double input[4], F[3];
-        QuadControls u;
-        for (k = 0; k < 4; ++k) {
-            const double ak = a[k][l] < -1.0 ? -1.0 : a[k][l] > 1.0 ? 1.0 : a[k][l];
-            a[k][l] = ak;
-            input[k] = c[CFG_HOVER_INPUT] * (1.0 + c[CFG_ACTION_SCALE] * ak);
-        }
-        for (k = 0; k < 3; ++k) F[k] = c[CFG_FORCE + k] + (gust[l] ? gust_F[k] : 0.0);
-        phys_controls(&par, input, &u);
-        phys_set_disturbances(&u, &c[CFG_WIND], F, no_torque);
-#define TO_CTL(name, field) b->in.ctl[QC_##name][l] = u.field;
-        QUAD_CONTROL_FIELDS(TO_CTL)
-#undef TO_CTL
-        for (k = 0; k < 4; ++k) n_cmd[k][l] = u.n_cmd[k];
-    }
-    if (!(f.lagging || f.motors))
-        for (k = 0; k < 4; ++k)
-            for (l = 0; l < QUAD_LANES; ++l) b->x[QUAD_N1 + k][l] = n_cmd[k][l];
-}
-
-/* Every lane's observation (as observe's) and reward (as reward's) from the block's rows, in a
- * loop over the lanes that vectorises: form is a constant where it is inlined. */
-PHYS_INLINE void block_observe(const GymEnv *e, GymBlock *b, QuadFormulation form,
-                               double a[4][QUAD_LANES], float obs[QUAD_LANES][OBS],
-                               double reward_of[QUAD_LANES])
-{
-    const double *c = e->cfg;
-    int l, i;
-    for (l = 0; l < QUAD_LANES; ++l) {
-        double xl[QUAD_NX], R[9], xi_dot[3], v_B[3], p = 0.0, v = 0.0, w = 0.0, u = 0.0;
-        float *o = obs[l];
-        quad_lane_get(b->x, l, xl);
-        phys_rotation(&xl[QUAD_QW], R);
-        phys_velocities(form, xl, xi_dot, v_B);
-        for (i = 0; i < 3; ++i) {
-            o[i] = (float)(xl[QUAD_X + i] - c[CFG_TARGET + i]);
-            o[3 + i] = (float)xi_dot[i];
-            o[15 + i] = (float)xl[QUAD_P + i];
-        }
-        for (i = 0; i < 9; ++i) o[6 + i] = (float)R[i];
-        for (i = 0; i < 3; ++i) {
-            p += (double)o[i] * o[i];
-            v += (double)o[3 + i] * o[3 + i];
-            w += (double)o[15 + i] * o[15 + i];
-        }
-        for (i = 0; i < 4; ++i) u += a[i][l] * a[i][l];
-        reward_of[l] = 1.0 - c[CFG_W_POSITION] * sqrt(p) - c[CFG_W_VELOCITY] * sqrt(v) -
-                       c[CFG_W_RATE] * sqrt(w) - c[CFG_W_ACTION] * u;
     }
 }
 
 /* One action of every vehicle: actions [n][4] in [-1, 1] (clipped), then physics_steps
  * sub-steps. A vehicle whose episode ended on the last call is reset instead (when
  * autoreset is on), with reward 0 and neither flag set. The controls, observations and
- * rewards are computed in loops over the lanes of a block, as the physics is. */
+ * rewards are computed in loops over the lanes of a block (quad_gym_lanes.c), as the
+ * physics is, and compiled for the same instruction set. */
 QUAD_GYM_EXPORT void quad_gym_step(void *buffer, const float *actions, float *obs,
                                    double *rewards, unsigned char *terminated,
                                    unsigned char *truncated)
 {
     GymEnv *e = env_in(buffer);
-    const double *c = e->cfg;
-    QuadFeatures f;
-    QuadControls u;
-    long j;
-    int l, k;
-    /* Every lane shares the parameters and the disturbances' presence: one QuadFeatures. */
-    memset(&u, 0, sizeof u);
-    u.disturbed = e->disturbed;
-    f = phys_features(&e->par, &u);
-    for (j = 0; j < e->n_blocks; ++j) {
-        GymBlock *b = &e->block[j];
-        double a[4][QUAD_LANES], reward_of[QUAD_LANES];
-        float block_obs[QUAD_LANES][OBS];
-        int resets[QUAD_LANES];
-        for (l = 0; l < QUAD_LANES; ++l) {
-            const long i = j * QUAD_LANES + l;
-            for (k = 0; k < 4; ++k) a[k][l] = i < e->n ? (double)actions[4 * i + k] : 0.0;
-            resets[l] = c[CFG_AUTORESET] != 0.0 && b->done[l];
-            if (resets[l]) reset_lane(e, b, l);
-        }
-        block_controls(e, b, f, a);
-        for (l = 0; l < QUAD_LANES; ++l)
-            if (resets[l]) b->stop[l] = QUAD_STOP_UNUSED; /* the fresh start is not stepped */
-        e->step(&b->in, e->form, f, e->substeps, e->h, &e->limits, b->x, b->trial, b->stop);
-        if (e->form == QUAD_HYBRID_FRAME)
-            block_observe(e, b, QUAD_HYBRID_FRAME, a, block_obs, reward_of);
-        else
-            block_observe(e, b, QUAD_BODY_FRAME, a, block_obs, reward_of);
-        for (l = 0; l < QUAD_LANES; ++l) {
-            const long i = j * QUAD_LANES + l;
-            int term, trunc;
-            if (resets[l]) {
-                b->stop[l] = QUAD_STOP_NONE;
-                term = trunc = 0;
-            } else {
-                b->t[l] += 1;
-                term = b->stop[l] != QUAD_STOP_NONE;
-                trunc = !term && (double)b->t[l] >= c[CFG_MAX_STEPS];
-                b->done[l] = term || trunc;
-            }
-            if (i >= e->n) continue;
-            memcpy(obs + OBS * i, block_obs[l], sizeof block_obs[l]);
-            rewards[i] = resets[l] ? 0.0 : reward_of[l];
-            terminated[i] = (unsigned char)term;
-            truncated[i] = (unsigned char)trunc;
-        }
-    }
+    e->blocks(e, actions, obs, rewards, terminated, truncated);
 }

@@ -230,13 +230,9 @@ def test_bad_disturbance_and_limit_inputs_are_named(kwargs, words):
 LANE_LOOP = "double (*restrict x)[QUAD_LANES])\n{\n    int l;\n    for (l = 0;"
 
 
-@pytest.mark.parametrize("isa", ["baseline", "avx512"])
-def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, isa):
-    """A branch left in the inlined physics (a feature read at run time, a struct copied
-    whole) stops GCC vectorising the loop over lanes, and the lanes fly no faster than one
-    vehicle at a time, with every result still bit for bit right: only the compiler's report
-    tells. Each kind of LANE_KINDS, in each formulation, must give one vectorised lane loop."""
-    import re
+def _vector_report(tmp_path, source_name: str, isa: str, extra: tuple[str, ...] = ()):
+    """(source text, GCC's report of the loops it vectorised) of a batch source compiled as
+    the build compiles it for `isa`; skips where the compiler is not GCC for x86-64."""
     import subprocess
 
     from quadfmu import fmu as fmu_module
@@ -246,19 +242,55 @@ def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, is
     if not build.compiler_is_gcc([cc]) or platform.machine().lower() not in (
             "x86_64", "amd64"):
         pytest.skip("the report read here is GCC's, for x86-64")
-    source = build.batch_source("quad_lanes.c").read_text(encoding="utf-8")
-    kinds = re.findall(r"^    X\((\w+),", source, flags=re.M)
-    assert "paper" in kinds and len(kinds) == len(set(kinds)) >= 10
-    for name in ["quad_lanes.c", *build.BATCH_HEADERS]:
+    for name in [source_name, *build.BATCH_HEADERS]:
         (tmp_path / name).write_text(build.batch_source(name).read_text(encoding="utf-8"))
     build.write_core_headers(tmp_path, build.load_spec())
-    # Without identical code folding: kinds whose code is the same (the 'X' frame without a
-    # rotor lag is the paper's model) keep a copy, and a report, each.
-    flags = [*build.lane_builds(True, True, False)[isa], "-fno-ipa-icf"]
-    out = subprocess.run([cc, *build.CFLAGS, *flags, "-I", ".", "-c", "quad_lanes.c", "-o",
+    flags = [*build.lane_builds(True, True, False)[isa], *extra]
+    out = subprocess.run([cc, *build.CFLAGS, *flags, "-I", ".", "-c", source_name, "-o",
                           "lanes.o", "-fopt-info-vec-optimized"], cwd=tmp_path,
                          capture_output=True, text=True, check=True)
-    line = source[:source.index(LANE_LOOP) + len(LANE_LOOP)].count("\n") + 1
-    vectorised = [m for m in out.stderr.splitlines()
-                  if m.startswith(f"quad_lanes.c:{line}:") and "loop vectorized" in m]
-    assert len(vectorised) == 2 * len(kinds), out.stderr[-3000:]
+    return (tmp_path / source_name).read_text(encoding="utf-8"), out.stderr
+
+
+def _line_of(source: str, text: str, before: int = 0) -> int:
+    """The line number of the end of text in source, or of the line `before` lines above."""
+    return source[:source.index(text) + len(text)].count("\n") + 1 - before
+
+
+def _vectorised_at(report: str, source_name: str, line: int) -> list[str]:
+    """The report's 'loop vectorized' lines for the loop at line."""
+    return [m for m in report.splitlines()
+            if m.startswith(f"{source_name}:{line}:") and "loop vectorized" in m]
+
+
+@pytest.mark.parametrize("isa", ["baseline", "avx512"])
+def test_the_lane_loop_vectorises_for_every_kind_it_is_compiled_for(tmp_path, isa):
+    """A branch left in the inlined physics (a feature read at run time, a struct copied
+    whole) stops GCC vectorising the loop over lanes, and the lanes fly no faster than one
+    vehicle at a time, with every result still bit for bit right: only the compiler's report
+    tells. Each kind of LANE_KINDS, in each formulation, must give one vectorised lane loop."""
+    import re
+
+    # Without identical code folding: kinds whose code is the same (the 'X' frame without a
+    # rotor lag is the paper's model) keep a copy, and a report, each.
+    source, report = _vector_report(tmp_path, "quad_lanes.c", isa, ("-fno-ipa-icf",))
+    kinds = re.findall(r"^    X\((\w+),", source, flags=re.M)
+    assert "paper" in kinds and len(kinds) == len(set(kinds)) >= 10
+    vectorised = _vectorised_at(report, "quad_lanes.c", _line_of(source, LANE_LOOP))
+    assert len(vectorised) == 2 * len(kinds), report[-3000:]
+
+
+@pytest.mark.parametrize("isa", ["baseline", "avx2"])
+def test_the_gym_step_s_lane_loops_vectorise(tmp_path, isa):
+    """The gym env's controls loop and its observations-and-rewards loop (once per
+    formulation) are vector loops, compiled per instruction set as the physics is: a
+    conditional load or a lane's strided store left in them makes them scalar, and the env
+    slower than the core by half again, with every observation still right."""
+    source, report = _vector_report(tmp_path, "quad_gym_lanes.c", isa)
+    controls = _vectorised_at(report, "quad_gym_lanes.c",
+                              _line_of(source, "double input[4], F[3];", before=1))
+    observe = _vectorised_at(report, "quad_gym_lanes.c",
+                             _line_of(source, "double xl[QUAD_NX], R[9], xi_dot[3]", before=1))
+    width = "32 byte" if isa == "avx2" else "16 byte"
+    assert len(controls) == 1 and width in controls[0], report
+    assert len(observe) == 2 and all(width in m for m in observe), report
