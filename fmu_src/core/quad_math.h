@@ -269,10 +269,11 @@ static inline double qm_atan2(double y, double x)
  * qm_atan2's may each be from atan2 itself: 2^-66 each (the analysis above: the series'
  * rounding and its first dropped term, the table's hi + lo; for qm_atan2_try at most
  * 2^-65.7 measured against libquadmath's atan2q over 12 million arguments, table points and
- * halfway points between them included), taken 2^5 times over. Where the
- * interval this wide about hi + lo holds no point halfway between two doubles, both round to
- * the same double. */
-#define QM_ATAN2_TRY_BOUND 0x1p-60
+ * halfway points between them included), so the two are within 2^-64.8 of each other; taken
+ * 7 times over (2^-60, 56 times over, sent four times as many arguments to qm_atan2: 1 in 93
+ * of a flight's rotation entries against 1 in 400). Where the interval this wide about
+ * hi + lo holds no point halfway between two doubles, both round to the same double. */
+#define QM_ATAN2_TRY_BOUND 0x1p-62
 
 /* atan2(y, x) with qm_atan2's bits, fast: without its branches (a loop over a block's lanes
  * vectorises) and with cheaper exact products, then a rounding test. In two parts, so that a

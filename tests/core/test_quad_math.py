@@ -245,7 +245,7 @@ def test_the_fast_atan2_gives_qm_atan2s_bits_or_declines(request, qm, name, prod
     """qm_atan2_try (the Euler angles' fast path) returns qm_atan2's bits, signed zeros
     included, wherever its rounding test decides, and declines (for qm_atan2 to decide) only
     rarely: on the rotation entries a flight gives, fewer than 5 in 100 (the test's interval
-    is 2^-60 of the result wide, 2^-7.5 of an ulp at worst: some 1 in 100 expected)."""
+    is 2^-62 of the result wide, 2^-9.5 of an ulp at worst: some 1 in 400 expected)."""
     if name == "rotation entries":
         y, x = rotation_entries(100_000)
     elif name == "C99 special cases":
