@@ -20,7 +20,11 @@ from quadfmu_build.macho import write_universal_macho
 # -fno-trapping-math lets the compiler compute both arms of a select, which the Euler angles'
 # loops (quad_lanes_euler) need to vectorise; it changes no operation either: nothing here
 # reads or traps on the floating-point flags. -ffp-contract=off stays, from CFLAGS.
-LANE_CFLAGS = ["-O3", "-fno-math-errno", "-fno-trapping-math"]
+# The alignments keep the lane loops' speed from hanging on where an unrelated change puts
+# them: an edit that moved the RK4 loop off a 32-byte boundary made the unrecorded run 27%
+# slower, and these flags gave it back.
+LANE_CFLAGS = ["-O3", "-fno-math-errno", "-fno-trapping-math", "-falign-functions=64",
+               "-falign-loops=32"]
 # GCC vectorises the lane loop only once the loops over the 17 states inside it are unrolled
 # (its default unrolls loops of at most 16 iterations). Scheduling before register allocation,
 # weighing register pressure, spills less of the long RK4 body (a few per cent on one
