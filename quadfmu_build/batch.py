@@ -33,7 +33,7 @@ BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c", "quad_sitl.c"]
 GYM_SOURCE = "quad_gym.c"  # the gym env over the batch core, in the same library
 BATCH_HEADERS = ["quad_model.h", "quad_types.h", "quad_physics.h",
                  "quad_physics_base.h", "quad_physics_motors.h", "quad_math.h", "quad_lanes.h",
-                 "quad_lane_block.h", "quad_scalar.h", "quad_gym.h"]
+                 "quad_lane_block.h", "quad_scalar.h", "quad_gym_env.h"]
 # The lane loops (quad_lanes.c), compiled once per instruction set; quad_batch.c's dispatcher
 # picks the widest the CPU runs. For x86-64: any x86-64 (SSE2), x86-64-v3 (AVX2), x86-64-v4
 # (AVX-512), as GCC spells the levels and as zig does; other targets get the baseline alone.

@@ -12,7 +12,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "quad_gym.h"
+#include "quad_gym_env.h"
 
 #if defined(_WIN32)
 #define QUAD_GYM_EXPORT __declspec(dllexport)
@@ -67,40 +67,7 @@ QUAD_GYM_EXPORT long quad_gym_size(long n)
     return (long)(sizeof(GymHeader) + 63u + env_bytes(n));
 }
 
-/* ---- seeded random starts: splitmix64, one stream per vehicle ----------------------- */
-
-static uint64_t next_u64(uint64_t *s)
-{
-    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
-
-/* Uniform in [-a, a]. */
-static double uniform(uint64_t *s, double a)
-{
-    const double u = (double)(next_u64(s) >> 11) * (1.0 / 9007199254740992.0); /* [0, 1) */
-    return a * (2.0 * u - 1.0);
-}
-
 /* ---- one lane ------------------------------------------------------------------------ */
-
-static void set_controls(GymEnv *e, GymBlock *b, int l, const double input[4], long t)
-{
-    const double *c = e->cfg;
-    const double seconds = (double)t * c[CFG_PHYSICS_STEPS] * c[CFG_INTERNAL_STEP];
-    const int gust = seconds >= c[CFG_GUST_START] - 1e-9 &&
-                     seconds < c[CFG_GUST_START] + c[CFG_GUST_DURATION] - 1e-9;
-    const double no_torque[3] = {0.0, 0.0, 0.0};
-    double F[3];
-    QuadControls u;
-    int i;
-    for (i = 0; i < 3; ++i) F[i] = c[CFG_FORCE + i] + (gust ? c[CFG_GUST + i] : 0.0);
-    phys_controls(&e->par, input, &u);
-    phys_set_disturbances(&u, &c[CFG_WIND], F, no_torque);
-    quad_lane_command(&b->in, b->x, l, phys_features(&e->par, &u), &u);
-}
 
 static void observe(const GymEnv *e, GymBlock *b, int l, float *obs)
 {
@@ -115,33 +82,6 @@ static void observe(const GymEnv *e, GymBlock *b, int l, float *obs)
         obs[15 + i] = (float)xl[QUAD_P + i];
     }
     for (i = 0; i < 9; ++i) obs[6 + i] = (float)R[i];
-}
-
-/* A random start near hover at the target, the rotors at the hover input. */
-void quad_gym_reset_lane(GymEnv *e, GymBlock *b, int l)
-{
-    const double *c = e->cfg;
-    const double hover[4] = {c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT], c[CFG_HOVER_INPUT]};
-    double xi[3], xi_dot[3], omega_B[3], xl[QUAD_NX];
-    QuadEuler eta;
-    QuadControls u;
-    uint64_t *s = &b->rng[l];
-    int i;
-    for (i = 0; i < 3; ++i) {
-        xi[i] = c[CFG_TARGET + i] + uniform(s, c[CFG_START_POSITION]);
-        xi_dot[i] = uniform(s, c[CFG_START_VELOCITY]);
-        omega_B[i] = uniform(s, c[CFG_START_RATE]);
-    }
-    eta.phi = uniform(s, c[CFG_START_ANGLE]);
-    eta.theta = uniform(s, c[CFG_START_ANGLE]);
-    eta.psi = uniform(s, c[CFG_START_ANGLE]);
-    phys_controls(&e->par, hover, &u);
-    phys_state_from_pose(&e->par, e->form, xi, &eta, xi_dot, omega_B, &u, xl);
-    quad_lane_put(b->x, l, xl);
-    b->stop[l] = QUAD_STOP_NONE;
-    b->t[l] = 0;
-    b->done[l] = 0;
-    set_controls(e, b, l, hover, 0);
 }
 
 /* The step's lane loops of the stepper's instruction set: the baseline's for the baseline and
@@ -199,7 +139,7 @@ QUAD_GYM_EXPORT int quad_gym_init(void *buffer, long n, const double *params, in
         for (l = 0; l < QUAD_LANES; ++l) {
             quad_lane_set_params(&b->in, l, params, &e->par);
             b->rng[l] = (uint64_t)(j * QUAD_LANES + l);
-            quad_gym_reset_lane(e, b, l);
+            gym_reset_lane(e, b, l);
         }
     }
     return 0;
@@ -217,7 +157,7 @@ QUAD_GYM_EXPORT void quad_gym_reset(void *buffer, const unsigned char *mask,
         const int l = (int)(i % QUAD_LANES);
         if (mask == NULL || mask[i]) {
             if (seeds != NULL) b->rng[l] = seeds[i];
-            quad_gym_reset_lane(e, b, l);
+            gym_reset_lane(e, b, l);
         }
         observe(e, b, l, obs + OBS * i);
     }

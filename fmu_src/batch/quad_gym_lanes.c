@@ -8,7 +8,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "quad_gym.h"
+#include "quad_gym_env.h"
 
 #ifndef QUAD_LANES_ISA
 #define QUAD_LANES_ISA baseline
@@ -16,7 +16,7 @@
 #define BLOCKS_NAME2(isa) quad_gym_blocks_##isa
 #define BLOCKS_NAME(isa) BLOCKS_NAME2(isa)
 
-/* The controls of the actions a (clipped) of every lane, as quad_gym.c's set_controls sets one
+/* The controls of the actions a (clipped) of every lane, as gym_set_controls sets one
  * lane's: a loop over the lanes, writing the lane rows directly, which vectorises. So that it
  * does, nothing in it is loaded under a condition (the gust's force is read before it, the
  * env's parameters copied: the block's rows could alias them), no row is stored under one,
@@ -114,7 +114,7 @@ void BLOCKS_NAME(QUAD_LANES_ISA)(GymEnv *e, const float *actions, float *obs, do
             const long i = j * QUAD_LANES + l;
             for (k = 0; k < 4; ++k) a[k][l] = l < used ? (double)actions[4 * i + k] : 0.0;
             resets[l] = c[CFG_AUTORESET] != 0.0 && b->done[l];
-            if (resets[l]) quad_gym_reset_lane(e, b, l);
+            if (resets[l]) gym_reset_lane(e, b, l);
         }
         block_controls(e, b, f, a);
         for (l = 0; l < QUAD_LANES; ++l)
