@@ -13,6 +13,7 @@ libraries for the same targets several times over.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.metadata
@@ -21,12 +22,13 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 from quadfmu_build.files import atomic_write
 
 ENV = "QUADFMU_BUILD_CACHE"
+LOCKS = ".locks"  # a lock file per library being built, in the cache folder
 
 
 def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
@@ -38,14 +40,38 @@ def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
         for cmd in commands:
             run(list(cmd))
         return
-    kept = Path(folder) / f"{_key(commands, Path(cwd), Path(product))}{Path(product).suffix}"
+    key = _key(commands, Path(cwd), Path(product))
+    kept = Path(folder) / f"{key}{Path(product).suffix}"
     if kept.is_file():
         shutil.copyfile(kept, product)
         return
-    for cmd in commands:
-        run(list(cmd))
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    atomic_write(kept, lambda tmp: shutil.copyfile(product, tmp))
+    with _only_builder(Path(folder) / LOCKS / key):
+        if kept.is_file():  # another process built it while this one waited
+            shutil.copyfile(kept, product)
+            return
+        for cmd in commands:
+            run(list(cmd))
+        atomic_write(kept, lambda tmp: shutil.copyfile(product, tmp))
+
+
+@contextlib.contextmanager
+def _only_builder(lock: Path) -> Iterator[None]:
+    """Holds an exclusive lock on the file `lock` (where the platform has flock) while the
+    body runs: a second build of the same library waits for the first and copies its product,
+    where both compiled it (the suite's two workers built the same platform libraries at
+    once). The lock goes with its process, so a build killed midway leaves none held."""
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # Windows: no lock, at worst the same compile twice
+        yield
+        return
+    with open(lock, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _key(commands: Sequence[Sequence[str]], cwd: Path, product: Path) -> str:

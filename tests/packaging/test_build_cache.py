@@ -40,6 +40,11 @@ def build(where: Path, source: bytes = b"int x;", flags: tuple[str, ...] = ()) -
     return compiler
 
 
+def kept_files(cache: Path) -> list[Path]:
+    """The libraries the cache keeps (not its lock files)."""
+    return sorted(p for p in cache.iterdir() if p.is_file())
+
+
 @pytest.fixture
 def cache(tmp_path, monkeypatch) -> Path:
     monkeypatch.setenv(ENV, str(tmp_path / "cache"))
@@ -51,7 +56,7 @@ def test_the_same_inputs_in_other_scratch_folders_are_copied_not_compiled(tmp_pa
     again = build(tmp_path / "b")
     assert (first.calls, again.calls) == (1, 0)
     assert again.product.read_bytes() == first.product.read_bytes()
-    assert len(list(cache.iterdir())) == 1
+    assert len(kept_files(cache)) == 1
 
 
 @pytest.mark.parametrize("change", ["source", "flag"])
@@ -60,7 +65,42 @@ def test_a_changed_source_or_flag_compiles_again(tmp_path, cache, change):
     other = build(tmp_path / "b", source=b"int y;") if change == "source" else \
         build(tmp_path / "b", flags=("-DX=1",))
     assert other.calls == 1
-    assert len(list(cache.iterdir())) == 2
+    assert len(kept_files(cache)) == 2
+
+
+def test_two_builds_of_one_library_at_once_compile_it_once(tmp_path, cache):
+    """The suite's workers build the same platform libraries at the same time: the second
+    waits for the first's compile and copies its product."""
+    import threading
+    import time
+
+    started = threading.Event()
+
+    class Slow(Compiler):
+        def __call__(self, cmd):
+            started.set()
+            time.sleep(0.5)
+            super().__call__(cmd)
+
+    compilers = {}
+
+    def build_in(name):
+        where = tmp_path / name
+        (where / "src").mkdir(parents=True)
+        (where / "out").mkdir()
+        (where / "src" / "x.c").write_bytes(b"int x;")
+        product = where / "out" / "x.o"
+        compilers[name] = Slow(product)
+        cached_build([[*COMPILE, str(product)]], where / "src", product, compilers[name])
+
+    first = threading.Thread(target=build_in, args=("a",))
+    first.start()
+    assert started.wait(30)  # the first is compiling
+    build_in("b")
+    first.join()
+    assert (compilers["a"].calls, compilers["b"].calls) == (1, 0)
+    assert compilers["b"].product.read_bytes() == compilers["a"].product.read_bytes()
+    assert len(kept_files(cache)) == 1
 
 
 def test_without_the_variable_everything_compiles(tmp_path, monkeypatch):
@@ -75,13 +115,13 @@ def test_a_failed_compile_keeps_nothing(tmp_path, cache):
     (tmp_path / "src").mkdir()
     with pytest.raises(RuntimeError):
         cached_build([["cc", "x.c"]], tmp_path / "src", tmp_path / "x.o", fails)
-    assert not cache.exists() or not list(cache.iterdir())
+    assert not cache.exists() or not kept_files(cache)
 
 
 def test_an_fmu_built_from_the_cache_is_the_compiled_one_byte_for_byte(tmp_path, cache,
                                                                        monkeypatch):
     compiled = fmu_module.build(tmp_path / "compiled.fmu")
-    kept = sorted(cache.iterdir())
+    kept = kept_files(cache)
     assert kept, "the build kept its library"
 
     def no_compiler(cmd, **kwargs):
@@ -90,6 +130,6 @@ def test_an_fmu_built_from_the_cache_is_the_compiled_one_byte_for_byte(tmp_path,
     # The second build runs no command at all (the compiler's version is read once).
     monkeypatch.setattr(subprocess, "run", no_compiler)
     again = fmu_module.build(tmp_path / "again.fmu")
-    assert sorted(cache.iterdir()) == kept
+    assert kept_files(cache) == kept
     assert hashlib.sha256(again.read_bytes()).digest() == \
         hashlib.sha256(compiled.read_bytes()).digest()
