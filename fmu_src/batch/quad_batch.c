@@ -308,7 +308,7 @@ static void record(Block *b, double *base, long stride, long offset)
 /* The outputs of every used lane that the record needs (B->record_needs) into rows
  * out[k][lane] of QuadOutputs index k: through the lane stepper's loops (B->outputs) where
  * the lanes have the block's features, else lane by lane (phys_state_outputs,
- * phys_drive_outputs); the pack's lane by lane in both (phys_pack_outputs_of). */
+ * phys_drive_outputs). */
 static void block_outputs(const Batch *B, const Block *b, double (*x)[QUAD_LANES],
                           double eta[3][QUAD_LANES], double out[QUAD_NOUT][QUAD_LANES])
 {
@@ -320,13 +320,8 @@ static void block_outputs(const Batch *B, const Block *b, double (*x)[QUAD_LANES
         QuadOutputs o;
         const double *src = &o.X;
         double xl[QUAD_NX];
-        if (laned && !drive) break;
+        if (laned) break;
         quad_lane_get(x, l, xl);
-        if (laned) {
-            phys_pack_outputs_of(&b->par[l], b->f, xl, &b->c[l], &o);
-            for (j = OUT_INDEX(i1); j <= OUT_INDEX(P_batt); ++j) out[j][l] = src[j];
-            continue;
-        }
         {
             QuadEuler e;
             e.phi = eta[0][l];

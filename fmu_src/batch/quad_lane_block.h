@@ -225,10 +225,9 @@ typedef void QuadLaneEuler(const double (*quat)[QUAD_LANES], double eta[3][QUAD_
 
 /* The outputs of every lane of a state block x whose lanes fly with features f, as rows
  * out[k][lane] for QuadOutputs index k: X .. qz (phys_state_outputs', the Euler angles eta
- * from QuadLaneEuler) and, with `drive`, U1 .. n4_actual and ax_B .. az_B
- * (phys_rotor_outputs_of's), bit for bit, for lanes whose own features are f; the pack's
- * i1 .. P_batt are left to phys_pack_outputs_of, lane by lane. Returns 0, having written
- * nothing, where there is no vectorised loop for f (the scalar path's: never). */
+ * from QuadLaneEuler) and, with `drive`, U1 .. az_B (phys_rotor_outputs_of's and
+ * phys_pack_outputs_of's), bit for bit, for lanes whose own features are f. Returns 0, having
+ * written nothing, where there is no vectorised loop for f (the scalar path's: never). */
 typedef int QuadLaneOutputs(const QuadLaneInputs *in, QuadFormulation form, QuadFeatures f,
                             double (*x)[QUAD_LANES], double eta[3][QUAD_LANES], int drive,
                             double out[QUAD_NOUT][QUAD_LANES]);

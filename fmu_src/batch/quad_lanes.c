@@ -106,7 +106,8 @@ PHYS_INLINE void lanes_state_outputs(QuadFormulation form, double (*restrict x)[
     }
 }
 
-/* The rotors' outputs and the specific force of every lane (phys_rotor_outputs_of's). */
+/* The rotors' outputs and the specific force of every lane (phys_rotor_outputs_of's), and the
+ * pack's (phys_pack_outputs_of's). */
 PHYS_INLINE void lanes_rotor_outputs(const QuadLaneInputs *restrict in, QuadFormulation form,
                                      QuadFeatures f, double (*restrict x)[QUAD_LANES],
                                      double (*restrict out)[QUAD_LANES])
@@ -120,6 +121,16 @@ PHYS_INLINE void lanes_rotor_outputs(const QuadLaneInputs *restrict in, QuadForm
         phys_rotor_outputs_of(&v.p, form, f, v.x, &v.c, &o);
         for (j = OUT_INDEX(U1); j <= OUT_INDEX(n4_actual); ++j) out[j][l] = src[j];
         for (j = OUT_INDEX(ax_B); j <= OUT_INDEX(az_B); ++j) out[j][l] = src[j];
+    }
+    /* The pack's, lane by lane (its curve is looked up in a loop), from the state of charge
+     * alone: every kind here is without motors. */
+    for (l = 0; l < QUAD_LANES; ++l) {
+        Electrics e;
+        QuadOutputs o;
+        const double *src = &o.X;
+        phys_pack_at_rest((int)in->par[QP_cells][l], x[QUAD_SOC][l], &e);
+        phys_pack_outputs(&e, x[QUAD_SOC][l], &o);
+        for (j = OUT_INDEX(i1); j <= OUT_INDEX(P_batt); ++j) out[j][l] = src[j];
     }
 }
 

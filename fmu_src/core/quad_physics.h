@@ -606,6 +606,28 @@ PHYS_INLINE void phys_rotor_outputs_of(const QuadParams *par, QuadFormulation fo
     }
 }
 
+/* The pack of a vehicle without motors, which carries no load: it rests at its start. */
+PHYS_INLINE void phys_pack_at_rest(int cells, double SoC, Electrics *e)
+{
+    int k;
+    e->E = e->V = cells * phys_cell_ocv(SoC);
+    e->I = 0.0;
+    for (k = 0; k < 4; ++k) e->i[k] = 0.0;
+}
+
+/* i1 .. P_batt of QuadOutputs from the electrics e at state of charge SoC. */
+PHYS_INLINE void phys_pack_outputs(const Electrics *e, double SoC, QuadOutputs *out)
+{
+    out->i1 = e->i[0];
+    out->i2 = e->i[1];
+    out->i3 = e->i[2];
+    out->i4 = e->i[3];
+    out->V_batt = e->V;
+    out->I_batt = e->I;
+    out->SoC = SoC;
+    out->P_batt = e->V * e->I;
+}
+
 /* The pack's outputs, i1 .. P_batt of QuadOutputs, for features f (phys_features(par, c)):
  * apart, as the battery curve is a table looked up in a loop, which no loop over lanes
  * vectorises around. */
@@ -615,23 +637,11 @@ PHYS_INLINE void phys_pack_outputs_of(const QuadParams *par, QuadFeatures f,
 {
     QuadControls actual;
     Electrics e;
-    if (f.motors) {
+    if (f.motors)
         phys_electrics(par, phys_acting_controls(par, f, c, x, &actual), x, &e);
-    } else {
-        /* Without motors the pack carries no load: it rests at its start. */
-        int k;
-        e.E = e.V = par->cells * phys_cell_ocv(x[QUAD_SOC]);
-        e.I = 0.0;
-        for (k = 0; k < 4; ++k) e.i[k] = 0.0;
-    }
-    out->i1 = e.i[0];
-    out->i2 = e.i[1];
-    out->i3 = e.i[2];
-    out->i4 = e.i[3];
-    out->V_batt = e.V;
-    out->I_batt = e.I;
-    out->SoC = x[QUAD_SOC];
-    out->P_batt = e.V * e.I;
+    else
+        phys_pack_at_rest(par->cells, x[QUAD_SOC], &e);
+    phys_pack_outputs(&e, x[QUAD_SOC], out);
 }
 
 /* The outputs of the controls acting and the pack, U1 .. P_batt of QuadOutputs, and the

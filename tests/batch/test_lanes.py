@@ -30,7 +30,9 @@ def mixed_fleet(motors: bool = False):
               "tau_rotor": np.zeros(n), "configuration": np.ones(n), "drag_lin": np.zeros(n),
               "drag_quad": np.zeros(n), "ground": np.zeros(n),
               "ground_effect_radius": np.zeros(n), "gyro_form": np.ones(n),
-              "input_mode": np.ones(n)}
+              "input_mode": np.ones(n),
+              # the pack's outputs along its curve: table points, between them, full
+              "SoC_start": np.resize([1.0, 0.5, 0.05, 0.73, 0.31, 0.975, 0.2], n)}
     rows = 3760 + rng.uniform(-20, 20, size=(n, 6, 4))
     force = np.zeros((n, 6, 3))
     wind = np.zeros((n, 6, 3))
