@@ -206,8 +206,10 @@ static int lanes_check(const QuadLaneLimits *restrict lim, double (*restrict x)[
     double sum[QUAD_LANES], zero = 0.0, any = 0.0;
     int k, l;
     if (!limited) {
-        for (l = 0; l < QUAD_LANES; ++l) sum[l] = x[0][l];
-        for (k = 1; k < QUAD_NX; ++k)
+        /* From zero, not from row 0: that copy became 16-byte moves which the first 32-byte
+         * add read back through the store buffer, stalling every step. */
+        for (l = 0; l < QUAD_LANES; ++l) sum[l] = 0.0;
+        for (k = 0; k < QUAD_NX; ++k)
             for (l = 0; l < QUAD_LANES; ++l) sum[l] += x[k][l];
         for (l = 0; l < QUAD_LANES; ++l) zero += sum[l] - sum[l]; /* NaN if any lane's is */
         if (zero == 0.0) return 0; /* the common case */
