@@ -1,7 +1,8 @@
 /*
  * The reinforcement-learning face of the batch core (quadfmu.gym): N vehicles hovering at a
  * target, stepped in lane blocks by the batch core's steppers, with the actions, observations,
- * rewards, terminations and resets of all N computed here in one call.
+ * rewards, terminations and resets of all N computed in one call (the step's lane loops in
+ * quad_gym_lanes.c, the buffer's layout in quad_gym_env.h).
  *
  * The caller owns every byte: quad_gym_size gives the size of an environment's buffer, which
  * quad_gym_init fills. Nothing is allocated and nothing is global. Rewards and observations
