@@ -230,16 +230,15 @@ static const double *inputs_of(const Batch *B, long v)
 /* How many records wait in a block (RecordsLater) before their outputs are computed and
  * stored. Taken one record at a time, between two steps, the outputs' loops and the RK4 loop
  * evicted each other's code and data from the caches: recording the pose cost 2.55x the
- * unrecorded run, taken 16 records at a time 1.97x (docs/benchmarks.md, round three); 8 gave
- * less, 32 no more. */
+ * unrecorded run, taken 16 records at a time 1.97x; 8 gave less, 32 no more. */
 enum { RECORDS_LATER = 16 };
 
-/* The states of the records still to be computed and stored, and the records they are. They
- * are all taken under the block's controls of now: a block's kept records are recorded
- * before its controls change (set_row). */
+/* The states of the records still to be computed and stored, and the first record they are
+ * (they are consecutive). They are all taken under the block's controls of now: a block's
+ * kept records are recorded before its controls change (set_row). */
 typedef struct {
     double x[RECORDS_LATER][QUAD_NX][QUAD_LANES] QUAD_LANE_ALIGNED;
-    long at[RECORDS_LATER];
+    long first;
     int n;
 } RecordsLater;
 
@@ -383,7 +382,8 @@ static void record_kept(const Batch *B, Block *b)
             B->euler((const double (*)[QUAD_LANES])&b->later.x[i][QUAD_QW], eta[i]);
     else
         memset(eta, 0, sizeof eta); /* not recorded, but passed through the state's outputs */
-    for (i = 0; i < b->later.n; ++i) record_state(B, b, b->later.x[i], eta[i], b->later.at[i]);
+    for (i = 0; i < b->later.n; ++i)
+        record_state(B, b, b->later.x[i], eta[i], b->later.first + i);
     b->later.n = 0;
 }
 
@@ -400,7 +400,7 @@ static void record_selected(const Batch *B, Block *b, long at)
     }
     for (k = 0; k < QUAD_NX; ++k)
         for (l = 0; l < QUAD_LANES; ++l) b->later.x[b->later.n][k][l] = b->x[k][l];
-    b->later.at[b->later.n] = at;
+    if (b->later.n == 0) b->later.first = at;
     if (++b->later.n == RECORDS_LATER) record_kept(B, b);
 }
 

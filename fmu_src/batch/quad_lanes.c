@@ -106,9 +106,9 @@ PHYS_INLINE void lanes_state_outputs(QuadFormulation form, double (*restrict x)[
     }
 }
 
-/* The rotors' outputs and the specific force of every lane (phys_rotor_outputs_of's), and the
- * pack's (phys_pack_outputs_of's). */
-PHYS_INLINE void lanes_rotor_outputs(const QuadLaneInputs *restrict in, QuadFormulation form,
+/* The drive's outputs of every lane, as phys_drive_outputs gives them: the rotors' and the
+ * specific force (phys_rotor_outputs_of's), and the pack's (phys_pack_outputs_of's). */
+PHYS_INLINE void lanes_drive_outputs(const QuadLaneInputs *restrict in, QuadFormulation form,
                                      QuadFeatures f, double (*restrict x)[QUAD_LANES],
                                      double (*restrict out)[QUAD_LANES])
 {
@@ -156,9 +156,9 @@ LANE_KINDS(KIND_STEPPER)
                              double (*restrict out)[QUAD_LANES]) \
     { \
         if (form == QUAD_HYBRID_FRAME) \
-            lanes_rotor_outputs(in, QUAD_HYBRID_FRAME, KIND_##name, x, out); \
+            lanes_drive_outputs(in, QUAD_HYBRID_FRAME, KIND_##name, x, out); \
         else \
-            lanes_rotor_outputs(in, QUAD_BODY_FRAME, KIND_##name, x, out); \
+            lanes_drive_outputs(in, QUAD_BODY_FRAME, KIND_##name, x, out); \
     }
 LANE_KINDS(KIND_DRIVE)
 #undef KIND_DRIVE
@@ -278,7 +278,7 @@ static void lanes_atan2_exact(const double *restrict y, const double *restrict x
 /* One atan2 of every lane, qm_atan2's bits: qm_atan2_try in loops over the lanes, which
  * vectorise, the table's look-up a loop of its own (a gather, which GCC does not vectorise
  * beside the selects); then lanes_atan2_exact where its rounding test did not decide (some
- * 1 in 100). */
+ * 1 in 400). */
 PHYS_INLINE void lanes_atan2(const double *restrict y, const double *restrict x,
                              double *restrict angle)
 {
