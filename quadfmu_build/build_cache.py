@@ -42,11 +42,8 @@ def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
         return
     key = _key(commands, Path(cwd), Path(product))
     kept = Path(folder) / f"{key}{Path(product).suffix}"
-    if kept.is_file():
-        shutil.copyfile(kept, product)
-        return
     with _only_builder(Path(folder) / LOCKS / key):
-        if kept.is_file():  # another process built it while this one waited
+        if kept.is_file():  # built before, or by another process while this one waited
             shutil.copyfile(kept, product)
             return
         for cmd in commands:
