@@ -143,7 +143,7 @@ def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     import shutil
     import subprocess
 
-    from harness import fmu_module, require, run, wine_command
+    from harness import require, run, windows_executable, wine_command
 
     wine = wine_command()
     require(wine is not None, "wine", "apt-get install wine64")
@@ -159,10 +159,7 @@ def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     source = ROOT / "tests" / "c" / "ctrl_harness.c"
     flags = [*cc.CFLAGS[:-2], "-I", str(ROOT / "fmu_src" / "core"), str(source),
              str(ROOT / "fmu_src" / "core" / "ctrl_core.c")]
-    build = fmu_module._build_module()
-    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *flags, "-o",
-                    str(tmp_path / "ctrl_harness.exe")], check=True, capture_output=True,
-                   text=True, env=build.zig_environment(), cwd=tmp_path)
+    windows_executable(flags, tmp_path / "ctrl_harness.exe")
     subprocess.run([shutil.which("cc") or "gcc", *flags, "-o", str(tmp_path / "ctrl_harness"),
                     "-lm"], check=True, capture_output=True, text=True)
     out = run([*wine, str(tmp_path / "ctrl_harness.exe"), str(tmp_path / "in.bin"),

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from harness import fmu_module, require, run, wine_command
+from harness import require, run, windows_executable, wine_command
 
 mpmath = pytest.importorskip("mpmath")
 import quad_math_tables  # noqa: E402
@@ -385,7 +385,6 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     the arguments of the accuracy tests and 10^5 more: every result bit for bit."""
     wine = wine_command()
     require(wine is not None, "wine", "apt-get install wine64")
-    build = fmu_module._build_module()
     rng = np.random.default_rng(7)
     a = [np.concatenate([*(p[0] for p in atan2_sets(N).values()),
                          *sincos_sets(N).values(), *(p[0] for p in hypot_sets(N).values())])]
@@ -399,9 +398,7 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     pairs = np.stack([np.concatenate(a), np.concatenate(b)], axis=1)
     pairs.astype("<f8").tofile(tmp_path / "in.bin")
     exe = tmp_path / "quad_math_bits.exe"
-    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *CFLAGS, str(BITS_SOURCE),
-                    "-o", str(exe)], check=True, capture_output=True, text=True,
-                   env=build.zig_environment(), cwd=tmp_path)
+    windows_executable([*CFLAGS, BITS_SOURCE], exe)
     subprocess.run([shutil.which("cc") or "gcc", *CFLAGS, str(BITS_SOURCE), "-o",
                     str(tmp_path / "quad_math_bits"), "-lm"],
                    check=True, capture_output=True, text=True)
@@ -425,13 +422,10 @@ def libm_differences(n: int) -> None:
     """How often glibc's and wine's UCRT's own functions differ (tests/c/libm_bits.c)."""
     import tempfile
 
-    build = fmu_module._build_module()
     with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:  # wine's prefix
         tmp = Path(tmp)
         flags = ["-std=c99", "-O2", "-ffp-contract=off", str(LIBM_BITS_SOURCE)]
-        subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *flags, "-o",
-                        str(tmp / "libm_bits.exe")], check=True, env=build.zig_environment(),
-                       cwd=tmp)
+        windows_executable(flags, tmp / "libm_bits.exe")
         subprocess.run(["cc", *flags, "-o", str(tmp / "libm_bits"), "-lm"], check=True)
         subprocess.run([*wine_command(), str(tmp / "libm_bits.exe"), str(n), str(tmp / "w")],
                        check=True, env={**os.environ, "WINEDEBUG": "-all",

@@ -38,7 +38,7 @@ from binary_formats import (
     read_pe,
     read_universal,
 )
-from harness import require, require_zig, wine_command
+from harness import require, require_zig, windows_executable, wine_command
 from platforms import life_cycle_on_windows_and_linux
 
 from quadfmu import fmu as fmu_module
@@ -458,10 +458,8 @@ def test_windows_wheel_fmu_and_batch_library_under_wine_equal_linux_bit_for_bit(
     # The batch library: the same vehicles through batch_harness.c, each lane integrator.
     inputs = tmp_path / "batch.in"
     options = _batch_input(inputs)
-    build = build_module()
-    cmd = [*build.zig_cc(), "-target", "x86_64-windows-gnu", "-std=c99", "-Wall", "-Wextra",
-           "-Wpedantic", "-Werror", "-O1", BATCH_HARNESS, "-o", win / "batch_harness.exe"]
-    run(cmd, env=build.zig_environment(), cwd=win)
+    windows_executable(["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
+                        BATCH_HARNESS], win / "batch_harness.exe")
     run(["cc", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1", BATCH_HARNESS,
          "-o", linux / "batch_harness", "-ldl"])
     win_lib = _member(wheels["win_amd64"], "libquadbatch.dll", win)

@@ -128,16 +128,21 @@ def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
     return out
 
 
-def build_windows_harness(out: Path, source: Path = HARNESS, fmi_version: str = "2.0") -> Path:
-    """The harness as a Windows executable, cross-compiled with zig (cached like the FMU's
-    own Windows build: the first one builds zig's C runtime for executables)."""
+def windows_executable(args: list, out: Path) -> Path:
+    """`args` (flags and sources) compiled and linked into the Windows executable `out` with
+    zig. Stripped (-s) as the FMUs' DLLs are: zig builds its C runtime once per strip
+    setting, several CPU-minutes on first use, so an unstripped exe would build a second."""
     build = fmu_module._build_module()
-    cmd = [*build.zig_cc(), "-target", "x86_64-windows-gnu", *C_FLAGS, "-ffp-contract=off",
-           *version_flags(fmi_version), "-isystem", str(fmi_headers()), str(source), "-o",
-           str(out)]
-    subprocess.run(cmd, check=True, capture_output=True, text=True, env=build.zig_environment(),
-                   cwd=out.parent)
+    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", "-s", *map(str, args),
+                    "-o", str(out)], check=True, capture_output=True, text=True,
+                   env=build.zig_environment(), cwd=out.parent)
     return out
+
+
+def build_windows_harness(out: Path, source: Path = HARNESS, fmi_version: str = "2.0") -> Path:
+    """The harness as a Windows executable."""
+    return windows_executable([*C_FLAGS, "-ffp-contract=off", *version_flags(fmi_version),
+                               "-isystem", fmi_headers(), source], out)
 
 
 def parse_outputs(text: str) -> dict[str, float]:
