@@ -291,15 +291,18 @@ def test_missing_viewer_gives_a_clear_error_naming_the_extra(tmp_path):
 
 def test_build_writes_files_readable_as_the_umask_allows(tmp_path):
     # umask 027 gives 0640 and 0750: neither mkstemp's 0600 nor a hard-coded 0644/0755.
+    # The library under its usual name, so that the run's build cache has it (the name is
+    # in the link command, which the cache's key holds).
     build = (f"import sys; sys.path.insert(0, {str(REPO)!r}); import quadfmu_build; "
              f"quadfmu_build.build({str(tmp_path / 'Q.fmu')!r}); "
-             f"quadfmu_build.build_batch_library({str(tmp_path / 'libq.so')!r})")
+             f"quadfmu_build.build_batch_library({str(tmp_path / 'libquadbatch.so')!r})")
     run = subprocess.run([sys.executable, "-c", build], capture_output=True, text=True,
                          timeout=300, umask=0o027)
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "Q.fmu").stat().st_mode & 0o777 == 0o640
-    assert (tmp_path / "libq.so").stat().st_mode & 0o777 == 0o750
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["Q.fmu", "libq.so"]  # no leftovers
+    assert (tmp_path / "libquadbatch.so").stat().st_mode & 0o777 == 0o750
+    # No leftovers.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Q.fmu", "libquadbatch.so"]
 
 
 def _damaged_fmus(good: Path, folder: Path) -> dict[str, Path]:

@@ -131,9 +131,10 @@ def build_core_test(out: Path, sources: Path = ROOT / "fmu_src") -> Path:
 def windows_executable(args: list, out: Path) -> Path:
     """`args` (flags and sources) compiled and linked into the Windows executable `out` with
     zig. Stripped (-s) as the FMUs' DLLs are: zig builds its C runtime once per strip
-    setting, several CPU-minutes on first use, so an unstripped exe would build a second."""
+    setting, several CPU-minutes on first use, so an unstripped exe would build a second.
+    -s comes last, after any -g in `args`, which would otherwise undo it."""
     build = fmu_module._build_module()
-    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", "-s", *map(str, args),
+    subprocess.run([*build.zig_cc(), "-target", "x86_64-windows-gnu", *map(str, args), "-s",
                     "-o", str(out)], check=True, capture_output=True, text=True,
                    env=build.zig_environment(), cwd=out.parent)
     return out
