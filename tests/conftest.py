@@ -7,8 +7,10 @@ others wait for it and use the same file (one build per run, not one per worker)
 from __future__ import annotations
 
 import fcntl
+import importlib.util
 import os
 import signal
+import subprocess
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -16,6 +18,8 @@ import pytest
 
 from quadfmu.fmu import ensure_fmu, ensure_fmu3
 from quadfmu_build.build_cache import ENV as BUILD_CACHE_ENV
+
+WINDOWS_RUNTIME = pytest.StashKey["subprocess.Popen | None"]()  # its background build
 
 
 def _run_dir(config: pytest.Config) -> Path:
@@ -47,6 +51,25 @@ def pytest_configure(config):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+def _start_windows_runtime(folder: Path) -> subprocess.Popen | None:
+    """zig builds its C runtime for Windows (mingw-w64) the first time it links for Windows
+    on a machine (or from a new zig install): some 150 s of one core, which the Windows
+    builds and wine tests otherwise wait out, a core idle beside them. Started in the
+    background as the run begins, with the FMUs' own flags, it overlaps tests that need no
+    zig; the first Windows build then waits on zig's lock only for what is left. With the
+    runtime built it is a one-second link."""
+    if importlib.util.find_spec("ziglang") is None:
+        return None
+    from quadfmu_build.compilers import CFLAGS, zig_cc, zig_environment
+
+    source = folder / "windows_runtime.c"
+    source.write_text("int windows_runtime(void) { return 0; }\n")
+    return subprocess.Popen(
+        [*zig_cc(), *CFLAGS, "-target", "x86_64-windows-gnu", "-s", str(source), "-o",
+         str(folder / "windows_runtime.dll"), "-lm"], cwd=folder, env=zig_environment(),
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
 def pytest_sessionstart(session):
     """Build the FMUs (FMI 2.0 and 3.0) and the batch library once, before any test, so that
     no test (a CLI run in a subprocess, say) sees a build happen in the middle of it. The
@@ -58,10 +81,20 @@ def pytest_sessionstart(session):
         # wheels, the platform builds and the tests' own builds share them. The workers and
         # the commands the tests start inherit it; the tests of reproducibility turn it off.
         os.environ.setdefault(BUILD_CACHE_ENV, str(_run_dir(session.config) / "build-cache"))
+        session.config.stash[WINDOWS_RUNTIME] = _start_windows_runtime(_run_dir(session.config))
     with _run_lock(session.config, "dist"):
         ensure_fmu()
         ensure_fmu3()
         ensure_library()
+
+
+def pytest_sessionfinish(session):
+    """A run that ends before zig's Windows runtime is built stops the build, rather than
+    leave it running after pytest."""
+    warming = session.config.stash.get(WINDOWS_RUNTIME, None)
+    if warming is not None and warming.poll() is None:
+        warming.kill()
+        warming.wait()
 
 
 @pytest.fixture(scope="session")
