@@ -3,6 +3,7 @@ and the share of the machine's peak they reach (a row of benchmarks/run.py)."""
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -13,10 +14,10 @@ _PACKED_FLOP = ("addpd", "subpd", "mulpd", "divpd", "sqrtpd", "minpd", "maxpd")
 _WIDTH = {"baseline": 2, "avx2": 4, "avx512": 8}  # doubles per vector
 
 
-def _disassembled(isa: str, function: str) -> list[tuple[int, str]]:
-    """(address, instruction) of `function` in count.c (below), which includes quad_lanes.c,
-    compiled as the batch library compiles it for `isa`."""
-    import re
+@functools.cache
+def _disassembly(isa: str) -> str:
+    """objdump's listing of count.c (below), which includes quad_lanes.c, compiled as the
+    batch library compiles it for `isa`: one compile for both counts."""
     import shutil
     import subprocess
     import tempfile
@@ -36,8 +37,15 @@ def _disassembled(isa: str, function: str) -> list[tuple[int, str]]:
         flags = [f for f in flags if f != "-shared"]
         subprocess.run(["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
                         "-c", "count.c", "-o", "count.o"], cwd=tmp, check=True)
-        text = subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
+        return subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
                               check=True, capture_output=True, text=True).stdout
+
+
+def _disassembled(isa: str, function: str) -> list[tuple[int, str]]:
+    """(address, instruction) of `function` in _disassembly(isa)."""
+    import re
+
+    text = _disassembly(isa)
     body = text[text.index(f"<{function}>:"):].split("\n\n")[0].splitlines()
     return [(int(m[1], 16), m[2]) for line in body
             if (m := re.match(r"\s*([0-9a-f]+):\s+(.*)", line))]

@@ -63,22 +63,22 @@ def reference_rk4_10s(repeats: int) -> float:
                                               method="rk4"), repeats)
 
 
-def solve_ivp_10s(repeats: int, max_step: float = math.inf) -> float:
+def solve_ivp_10s(repeats: int, max_step: float = math.inf, seconds: float = 10.0) -> float:
     """scipy's solve_ivp on the reference model's eq. (24), one call over 10 s with output
     every 1 ms (the rpm are constant, so no restarts are needed); max_step = 1e-3 holds it
-    to the FMU's step."""
+    to the FMU's step. With `seconds` < 10, that long a flight, its time scaled to 10 s."""
     from scipy.integrate import solve_ivp
 
     params = reference.Parameters.from_toml(PAPER_SET)
     inputs = reference.inputs_from_rpm(np.array(CASE_2), params)
     x0 = reference.initial_state("body")
-    grid = np.arange(10001) * 1e-3
+    grid = np.arange(round(seconds / 1e-3) + 1) * 1e-3
 
     def run():
-        solve_ivp(lambda t, x: reference.body_derivative(x, inputs, params), (0.0, 10.0), x0,
-                  method="DOP853", t_eval=grid, rtol=1e-10, atol=1e-10, max_step=max_step)
+        solve_ivp(lambda t, x: reference.body_derivative(x, inputs, params), (0.0, seconds),
+                  x0, method="DOP853", t_eval=grid, rtol=1e-10, atol=1e-10, max_step=max_step)
 
-    return best_of(run, repeats)
+    return best_of(run, repeats) * 10.0 / seconds
 
 
 def rotorpy_seconds(sim_seconds: float, repeats: int) -> float | None:

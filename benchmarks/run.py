@@ -87,9 +87,9 @@ def main(argv=None) -> int:
     ivp = solve_ivp_10s(1 if args.quick else 2)
     row("scipy solve_ivp (DOP853, rtol 1e-10, own steps) on eq. (24)", f"{ivp * 1e3:.0f} ms",
         f"{ivp / sim:.2f}x simulate's time (large steps: constant input)")
-    ivp1 = solve_ivp_10s(1, max_step=1e-3)
-    row("scipy solve_ivp (DOP853), max_step 1 ms", f"{ivp1 * 1e3:.0f} ms",
-        f"simulate is {ivp1 / sim:.0f}x faster")
+    ivp1 = solve_ivp_10s(1, max_step=1e-3, seconds=1.0 if args.quick else 10.0)
+    row(f"scipy solve_ivp (DOP853), max_step 1 ms{' (1 s x 10)' if args.quick else ''}",
+        f"{ivp1 * 1e3:.0f} ms", f"simulate is {ivp1 / sim:.0f}x faster")
     rp_seconds = 1.0 if args.quick else 10.0
     rp = rotorpy_seconds(rp_seconds, 1)
     if rp is None:
