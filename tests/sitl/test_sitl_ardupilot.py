@@ -14,7 +14,10 @@ from __future__ import annotations
 import math
 import os
 import re
+import resource
+import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,6 +36,7 @@ SLOW_SECONDS = 4.0  # s of ArduPilot's time at --speedup 1
 def flights(tmp_path_factory):
     pytest.importorskip("pymavlink")
     root = tmp_path_factory.mktemp("sitl")
+    before = _cpu_use()
     with ThreadPoolExecutor(2) as pool:
         calm = pool.submit(sitl_flight.fly, BINARY, root / "calm", speedup=10,
                            bridge_args=RECORDED)
@@ -40,9 +44,30 @@ def flights(tmp_path_factory):
                             bridge_args=(*RECORDED, *WIND))
         flown = {"calm": calm.result(), "windy": windy.result()}
     flown["load"] = os.getloadavg()[0]  # over the last minute of the two flights
+    flown["others"] = _others_cores(before, _cpu_use())
     flown["slow"] = sitl_flight.fly(BINARY, root / "slow", speedup=1, mission=False,
                                     sim_seconds=SLOW_SECONDS, bridge_args=RECORDED)
     return flown
+
+
+def _cpu_use() -> tuple[float, float, float]:
+    """(wall clock, CPU seconds the machine's cores were busy or taken by the hypervisor
+    (/proc/stat; 0 elsewhere), CPU seconds of this process and its reaped children)."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        busy = (sum(fields[:8]) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError):
+        busy = 0.0
+    own = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    return time.monotonic(), busy, sum(r.ru_utime + r.ru_stime for r in own)
+
+
+def _others_cores(before, after) -> float:
+    """The cores other processes kept busy between two _cpu_use, on average: the machine's
+    busy time less the flights' own (this process, the bridges and ArduPilot, which are its
+    children and reaped by then)."""
+    wall, busy, own = (b - a for a, b in zip(before, after, strict=True))
+    return max(busy - own, 0.0) / wall if busy > 0.0 else 0.0
 
 
 class Track:
@@ -186,11 +211,12 @@ def test_the_bridge_leaves_ardupilot_the_time_for_5_times_real_time(flights):
 def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
     # In lock-step ArduPilot and the bridge take turns: a frame costs the sum of their CPU
     # times, which is what a machine with a core for each flight runs at. The two flights
-    # fly at once, each pair keeping about one process running: they had a core each
-    # where the load over them, theirs included, was at most the number of cores. Beyond
-    # that the other processes take the cores (the wall clock) and empty the caches (the
-    # CPU times too), and the test above is the one that holds: the bridge is not what
-    # holds the flight back.
+    # fly at once, each pair keeping about one process running: they had a core each where
+    # other processes kept less than a quarter of a core busy meanwhile (measured from
+    # /proc/stat; the load average, a minute's mean, missed a suite's worker starting
+    # mid-flight: 4.98x by the wall clock at a load of 2.0). Beyond that the other
+    # processes take the cores (the wall clock) and empty the caches (the CPU times too),
+    # and the test above is the one that holds: the bridge is not what holds the flight back.
     # With a core for each flight the wall clock is asserted too: the bridge's own count of
     # simulated seconds over its wall-clock seconds (measured 8.6x and 9.0x, two flights at
     # once at a load of 1.7 on the 2-core EPYC, docs/sitl.md).
@@ -200,16 +226,18 @@ def test_speedup_10_runs_at_least_5_times_faster_than_real_time(flights):
         ratios[name] = 1.0 / (RATE * (bridge + ardupilot))
         walls[name] = float(re.search(r"\(([\d.]+)x real time", flights[name].bridge_log)
                             .group(1))
-    load, cores = flights["load"], os.cpu_count() or 1
-    if load > max(cores, 2):
-        pytest.skip(f"load average {load:.1f} on {cores} cores: CPU-time speed "
+    load, others, cores = flights["load"], flights["others"], os.cpu_count() or 1
+    if load > max(cores, 2) or others >= 0.25:
+        pytest.skip(f"load average {load:.1f} on {cores} cores, {others:.2f} of a core busy "
+                    "with other processes during the flights: CPU-time speed "
                     + ", ".join(f"{n} {r:.2f}x" for n, r in ratios.items())
                     + ", wall clock " + ", ".join(f"{n} {r:.2f}x" for n, r in walls.items())
                     + "; the 5x of issue 26 is for a machine with a core to spare")
     for name, ratio in ratios.items():
         assert ratio >= SPEEDUP, f"{name}: {ratio:.2f}x real time from the CPU times"
         assert walls[name] >= SPEEDUP, (
-            f"{name}: {walls[name]:.2f}x real time by the wall clock (load {load:.1f})")
+            f"{name}: {walls[name]:.2f}x real time by the wall clock (load {load:.1f}, "
+            f"{others:.2f} of a core busy with other processes)")
 
 
 def test_same_frames_in_give_the_same_states_out(flights):
