@@ -83,22 +83,29 @@ def zig_environment() -> dict[str, str]:
     return env
 
 
-def compile_with_zig(target: str, sources_dir: Path, sources: list[str], out: Path,
-                     extra_cflags: list[str]) -> None:
-    """One library for one zig target, written to ``out`` alone: what else the linker writes
-    (a .pdb, an import library .lib) stays in a scratch directory."""
+def zig_library_command(target: str, sources_dir: Path, sources: list[str], out: Path,
+                        extra_cflags: list[str]) -> list[str]:
+    """The zig command, run in ``sources_dir``, that links ``sources`` into the library
+    ``out`` for one zig target."""
     flags = [*CFLAGS, "-target", target, "-s"]
     if "macos" in target:
         # A relative install name: the importer dlopens the file by its path.
         flags += [f"-Wl,-install_name,@rpath/{out.name}"]
+    return [
+        # The standard's headers as system headers: their old-style prototypes
+        # (fmi3FunctionTypes.h) are not ours to warn about.
+        *zig_cc(), *flags, *extra_cflags, "-isystem", str(fmi_headers_dir()), "-I", ".",
+        f"-ffile-prefix-map={sources_dir}=.", *sources, "-o", str(out), "-lm",
+    ]
+
+
+def compile_with_zig(target: str, sources_dir: Path, sources: list[str], out: Path,
+                     extra_cflags: list[str]) -> None:
+    """One library for one zig target, written to ``out`` alone: what else the linker writes
+    (a .pdb, an import library .lib) stays in a scratch directory."""
     with tempfile.TemporaryDirectory(prefix="quadfmu-zig-") as scratch:
         staged = Path(scratch) / out.name
-        cmd = [
-            # The standard's headers as system headers: their old-style prototypes
-            # (fmi3FunctionTypes.h) are not ours to warn about.
-            *zig_cc(), *flags, *extra_cflags, "-isystem", str(fmi_headers_dir()), "-I", ".",
-            f"-ffile-prefix-map={sources_dir}=.", *sources, "-o", str(staged), "-lm",
-        ]
+        cmd = zig_library_command(target, sources_dir, sources, staged, extra_cflags)
 
         def run(cmd: list[str]) -> None:
             result = subprocess.run(cmd, cwd=sources_dir, capture_output=True, text=True,

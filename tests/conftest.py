@@ -55,19 +55,18 @@ def _start_windows_runtime(folder: Path) -> subprocess.Popen | None:
     """zig builds its C runtime for Windows (mingw-w64) the first time it links for Windows
     on a machine (or from a new zig install): some 150 s of one core, which the Windows
     builds and wine tests otherwise wait out, a core idle beside them. Started in the
-    background as the run begins, with the FMUs' own flags, it overlaps tests that need no
-    zig; the first Windows build then waits on zig's lock only for what is left. With the
+    background as the run begins, by the FMUs' own link command, it overlaps tests that need
+    no zig; the first Windows build then waits on zig's lock only for what is left. With the
     runtime built it is a one-second link."""
     if importlib.util.find_spec("ziglang") is None:
         return None
-    from quadfmu_build.compilers import CFLAGS, zig_cc, zig_environment
+    from quadfmu_build.compilers import zig_environment, zig_library_command
 
-    source = folder / "windows_runtime.c"
-    source.write_text("int windows_runtime(void) { return 0; }\n")
-    return subprocess.Popen(
-        [*zig_cc(), *CFLAGS, "-target", "x86_64-windows-gnu", "-s", str(source), "-o",
-         str(folder / "windows_runtime.dll"), "-lm"], cwd=folder, env=zig_environment(),
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    (folder / "windows_runtime.c").write_text("int windows_runtime(void) { return 0; }\n")
+    cmd = zig_library_command("x86_64-windows-gnu", folder, ["windows_runtime.c"],
+                              folder / "windows_runtime.dll", [])
+    return subprocess.Popen(cmd, cwd=folder, env=zig_environment(),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def pytest_sessionstart(session):
