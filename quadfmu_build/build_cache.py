@@ -5,10 +5,11 @@ there instead of compiled again. Unset, the default, nothing is kept.
 The key is everything the compiler reads: its commands, with the scratch folders' paths
 taken out (``-ffile-prefix-map`` keeps them out of the binary, so the bytes do not depend
 on them); every file in the folder it runs in; every file of each absolute folder it
-includes from; and the compiler's version. The builds are byte for byte reproducible
+includes from, by content and not by where it is (fmpy's headers in another venv are the
+same headers); and the compiler's version. The builds are byte for byte reproducible
 (tests/packaging check it with the cache off), so a kept library is the one a compile would
-write. The suite sets it for its session: its wheels and platform builds compile the same
-libraries for the same targets several times over.
+write. The suite keeps its libraries in the user's cache from one run to the next
+(tests/conftest.py), pruned of those unused for PRUNE_DAYS.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
@@ -29,6 +31,7 @@ from quadfmu_build.files import atomic_write
 
 ENV = "QUADFMU_BUILD_CACHE"
 LOCKS = ".locks"  # a lock file per library being built, in the cache folder
+PRUNE_DAYS = 30
 
 
 def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
@@ -45,6 +48,7 @@ def cached_build(commands: Sequence[Sequence[str]], cwd: Path, product: Path,
     with _only_builder(Path(folder) / LOCKS / key):
         if kept.is_file():  # built before, or by another process while this one waited
             shutil.copyfile(kept, product)
+            os.utime(kept)  # used: prune keeps it
             return
         for cmd in commands:
             run(list(cmd))
@@ -72,14 +76,35 @@ def _only_builder(lock: Path) -> Iterator[None]:
 
 
 def _key(commands: Sequence[Sequence[str]], cwd: Path, product: Path) -> str:
-    places = {str(cwd): "<cwd>", str(product.parent): "<out>", sys.executable: "<python>"}
-    normal = [[_without(arg, places) for arg in cmd] for cmd in commands]
     includes = sorted({arg for cmd in commands for arg in cmd
                        if os.path.isabs(arg) and os.path.isdir(arg)})
+    places = {str(cwd): "<cwd>", str(product.parent): "<out>", sys.executable: "<python>",
+              **{d: f"<include {k}>" for k, d in enumerate(includes)}}
+    normal = [[_without(arg, places) for arg in cmd] for cmd in commands]
     inputs = {"commands": normal, "cwd": _tree(cwd),
-              "includes": {d: _tree(Path(d)) for d in includes},
+              "includes": [_tree(Path(d)) for d in includes],
               "compilers": sorted({_compiler(cmd) for cmd in commands})}
     return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+
+
+def prune(folder: Path, days: float = PRUNE_DAYS) -> int:
+    """Removes the libraries kept in folder that no build has used for `days`; returns how
+    many went. Each goes under its lock, so never while a build copies it; one asked for
+    again is compiled again. (The empty lock files stay: removing one a build has open would
+    let a second build take a lock of its own beside it.)"""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    cutoff = time.time() - days * 86400
+    gone = 0
+    for kept in [p for p in folder.iterdir() if p.is_file()]:
+        if kept.stat().st_mtime >= cutoff:
+            continue
+        with _only_builder(folder / LOCKS / kept.stem):  # not while a build copies it
+            if kept.is_file() and kept.stat().st_mtime < cutoff:
+                kept.unlink()
+                gone += 1
+    return gone
 
 
 def _without(arg: str, places: dict[str, str]) -> str:

@@ -14,6 +14,7 @@ from pathlib import Path
 from quadfmu_build.build_cache import cached_build
 from quadfmu_build.errors import BuildError
 from quadfmu_build.macho import write_universal_macho
+from quadfmu_build.paths import user_cache
 
 # The lane loops' flags (quadfmu_build.batch): -O3 vectorises the loop over lanes;
 # -fno-math-errno lets sqrt be one instruction (it changes no result: errno is never read).
@@ -40,7 +41,7 @@ CFLAGS = [
 ]
 
 
-ZIG_CACHE = Path.home() / ".cache" / "quadfmu-zig"
+ZIG_CACHE = user_cache("quadfmu-zig")
 
 
 def fmi_headers_dir() -> Path:

@@ -3,6 +3,7 @@ per model with its table, core/, glue/, batch/), the paper's parameter set, and 
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,3 +29,9 @@ ESTIMATOR_OUTPUT = DIST / "QuadEstimator.fmu"
 SENSORS_TOML = FMU_SRC / "QuadSensors" / "sensors.toml"
 # The FMI 3.0 FMU: the same model identifier, so it lives in a folder of its own.
 DEFAULT_OUTPUT_FMI3 = DIST / "fmi3" / "Quadcopter.fmu"
+
+
+def user_cache(name: str) -> Path:
+    """A folder of the user's cache (XDG_CACHE_HOME, else ~/.cache): what outlives a build,
+    such as zig's compiled runtimes and the suite's compiled libraries."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / name

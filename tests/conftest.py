@@ -18,6 +18,8 @@ import pytest
 
 from quadfmu.fmu import ensure_fmu, ensure_fmu3
 from quadfmu_build.build_cache import ENV as BUILD_CACHE_ENV
+from quadfmu_build.build_cache import prune
+from quadfmu_build.paths import user_cache
 
 WINDOWS_RUNTIME = pytest.StashKey["subprocess.Popen | None"]()  # its background build
 
@@ -76,10 +78,14 @@ def pytest_sessionstart(session):
     from quadfmu.batch import ensure_library
 
     if not hasattr(session.config, "workerinput"):
-        # One compile of each library for the whole run (quadfmu_build.build_cache): the
-        # wheels, the platform builds and the tests' own builds share them. The workers and
-        # the commands the tests start inherit it; the tests of reproducibility turn it off.
-        os.environ.setdefault(BUILD_CACHE_ENV, str(_run_dir(session.config) / "build-cache"))
+        # One compile of each library (quadfmu_build.build_cache): the wheels, the platform
+        # builds and the tests' own builds share them, and so does the next run, which then
+        # compiles only what changed. The workers and the commands the tests start inherit
+        # it; the tests of reproducibility turn it off, and QUADFMU_BUILD_CACHE= (empty) runs
+        # the suite as on a new machine.
+        os.environ.setdefault(BUILD_CACHE_ENV, str(user_cache("quadfmu-build")))
+        if os.environ[BUILD_CACHE_ENV]:
+            prune(Path(os.environ[BUILD_CACHE_ENV]))
         session.config.stash[WINDOWS_RUNTIME] = _start_windows_runtime(_run_dir(session.config))
     with _run_lock(session.config, "dist"):
         ensure_fmu()

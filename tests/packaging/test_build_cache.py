@@ -4,13 +4,15 @@ compile is the same, and then it is the compile's bytes."""
 from __future__ import annotations
 
 import hashlib
+import os
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
 
 from quadfmu import fmu as fmu_module
-from quadfmu_build.build_cache import ENV, cached_build
+from quadfmu_build.build_cache import ENV, cached_build, prune
 
 COMPILE = ["cc", "-O2", "-c", "x.c", "-o"]
 
@@ -38,6 +40,13 @@ def build(where: Path, source: bytes = b"int x;", flags: tuple[str, ...] = ()) -
     cached_build([[*COMPILE[:2], *flags, *COMPILE[2:], str(product)]], where / "src", product,
                  compiler)
     return compiler
+
+
+def headers(where: Path, text: bytes = b"#define N 1") -> Path:
+    """A folder of headers (as fmpy's c-code is) that a compile includes from by its path."""
+    where.mkdir(parents=True)
+    (where / "n.h").write_bytes(text)
+    return where
 
 
 def kept_files(cache: Path) -> list[Path]:
@@ -101,6 +110,30 @@ def test_two_builds_of_one_library_at_once_compile_it_once(tmp_path, cache):
     assert (compilers["a"].calls, compilers["b"].calls) == (1, 0)
     assert compilers["b"].product.read_bytes() == compilers["a"].product.read_bytes()
     assert len(kept_files(cache)) == 1
+
+
+def test_the_same_headers_elsewhere_are_the_same_input_and_changed_ones_are_not(tmp_path,
+                                                                              cache):
+    """A fresh clone has its own venv, so fmpy's headers sit at another path: by content
+    they are the same input; a changed header compiles again."""
+    first = build(tmp_path / "a", flags=("-I", str(headers(tmp_path / "venv1"))))
+    moved = build(tmp_path / "b", flags=("-I", str(headers(tmp_path / "venv2"))))
+    edited = build(tmp_path / "c", flags=("-I", str(headers(tmp_path / "venv3", b"#define N 2"))))
+    assert (first.calls, moved.calls, edited.calls) == (1, 0, 1)
+    assert len(kept_files(cache)) == 2
+
+
+def test_prune_removes_what_no_build_used_for_its_days_and_keeps_what_one_did(tmp_path, cache):
+    build(tmp_path / "a", source=b"int x;")
+    build(tmp_path / "b", source=b"int y;")
+    month_ago = time.time() - 31 * 86400
+    for kept in kept_files(cache):
+        os.utime(kept, (month_ago, month_ago))
+    assert build(tmp_path / "c", source=b"int x;").calls == 0  # a use marks it used
+    assert prune(cache, days=30) == 1
+    (left,) = kept_files(cache)
+    assert left.read_bytes().startswith(b"int x;")
+    assert prune(tmp_path / "no such folder") == 0
 
 
 def test_without_the_variable_everything_compiles(tmp_path, monkeypatch):
