@@ -143,7 +143,7 @@ def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
     import shutil
     import subprocess
 
-    from harness import require, run, windows_executable, wine_command
+    from harness import require, run, windows_executable, wine_command, wine_env
 
     wine = wine_command()
     require(wine is not None, "wine", "apt-get install wine64")
@@ -164,7 +164,7 @@ def test_core_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
                     "-lm"], check=True, capture_output=True, text=True)
     out = run([*wine, str(tmp_path / "ctrl_harness.exe"), str(tmp_path / "in.bin"),
                str(tmp_path / "win.bin")],
-              env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
+              env=wine_env())
     assert out.returncode == 0, out.stderr[-2000:]
     out = run([str(tmp_path / "ctrl_harness"), str(tmp_path / "in.bin"),
                str(tmp_path / "linux.bin")])

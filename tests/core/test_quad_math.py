@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from harness import require, run, windows_executable, wine_command
+from harness import require, run, windows_executable, wine_command, wine_env
 
 mpmath = pytest.importorskip("mpmath")
 import quad_math_tables  # noqa: E402
@@ -403,7 +403,7 @@ def test_quad_math_gives_the_same_bits_under_wine_as_on_linux(tmp_path):
                     str(tmp_path / "quad_math_bits"), "-lm"],
                    check=True, capture_output=True, text=True)
     out = run([*wine, str(exe), str(tmp_path / "in.bin"), str(tmp_path / "win.bin")],
-              env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
+              env=wine_env())
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     out = run([str(tmp_path / "quad_math_bits"), str(tmp_path / "in.bin"),
                str(tmp_path / "linux.bin")])
@@ -422,14 +422,13 @@ def libm_differences(n: int) -> None:
     """How often glibc's and wine's UCRT's own functions differ (tests/c/libm_bits.c)."""
     import tempfile
 
-    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as tmp:  # wine's prefix
+    with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         flags = ["-std=c99", "-O2", "-ffp-contract=off", str(LIBM_BITS_SOURCE)]
         windows_executable(flags, tmp / "libm_bits.exe")
         subprocess.run(["cc", *flags, "-o", str(tmp / "libm_bits"), "-lm"], check=True)
         subprocess.run([*wine_command(), str(tmp / "libm_bits.exe"), str(n), str(tmp / "w")],
-                       check=True, env={**os.environ, "WINEDEBUG": "-all",
-                                        "WINEPREFIX": str(tmp / "prefix")})
+                       check=True, env=wine_env())
         subprocess.run([str(tmp / "libm_bits"), str(n), str(tmp / "l")], check=True)
         on_windows, on_linux = (np.fromfile(tmp / f, "<i8").reshape(n, -1) for f in "wl")
     print(f"{'function':18s} {'differ':>8s} of {n}   max ulps apart")

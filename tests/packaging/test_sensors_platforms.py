@@ -15,6 +15,7 @@ from harness import (
     require_zig,
     run,
     wine_command,
+    wine_env,
 )
 
 import quadfmu_build
@@ -41,7 +42,7 @@ def test_the_windows_fmu_under_wine_gives_the_linux_fmus_bits(tmp_path):
     exe = build_windows_harness(tmp_path / "sensors_harness.exe", source=HARNESS)
     windows = run([*wine, str(exe), str(extract(fmu, "binaries/win64/QuadSensors.dll",
                                                  tmp_path)), guid],
-                  env={"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"})
+                  env=wine_env())
     assert windows.returncode == 0, windows.stdout + windows.stderr
     lines = linux.stdout.splitlines()
     assert lines[-1] == "done" and len(lines) == 21 * 23 + 1  # 21 reads of 23 outputs

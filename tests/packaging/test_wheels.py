@@ -27,7 +27,6 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import platforms
 import pytest
 from binary_formats import (
     CPU_ARM64,
@@ -38,7 +37,7 @@ from binary_formats import (
     read_pe,
     read_universal,
 )
-from harness import require, require_zig, windows_executable, wine_command
+from harness import require, require_zig, windows_executable, wine_command, wine_env
 from platforms import life_cycle_on_windows_and_linux
 
 from quadfmu import fmu as fmu_module
@@ -443,7 +442,7 @@ def test_windows_wheel_fmu_and_batch_library_under_wine_equal_linux_bit_for_bit(
     win, linux = tmp_path / "win", tmp_path / "linux"
     win.mkdir()
     linux.mkdir()
-    wine_env = {**os.environ, **platforms.wine_env(tmp_path)}
+    env = wine_env()
 
     # The FMU: tests/c/fmu_harness.c's full life cycle, its outputs printed exactly (%.17g).
     win_fmu = _member(wheels["win_amd64"], "Quadcopter.fmu", win)
@@ -464,7 +463,7 @@ def test_windows_wheel_fmu_and_batch_library_under_wine_equal_linux_bit_for_bit(
          "-o", linux / "batch_harness", "-ldl"])
     win_lib = _member(wheels["win_amd64"], "libquadbatch.dll", win)
     linux_lib = _member(wheels[HOST], "libquadbatch.so", linux)
-    run([*wine, win / "batch_harness.exe", win_lib, inputs, win / "batch.out"], env=wine_env)
+    run([*wine, win / "batch_harness.exe", win_lib, inputs, win / "batch.out"], env=env)
     run([linux / "batch_harness", linux_lib, inputs, linux / "batch.out"])
     on_windows = _batch_output((win / "batch.out").read_bytes(), len(batch.OUTPUT_NAMES))
     on_linux = _batch_output((linux / "batch.out").read_bytes(), len(batch.OUTPUT_NAMES))

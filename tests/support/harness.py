@@ -8,11 +8,13 @@ hide a run that never happened.
 
 from __future__ import annotations
 
+import fcntl
 import importlib.util
 import os
 import re
 import shutil
 import subprocess
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -70,6 +72,27 @@ def wine_command() -> list[str] | None:
         if found:
             return [found]
     return None
+
+
+def wine_env() -> dict[str, str]:
+    """The environment wine runs in: this one, its chatter off, and the run's one prefix
+    (WINEPREFIX, which tests/conftest.py sets for the run; a folder in the temp dir outside
+    it). A new prefix is some 4 s and 700 MB of disk, which each wine test once paid; its
+    first user makes it, under a lock, so that two never set up one prefix at once."""
+    prefix = Path(os.environ.get("WINEPREFIX")
+                  or Path(tempfile.gettempdir()) / f"quadfmu-wine-{os.getuid()}")
+    env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all"}
+    wine = wine_command()
+    require(wine is not None, "wine", "apt-get install wine64")
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    with open(prefix.parent / f"{prefix.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        made = prefix / ".made-by-the-tests"  # (its registry is written when wine exits)
+        if not made.is_file():
+            subprocess.run([*wine, "wineboot", "--init"], env=env, check=True,
+                           capture_output=True, timeout=300)
+            made.touch()
+    return env
 
 
 def fmi_headers() -> Path:

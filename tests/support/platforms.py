@@ -18,6 +18,7 @@ from harness import (
     require_zig,
     run,
     wine_command,
+    wine_env,
 )
 
 from quadfmu import fmu as fmu_module
@@ -51,21 +52,15 @@ def all_platforms_fmu(folder: Path, fmi_version: str) -> Path:
     return fmu_module.build(folder / "Quadcopter.fmu", platforms="all", fmi_version=fmi_version)
 
 
-def wine_env(tmp_path: Path) -> dict[str, str]:
-    """The environment wine runs in for one test: its own prefix, its chatter off."""
-    return {"WINEPREFIX": str(tmp_path / "wine"), "WINEDEBUG": "-all"}
-
-
 def life_cycle_on_windows_and_linux(windows: tuple[Path, Path], linux: tuple[Path, Path],
                                     tmp_path: Path, fmi_version: str = "2.0"):
     """The harness's outputs ("cs VR" / "me VR" -> value) from a Windows binary under wine
     and a Linux binary natively, each (binary, the FMU it came from), each run having passed
     every check."""
-    wine = wine_command()
-    require(wine is not None, "wine", "apt-get install wine64")
+    env = wine_env()
     exe = build_windows_harness(tmp_path / "fmu_harness.exe", fmi_version=fmi_version)
-    on_windows = run([*wine, str(exe), str(windows[0]), *harness_args(windows[1])],
-                     env=wine_env(tmp_path))
+    on_windows = run([*wine_command(), str(exe), str(windows[0]), *harness_args(windows[1])],
+                     env=env)
     assert on_windows.returncode == 0, on_windows.stdout[-3000:] + on_windows.stderr[-3000:]
     assert_harness_passed(on_windows.stdout)
     host = build_host_harness(tmp_path / "fmu_harness", fmi_version=fmi_version)
