@@ -238,20 +238,24 @@ def _vector_report(tmp_path, source_name: str, isa: str, extra: tuple[str, ...] 
     import subprocess
 
     from quadfmu import fmu as fmu_module
+    from quadfmu_build.build_cache import cached_build
 
     build = fmu_module._build_module()
     cc = build.find_compiler()
     if not build.compiler_is_gcc([cc]) or platform.machine().lower() not in (
             "x86_64", "amd64"):
         pytest.skip("the report read here is GCC's, for x86-64")
+    sources, report = tmp_path / "src", tmp_path / "vector-report.txt"
+    sources.mkdir()
     for name in [source_name, *build.BATCH_HEADERS]:
-        (tmp_path / name).write_text(build.batch_source(name).read_text(encoding="utf-8"))
-    build.write_core_headers(tmp_path, build.load_spec())
+        (sources / name).write_text(build.batch_source(name).read_text(encoding="utf-8"))
+    build.write_core_headers(sources, build.load_spec())
     flags = [*build.lane_builds(True, True, False)[isa], *extra]
-    out = subprocess.run([cc, *build.CFLAGS, *flags, "-I", ".", "-c", source_name, "-o",
-                          "lanes.o", "-fopt-info-vec-optimized"], cwd=tmp_path,
-                         capture_output=True, text=True, check=True)
-    return (tmp_path / source_name).read_text(encoding="utf-8"), out.stderr
+    # Through the build cache, as a library is: the report is the compile's product.
+    cached_build([[cc, *build.CFLAGS, *flags, "-I", ".", "-c", source_name, "-o", "lanes.o",
+                   f"-fopt-info-vec-optimized={report}"]], sources, report,
+                 lambda cmd: subprocess.run(cmd, cwd=sources, capture_output=True, check=True))
+    return (sources / source_name).read_text(encoding="utf-8"), report.read_text()
 
 
 def _line_of(source: str, text: str, before: int = 0) -> int:
