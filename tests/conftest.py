@@ -11,6 +11,7 @@ import importlib.util
 import os
 import signal
 import subprocess
+import sys
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -44,6 +45,11 @@ def _run_lock(config: pytest.Config, name: str):
 
 
 def pytest_configure(config):
+    _ctrl_c_reaches_commands()
+    _bytecode_written()
+
+
+def _ctrl_c_reaches_commands() -> None:
     """Ctrl-C reaches the commands the tests stop with SIGINT (quadfmu sitl, a sweep, a rerun
     stream) even when pytest itself was started with SIGINT ignored, as a shell does for a
     job sent to the background (`cmd &`): an ignored signal stays ignored across exec, and
@@ -51,6 +57,16 @@ def pytest_configure(config):
     exec, so the xdist workers and every command a test starts get Python's usual one."""
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _bytecode_written() -> None:
+    """Bytecode is written, as Python does by default, even where PYTHONDONTWRITEBYTECODE
+    (set by many container images, CI's among them) asks for none: else each worker and
+    each Python a test starts compiles the package again, and pytest rewrites every test
+    module again (a worker's collection 12 s, not 5). Done before xdist starts the workers,
+    which inherit it; git ignores __pycache__/."""
+    os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+    sys.dont_write_bytecode = False
 
 
 def _start_windows_runtime(folder: Path) -> subprocess.Popen | None:
@@ -87,6 +103,8 @@ def pytest_sessionstart(session):
         if os.environ[BUILD_CACHE_ENV]:
             prune(Path(os.environ[BUILD_CACHE_ENV]))
         session.config.stash[WINDOWS_RUNTIME] = _start_windows_runtime(_run_dir(session.config))
+        # One wine prefix for the run's wine tests (harness.wine_env makes it on first use).
+        os.environ["WINEPREFIX"] = str(_run_dir(session.config) / "wine")
     with _run_lock(session.config, "dist"):
         ensure_fmu()
         ensure_fmu3()
