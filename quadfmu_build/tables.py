@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 import json
 import tomllib
 from pathlib import Path
@@ -14,10 +16,10 @@ from quadfmu_build.paths import CORE, FMU_SRC, GLUE, MODEL_TOML, PAPER_SET
 
 def load_spec(model_toml: Path = MODEL_TOML, paper_set: Path = PAPER_SET) -> dict:
     """The variable table with every start value resolved (``"paper"`` -> the paper set)."""
-    spec = tomllib.loads(model_toml.read_text(encoding="utf-8"))
+    spec = read_toml(model_toml)
     if "compose" in spec:
         spec = compose_closed_loop(spec, model_toml.parent, paper_set)
-    paper = tomllib.loads(paper_set.read_text(encoding="utf-8"))["parameters"]
+    paper = read_toml(paper_set)["parameters"]
     spec["variable"] = expand_counts(spec["variable"])
     names = set()
     for var in spec["variable"]:
@@ -208,6 +210,17 @@ def include_dirs(model_toml: Path, model: dict) -> list[Path]:
                                *(FMU_SRC / name for name in model.get("include", []))]))
 
 
+def read_toml(path: Path) -> dict:
+    """The TOML file at path, parsed: a copy of the one parse of its text (a build of every
+    FMU reads the same tables some thirty times, and parsing was half its time)."""
+    return copy.deepcopy(_parsed(Path(path).read_text(encoding="utf-8")))
+
+
+@functools.lru_cache(maxsize=32)
+def _parsed(text: str) -> dict:
+    return tomllib.loads(text)
+
+
 def find_source(name: str, dirs: list[Path]) -> Path | None:
     """The first file ``name`` in ``dirs``; None if there is none (a generated header)."""
     return next((d / name for d in dirs if (d / name).is_file()), None)
@@ -217,7 +230,7 @@ def model_tables() -> list[Path]:
     """The variable tables the build makes an FMU of: each fmu_src/<Model>/*.toml with a
     [model], in the order of their file names (the manifest's order)."""
     return sorted((path for path in FMU_SRC.glob("*/*.toml")
-                   if "model" in tomllib.loads(path.read_text(encoding="utf-8"))),
+                   if "model" in read_toml(path)),
                   key=lambda path: path.name)
 
 
