@@ -97,8 +97,8 @@ def pytest_sessionstart(session):
         # One compile of each library (quadfmu_build.build_cache): the wheels, the platform
         # builds and the tests' own builds share them, and so does the next run, which then
         # compiles only what changed. The workers and the commands the tests start inherit
-        # it; the tests of reproducibility turn it off, and QUADFMU_BUILD_CACHE= (empty) runs
-        # the suite as on a new machine.
+        # it; the tests of reproducibility turn it off, and QUADFMU_BUILD_CACHE= (empty)
+        # compiles everything.
         os.environ.setdefault(BUILD_CACHE_ENV, str(user_cache("quadfmu-build")))
         if os.environ[BUILD_CACHE_ENV]:
             prune(Path(os.environ[BUILD_CACHE_ENV]))
