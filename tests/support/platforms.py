@@ -14,7 +14,6 @@ from harness import (
     build_windows_harness,
     harness_args,
     parse_outputs,
-    require,
     require_zig,
     run,
     wine_command,
