@@ -23,12 +23,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from forked import ForkServer
 from harness import CORE_FLAGS, CORE_TEST
 
 from quadfmu import fmu as fmu_module
@@ -51,6 +51,11 @@ MUTANT_CFLAGS = ["-O0"]
 # The kill suites' pytest: one process (this test is already one worker of the run), without
 # the hypothesis plugin (no kill-suite test uses it; its import is half the start-up).
 KILL_PYTEST = ["-x", "-q", "-p", "no:cacheprovider", "-p", "no:hypothesispytest", "-n", "0"]
+# What the kill suites import, imported once by the process each of their runs is forked
+# from (a fresh Python's start-up was half of a mutant's time), and the list of the
+# checkout's artefacts the conftest's freshness check reads the tables for.
+KILL_SUITE_IMPORTS = ["pytest", "numpy", "fmpy", "quadfmu.model", "fmu_driver",
+                      "fmu_me_driver", "quadfmu.fmu:artefact_list"]
 
 
 @dataclass(frozen=True)
@@ -278,28 +283,34 @@ def _core_test_fails(built: dict[str, Path]) -> str | None:
         line for line in out.stdout.splitlines() if line.startswith("FAIL"))
 
 
-def _kill_suite_fails(built: dict[str, Path], suite: tuple[str, ...]) -> str | None:
+@pytest.fixture(scope="module")
+def python():
+    with ForkServer(preload=KILL_SUITE_IMPORTS) as server:
+        yield server
+
+
+def _kill_suite_fails(python: ForkServer, built: dict[str, Path],
+                      suite: tuple[str, ...]) -> str | None:
     """The fast FMU tests against the copy's FMU: the first failing test, or None."""
     env = {**os.environ, "QUADFMU_FMU": str(built["fmu"])}
-    out = subprocess.run([sys.executable, "-m", "pytest", *KILL_PYTEST, *suite],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    out = python.run(["-m", "pytest", *KILL_PYTEST, *suite], cwd=ROOT, env=env, timeout=600)
     if out.returncode == 0:
         return None
     failed = [line for line in out.stdout.splitlines() if line.startswith(("FAILED", "ERROR"))]
     return "; ".join(failed) or out.stdout[-2000:]
 
 
-def test_unmutated_copy_passes_the_kill_suite(build_dir, unmutated):
+def test_unmutated_copy_passes_the_kill_suite(python, build_dir, unmutated):
     built = _build(unmutated, build_dir / "unmutated", None)
     assert _core_test_fails(built) is None
-    assert _kill_suite_fails(built, (*KILL_SUITE, *EXTENSION_SUITE)) is None
+    assert _kill_suite_fails(python, built, (*KILL_SUITE, *EXTENSION_SUITE)) is None
 
 
 @pytest.mark.parametrize("mutant", MUTANTS, ids=IDS)
-def test_mutant_is_killed(build_dir, unmutated, mutant):
+def test_mutant_is_killed(python, build_dir, unmutated, mutant):
     built = _build(unmutated, build_dir / mutant.name.replace(" ", "-").replace(",", ""),
                    mutant)
     killed_by = (mutant.core_test and _core_test_fails(built)) or \
-        _kill_suite_fails(built, mutant.suite)
+        _kill_suite_fails(python, built, mutant.suite)
     assert killed_by, (f"mutant {mutant.name!r} survived test_core.c and "
                        f"{', '.join(mutant.suite)}")

@@ -1,4 +1,6 @@
-"""Bad input to the FMU: each case in its own process, so that a crash fails the test.
+"""Bad input to the FMU: each case in its own process, so that a crash fails the test (a
+process forked from one that has imported the probe's libraries: a Python start-up each
+would be most of a case's time).
 
 Every refused call must return fmi2Error with a log message naming the variable and the
 value, leave every output finite, and leave an instance that a saved FMU state restores.
@@ -12,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from forked import ForkServer
 
 PROBE = Path(__file__).parents[1] / "support" / "fmu_probe.py"
 ERROR = 3
@@ -63,10 +66,14 @@ EXPECTED = {
 }
 
 
-def probe(fmu_path, scenario):
-    out = subprocess.run([sys.executable, str(PROBE), str(fmu_path), scenario],
-                         capture_output=True, text=True, timeout=60,
-                         cwd=PROBE.parent)
+@pytest.fixture(scope="module")
+def python():
+    with ForkServer(preload=["fmu_driver"], path=[PROBE.parent]) as server:
+        yield server
+
+
+def probe(python, fmu_path, scenario):
+    out = python.run([PROBE, fmu_path, scenario], timeout=60, cwd=PROBE.parent)
     # A negative return code is a signal: the FMU crashed the process.
     assert out.returncode == 0, f"probe exited {out.returncode}: {out.stderr[-2000:]}"
     return json.loads(out.stdout)
@@ -80,8 +87,8 @@ def test_every_probe_scenario_is_checked():
 
 
 @pytest.mark.parametrize("scenario", sorted(EXPECTED))
-def test_bad_input_is_refused_with_a_message_naming_it(fmu_path, scenario):
-    report = probe(fmu_path, scenario)
+def test_bad_input_is_refused_with_a_message_naming_it(python, fmu_path, scenario):
+    report = probe(python, fmu_path, scenario)
     assert report["status"] == ERROR
     words = EXPECTED[scenario]
     if words is not None:
