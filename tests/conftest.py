@@ -113,11 +113,15 @@ def pytest_sessionstart(session):
 
 def pytest_sessionfinish(session):
     """A run that ends before zig's Windows runtime is built stops the build, rather than
-    leave it running after pytest."""
+    leave it running after pytest; and the run's wine server stops with the run."""
     warming = session.config.stash.get(WINDOWS_RUNTIME, None)
     if warming is not None and warming.poll() is None:
         warming.kill()
         warming.wait()
+    if not hasattr(session.config, "workerinput"):
+        from harness import stop_wine_server
+
+        stop_wine_server(_run_dir(session.config) / "wine")
 
 
 @pytest.fixture(scope="session")

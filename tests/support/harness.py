@@ -78,21 +78,58 @@ def wine_env() -> dict[str, str]:
     """The environment wine runs in: this one, its chatter off, and the run's one prefix
     (WINEPREFIX, which tests/conftest.py sets for the run; a folder in the temp dir outside
     it). A new prefix is some 4 s and 700 MB of disk, which each wine test once paid; its
-    first user makes it, under a lock, so that two never set up one prefix at once."""
+    first user makes it, under a lock, so that two never set up one prefix at once. Its
+    wine server is kept (WINE_SERVER_KEPT) between the tests' wine commands: a command that
+    starts one takes 0.5 s, one that finds it running 0.03 s."""
     prefix = Path(os.environ.get("WINEPREFIX")
                   or Path(tempfile.gettempdir()) / f"quadfmu-wine-{os.getuid()}")
     env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all"}
     wine = wine_command()
     require(wine is not None, "wine", "apt-get install wine64")
-    prefix.parent.mkdir(parents=True, exist_ok=True)
+    prefix.mkdir(parents=True, exist_ok=True)
     with open(prefix.parent / f"{prefix.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
+        # Exits at once (status 2) if the prefix's server runs; else starts one that
+        # detaches and outlives its last client by WINE_SERVER_KEPT, so that none is left
+        # behind by a run that ends without the conftest's stop_wine_server.
+        started = subprocess.run([*wine_server(), f"-p{WINE_SERVER_KEPT}"], env=env,
+                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, timeout=60).returncode == 0
         made = prefix / ".made-by-the-tests"  # (its registry is written when wine exits)
-        if not made.is_file():
-            subprocess.run([*wine, "wineboot", "--init"], env=env, check=True,
-                           capture_output=True, timeout=300)
+        if started or not made.is_file():
+            # wineboot makes the prefix (--init, the first time) and starts the server's
+            # services (explorer.exe, services.exe, ...) here, with no pipe of a test's
+            # command open: they run as long as the server and would hold it open.
+            log = prefix.parent / f"{prefix.name}-wineboot.log"
+            with open(log, "w") as err:
+                boot = subprocess.run([*wine, "wineboot", *([] if made.is_file() else
+                                                            ["--init"])],
+                                      env=env, stdin=subprocess.DEVNULL,
+                                      stdout=subprocess.DEVNULL, stderr=err, timeout=300)
+            assert boot.returncode == 0, f"wineboot: exit {boot.returncode}, {log}"
             made.touch()
     return env
+
+
+WINE_SERVER_KEPT = 60  # seconds
+
+
+def wine_server() -> list[str]:
+    """wine's server, beside its loader (Debian's /usr/lib/wine/wineserver64)."""
+    loader = Path(wine_command()[0]).resolve()
+    for candidate in (loader.with_name("wineserver64"), loader.with_name("wineserver")):
+        if candidate.is_file():
+            return [str(candidate)]
+    return [shutil.which("wineserver") or "wineserver"]
+
+
+def stop_wine_server(prefix: Path) -> None:
+    """Stops the server of the prefix, if one runs (wineserver -k), at the end of a run."""
+    if wine_command() is None or not prefix.is_dir():
+        return
+    subprocess.run([*wine_server(), "-k"], env={**os.environ, "WINEPREFIX": str(prefix)},
+                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, timeout=60)
 
 
 def fmi_headers() -> Path:
