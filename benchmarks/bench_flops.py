@@ -17,12 +17,14 @@ _WIDTH = {"baseline": 2, "avx2": 4, "avx512": 8}  # doubles per vector
 @functools.cache
 def _disassembly(isa: str) -> str:
     """objdump's listing of count.c (below), which includes quad_lanes.c, compiled as the
-    batch library compiles it for `isa`: one compile for both counts."""
+    batch library compiles it for `isa`: one compile for both counts (kept, as the build's
+    libraries are, where QUADFMU_BUILD_CACHE names a folder)."""
     import shutil
     import subprocess
     import tempfile
 
     import quadfmu_build
+    from quadfmu_build.build_cache import cached_build
 
     flags = [*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS, *quadfmu_build.GCC_LANE_CFLAGS]
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
@@ -35,8 +37,10 @@ def _disassembly(isa: str) -> str:
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"
             "\n{ lanes_rk4(in, QUAD_BODY_FRAME, KIND_paper, 1e-3, x); }\n")
         flags = [f for f in flags if f != "-shared"]
-        subprocess.run(["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
-                        "-c", "count.c", "-o", "count.o"], cwd=tmp, check=True)
+        compile_count = ["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
+                         "-c", "count.c", "-o", "count.o"]
+        cached_build([compile_count], Path(tmp), Path(tmp) / "count.o",
+                     lambda cmd: subprocess.run(cmd, cwd=tmp, check=True))
         return subprocess.run(["objdump", "-d", "--no-show-raw-insn", "count.o"], cwd=tmp,
                               check=True, capture_output=True, text=True).stdout
 
