@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import time
 
 import pytest
 from forked import ForkServer
@@ -50,8 +51,10 @@ def test_a_crash_is_its_signal_and_the_server_serves_on(python, tmp_path):
 
 def test_a_run_past_its_timeout_is_killed_and_raises(python, tmp_path):
     hang = _script(tmp_path, "hang.py", "import time\nprint('started', flush=True)\n"
-                   "time.sleep(60)\n")
+                   "time.sleep(600)\n")
+    start = time.monotonic()
     with pytest.raises(subprocess.TimeoutExpired) as stopped:
-        python.run([hang], timeout=0.5)
+        python.run([hang], timeout=2)  # (a forked child prints in milliseconds)
+    assert time.monotonic() - start < 300  # killed, not waited for
     assert stopped.value.output == "started\n"
     assert python.run([_script(tmp_path, "ok.py", "")]).returncode == 0  # served on
