@@ -9,7 +9,7 @@ subprocess.run, and a run past its timeout is killed and raises subprocess.Timeo
         done = python.run(["tests/support/fmu_probe.py", fmu, "nan_rpm"], timeout=60)
 
 What Python reads only as it starts (LD_PRELOAD, PYTHONPATH, the sanitizers' options) is
-the server's: it is started with this process's environment, or `env`. Linux only (fork,
+the server's: it is started with this process's environment. Linux only (fork,
 pidfd). The server is single-threaded, so a fork holds no lock another thread took.
 """
 
@@ -25,15 +25,13 @@ from pathlib import Path
 
 
 class ForkServer:
-    def __init__(self, preload: Sequence[str] = (), env: dict[str, str] | None = None,
-                 path: Sequence[Path | str] = ()):
+    def __init__(self, preload: Sequence[str] = (), path: Sequence[Path | str] = ()):
         """preload: modules the server imports before its first fork, or "module:function"
         to call one too (to fill a cache each run would fill); path: folders put first on
         its sys.path, for them."""
         self._process = subprocess.Popen(
             [sys.executable, __file__, json.dumps([str(p) for p in path]), *preload],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-            env=dict(os.environ if env is None else env))
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         ready = self._process.stdout.readline()
         if ready != "ready\n":
             self.close()

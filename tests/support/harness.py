@@ -93,8 +93,7 @@ def wine_env() -> dict[str, str]:
         # detaches and outlives its last client by WINE_SERVER_KEPT, so that none is left
         # behind by a run that ends without the conftest's stop_wine_server.
         started = subprocess.run([*wine_server(), f"-p{WINE_SERVER_KEPT}"], env=env,
-                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL, timeout=60).returncode == 0
+                                 **_NO_PIPES, timeout=60).returncode == 0
         made = prefix / ".made-by-the-tests"  # (its registry is written when wine exits)
         if started or not made.is_file():
             # wineboot makes the prefix (--init, the first time) and starts the server's
@@ -112,6 +111,9 @@ def wine_env() -> dict[str, str]:
 
 
 WINE_SERVER_KEPT = 60  # seconds
+# wine's server and services outlive the command that starts them: none may hold a pipe.
+_NO_PIPES = {"stdin": subprocess.DEVNULL, "stdout": subprocess.DEVNULL,
+             "stderr": subprocess.DEVNULL}
 
 
 def wine_server() -> list[str]:
@@ -128,8 +130,7 @@ def stop_wine_server(prefix: Path) -> None:
     if wine_command() is None or not prefix.is_dir():
         return
     subprocess.run([*wine_server(), "-k"], env={**os.environ, "WINEPREFIX": str(prefix)},
-                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, timeout=60)
+                   **_NO_PIPES, timeout=60)
 
 
 def fmi_headers() -> Path:
