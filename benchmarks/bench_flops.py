@@ -29,11 +29,12 @@ def _disassembly(isa: str) -> str:
     flags = [*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS, *quadfmu_build.GCC_LANE_CFLAGS]
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [quadfmu_build.LANE_SOURCE, *quadfmu_build.BATCH_HEADERS]:
+        for name in [quadfmu_build.LANE_SOURCE, quadfmu_build.EULER_LANE_SOURCE,
+                     *quadfmu_build.BATCH_HEADERS]:
             shutil.copyfile(quadfmu_build.batch_source(name), Path(tmp) / name)
         quadfmu_build.write_core_headers(Path(tmp), quadfmu_build.load_spec())
         (Path(tmp) / "count.c").write_text(
-            '#include "quad_lanes.c"\n'
+            '#include "quad_lanes.c"\n#include "quad_lanes_euler.c"\n'
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"
             "\n{ lanes_rk4(in, QUAD_BODY_FRAME, KIND_paper, 1e-3, x); }\n")
         flags = [f for f in flags if f != "-shared"]
@@ -83,19 +84,22 @@ def counted_rk4_flops(isa: str) -> int:
 
 def counted_euler_flops(isa: str) -> float:
     """Floating-point operations per vehicle of the Euler angles a recorded pose needs: the
-    packed arithmetic of quad_lanes_euler (straight-line code over a block, its lanes unrolled)
-    times the vector width over the block's lanes. The fallback to qm_atan2 (scalar, out of
-    line in lanes_atan2_exact, 1 angle in 90) is not counted."""
+    packed arithmetic of quad_lanes_euler (straight-line code over a block, its lanes unrolled;
+    with AVX2, x86_euler_four_bits twice) times the vector width over the block's lanes. The
+    fallback to qm_atan2 (scalar, out of line, 1 angle in 400) is not counted."""
     import re
 
-    code = _disassembled(isa, f"quad_lanes_euler_{isa}")
-    if any((m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and int(m[1], 16) < at
+    # With AVX2 (AVX-512's build too) the intrinsics' four lanes at a time, twice a block.
+    intrinsics = "<x86_euler_four_bits>:" in _disassembly(isa)
+    code = _disassembled(isa, "x86_euler_four_bits" if intrinsics
+                         else f"quad_lanes_euler_{isa}")
+    if any((m := re.match(r"j\w+\s+([0-9a-f]+)", ins)) and code[0][0] <= int(m[1], 16) < at
            for at, ins in code):
         raise RuntimeError(f"quad_lanes_euler_{isa} has a loop: its count is not per call")
-    packed = sum(_flops(ins) for _, ins in code)
+    packed = sum(_flops(ins) for _, ins in code) * (2 if intrinsics else 1)
     if packed == 0:
         raise RuntimeError(f"quad_lanes_euler does not vectorise for {isa}")
-    return packed * _WIDTH[isa] / 8  # QUAD_LANES
+    return packed * (4 if intrinsics else _WIDTH[isa]) / 8  # QUAD_LANES
 
 
 def flop_rows(row, widest: str, rate: float) -> None:

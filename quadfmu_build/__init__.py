@@ -25,8 +25,9 @@ from quadfmu_build.lazy import lazy_getattr
 # quadfmu.files import quadfmu_build.files, and `import quadfmu` must not load the whole build.
 _HOMES = {
     "artefacts": ("FMI_FOLDERS", "MANIFEST", "Artefact", "artefacts", "build_all"),
-    "batch": ("BATCH_HEADERS", "BATCH_SOURCES", "GYM_LANE_SOURCE", "GYM_SOURCE", "LANE_SOURCE",
-              "batch_source", "build_batch_library", "compiler_is_gcc", "lane_builds"),
+    "batch": ("BATCH_HEADERS", "BATCH_SOURCES", "EULER_LANE_SOURCE", "GYM_LANE_SOURCE",
+              "GYM_SOURCE", "LANE_SOURCE", "batch_source", "build_batch_library",
+              "compiler_is_gcc", "lane_builds"),
     "compilers": ("CFLAGS", "GCC_LANE_CFLAGS", "LANE_CFLAGS", "compile_binary", "compile_library",
                   "find_compiler", "fmi_headers_dir", "zig_cc", "zig_environment"),
     "errors": ("BuildError",),
@@ -51,18 +52,19 @@ _HOME_OF = {name: module for module, names in _HOMES.items() for name in names}
 __all__ = [
     "BATCH", "BATCH_HEADERS", "BATCH_SOURCES", "CFLAGS", "CLOSED_LOOP_OUTPUT", "CLOSED_LOOP_TOML",
     "CONTROLLER_OUTPUT", "CONTROLLER_TOML", "CORE", "DEFAULT_OUTPUT", "DEFAULT_OUTPUT_FMI3",
-    "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "FMI2_CS_FUNCTIONS", "FMI2_ME_FUNCTIONS",
-    "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC", "GCC_LANE_CFLAGS", "GLUE",
-    "GYM_LANE_SOURCE", "GYM_SOURCE", "LANE_CFLAGS", "LANE_SOURCE", "MANIFEST", "MODEL_TOML",
-    "PAPER_SET", "ROOT", "SENSORS_TOML", "SUFFIXES", "WHEEL_PLATFORMS", "ZIG_TARGETS", "Artefact",
-    "artefacts", "batch_library_name", "batch_source", "binary_folders", "build", "build_all",
-    "build_batch_library", "BuildError", "c_name", "compile_binary", "compile_library",
-    "compiler_is_gcc", "core_parameters", "cross_batch_library_name", "find_compiler",
-    "find_source", "fmi_headers_dir", "host_wheel_platform", "lane_builds", "library_suffix",
-    "load_spec", "model_tables", "output_names", "parse_platforms", "platform_dir", "pose_names",
-    "render_header", "render_model_description", "render_model_description_fmi3",
-    "render_outputs_header", "render_parameters_header", "runtime_table", "state_names",
-    "write_core_headers", "write_table", "zig_cc", "zig_environment"
+    "ESTIMATOR_OUTPUT", "ESTIMATOR_TOML", "EULER_LANE_SOURCE", "FMI2_CS_FUNCTIONS",
+    "FMI2_ME_FUNCTIONS", "FMI3_FUNCTIONS", "FMI_FOLDERS", "FMI_VERSIONS", "FMU_SRC",
+    "GCC_LANE_CFLAGS", "GLUE", "GYM_LANE_SOURCE", "GYM_SOURCE", "LANE_CFLAGS", "LANE_SOURCE",
+    "MANIFEST", "MODEL_TOML", "PAPER_SET", "ROOT", "SENSORS_TOML", "SUFFIXES", "WHEEL_PLATFORMS",
+    "ZIG_TARGETS", "Artefact", "artefacts", "batch_library_name", "batch_source", "binary_folders",
+    "build", "build_all", "build_batch_library", "BuildError", "c_name", "compile_binary",
+    "compile_library", "compiler_is_gcc", "core_parameters", "cross_batch_library_name",
+    "find_compiler", "find_source", "fmi_headers_dir", "host_wheel_platform", "lane_builds",
+    "library_suffix", "load_spec", "model_tables", "output_names", "parse_platforms",
+    "platform_dir", "pose_names", "render_header", "render_model_description",
+    "render_model_description_fmi3", "render_outputs_header", "render_parameters_header",
+    "runtime_table", "state_names", "write_core_headers", "write_table", "zig_cc",
+    "zig_environment"
 ]
 
 

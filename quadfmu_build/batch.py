@@ -33,12 +33,14 @@ BATCH_SOURCES = ["quad_batch.c", "quad_scalar.c", "quad_sitl.c"]
 GYM_SOURCE = "quad_gym.c"  # the gym env over the batch core, in the same library
 BATCH_HEADERS = ["quad_model.h", "quad_types.h", "quad_physics.h",
                  "quad_physics_base.h", "quad_physics_motors.h", "quad_math.h", "quad_lanes.h",
-                 "quad_lane_block.h", "quad_scalar.h", "quad_gym_env.h"]
+                 "quad_lane_block.h", "quad_lanes_euler_x86.h",
+                 "quad_scalar.h", "quad_gym_env.h"]
 # The lane loops (quad_lanes.c), compiled once per instruction set; quad_batch.c's dispatcher
 # picks the widest the CPU runs. For x86-64: any x86-64 (SSE2), x86-64-v3 (AVX2), x86-64-v4
 # (AVX-512), as GCC spells the levels and as zig does; other targets get the baseline alone.
 LANE_SOURCE = "quad_lanes.c"
 GYM_LANE_SOURCE = "quad_gym_lanes.c"  # the gym env's step, over the lanes, the same way
+EULER_LANE_SOURCE = "quad_lanes_euler.c"  # the Euler angles of a block, the same way
 LANE_ISAS_X86 = {"baseline": ("x86-64", "x86_64"), "avx2": ("x86-64-v3", "x86_64_v3"),
                  "avx512": ("x86-64-v4", "x86_64_v4")}
 
@@ -87,7 +89,8 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
     output.parent.mkdir(parents=True, exist_ok=True)
     spec = load_spec()
     with tempfile.TemporaryDirectory(prefix="quadfmu-batch-") as tmp:
-        for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, GYM_LANE_SOURCE, *BATCH_HEADERS]:
+        for name in [*BATCH_SOURCES, GYM_SOURCE, LANE_SOURCE, GYM_LANE_SOURCE,
+                     EULER_LANE_SOURCE, *BATCH_HEADERS]:
             shutil.copyfile(batch_source(name), Path(tmp) / name)
         write_core_headers(Path(tmp), spec)
 
@@ -100,7 +103,8 @@ def build_batch_library(output: Path | str | None = None, *, cc: str | None = No
                   f"-ffile-prefix-map={tmp}=."]
         commands, objects = [], []
         for isa, flags in lane_builds(x86, gcc, zig_target is not None).items():
-            for source, stem in [(LANE_SOURCE, "lanes"), (GYM_LANE_SOURCE, "gym_lanes")]:
+            for source, stem in [(LANE_SOURCE, "lanes"), (GYM_LANE_SOURCE, "gym_lanes"),
+                                 (EULER_LANE_SOURCE, "euler_lanes")]:
                 objects.append(f"{stem}_{isa}.o")
                 commands.append([*common, *flags, f"-DQUAD_LANES_ISA={isa}", "-c", source,
                                  "-o", objects[-1]])

@@ -379,7 +379,8 @@ static void record_kept(const Batch *B, Block *b)
     int i;
     if (B->record_needs & NEEDS_EULER)
         for (i = 0; i < b->later.n; ++i)
-            B->euler((const double (*)[QUAD_LANES])&b->later.x[i][QUAD_QW], eta[i]);
+            B->euler((const double (*)[QUAD_LANES])&b->later.x[i][QUAD_QW], eta[i],
+                     B->record_float32);
     else
         memset(eta, 0, sizeof eta); /* not recorded, but passed through the state's outputs */
     for (i = 0; i < b->later.n; ++i)

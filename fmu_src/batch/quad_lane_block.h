@@ -220,8 +220,10 @@ typedef int QuadLaneStepper(const QuadLaneInputs *in, QuadFormulation form, Quad
 
 /* The Euler angles (phi, theta, psi) of every lane, eta[angle][lane], from its quaternion's
  * rows quat[0..3] (a state block's QUAD_QW .. QUAD_QZ), bit for bit phys_euler_from_quat's;
- * one function per instruction set, as the steppers. */
-typedef void QuadLaneEuler(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES]);
+ * with `float32`, values whose float32 roundings are those of its bits (all a float32 record
+ * keeps), which may take less time. One function per instruction set, as the steppers. */
+typedef void QuadLaneEuler(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES],
+                           int float32);
 
 /* The outputs of every lane of a state block x whose lanes fly with features f, as rows
  * out[k][lane] for QuadOutputs index k: X .. qz (phys_state_outputs', the Euler angles eta

@@ -29,10 +29,13 @@ int quad_lanes_one_by_one(const QuadLaneInputs *in, QuadFormulation form, QuadFe
     return stopped;
 }
 
-/* The Euler angles of a block one lane at a time: the scalar path's. */
-void quad_lanes_euler_one_by_one(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES])
+/* The Euler angles of a block one lane at a time: the scalar path's, its bits for float32
+ * too. */
+void quad_lanes_euler_one_by_one(const double (*quat)[QUAD_LANES], double eta[3][QUAD_LANES],
+                                 int float32)
 {
     int l;
+    (void)float32;
     for (l = 0; l < QUAD_LANES; ++l) {
         double q[4];
         QuadEuler e;

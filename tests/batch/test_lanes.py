@@ -207,6 +207,48 @@ def test_a_lane_that_overflows_late_goes_back_to_its_last_finite_state(isa):
     assert lanes["Z"][3, 30] != pytest.approx(-0.5 * 9.81 * 0.3 ** 2, rel=1e-3)
 
 
+def hard_attitudes():
+    """Initial attitudes (and spins, so that each sweeps) whose Euler angles' atan2 are hard:
+    gimbal lock (theta at +-90 deg and within 1e-9 of it), angles whose tangents are the
+    table's points k/64 and halfway between them, zeros of either sign, +-pi, subnormal and
+    tiny angles, then random ones over the whole range; 2,048 vehicles, whose 3 x 51 angles
+    a vehicle send some 750 atan2 to the exact routine."""
+    rng = np.random.default_rng(27)
+    k = np.arange(0, 129) / 128.0
+    special = np.concatenate([np.arctan(k), -np.arctan(k), np.pi / 2 - np.arctan(k),
+                              [0.0, -0.0, np.pi, -np.pi, 5e-324, -1e-310, 1e-200, 3e-9]])
+    n = 2048
+    angles = rng.uniform(-np.pi, np.pi, size=(n, 3))
+    angles[:, 1] /= 2  # theta in [-pi/2, pi/2]
+    m = len(special)
+    angles[:m, 0] = special
+    angles[m:2 * m, 2] = special
+    angles[2 * m:3 * m, 1] = np.clip(special, -np.pi / 2, np.pi / 2)
+    lock = np.array([np.pi / 2, -np.pi / 2, np.pi / 2 - 1e-9, -np.pi / 2 + 1e-9])
+    angles[3 * m:3 * m + 40, 1] = np.resize(lock, 40)
+    spin = rng.uniform(-20.0, 20.0, size=(n, 3))
+    spin[: 3 * m + 20] = 0.0  # these keep their hard attitude at the first records
+    return {"phi": angles[:, 0], "theta": angles[:, 1], "psi": angles[:, 2],
+            "p": spin[:, 0], "q": spin[:, 1], "r": spin[:, 2]}
+
+
+@pytest.mark.parametrize("isa", [i for i in lane_isas() if i != "scalar"])
+def test_the_lanes_euler_angles_are_the_scalar_routines_bits_at_hard_attitudes(isa):
+    """Each instruction set's Euler angles (quad_lanes_euler_*, through a record of them) are
+    phys_euler_from_quat's bits, and as float32 those bits rounded once."""
+    kwargs = dict(rpm=[3760.0] * 4, stop_time=0.05, step=1e-3, initial=hard_attitudes(),
+                  record=["phi", "theta", "psi"])
+    scalar = run_batch(**kwargs, isa="scalar")
+    lanes = run_batch(**kwargs, isa=isa)
+    np.testing.assert_array_equal(lanes.records.view(np.int64), scalar.records.view(np.int64))
+    single = run_batch(**kwargs, isa=isa, dtype="float32")
+    np.testing.assert_array_equal(single.records.view(np.int32),
+                                  scalar.records.astype(np.float32).view(np.int32))
+    theta = scalar["theta"][:, 0]
+    assert np.sum(np.abs(theta) == np.float64(np.pi / 2)) >= 10  # gimbal lock was recorded
+    assert np.all(scalar["phi"][np.abs(theta) == np.pi / 2, 0] == 0.0)
+
+
 def test_the_widest_instruction_set_runs_unless_told_and_is_named():
     supported = [name for name, runs in available_isas() if runs]
     assert supported[0].startswith("scalar") and len(supported) >= 2
