@@ -202,6 +202,7 @@ typedef struct {
     const int *recorded; /* QuadOutputs indices, n_recorded of them */
     int n_recorded, record_float32;
     int record_needs; /* NEEDS_*: what the recorded outputs are computed from */
+    int kept_rows;    /* the state's rows a kept record needs: 0 .. kept_rows - 1 */
     double *final;
     long *stop_step;
     int *stop_reason;
@@ -399,7 +400,7 @@ static void record_selected(const Batch *B, Block *b, long at)
         record_state(B, b, b->x, eta, at);
         return;
     }
-    for (k = 0; k < QUAD_NX; ++k)
+    for (k = 0; k < B->kept_rows; ++k)
         for (l = 0; l < QUAD_LANES; ++l) b->later.x[b->later.n][k][l] = b->x[k][l];
     if (b->later.n == 0) b->later.first = at;
     if (++b->later.n == RECORDS_LATER) record_kept(B, b);
@@ -583,6 +584,9 @@ QUAD_BATCH_EXPORT void quad_batch_run(const long *order, const long *keys, long 
     B.record_float32 = record_float32;
     B.record_needs = 0;
     for (j = 0; j < n_recorded; ++j) B.record_needs |= needs_of(recorded[j]);
+    /* The Euler angles need the quaternion, the state's other outputs and the drive's every
+     * row. */
+    B.kept_rows = B.record_needs & (NEEDS_STATE | NEEDS_DRIVE) ? QUAD_NX : QUAD_QZ + 1;
     B.final = final;
     B.stop_step = stop_step;
     B.stop_reason = stop_reason;
