@@ -13,6 +13,9 @@
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "quad_lanes.h"
 #include "quad_scalar.h"
@@ -345,6 +348,55 @@ static const double *output_row(const Batch *B, double (*x)[QUAD_LANES], int k,
     return eta[k - OUT_INDEX(phi)];
 }
 
+/* Each lane's values row[j][l], j < n, into its record at records + dst[l] (n values in a
+ * row), as doubles or as floats: two lanes and two outputs at a time on x86-64 (a 2 x 2
+ * transpose in SSE2, which every x86-64 has), where one value at a time took a load of its
+ * row, a load, a store and the loop's count for every value, 1.2x the unrecorded run to
+ * record X Y Z alone. */
+static void store_doubles(const double *const *row, int n, int used, double *records,
+                          const long *dst)
+{
+    int l = 0, j;
+#if defined(__SSE2__)
+    for (; l + 1 < used; l += 2) {
+        double *a = records + dst[l], *b = records + dst[l + 1];
+        for (j = 0; j + 1 < n; j += 2) {
+            const __m128d u = _mm_loadu_pd(&row[j][l]), v = _mm_loadu_pd(&row[j + 1][l]);
+            _mm_storeu_pd(a + j, _mm_unpacklo_pd(u, v));
+            _mm_storeu_pd(b + j, _mm_unpackhi_pd(u, v));
+        }
+        if (j < n) {
+            a[j] = row[j][l];
+            b[j] = row[j][l + 1];
+        }
+    }
+#endif
+    for (; l < used; ++l)
+        for (j = 0; j < n; ++j) records[dst[l] + j] = row[j][l];
+}
+
+static void store_floats(const double *const *row, int n, int used, float *records,
+                         const long *dst)
+{
+    int l = 0, j;
+#if defined(__SSE2__)
+    for (; l + 1 < used; l += 2) {
+        float *a = records + dst[l], *b = records + dst[l + 1];
+        for (j = 0; j + 1 < n; j += 2) {
+            const __m128d u = _mm_loadu_pd(&row[j][l]), v = _mm_loadu_pd(&row[j + 1][l]);
+            _mm_storel_pi((__m64 *)(void *)(a + j), _mm_cvtpd_ps(_mm_unpacklo_pd(u, v)));
+            _mm_storel_pi((__m64 *)(void *)(b + j), _mm_cvtpd_ps(_mm_unpackhi_pd(u, v)));
+        }
+        if (j < n) {
+            a[j] = (float)row[j][l];
+            b[j] = (float)row[j][l + 1];
+        }
+    }
+#endif
+    for (; l < used; ++l)
+        for (j = 0; j < n; ++j) records[dst[l] + j] = (float)row[j][l];
+}
+
 /* Record `at` of every used lane, from its state x and Euler angles eta: the outputs
  * B->recorded, in their order, into the vehicle's row of B->records, as doubles or floats.
  * Only what they need is computed, in loops over the block's lanes: the state's other
@@ -356,20 +408,16 @@ static void record_state(const Batch *B, const Block *b, double (*x)[QUAD_LANES]
 {
     double out[QUAD_NOUT][QUAD_LANES] QUAD_LANE_ALIGNED;
     const double *row[QUAD_NOUT];
+    long dst[QUAD_LANES];
     const int n = B->n_recorded;
     int l, j;
     if (B->record_needs & (NEEDS_STATE | NEEDS_DRIVE)) block_outputs(B, b, x, eta, out);
     for (j = 0; j < n; ++j) row[j] = output_row(B, x, B->recorded[j], eta, out);
-    for (l = 0; l < b->used; ++l) {
-        const long first = (long)n * (B->n_records * b->vehicle[l] + at);
-        if (B->record_float32) {
-            float *dst = (float *)B->records + first;
-            for (j = 0; j < n; ++j) dst[j] = (float)row[j][l];
-        } else {
-            double *dst = (double *)B->records + first;
-            for (j = 0; j < n; ++j) dst[j] = row[j][l];
-        }
-    }
+    for (l = 0; l < b->used; ++l) dst[l] = (long)n * (B->n_records * b->vehicle[l] + at);
+    if (B->record_float32)
+        store_floats(row, n, b->used, (float *)B->records, dst);
+    else
+        store_doubles(row, n, b->used, (double *)B->records, dst);
 }
 
 /* The records kept in b->later: the Euler angles of all of them first (the lane stepper's

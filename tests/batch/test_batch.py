@@ -221,7 +221,8 @@ def test_recording_some_outputs_gives_the_full_records_columns_bit_for_bit(formu
     full = run_batch(**common)
     # The final outputs come from the FMU's phys_outputs, apart from the recording code.
     np.testing.assert_array_equal(full.records[:, -1], full.final)
-    for names in (POSE, ["psi", "qz", "U3", "X", "n2_actual", "P_batt"], ["w"]):
+    for names in (POSE, ["psi", "qz", "U3", "X", "n2_actual", "P_batt"], ["w"],
+                  ["Z", "theta", "U1"]):
         some = run_batch(**common, record=names)
         assert some.records.shape == (11, full.records.shape[1], len(names))
         assert some.recorded == tuple(names)
