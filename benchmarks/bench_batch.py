@@ -94,8 +94,9 @@ def lane_rows(row, quick: bool) -> None:
 
 def record_rows(row, quick: bool, widest: str) -> None:
     """4096 vehicles x 500 steps at 1 ms (one RK4 step each) unrecorded, recording the six
-    pose outputs every step and recording every output, side by side; the records go into
-    buffers made once and reused (run_batch's out=), as a Monte Carlo loop would."""
+    pose outputs every step (as float64 and as float32) and recording every output, side by
+    side; the records go into buffers made once and reused (run_batch's out=), as a Monte
+    Carlo loop would."""
     n_veh, seconds, repeats = (1024, 0.25, 3) if quick else (4096, 0.5, 7)
     rng = np.random.default_rng(0)
     rpm = 3760 + rng.uniform(-5, 5, size=(n_veh, 4))
@@ -104,9 +105,12 @@ def record_rows(row, quick: bool, widest: str) -> None:
     pose = ["X", "Y", "Z", "phi", "theta", "psi"]
     n_records = round(seconds / 1e-3) + 1
     pose_out = np.empty((n_veh, n_records, len(pose)))
+    pose_single = np.empty((n_veh, n_records, len(pose)), np.float32)
     all_out = np.empty((n_veh, n_records, len(OUTPUT_NAMES)))
     runs = {"unrecorded": lambda: run_batch(**common, record_every=0),
             "pose": lambda: run_batch(**common, record=pose, out=pose_out),
+            "pose float32": lambda: run_batch(**common, record=pose, out=pose_single,
+                                              dtype="float32"),
             "all": lambda: run_batch(**common, out=all_out),
             # The same bytes written with nothing computed: the floor the memory's store
             # bandwidth sets under recording every output.
@@ -120,6 +124,7 @@ def record_rows(row, quick: bool, widest: str) -> None:
     row(f"record: {n_veh} vehicles x {steps} steps, {widest}, unrecorded",
         f"{best['unrecorded'] * 1e3:.1f} ms", load)
     for name, label, target in (("pose", "the six pose outputs", 1.5),
+                                ("pose float32", "the six pose outputs as float32", 1.5),
                                 ("all", f"all {len(OUTPUT_NAMES)} outputs", 3.0)):
         slower = ratio(times, name, "unrecorded")
         row(f"record: same, recording {label} every step", f"{best[name] * 1e3:.1f} ms",

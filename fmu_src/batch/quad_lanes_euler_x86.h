@@ -141,13 +141,14 @@ static inline int x86_atan2_try(const __m256d *y, const __m256d *x, __m256d *ang
 
 /* For records in float32: atan2(y[j], x[j]) in plain double, A, whose float32 rounding is
  * that of qm_atan2's double D (what the records would hold rounded once), decided by a
- * rounding test at float32's precision: the same argument reduction, with n - c d exact as
- * above, then d + c n, the quotient, atan r + atan c and the base each rounded once. Each
- * rounding is at most 2^-53 of its result, and each of these results at most 4 times the
- * angle's size (the base is 0 or at least pi/2 against an angle of at least pi/4, atan c and
- * |r| at most twice an angle of base 0): together below 2^-49 of the angle, and D is within
- * 2^-53 of atan2. Where the interval of 2^-47 of A about it rounds to one float32, so does D
- * (rounding is monotone), and A is returned; elsewhere (some 2^-23 of arguments, the range
+ * rounding test at float32's precision. The same argument reduction (n - c d exact, as
+ * above), then each step rounded once: the table's atan c, d + c n, the quotient, the
+ * series' fused multiply-add, atan c + atan r, the base and the sum. Each rounding is at most
+ * 2^-53 of a value at most 2.3 times the angle (the base is 0 or at least pi/2 against an
+ * angle of at least pi/4; with base 0, atan c and |r| against an angle of at least
+ * atan(1/128)): together below 2^-50 of the angle, and D is within 2^-53 of atan2.
+ * Where the interval of 2^-47 of A about it rounds to one float32, so does D (rounding is
+ * monotone), and A is returned; elsewhere (some 2^-23 of arguments, the range
  * qm_atan2_try_at declines, and angles within 2^-40 of -pi, whose D phys_wrap_half_open may
  * turn into +pi) the lane is undecided, as in x86_atan2_try. */
 static inline int x86_atan2_near(const __m256d *y, const __m256d *x, __m256d *angle)
