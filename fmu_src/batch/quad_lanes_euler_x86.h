@@ -50,6 +50,41 @@ static inline __m256d x86_select(__m256d mask, __m256d if_set, __m256d if_clear)
     return _mm256_blendv_pd(if_clear, if_set, mask);
 }
 
+/* qm_atan2_try_point of four lanes: n and d (|x| and |y|, the smaller first), where |y| >
+ * |x| (swap), and the table point k (a NaN ratio taking 0). */
+static inline void x86_reduce(__m256d y, __m256d x, __m256d *swap, __m256d *n, __m256d *d,
+                              __m256d *k)
+{
+    const __m256d sign = _mm256_set1_pd(-0.0), big = _mm256_set1_pd(0x1p52);
+    const __m256d ax = _mm256_andnot_pd(sign, x), ay = _mm256_andnot_pd(sign, y);
+    __m256d q;
+    *swap = _mm256_cmp_pd(ay, ax, _CMP_GT_OQ);
+    *n = x86_select(*swap, ax, ay);
+    *d = x86_select(*swap, ay, ax);
+    q = _mm256_div_pd(*n, *d);
+    q = _mm256_and_pd(_mm256_cmp_pd(q, _mm256_set1_pd(1.0), _CMP_LE_OQ), q);
+    *k = _mm256_sub_pd(_mm256_fmadd_pd(q, _mm256_set1_pd(64.0), big), big);
+}
+
+/* The lanes whose arguments qm_atan2_try_at takes: d in [2^-300, 2^500], n zero or at least
+ * 2^-400. */
+static inline __m256d x86_ordinary(__m256d n, __m256d d)
+{
+    return _mm256_and_pd(
+        _mm256_and_pd(_mm256_cmp_pd(d, _mm256_set1_pd(0x1p-300), _CMP_GE_OQ),
+                      _mm256_cmp_pd(d, _mm256_set1_pd(0x1p500), _CMP_LE_OQ)),
+        _mm256_or_pd(_mm256_cmp_pd(n, _mm256_setzero_pd(), _CMP_EQ_OQ),
+                     _mm256_cmp_pd(n, _mm256_set1_pd(0x1p-400), _CMP_GE_OQ)));
+}
+
+/* qm_atan2_try_at's sign_a, -1 where swap differs from x's sign, as the sign bit to flip:
+ * exact, as the product by +-1 is. */
+static inline __m256d x86_flip(__m256d swap, __m256d x)
+{
+    const __m256d sign = _mm256_set1_pd(-0.0);
+    return _mm256_xor_pd(_mm256_and_pd(swap, sign), _mm256_and_pd(x, sign));
+}
+
 /* QM_ATAN[k] of four lanes, its two columns: a row is two doubles, loaded as one. */
 static inline void x86_atan_table(__m256d k, __m256d *hi, __m256d *lo)
 {
@@ -71,20 +106,12 @@ static inline void x86_atan_table(__m256d k, __m256d *hi, __m256d *lo)
 static inline int x86_atan2_try(const __m256d *y, const __m256d *x, __m256d *angle)
 {
     const __m256d sign = _mm256_set1_pd(-0.0), zero = _mm256_setzero_pd();
-    const __m256d one = _mm256_set1_pd(1.0), big = _mm256_set1_pd(0x1p52);
+    const __m256d one = _mm256_set1_pd(1.0);
     __m256d swap[X86_ATAN2_AT_ONCE], n[X86_ATAN2_AT_ONCE], d[X86_ATAN2_AT_ONCE];
     __m256d k[X86_ATAN2_AT_ONCE], r_hi[X86_ATAN2_AT_ONCE], r_lo[X86_ATAN2_AT_ONCE];
     int undecided = 0, j;
-    for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
-        const __m256d ax = _mm256_andnot_pd(sign, x[j]), ay = _mm256_andnot_pd(sign, y[j]);
-        __m256d q;
-        swap[j] = _mm256_cmp_pd(ay, ax, _CMP_GT_OQ);
-        n[j] = x86_select(swap[j], ax, ay);
-        d[j] = x86_select(swap[j], ay, ax);
-        q = _mm256_div_pd(n[j], d[j]);
-        q = _mm256_and_pd(_mm256_cmp_pd(q, one, _CMP_LE_OQ), q); /* NaN: 0 */
-        k[j] = _mm256_sub_pd(_mm256_fmadd_pd(q, _mm256_set1_pd(64.0), big), big);
-    }
+    for (j = 0; j < X86_ATAN2_AT_ONCE; ++j)
+        x86_reduce(y[j], x[j], &swap[j], &n[j], &d[j], &k[j]);
     for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
         const __m256d c = _mm256_mul_pd(k[j], _mm256_set1_pd(1.0 / 64.0));
         const __m256d num = _mm256_fnmadd_pd(c, d[j], n[j]);
@@ -102,16 +129,9 @@ static inline int x86_atan2_try(const __m256d *y, const __m256d *x, __m256d *ang
         r_lo[j] = _mm256_fmadd_pd(r_hi[j], p, r_lo[j]);
     }
     for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
-        /* As qm_atan2_try_at's: d in [2^-300, 2^500], n zero or at least 2^-400. */
-        const __m256d ordinary = _mm256_and_pd(
-            _mm256_and_pd(_mm256_cmp_pd(d[j], _mm256_set1_pd(0x1p-300), _CMP_GE_OQ),
-                          _mm256_cmp_pd(d[j], _mm256_set1_pd(0x1p500), _CMP_LE_OQ)),
-            _mm256_or_pd(_mm256_cmp_pd(n[j], zero, _CMP_EQ_OQ),
-                         _mm256_cmp_pd(n[j], _mm256_set1_pd(0x1p-400), _CMP_GE_OQ)));
-        /* sign_a = -1 where swap differs from x's sign: a sign bit to flip, exact as the
-         * product by +-1 is. x's own sign bit selects the quadrant's base (blendv reads it). */
-        const __m256d flip =
-            _mm256_xor_pd(_mm256_and_pd(swap[j], sign), _mm256_and_pd(x[j], sign));
+        const __m256d ordinary = x86_ordinary(n[j], d[j]);
+        /* x's own sign bit selects the quadrant's base (blendv reads it). */
+        const __m256d flip = x86_flip(swap[j], x[j]);
         const __m256d base_hi = x86_select(swap[j], _mm256_set1_pd(QM_PI_2.hi),
                                            _mm256_blendv_pd(zero, _mm256_set1_pd(QM_PI.hi), x[j]));
         const __m256d base_lo = x86_select(swap[j], _mm256_set1_pd(QM_PI_2.lo),
@@ -154,20 +174,11 @@ static inline int x86_atan2_try(const __m256d *y, const __m256d *x, __m256d *ang
 static inline int x86_atan2_near(const __m256d *y, const __m256d *x, __m256d *angle)
 {
     const __m256d sign = _mm256_set1_pd(-0.0), zero = _mm256_setzero_pd();
-    const __m256d one = _mm256_set1_pd(1.0), big = _mm256_set1_pd(0x1p52);
     __m256d swap[X86_ATAN2_AT_ONCE], n[X86_ATAN2_AT_ONCE], d[X86_ATAN2_AT_ONCE];
     __m256d k[X86_ATAN2_AT_ONCE], atan_r[X86_ATAN2_AT_ONCE];
     int undecided = 0, j;
-    for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
-        const __m256d ax = _mm256_andnot_pd(sign, x[j]), ay = _mm256_andnot_pd(sign, y[j]);
-        __m256d q;
-        swap[j] = _mm256_cmp_pd(ay, ax, _CMP_GT_OQ);
-        n[j] = x86_select(swap[j], ax, ay);
-        d[j] = x86_select(swap[j], ay, ax);
-        q = _mm256_div_pd(n[j], d[j]);
-        q = _mm256_and_pd(_mm256_cmp_pd(q, one, _CMP_LE_OQ), q); /* NaN: 0 */
-        k[j] = _mm256_sub_pd(_mm256_fmadd_pd(q, _mm256_set1_pd(64.0), big), big);
-    }
+    for (j = 0; j < X86_ATAN2_AT_ONCE; ++j)
+        x86_reduce(y[j], x[j], &swap[j], &n[j], &d[j], &k[j]);
     for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
         const __m256d c = _mm256_mul_pd(k[j], _mm256_set1_pd(1.0 / 64.0));
         const __m256d r = _mm256_div_pd(_mm256_fnmadd_pd(c, d[j], n[j]),
@@ -179,13 +190,8 @@ static inline int x86_atan2_near(const __m256d *y, const __m256d *x, __m256d *an
         atan_r[j] = _mm256_fmadd_pd(r, p, r);
     }
     for (j = 0; j < X86_ATAN2_AT_ONCE; ++j) {
-        const __m256d ordinary = _mm256_and_pd(
-            _mm256_and_pd(_mm256_cmp_pd(d[j], _mm256_set1_pd(0x1p-300), _CMP_GE_OQ),
-                          _mm256_cmp_pd(d[j], _mm256_set1_pd(0x1p500), _CMP_LE_OQ)),
-            _mm256_or_pd(_mm256_cmp_pd(n[j], zero, _CMP_EQ_OQ),
-                         _mm256_cmp_pd(n[j], _mm256_set1_pd(0x1p-400), _CMP_GE_OQ)));
-        const __m256d flip =
-            _mm256_xor_pd(_mm256_and_pd(swap[j], sign), _mm256_and_pd(x[j], sign));
+        const __m256d ordinary = x86_ordinary(n[j], d[j]);
+        const __m256d flip = x86_flip(swap[j], x[j]);
         const __m256d base = x86_select(swap[j], _mm256_set1_pd(QM_PI_2.hi),
                                         _mm256_blendv_pd(zero, _mm256_set1_pd(QM_PI.hi), x[j]));
         const __m128i row = _mm256_cvttpd_epi32(k[j]);
