@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from bench_euler import euler_rows
 from bench_flops import flop_rows
 from bench_timing import TARGETS, ProcessPair, best_of, ratio, shortest, side_by_side
 
@@ -87,16 +88,17 @@ def lane_rows(row, quick: bool) -> None:
         f"{two:.2f}x one thread (median of {repeats} side-by-side ratios; of the best times "
         f"{rate['two'] / rate[widest]:.2f}x), {two / ceiling:.2f} of two processes'; "
         f"target >= 1.8x quiet: {ok}")
-    record_rows(row, quick, widest)
+    unrecorded_ns = record_rows(row, quick, widest)
     flop_rows(row, widest, rate[widest])
+    euler_rows(row, quick, widest, unrecorded_ns)
     vector_env_row(row, quick, widest)
 
 
-def record_rows(row, quick: bool, widest: str) -> None:
+def record_rows(row, quick: bool, widest: str) -> float:
     """4096 vehicles x 500 steps at 1 ms (one RK4 step each) unrecorded, recording the six
     pose outputs every step (as float64 and as float32) and recording every output, side by
     side; the records go into buffers made once and reused (run_batch's out=), as a Monte
-    Carlo loop would."""
+    Carlo loop would. Returns the unrecorded run's ns a vehicle-step."""
     n_veh, seconds, repeats = (1024, 0.25, 3) if quick else (4096, 0.5, 7)
     rng = np.random.default_rng(0)
     rpm = 3760 + rng.uniform(-5, 5, size=(n_veh, 4))
@@ -135,6 +137,7 @@ def record_rows(row, quick: bool, widest: str) -> None:
         f"{all_out.nbytes / 1e6:.0f} MB)", f"{best['stores'] * 1e3:.1f} ms",
         f"{floor:.2f}x unrecorded ({all_out.nbytes / best['stores'] / 1e9:.1f} GB/s): recording "
         f"every output cannot take less than {1 + floor:.2f}x; {load}")
+    return best["unrecorded"] / (n_veh * steps) * 1e9
 
 
 def vector_env_row(row, quick: bool, widest: str) -> None:

@@ -11,6 +11,7 @@ like with like. The table names the machine it ran on. The rows by concern:
     bench_timing.py  how a row is timed (side by side, ratios, two processes), the targets
     bench_batch.py   the batch core: lanes by instruction set, threads, recording, vector env
     bench_flops.py   the lane loop's floating-point operations, counted, against the peak
+    bench_euler.py   the pose record's Euler angles against glibc's vector atan2 (C timer)
     bench_peers.py   quadfmu.simulate, the FMU's share, numpy, scipy, RotorPy, the sweeps
 """
 

@@ -23,3 +23,10 @@ def test_the_benchmark_table_runs_and_prints_every_row():
     assert any("inside the FMU's C code" in r for r in rows), rows
     assert any(r.startswith("numpy reference model") for r in rows), rows
     assert any(r.startswith("batch:") for r in rows), rows
+    # The Euler angles' timer is C beside the library: built and run where it can be (gcc,
+    # glibc's libmvec and AVX2: the development machine and CI), and its bits checked.
+    euler = [line for line in table if line.startswith("| Euler angles")]
+    assert euler, rows
+    cpuinfo = Path("/proc/cpuinfo")
+    if sys.platform == "linux" and cpuinfo.is_file() and " avx2 " in cpuinfo.read_text():
+        assert "not measured" not in euler[0] and "(ours in 0)" in euler[0], euler
