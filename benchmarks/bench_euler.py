@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from bench_flops import stage_lane_sources
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -24,12 +26,8 @@ def _timings(passes: int) -> list[list[str]]:
 
     with tempfile.TemporaryDirectory(prefix="quadfmu-euler-timing-") as folder:
         tmp = Path(folder)
-        for name in [quadfmu_build.EULER_LANE_SOURCE, *quadfmu_build.BATCH_HEADERS]:
-            shutil.copyfile(quadfmu_build.batch_source(name), tmp / name)
+        flags = stage_lane_sources(tmp, [quadfmu_build.EULER_LANE_SOURCE])
         shutil.copyfile(HERE / "euler_timing.c", tmp / "euler_timing.c")
-        quadfmu_build.write_core_headers(tmp, quadfmu_build.load_spec())
-        flags = [f for f in (*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS,
-                             *quadfmu_build.GCC_LANE_CFLAGS) if f != "-shared"]
         compile_timer = ["gcc", *flags, "-D_POSIX_C_SOURCE=199309L", "-march=x86-64-v3",
                          "-DQUAD_LANES_ISA=avx2", "-I", ".", "euler_timing.c", "-o",
                          "euler_timing", "-lmvec", "-lm"]

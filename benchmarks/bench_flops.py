@@ -14,30 +14,40 @@ _PACKED_FLOP = ("addpd", "subpd", "mulpd", "divpd", "sqrtpd", "minpd", "maxpd")
 _WIDTH = {"baseline": 2, "avx2": 4, "avx512": 8}  # doubles per vector
 
 
+def stage_lane_sources(folder: Path, sources: list[str]) -> list[str]:
+    """Copies `sources` of the batch library and its headers into folder, writes the core's
+    generated headers there, and returns the flags the library compiles its lane loops with
+    (for an object or a program: without -shared)."""
+    import shutil
+
+    import quadfmu_build
+
+    for name in [*sources, *quadfmu_build.BATCH_HEADERS]:
+        shutil.copyfile(quadfmu_build.batch_source(name), folder / name)
+    quadfmu_build.write_core_headers(folder, quadfmu_build.load_spec())
+    return [f for f in (*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS,
+                        *quadfmu_build.GCC_LANE_CFLAGS) if f != "-shared"]
+
+
 @functools.cache
 def _disassembly(isa: str) -> str:
     """objdump's listing of count.c (below), which includes quad_lanes.c, compiled as the
     batch library compiles it for `isa`: one compile for both counts (kept, as the build's
     libraries are, where QUADFMU_BUILD_CACHE names a folder)."""
-    import shutil
     import subprocess
     import tempfile
 
     import quadfmu_build
     from quadfmu_build.build_cache import cached_build
 
-    flags = [*quadfmu_build.CFLAGS, *quadfmu_build.LANE_CFLAGS, *quadfmu_build.GCC_LANE_CFLAGS]
     march = {"baseline": "x86-64", "avx2": "x86-64-v3", "avx512": "x86-64-v4"}[isa]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [quadfmu_build.LANE_SOURCE, quadfmu_build.EULER_LANE_SOURCE,
-                     *quadfmu_build.BATCH_HEADERS]:
-            shutil.copyfile(quadfmu_build.batch_source(name), Path(tmp) / name)
-        quadfmu_build.write_core_headers(Path(tmp), quadfmu_build.load_spec())
+        flags = stage_lane_sources(Path(tmp), [quadfmu_build.LANE_SOURCE,
+                                               quadfmu_build.EULER_LANE_SOURCE])
         (Path(tmp) / "count.c").write_text(
             '#include "quad_lanes.c"\n#include "quad_lanes_euler.c"\n'
             "void count_rk4(const QuadLaneInputs *restrict in, double (*restrict x)[QUAD_LANES])"
             "\n{ lanes_rk4(in, QUAD_BODY_FRAME, KIND_paper, 1e-3, x); }\n")
-        flags = [f for f in flags if f != "-shared"]
         compile_count = ["gcc", *flags, f"-march={march}", f"-DQUAD_LANES_ISA={isa}", "-I", tmp,
                          "-c", "count.c", "-o", "count.o"]
         cached_build([compile_count], Path(tmp), Path(tmp) / "count.o",
